@@ -1,0 +1,21 @@
+//! # pushcore
+//!
+//! The controller of *Reactive Planar Manipulation with Convex Hybrid MPC* (Hogan, Romo Grau,
+//! Rodriguez, ICRA 2018): a quasi-static pusher-slider model, nominal trajectories, a
+//! velocity-driven plant, a convex MPC for a given contact-mode schedule, the exact search
+//! over schedules (the MIQP) and the learned schedule classifier.
+//!
+//! Data flows one way: [`trajectory`] → [`model`] → mpc/hybrid → sim → log.
+//! The equations live in each module's docs; `SPEC.md` §n references point to the
+//! project's specification.
+#![deny(missing_docs)]
+
+pub mod error;
+pub mod geometry;
+pub mod model;
+pub mod trajectory;
+
+pub use error::{Error, InputError, Result, SettingsError};
+pub use geometry::{LimitSurface, Slider, SliderParams};
+pub use model::{Mode, Model, PusherKind, PusherParams, State};
+pub use trajectory::{nominal, PathTrack, Track, TrackPoint};
