@@ -1,1 +1,20 @@
+//! Python bindings of `pushcore`. This crate only converts types, maps errors and releases
+//! the GIL; every computation lives in `pushcore`.
 
+mod convert;
+mod error;
+mod model;
+mod track;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    error::register(m)?;
+    m.add_class::<model::PySlider>()?;
+    m.add_class::<model::PyPointPusher>()?;
+    m.add_class::<model::PyLinePusher>()?;
+    m.add_class::<track::PyTrack>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

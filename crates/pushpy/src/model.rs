@@ -1,0 +1,255 @@
+//! `Slider`, `PointPusher`, `LinePusher`: conversions around `pushcore::model`.
+
+use crate::convert::{settings_from_kwargs, to_py, FloatArray};
+use crate::error::{input_err, settings_err, PushResult};
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use pushcore::model::{Mode, State, MAX_NU};
+use pushcore::{Model, PusherKind, PusherParams, Slider, SliderParams};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// A rectangular slider and its limit surface.
+#[pyclass(name = "Slider", module = "pushpy", frozen)]
+#[derive(Clone)]
+pub struct PySlider {
+    pub inner: Slider,
+}
+
+#[pymethods]
+impl PySlider {
+    #[new]
+    #[pyo3(signature = (**kwargs))]
+    fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let params: SliderParams = settings_from_kwargs(kwargs)?;
+        Ok(Self { inner: Slider::new(params).map_err(|e| settings_err(e.to_string()))? })
+    }
+
+    #[getter]
+    fn f_max(&self) -> f64 {
+        self.inner.limit_surface().f_max
+    }
+    #[getter]
+    fn m_max(&self) -> f64 {
+        self.inner.limit_surface().m_max
+    }
+    #[getter]
+    fn c(&self) -> f64 {
+        self.inner.limit_surface().c()
+    }
+    #[getter]
+    fn limit_surface<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let ls = self.inner.limit_surface();
+        PyArray1::from_slice(py, &[ls.a11, ls.a11, ls.a33])
+    }
+    #[getter]
+    fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        to_py(py, self.inner.params())
+    }
+    fn __repr__(&self) -> String {
+        let p = self.inner.params();
+        format!("Slider(a={}, b={}, mass={}, mu_g={})", p.a, p.b, p.mass, p.mu_g)
+    }
+}
+
+pub fn parse_mode(mode: Option<&Bound<'_, PyAny>>) -> PyResult<Option<Mode>> {
+    let Some(m) = mode else { return Ok(None) };
+    if m.is_none() {
+        return Ok(None);
+    }
+    if let Ok(i) = m.extract::<i64>() {
+        return u8::try_from(i)
+            .ok()
+            .and_then(Mode::from_index)
+            .map(Some)
+            .ok_or_else(|| input_err(format!("mode must be 0 (stick), 1 (slide left) or 2 (slide right), got {i}")));
+    }
+    match m.extract::<String>()?.as_str() {
+        "stick" => Ok(Some(Mode::Stick)),
+        "slide_left" => Ok(Some(Mode::SlideLeft)),
+        "slide_right" => Ok(Some(Mode::SlideRight)),
+        s => Err(input_err(format!("unknown mode {s:?}: use stick, slide_left or slide_right"))),
+    }
+}
+
+pub fn build_model(kind: PusherKind, slider: Option<&PySlider>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Model> {
+    let mut pusher: PusherParams = settings_from_kwargs(kwargs)?;
+    if kwargs.is_some_and(|k| k.contains("kind").unwrap_or(false)) {
+        return Err(settings_err("'kind' is set by the class (PointPusher or LinePusher)"));
+    }
+    pusher.kind = kind;
+    let sp = slider.map(|s| *s.inner.params()).unwrap_or_default();
+    Model::new(sp, pusher).map_err(|e| settings_err(e.to_string()))
+}
+
+/// Shared implementation of the two pusher classes.
+pub struct ModelOps<'a>(pub &'a Model);
+
+impl ModelOps<'_> {
+    fn state_input(&self, x: &Bound<'_, PyAny>, u: &Bound<'_, PyAny>) -> PyResult<(Vec<f64>, Vec<f64>, usize, bool)> {
+        let (xs, kx, bx) = FloatArray::new(x, "x")?.rows("x", 4)?;
+        let (us, ku, bu) = FloatArray::new(u, "u")?.rows("u", self.0.nu())?;
+        if kx != ku || bx != bu {
+            return Err(input_err(format!("x and u must have the same number of rows, got {kx} and {ku}")));
+        }
+        Ok((xs, us, kx, bx))
+    }
+
+    fn pad(&self, u: &[f64]) -> [f64; MAX_NU] {
+        let mut out = [0.0; MAX_NU];
+        out[..u.len()].copy_from_slice(u);
+        out
+    }
+
+    /// Applies `g(x, u) -> [f64; 4 or 3]` row-wise.
+    pub fn map_rows<'py, const K: usize>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
+        g: impl Fn(&Model, &State, &[f64]) -> [f64; K],
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let (xs, us, k, batched) = self.state_input(x, u)?;
+        let nu = self.0.nu();
+        let mut out = Vec::with_capacity(k * K);
+        for r in 0..k {
+            let xv = State::from_column_slice(&xs[4 * r..4 * r + 4]);
+            out.extend(g(self.0, &xv, &self.pad(&us[nu * r..nu * r + nu])));
+        }
+        let arr = PyArray1::from_vec(py, out);
+        if batched {
+            Ok(arr.reshape([k, K])?.into_any())
+        } else {
+            Ok(arr.into_any())
+        }
+    }
+
+    pub fn jacobians<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
+    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+        let xs = FloatArray::new(x, "x")?.vector("x", 4)?;
+        let us = FloatArray::new(u, "u")?.vector("u", self.0.nu())?;
+        let (a, b) = self.0.jacobians(&State::from_column_slice(&xs), &self.pad(&us));
+        let nu = self.0.nu();
+        let av: Vec<Vec<f64>> = (0..4).map(|i| (0..4).map(|j| a[(i, j)]).collect()).collect();
+        let bv: Vec<Vec<f64>> = (0..4).map(|i| (0..nu).map(|j| b[(i, j)]).collect()).collect();
+        Ok((PyArray2::from_vec2(py, &av).expect("rectangular"), PyArray2::from_vec2(py, &bv).expect("rectangular")))
+    }
+}
+
+macro_rules! pusher_class {
+    ($rust:ident, $py:literal, $kind:expr, $doc:literal) => {
+        #[doc = $doc]
+        #[pyclass(name = $py, module = "pushpy", frozen)]
+        #[derive(Clone)]
+        pub struct $rust {
+            pub inner: Model,
+        }
+
+        #[pymethods]
+        impl $rust {
+            #[new]
+            #[pyo3(signature = (slider = None, **kwargs))]
+            fn new(slider: Option<PyRef<'_, PySlider>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+                Ok(Self { inner: build_model($kind, slider.as_deref(), kwargs)? })
+            }
+
+            /// `"point"` or `"line"`.
+            #[getter]
+            fn kind(&self) -> &'static str {
+                self.inner.kind().name()
+            }
+            #[getter]
+            fn nu(&self) -> usize {
+                self.inner.nu()
+            }
+            #[getter]
+            fn n_contacts(&self) -> usize {
+                self.inner.n_contacts()
+            }
+            #[getter]
+            fn p_max(&self) -> f64 {
+                self.inner.p_max()
+            }
+            #[getter]
+            fn mu_p(&self) -> f64 {
+                self.inner.pusher().mu_p
+            }
+            #[getter]
+            fn slider(&self) -> PySlider {
+                PySlider { inner: *self.inner.slider() }
+            }
+
+            /// `f(x, u)`; rows of `x` (4) and `u` (nu) may be stacked.
+            fn f<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+                ModelOps(&self.inner).map_rows(py, x, u, |m, x, u| m.f(x, u).into())
+            }
+
+            /// Body twist `t = A w`.
+            fn twist<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+                ModelOps(&self.inner).map_rows(py, x, u, |m, x, u| m.twist(x[3], u).into())
+            }
+
+            /// Body wrench `w`.
+            fn wrench<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+                ModelOps(&self.inner).map_rows(py, x, u, |m, x, u| m.wrench(x[3], u).into())
+            }
+
+            /// World pusher velocity `[v_x, v_y, ω]` implied by `(x, u)`.
+            fn pusher_velocity<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+                ModelOps(&self.inner).map_rows(py, x, u, |m, x, u| m.pusher_velocity(x, u).into())
+            }
+
+            /// `(∂f/∂x, ∂f/∂u)` at `(x, u)`.
+            fn jacobians<'py>(
+                &self,
+                py: Python<'py>,
+                x: &Bound<'py, PyAny>,
+                u: &Bound<'py, PyAny>,
+            ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+                ModelOps(&self.inner).jacobians(py, x, u)
+            }
+
+            /// Largest violation of the mode's constraints (`<= 0`: admissible); `mode=None`
+            /// checks the friction cone only.
+            #[pyo3(signature = (u, mode = None))]
+            fn mode_violation(&self, u: &Bound<'_, PyAny>, mode: Option<&Bound<'_, PyAny>>) -> PyResult<f64> {
+                let us = FloatArray::new(u, "u")?.vector("u", self.inner.nu())?;
+                Ok(self.inner.mode_violation(&us, parse_mode(mode)?))
+            }
+
+            /// Nominal sticking `(p*, u*)` for speed `v` and path curvature `kappa`.
+            #[pyo3(signature = (speed, curvature, curvature_rate = 0.0))]
+            fn nominal_input<'py>(&self, py: Python<'py>, speed: f64, curvature: f64, curvature_rate: f64) -> PushResult<(f64, Bound<'py, PyArray1<f64>>)> {
+                for (n, v) in [("speed", speed), ("curvature", curvature), ("curvature_rate", curvature_rate)] {
+                    pushcore::error::check_finite(if n == "speed" { "speed" } else { "curvature" }, v)?;
+                }
+                let (p, u) = self.inner.nominal_input(speed, curvature, curvature_rate);
+                Ok((p, PyArray1::from_slice(py, &u[..self.inner.nu()])))
+            }
+
+            fn __repr__(&self) -> String {
+                format!("{}(mu_p={}, slider={:?})", $py, self.inner.pusher().mu_p, self.inner.slider().params())
+            }
+        }
+    };
+}
+
+pusher_class!(PyPointPusher, "PointPusher", PusherKind::Point, "A point pusher on a slider (SPEC case A).");
+pusher_class!(PyLinePusher, "LinePusher", PusherKind::Line, "A line pusher (two rigid contacts) on a slider (SPEC case B).");
+
+/// Extracts the model of a `PointPusher` or `LinePusher` argument.
+pub fn model_arg(obj: &Bound<'_, PyAny>) -> PyResult<Model> {
+    if let Ok(p) = obj.cast::<PyPointPusher>() {
+        return Ok(p.get().inner);
+    }
+    if let Ok(p) = obj.cast::<PyLinePusher>() {
+        return Ok(p.get().inner);
+    }
+    if let Ok(s) = obj.extract::<String>() {
+        return PusherKind::parse(&s).map(Model::paper).map_err(|e| settings_err(e.to_string()));
+    }
+    Err(input_err("pusher must be a PointPusher, a LinePusher, \"point\" or \"line\""))
+}

@@ -1,0 +1,35 @@
+"""pushpy: real-time hybrid MPC for robotic planar pushing.
+
+A Rust core (``pushpy._native``) implements the quasi-static pusher-slider model, the
+nominal tracks, the velocity-driven plant, the convex MPC, the exact mode-schedule search
+and the learned schedule classifier of Hogan, Romo Grau and Rodriguez (ICRA 2018); this
+package adds the command line, lap drivers and plots.
+"""
+
+from pushpy import _native
+from pushpy._native import (
+    InputError,
+    LinePusher,
+    PointPusher,
+    PushError,
+    SettingsError,
+    SolverError,
+    Slider,
+    Track,
+    WeightsError,
+)
+
+__version__: str = _native.__version__
+
+__all__ = [
+    "InputError",
+    "LinePusher",
+    "PointPusher",
+    "PushError",
+    "SettingsError",
+    "Slider",
+    "SolverError",
+    "Track",
+    "WeightsError",
+    "__version__",
+]
