@@ -10,6 +10,7 @@ from pushpy import _native
 from pushpy._native import (
     InputError,
     LinePusher,
+    Plant,
     PointPusher,
     PushError,
     SettingsError,
@@ -17,6 +18,7 @@ from pushpy._native import (
     Slider,
     Track,
     WeightsError,
+    resolve_velocity,
 )
 
 __version__: str = _native.__version__
@@ -24,6 +26,7 @@ __version__: str = _native.__version__
 __all__ = [
     "InputError",
     "LinePusher",
+    "Plant",
     "PointPusher",
     "PushError",
     "SettingsError",
@@ -32,4 +35,5 @@ __all__ = [
     "Track",
     "WeightsError",
     "__version__",
+    "resolve_velocity",
 ]

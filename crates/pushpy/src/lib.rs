@@ -4,6 +4,7 @@
 mod convert;
 mod error;
 mod model;
+mod plant;
 mod track;
 
 use pyo3::prelude::*;
@@ -15,6 +16,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::PyPointPusher>()?;
     m.add_class::<model::PyLinePusher>()?;
     m.add_class::<track::PyTrack>()?;
+    m.add_class::<plant::PyPlant>()?;
+    m.add_function(wrap_pyfunction!(plant::resolve_velocity, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
