@@ -33,14 +33,7 @@ pub struct SliderParams {
 
 impl Default for SliderParams {
     fn default() -> Self {
-        Self {
-            a: 0.09,
-            b: 0.09,
-            mass: 0.827,
-            gravity: 9.81,
-            mu_g: 0.35,
-            pressure_scale: 1.0,
-        }
+        Self { a: 0.09, b: 0.09, mass: 0.827, gravity: 9.81, mu_g: 0.35, pressure_scale: 1.0 }
     }
 }
 
@@ -61,11 +54,7 @@ pub(crate) fn positive(name: &'static str, v: f64) -> Result<(), SettingsError> 
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(SettingsError::Invalid {
-            name,
-            value: v,
-            reason: "must be finite and > 0",
-        })
+        Err(SettingsError::Invalid { name, value: v, reason: "must be finite and > 0" })
     }
 }
 
@@ -73,11 +62,7 @@ pub(crate) fn friction(name: &'static str, v: f64) -> Result<(), SettingsError> 
     if v.is_finite() && v > 0.0 && v <= 1.0 {
         Ok(())
     } else {
-        Err(SettingsError::Invalid {
-            name,
-            value: v,
-            reason: "friction must lie in (0, 1]",
-        })
+        Err(SettingsError::Invalid { name, value: v, reason: "friction must lie in (0, 1]" })
     }
 }
 
@@ -94,13 +79,8 @@ pub fn rect_polar_moment_abs(a: f64, b: f64) -> f64 {
 /// `∫ |r| dA` over the rectangle by composite Gauss-Legendre quadrature (`n` x `n` cells of
 /// 5 x 5 points); the independent check of [`rect_polar_moment_abs`].
 pub fn rect_polar_moment_abs_numeric(a: f64, b: f64, n: usize) -> f64 {
-    const X: [f64; 5] = [
-        -0.906_179_845_938_664,
-        -0.538_469_310_105_683,
-        0.0,
-        0.538_469_310_105_683,
-        0.906_179_845_938_664,
-    ];
+    const X: [f64; 5] =
+        [-0.906_179_845_938_664, -0.538_469_310_105_683, 0.0, 0.538_469_310_105_683, 0.906_179_845_938_664];
     const W: [f64; 5] = [
         0.236_926_885_056_189,
         0.478_628_670_499_366,
@@ -112,10 +92,7 @@ pub fn rect_polar_moment_abs_numeric(a: f64, b: f64, n: usize) -> f64 {
     let mut sum = 0.0;
     for i in 0..n {
         for j in 0..n {
-            let (cx, cy) = (
-                -0.5 * a + (i as f64 + 0.5) * hx,
-                -0.5 * b + (j as f64 + 0.5) * hy,
-            );
+            let (cx, cy) = (-0.5 * a + (i as f64 + 0.5) * hx, -0.5 * b + (j as f64 + 0.5) * hy);
             for (xi, wi) in X.iter().zip(W) {
                 for (yj, wj) in X.iter().zip(W) {
                     let (x, y) = (cx + 0.5 * hx * xi, cy + 0.5 * hy * yj);
@@ -164,12 +141,7 @@ impl Slider {
             * params.mu_g
             * (params.mass * params.gravity / area)
             * rect_polar_moment_abs(params.a, params.b);
-        let ls = LimitSurface {
-            f_max,
-            m_max,
-            a11: 2.0 / (f_max * f_max),
-            a33: 2.0 / (m_max * m_max),
-        };
+        let ls = LimitSurface { f_max, m_max, a11: 2.0 / (f_max * f_max), a33: 2.0 / (m_max * m_max) };
         Ok(Self { params, ls })
     }
 
@@ -218,26 +190,11 @@ mod tests {
     #[test]
     fn bad_parameters_are_rejected() {
         for p in [
-            SliderParams {
-                a: 0.0,
-                ..Default::default()
-            },
-            SliderParams {
-                b: -1.0,
-                ..Default::default()
-            },
-            SliderParams {
-                mass: f64::NAN,
-                ..Default::default()
-            },
-            SliderParams {
-                mu_g: 1.5,
-                ..Default::default()
-            },
-            SliderParams {
-                mu_g: 0.0,
-                ..Default::default()
-            },
+            SliderParams { a: 0.0, ..Default::default() },
+            SliderParams { b: -1.0, ..Default::default() },
+            SliderParams { mass: f64::NAN, ..Default::default() },
+            SliderParams { mu_g: 1.5, ..Default::default() },
+            SliderParams { mu_g: 0.0, ..Default::default() },
         ] {
             assert!(Slider::new(p).is_err());
         }

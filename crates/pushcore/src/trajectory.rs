@@ -124,11 +124,7 @@ impl Spline {
                 ];
             }
         }
-        let mut sp = Spline {
-            knots,
-            coef,
-            arc: vec![0.0; n],
-        };
+        let mut sp = Spline { knots, coef, arc: vec![0.0; n] };
         for i in 0..n - 1 {
             let len = sp.segment_arc(i, sp.knots[i + 1] - sp.knots[i]);
             sp.arc[i + 1] = sp.arc[i] + len;
@@ -175,21 +171,14 @@ impl Spline {
     fn locate(&self, l: f64) -> (usize, f64) {
         let l = l.clamp(0.0, self.length());
         let nseg = self.coef.len();
-        let i = match self
-            .arc
-            .binary_search_by(|a| a.partial_cmp(&l).unwrap_or(std::cmp::Ordering::Less))
-        {
+        let i = match self.arc.binary_search_by(|a| a.partial_cmp(&l).unwrap_or(std::cmp::Ordering::Less)) {
             Ok(k) => k.min(nseg - 1),
             Err(k) => (k.max(1) - 1).min(nseg - 1),
         };
         let target = l - self.arc[i];
         let hi = self.knots[i + 1] - self.knots[i];
         let seg_len = self.arc[i + 1] - self.arc[i];
-        let mut s = if seg_len > 0.0 {
-            hi * target / seg_len
-        } else {
-            0.0
-        };
+        let mut s = if seg_len > 0.0 { hi * target / seg_len } else { 0.0 };
         for _ in 0..30 {
             let err = self.segment_arc(i, s) - target;
             let ds = err / self.speed_at(i, s).max(1e-12);
@@ -209,28 +198,15 @@ impl PathTrack {
     pub fn new(waypoints: Vec<[f64; 2]>, speed: f64, ramp: f64) -> Result<Self, SettingsError> {
         positive("track.speed", speed)?;
         if !(ramp.is_finite() && ramp >= 0.0) {
-            return Err(SettingsError::Invalid {
-                name: "track.ramp",
-                value: ramp,
-                reason: "must be finite and >= 0",
-            });
+            return Err(SettingsError::Invalid { name: "track.ramp", value: ramp, reason: "must be finite and >= 0" });
         }
         if waypoints.len() < 2 {
-            return Err(SettingsError::Other {
-                name: "track.waypoints",
-                reason: "need at least 2 waypoints",
-            });
+            return Err(SettingsError::Other { name: "track.waypoints", reason: "need at least 2 waypoints" });
         }
         if waypoints.iter().flatten().any(|v| !v.is_finite()) {
-            return Err(SettingsError::Other {
-                name: "track.waypoints",
-                reason: "contain NaN or infinite values",
-            });
+            return Err(SettingsError::Other { name: "track.waypoints", reason: "contain NaN or infinite values" });
         }
-        if waypoints
-            .windows(2)
-            .any(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt() < 1e-9)
-        {
+        if waypoints.windows(2).any(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt() < 1e-9) {
             return Err(SettingsError::Other {
                 name: "track.waypoints",
                 reason: "consecutive waypoints must be distinct",
@@ -244,12 +220,7 @@ impl PathTrack {
                 reason: "ramps are longer than the path",
             });
         }
-        Ok(Self {
-            waypoints,
-            speed,
-            ramp,
-            spline,
-        })
+        Ok(Self { waypoints, speed, ramp, spline })
     }
 
     /// Total duration [s].
@@ -265,11 +236,7 @@ impl PathTrack {
             (0.5 * v * t * t / r, v * t / r, v / r)
         } else if r > 0.0 && t > total - r {
             let tau = total - t;
-            (
-                self.spline.length() - 0.5 * v * tau * tau / r,
-                v * tau / r,
-                -v / r,
-            )
+            (self.spline.length() - 0.5 * v * tau * tau / r, v * tau / r, -v / r)
         } else if t >= total {
             (self.spline.length(), 0.0, 0.0)
         } else {
@@ -331,10 +298,7 @@ pub enum Track {
 impl Track {
     /// The paper's 8-track (`R = 0.15`, `v = 0.05`).
     pub fn paper() -> Track {
-        Track::Eight {
-            radius: 0.15,
-            speed: 0.05,
-        }
+        Track::Eight { radius: 0.15, speed: 0.05 }
     }
 
     /// Checks the parameters.
@@ -349,11 +313,7 @@ impl Track {
                 if heading.is_finite() {
                     Ok(())
                 } else {
-                    Err(SettingsError::Invalid {
-                        name: "track.heading",
-                        value: *heading,
-                        reason: "must be finite",
-                    })
+                    Err(SettingsError::Invalid { name: "track.heading", value: *heading, reason: "must be finite" })
                 }
             }
             Track::Path(p) => PathTrack::new(p.waypoints.clone(), p.speed, p.ramp).map(|_| ()),
@@ -424,11 +384,7 @@ impl Track {
 fn circle_point(radius: f64, speed: f64, phi: f64, ccw: bool) -> TrackPoint {
     let sign = if ccw { 1.0 } else { -1.0 };
     TrackPoint {
-        pose: Vector3::new(
-            radius * phi.sin(),
-            sign * radius * (1.0 - phi.cos()),
-            wrap_angle(sign * phi),
-        ),
+        pose: Vector3::new(radius * phi.sin(), sign * radius * (1.0 - phi.cos()), wrap_angle(sign * phi)),
         speed,
         curvature: sign / radius,
         curvature_rate: 0.0,
@@ -491,13 +447,7 @@ mod tests {
 
     #[test]
     fn path_track_is_consistent_with_the_dynamics() {
-        let pts = vec![
-            [0.0, 0.0],
-            [0.1, 0.02],
-            [0.2, 0.05],
-            [0.3, 0.03],
-            [0.4, -0.02],
-        ];
+        let pts = vec![[0.0, 0.0], [0.1, 0.02], [0.2, 0.05], [0.3, 0.03], [0.4, -0.02]];
         let track = Track::Path(PathTrack::new(pts, 0.05, 0.0).unwrap());
         let m = Model::paper(PusherKind::Point);
         for k in 1..20 {
@@ -518,17 +468,8 @@ mod tests {
     #[test]
     fn straight_and_circle() {
         let m = Model::paper(PusherKind::Line);
-        for track in [
-            Track::Line {
-                speed: 0.05,
-                heading: 0.3,
-            },
-            Track::Circle {
-                radius: 0.2,
-                speed: 0.04,
-                ccw: false,
-            },
-        ] {
+        for track in [Track::Line { speed: 0.05, heading: 0.3 }, Track::Circle { radius: 0.2, speed: 0.04, ccw: false }]
+        {
             for k in 0..10 {
                 check_derivative(&m, &track, 0.7 * k as f64 + 0.1);
             }
@@ -537,18 +478,8 @@ mod tests {
 
     #[test]
     fn bad_tracks_are_rejected() {
-        assert!(Track::Eight {
-            radius: -1.0,
-            speed: 0.05
-        }
-        .validate()
-        .is_err());
-        assert!(Track::Line {
-            speed: f64::NAN,
-            heading: 0.0
-        }
-        .validate()
-        .is_err());
+        assert!(Track::Eight { radius: -1.0, speed: 0.05 }.validate().is_err());
+        assert!(Track::Line { speed: f64::NAN, heading: 0.0 }.validate().is_err());
         assert!(PathTrack::new(vec![[0.0, 0.0]], 0.05, 0.0).is_err());
         assert!(PathTrack::new(vec![[0.0, 0.0], [0.0, 0.0]], 0.05, 0.0).is_err());
     }

@@ -65,10 +65,7 @@ impl PusherKind {
         match s {
             "point" => Ok(PusherKind::Point),
             "line" => Ok(PusherKind::Line),
-            _ => Err(SettingsError::Other {
-                name: "pusher",
-                reason: "must be \"point\" or \"line\"",
-            }),
+            _ => Err(SettingsError::Other { name: "pusher", reason: "must be \"point\" or \"line\"" }),
         }
     }
 
@@ -131,11 +128,7 @@ pub struct PusherParams {
 
 impl Default for PusherParams {
     fn default() -> Self {
-        Self {
-            kind: PusherKind::Point,
-            mu_p: 0.3,
-            line_width: 0.03,
-        }
+        Self { kind: PusherKind::Point, mu_p: 0.3, line_width: 0.03 }
     }
 }
 
@@ -166,23 +159,13 @@ impl Model {
                 [-0.5 * pusher.line_width, 0.5 * pusher.line_width]
             }
         };
-        Ok(Self {
-            slider,
-            pusher,
-            offsets,
-        })
+        Ok(Self { slider, pusher, offsets })
     }
 
     /// The paper's model for `kind`.
     pub fn paper(kind: PusherKind) -> Self {
-        Self::new(
-            SliderParams::default(),
-            PusherParams {
-                kind,
-                ..Default::default()
-            },
-        )
-        .expect("paper parameters are valid")
+        Self::new(SliderParams::default(), PusherParams { kind, ..Default::default() })
+            .expect("paper parameters are valid")
     }
 
     /// The slider.
@@ -272,12 +255,7 @@ impl Model {
     pub fn f(&self, x: &State, u: &[f64]) -> State {
         let t = self.twist(x[3], u);
         let (s, c) = x[2].sin_cos();
-        Vector4::new(
-            c * t[0] - s * t[1],
-            s * t[0] + c * t[1],
-            t[2],
-            u[self.pdot_index()],
-        )
+        Vector4::new(c * t[0] - s * t[1], s * t[0] + c * t[1], t[2], u[self.pdot_index()])
     }
 
     /// Analytic Jacobians `(∂f/∂x, ∂f/∂u)` at `(x, u)`.
@@ -440,11 +418,7 @@ mod tests {
         let w = v / 0.15;
         let (p, u) = Model::paper(PusherKind::Point).nominal_input(v, w / v, 0.0);
         assert_relative_eq!(p, -0.007_904_6, epsilon = 5e-8);
-        assert_relative_eq!(
-            u[0],
-            v / Model::paper(PusherKind::Point).ls().a11,
-            max_relative = 1e-14
-        );
+        assert_relative_eq!(u[0], v / Model::paper(PusherKind::Point).ls().a11, max_relative = 1e-14);
         let (p, u) = Model::paper(PusherKind::Line).nominal_input(v, w / v, 0.0);
         assert_eq!(p, 0.0);
         assert_relative_eq!(u[0], 0.153_896, epsilon = 5e-7);
