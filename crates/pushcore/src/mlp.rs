@@ -1,0 +1,564 @@
+//! Weights loading and allocation-free inference for the mode-schedule network (SPEC §7).
+//!
+//! # Network
+//!
+//! ```text
+//! z0 = (e - mean) / std                          e: the 4 classifier features
+//! z1 = relu(W1 z0 + b1)    W1: [32, 4]
+//! z2 = relu(W2 z1 + b2)    W2: [50, 32]
+//! z3 = relu(W3 z2 + b3)    W3: [50, 50]
+//! shared:       logits = Wh z3 + bh             Wh: [24, 50], logits[3 k + m]
+//! per_segment:  logits[3 k .. 3 k + 3] = Wh_k z3_k + bh_k    (8 trunks, Wh_k: [3, 50])
+//! mode_k = argmax_m logits[3 k + m]               (ties -> lowest m)
+//! ```
+//!
+//! `k` is the segment (0..8), `m` the mode label in the order `stick, slide_left,
+//! slide_right` ([`Mode`]). Weights are in Torch's `nn.Linear` layout: `[out, in]`,
+//! row-major, `y_i = b_i + Σ_j W[i, j] x_j`.
+//!
+//! # File format (`format = "pushpy-modes"`, `format_version = "1"`)
+//!
+//! A [safetensors](https://github.com/huggingface/safetensors) file. Every tensor is
+//! little-endian **F32**: it is Torch's training precision, so the file holds exactly the
+//! trained parameters at half the size of F64. [`Mlp`] widens them to `f64` at load time and
+//! evaluates in `f64`; against Torch's `f32` forward pass the logits agree to `1e-5`.
+//!
+//! Tensors (all required, no others allowed):
+//!
+//! | name                                   | shape     | architecture  |
+//! |----------------------------------------|-----------|---------------|
+//! | `norm.mean`, `norm.std`                | `[4]`     | both          |
+//! | `trunk.0.weight`, `trunk.0.bias`       | `[32, 4]`, `[32]`  | `shared` |
+//! | `trunk.1.weight`, `trunk.1.bias`       | `[50, 32]`, `[50]` | `shared` |
+//! | `trunk.2.weight`, `trunk.2.bias`       | `[50, 50]`, `[50]` | `shared` |
+//! | `head.weight`, `head.bias`             | `[24, 50]`, `[24]` | `shared` |
+//! | `seg{k}.trunk.{j}.weight` / `.bias`    | as `trunk.{j}`     | `per_segment`, `k = 0..8` |
+//! | `seg{k}.head.weight`, `seg{k}.head.bias` | `[3, 50]`, `[3]` | `per_segment`, `k = 0..8` |
+//!
+//! Every value must be finite and every `norm.std` entry `> 0`.
+//!
+//! Metadata (`__metadata__`, all values strings; no other keys allowed):
+//!
+//! | key              | value                                                        |
+//! |------------------|--------------------------------------------------------------|
+//! | `format`         | `pushpy-modes`                                               |
+//! | `format_version` | `1`                                                          |
+//! | `pusher`         | `point` or `line`; must equal [`Expect::pusher`]             |
+//! | `architecture`   | `shared` or `per_segment`                                    |
+//! | `hidden`         | `32,50,50`                                                   |
+//! | `segments`       | segment lengths, e.g. `1,5,5,5,5,5,5,4`; must equal [`Expect::segments`] written the same way (8 entries, no spaces) |
+//! | `mode_order`     | `stick,slide_left,slide_right`                               |
+//! | `symmetry`       | `true` or `false`: whether the network was trained on mirrored inputs (see [`crate::classifier`]) |
+//! | `dataset_digest` | non-empty lowercase or uppercase hex digest of the training set |
+//! | `train_report`   | optional, a JSON document                                    |
+//!
+//! `python/trainer/export.py` writes and validates the same format.
+
+use crate::model::{Mode, PusherKind};
+use safetensors::tensor::Metadata;
+use safetensors::{Dtype, SafeTensorError, SafeTensors};
+use std::collections::HashMap;
+use std::path::Path;
+use thiserror::Error;
+
+/// Number of input features.
+pub const N_INPUT: usize = 4;
+/// Number of schedule segments the network predicts.
+pub const N_SEGMENTS: usize = 8;
+/// Number of modes per segment.
+pub const N_MODES: usize = 3;
+/// Number of logits, `N_SEGMENTS * N_MODES`, segment-major.
+pub const N_LOGITS: usize = N_SEGMENTS * N_MODES;
+/// Hidden layer widths.
+pub const HIDDEN: [usize; 3] = [32, 50, 50];
+/// Value of the `format` metadata key.
+pub const FORMAT: &str = "pushpy-modes";
+/// Value of the `format_version` metadata key this code reads.
+pub const FORMAT_VERSION: &str = "1";
+/// Value of the `mode_order` metadata key.
+pub const MODE_ORDER: &str = "stick,slide_left,slide_right";
+
+const MAX_WIDTH: usize = 50;
+const HIDDEN_STR: &str = "32,50,50";
+const KNOWN_METADATA: [&str; 10] = [
+    "format",
+    "format_version",
+    "pusher",
+    "architecture",
+    "hidden",
+    "segments",
+    "mode_order",
+    "symmetry",
+    "dataset_digest",
+    "train_report",
+];
+
+/// Why a weights file was refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum WeightsError {
+    /// The file ends before the length its header declares.
+    #[error("weights file truncated: {found} bytes, header declares at least {expected}")]
+    Truncated {
+        /// Bytes the header declares (header length prefix + header, or + data).
+        expected: u64,
+        /// Bytes present.
+        found: usize,
+    },
+    /// The file is not a valid safetensors file (bad header, JSON, offsets, trailing bytes).
+    #[error("weights file corrupt: {0}")]
+    Corrupt(String),
+    /// `format_version` names a version this code does not read.
+    #[error("unsupported weights format version {found:?} (this build reads {FORMAT_VERSION:?})")]
+    UnsupportedVersion {
+        /// The file's version.
+        found: String,
+    },
+    /// A required metadata key is absent.
+    #[error("weights metadata key {0:?} missing")]
+    MissingMetadata(&'static str),
+    /// A metadata key that the format does not define.
+    #[error("unknown weights metadata key {0:?}")]
+    UnknownMetadata(String),
+    /// A metadata value differs from what the caller or the format requires.
+    #[error("weights metadata {key:?} is {found:?}, expected {expected:?}")]
+    MetadataMismatch {
+        /// The key.
+        key: &'static str,
+        /// Required value.
+        expected: String,
+        /// Value in the file.
+        found: String,
+    },
+    /// A metadata value that is not one of the allowed values.
+    #[error("weights metadata {key:?} has invalid value {found:?}: {reason}")]
+    InvalidMetadata {
+        /// The key.
+        key: &'static str,
+        /// Value in the file.
+        found: String,
+        /// What is allowed.
+        reason: &'static str,
+    },
+    /// A required tensor is absent.
+    #[error("weights tensor {0:?} missing")]
+    MissingTensor(String),
+    /// A tensor the format does not define.
+    #[error("unknown weights tensor {0:?}")]
+    UnknownTensor(String),
+    /// A tensor with the wrong shape.
+    #[error("weights tensor {name:?} has shape {found:?}, expected {expected:?}")]
+    WrongShape {
+        /// Tensor name.
+        name: String,
+        /// Required shape.
+        expected: Vec<usize>,
+        /// Shape in the file.
+        found: Vec<usize>,
+    },
+    /// A tensor that is not F32.
+    #[error("weights tensor {name:?} has dtype {found}, expected F32")]
+    WrongDtype {
+        /// Tensor name.
+        name: String,
+        /// Dtype in the file.
+        found: String,
+    },
+    /// A tensor holding NaN or infinite values.
+    #[error("weights tensor {0:?} contains NaN or infinite values")]
+    NonFinite(String),
+    /// A `norm.std` entry that is not strictly positive.
+    #[error("weights input normalisation: norm.std[{index}] = {value} must be > 0")]
+    BadNormalisation {
+        /// Feature index.
+        index: usize,
+        /// The offending value.
+        value: f64,
+    },
+}
+
+/// What the caller requires of a weights file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Expect<'a> {
+    /// The pusher the controller runs.
+    pub pusher: PusherKind,
+    /// The MPC's segment lengths (the schedule the network predicts); must have
+    /// [`N_SEGMENTS`] entries to match any valid file.
+    pub segments: &'a [usize],
+}
+
+/// Trunk-and-head layout of the network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Architecture {
+    /// One trunk, one `50 -> 24` head.
+    Shared,
+    /// One trunk and `50 -> 3` head per segment.
+    PerSegment,
+}
+
+impl Architecture {
+    /// `"shared"` or `"per_segment"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Architecture::Shared => "shared",
+            Architecture::PerSegment => "per_segment",
+        }
+    }
+
+    /// Parses [`Architecture::name`].
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "shared" => Some(Architecture::Shared),
+            "per_segment" => Some(Architecture::PerSegment),
+            _ => None,
+        }
+    }
+}
+
+/// The validated metadata of a weights file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct WeightsMeta {
+    /// Pusher the network was trained for.
+    pub pusher: PusherKind,
+    /// Network layout.
+    pub architecture: Architecture,
+    /// Segment lengths of the predicted schedule.
+    pub segments: Vec<usize>,
+    /// Whether the network expects mirrored inputs on `ω* > 0` (see [`crate::classifier`]).
+    pub symmetry: bool,
+    /// Hex digest of the training set.
+    pub dataset_digest: String,
+    /// Optional training report (JSON).
+    pub train_report: Option<String>,
+}
+
+/// A dense layer, `[out, in]` row-major weights.
+#[derive(Debug, Clone, PartialEq)]
+struct Dense {
+    w: Vec<f64>,
+    b: Vec<f64>,
+    n_in: usize,
+}
+
+impl Dense {
+    /// `y[i] = W[i, :] x[..n_in] + b[i]` for every output `i`, then ReLU if asked.
+    #[inline]
+    fn apply(&self, x: &[f64], y: &mut [f64], relu: bool) {
+        let x = &x[..self.n_in];
+        for (i, (row, bi)) in self.w.chunks_exact(self.n_in).zip(&self.b).enumerate() {
+            let mut s = *bi;
+            for (wij, xj) in row.iter().zip(x) {
+                s += wij * xj;
+            }
+            y[i] = if relu { s.max(0.0) } else { s };
+        }
+    }
+}
+
+/// Three hidden layers and a head.
+#[derive(Debug, Clone, PartialEq)]
+struct Net {
+    trunk: [Dense; 3],
+    head: Dense,
+}
+
+impl Net {
+    /// Head output for a normalised input into `out` (as long as the head's output).
+    #[inline]
+    fn forward(&self, z0: &[f64; N_INPUT], out: &mut [f64]) {
+        let mut a = [0.0; MAX_WIDTH];
+        let mut b = [0.0; MAX_WIDTH];
+        self.trunk[0].apply(z0, &mut a, true);
+        self.trunk[1].apply(&a, &mut b, true);
+        self.trunk[2].apply(&b, &mut a, true);
+        self.head.apply(&a, out, false);
+    }
+}
+
+/// The loaded mode-schedule network. Immutable after loading; inference allocates nothing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mlp {
+    meta: WeightsMeta,
+    mean: [f64; N_INPUT],
+    std: [f64; N_INPUT],
+    /// One net (shared) or [`N_SEGMENTS`] nets (per segment).
+    nets: Vec<Net>,
+}
+
+impl Mlp {
+    /// Reads and validates a weights file (see the module docs for the format).
+    pub fn load(path: impl AsRef<Path>, expect: &Expect<'_>) -> crate::Result<Self> {
+        let bytes = std::fs::read(path)?;
+        Ok(Self::from_bytes(&bytes, expect)?)
+    }
+
+    /// Validates a weights file held in memory. Never panics, whatever the bytes.
+    pub fn from_bytes(bytes: &[u8], expect: &Expect<'_>) -> Result<Self, WeightsError> {
+        let (metadata, data) = parse(bytes)?;
+        let meta = read_meta(&metadata, expect)?;
+        let mut tensors = Tensors { metadata: &metadata, data, seen: Vec::new() };
+        let mean = tensors.take_norm("norm.mean")?;
+        let std = tensors.take_norm("norm.std")?;
+        if let Some((index, &value)) = std.iter().enumerate().find(|(_, s)| **s <= 0.0) {
+            return Err(WeightsError::BadNormalisation { index, value });
+        }
+        let nets = match meta.architecture {
+            Architecture::Shared => vec![tensors.take_net("", N_LOGITS)?],
+            Architecture::PerSegment => {
+                (0..N_SEGMENTS).map(|k| tensors.take_net(&format!("seg{k}."), N_MODES)).collect::<Result<_, _>>()?
+            }
+        };
+        tensors.finish()?;
+        Ok(Mlp { meta, mean, std, nets })
+    }
+
+    /// The file's metadata.
+    pub fn meta(&self) -> &WeightsMeta {
+        &self.meta
+    }
+
+    /// The segment-major logits `out[3 k + m]` for the features `input`. Allocation-free.
+    pub fn logits(&self, input: &[f64; N_INPUT], out: &mut [f64; N_LOGITS]) {
+        let mut z0 = [0.0; N_INPUT];
+        for i in 0..N_INPUT {
+            z0[i] = (input[i] - self.mean[i]) / self.std[i];
+        }
+        match self.meta.architecture {
+            // `from_bytes` builds exactly one net for `Shared`.
+            Architecture::Shared => self.nets[0].forward(&z0, out),
+            Architecture::PerSegment => {
+                for (net, seg) in self.nets.iter().zip(out.chunks_exact_mut(N_MODES)) {
+                    net.forward(&z0, seg);
+                }
+            }
+        }
+    }
+
+    /// The predicted mode of each segment: argmax of its logits, ties going to the lowest
+    /// mode index. Allocation-free. A non-finite input yields NaN logits and hence
+    /// [`Mode::Stick`] for every segment; callers validate the state before.
+    pub fn predict(&self, input: &[f64; N_INPUT]) -> [Mode; N_SEGMENTS] {
+        let mut logits = [0.0; N_LOGITS];
+        self.logits(input, &mut logits);
+        argmax_schedule(&logits)
+    }
+}
+
+/// Per-segment argmax of segment-major logits; ties (and NaN) go to the lowest mode index.
+pub fn argmax_schedule(logits: &[f64; N_LOGITS]) -> [Mode; N_SEGMENTS] {
+    let mut modes = [Mode::Stick; N_SEGMENTS];
+    for (mode, seg) in modes.iter_mut().zip(logits.chunks_exact(N_MODES)) {
+        let mut best = 0;
+        for m in 1..N_MODES {
+            if seg[m] > seg[best] {
+                best = m;
+            }
+        }
+        *mode = Mode::ALL[best];
+    }
+    modes
+}
+
+/// Parses the container into its metadata and data section.
+///
+/// `safetensors` 0.8.0 computes `offsets_end + 8 + header_len` unchecked, which overflows (a
+/// panic with overflow checks, a wrap-around otherwise) for a header whose offsets sum to
+/// near `u64::MAX`; so the declared offsets are bounded by the file size before the crate
+/// sees them.
+fn parse(bytes: &[u8]) -> Result<(Metadata, &[u8]), WeightsError> {
+    let Some(prefix) = bytes.get(..8) else {
+        return Err(WeightsError::Truncated { expected: 8, found: bytes.len() });
+    };
+    let mut n = [0u8; 8];
+    n.copy_from_slice(prefix);
+    let header_end = u64::from_le_bytes(n).saturating_add(8);
+    if header_end > bytes.len() as u64 {
+        return Err(WeightsError::Truncated { expected: header_end, found: bytes.len() });
+    }
+    // header_end <= bytes.len(), so the casts are lossless.
+    let (header, data) = bytes[8..].split_at(header_end as usize - 8);
+    let mut max_offset = 0u64;
+    if let Ok(serde_json::Value::Object(map)) = serde_json::from_slice(header) {
+        for (name, info) in &map {
+            if name == "__metadata__" {
+                continue;
+            }
+            if let Some(offsets) = info.get("data_offsets").and_then(|o| o.as_array()) {
+                for o in offsets.iter().filter_map(|o| o.as_u64()) {
+                    max_offset = max_offset.max(o);
+                }
+            }
+        }
+    }
+    // An ill-formed header falls through to the crate, which reports it.
+    if max_offset > data.len() as u64 {
+        return Err(WeightsError::Truncated { expected: header_end.saturating_add(max_offset), found: bytes.len() });
+    }
+    match SafeTensors::read_metadata(bytes) {
+        Ok((_, metadata)) => Ok((metadata, data)),
+        Err(SafeTensorError::HeaderTooSmall | SafeTensorError::InvalidHeaderLength) => {
+            Err(WeightsError::Truncated { expected: header_end, found: bytes.len() })
+        }
+        Err(SafeTensorError::MetadataIncompleteBuffer) => {
+            Err(WeightsError::Corrupt("tensor data does not cover the file exactly".into()))
+        }
+        Err(other) => Err(WeightsError::Corrupt(other.to_string())),
+    }
+}
+
+fn read_meta(metadata: &Metadata, expect: &Expect<'_>) -> Result<WeightsMeta, WeightsError> {
+    let empty = HashMap::new();
+    let md = metadata.metadata().as_ref().unwrap_or(&empty);
+    let mut unknown: Vec<&String> = md.keys().filter(|k| !KNOWN_METADATA.contains(&k.as_str())).collect();
+    unknown.sort_unstable();
+    if let Some(k) = unknown.first() {
+        return Err(WeightsError::UnknownMetadata(k.to_string()));
+    }
+    let get = |key: &'static str| md.get(key).map(String::as_str).ok_or(WeightsError::MissingMetadata(key));
+    let require = |key: &'static str, expected: &str| {
+        let found = get(key)?;
+        if found == expected {
+            Ok(found)
+        } else {
+            Err(WeightsError::MetadataMismatch { key, expected: expected.to_string(), found: found.to_string() })
+        }
+    };
+    require("format", FORMAT)?;
+    let version = get("format_version")?;
+    if version != FORMAT_VERSION {
+        return Err(WeightsError::UnsupportedVersion { found: version.to_string() });
+    }
+    require("pusher", expect.pusher.name())?;
+    let segments_str = get("segments")?;
+    let segments: Vec<usize> = segments_str
+        .split(',')
+        .map(|s| s.parse::<usize>().ok().filter(|&n| n > 0 && s == n.to_string()))
+        .collect::<Option<_>>()
+        .filter(|v: &Vec<usize>| v.len() == N_SEGMENTS)
+        .ok_or_else(|| WeightsError::InvalidMetadata {
+            key: "segments",
+            found: segments_str.to_string(),
+            reason: "must be 8 comma-separated positive integers",
+        })?;
+    if segments != expect.segments {
+        return Err(WeightsError::MetadataMismatch {
+            key: "segments",
+            expected: join(expect.segments),
+            found: segments_str.to_string(),
+        });
+    }
+    require("hidden", HIDDEN_STR)?;
+    require("mode_order", MODE_ORDER)?;
+    let arch = get("architecture")?;
+    let architecture = Architecture::parse(arch).ok_or_else(|| WeightsError::InvalidMetadata {
+        key: "architecture",
+        found: arch.to_string(),
+        reason: "must be \"shared\" or \"per_segment\"",
+    })?;
+    let symmetry = match get("symmetry")? {
+        "true" => true,
+        "false" => false,
+        other => {
+            return Err(WeightsError::InvalidMetadata {
+                key: "symmetry",
+                found: other.to_string(),
+                reason: "must be \"true\" or \"false\"",
+            })
+        }
+    };
+    let digest = get("dataset_digest")?;
+    if digest.is_empty() || !digest.bytes().all(|c| c.is_ascii_hexdigit()) {
+        return Err(WeightsError::InvalidMetadata {
+            key: "dataset_digest",
+            found: digest.to_string(),
+            reason: "must be a non-empty hex string",
+        });
+    }
+    let train_report = match md.get("train_report") {
+        None => None,
+        Some(r) if serde_json::from_str::<serde_json::Value>(r).is_ok() => Some(r.clone()),
+        Some(r) => {
+            return Err(WeightsError::InvalidMetadata {
+                key: "train_report",
+                found: r.chars().take(80).collect(),
+                reason: "must be a JSON document",
+            })
+        }
+    };
+    Ok(WeightsMeta {
+        pusher: expect.pusher,
+        architecture,
+        segments,
+        symmetry,
+        dataset_digest: digest.to_string(),
+        train_report,
+    })
+}
+
+fn join(v: &[usize]) -> String {
+    v.iter().map(usize::to_string).collect::<Vec<_>>().join(",")
+}
+
+/// The file's tensors, taken one by one so that leftovers can be reported.
+struct Tensors<'a> {
+    metadata: &'a Metadata,
+    data: &'a [u8],
+    seen: Vec<String>,
+}
+
+impl<'a> Tensors<'a> {
+    fn take(&mut self, name: &str, shape: &[usize]) -> Result<Vec<f64>, WeightsError> {
+        let info = self.metadata.info(name).ok_or_else(|| WeightsError::MissingTensor(name.to_string()))?;
+        self.seen.push(name.to_string());
+        if info.dtype != Dtype::F32 {
+            return Err(WeightsError::WrongDtype { name: name.to_string(), found: info.dtype.to_string() });
+        }
+        if info.shape != shape {
+            return Err(WeightsError::WrongShape {
+                name: name.to_string(),
+                expected: shape.to_vec(),
+                found: info.shape.clone(),
+            });
+        }
+        // read_metadata checked that the offsets tile the data section and match the shape.
+        let (start, end) = info.data_offsets;
+        let bytes = self
+            .data
+            .get(start..end)
+            .ok_or_else(|| WeightsError::Corrupt(format!("offsets of {name:?} out of range")))?;
+        let values: Vec<f64> =
+            bytes.chunks_exact(4).map(|c| f64::from(f32::from_le_bytes([c[0], c[1], c[2], c[3]]))).collect();
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(WeightsError::NonFinite(name.to_string()));
+        }
+        Ok(values)
+    }
+
+    fn take_norm(&mut self, name: &str) -> Result<[f64; N_INPUT], WeightsError> {
+        let v = self.take(name, &[N_INPUT])?;
+        let mut out = [0.0; N_INPUT];
+        out.copy_from_slice(&v);
+        Ok(out)
+    }
+
+    fn take_dense(&mut self, prefix: &str, n_in: usize, n_out: usize) -> Result<Dense, WeightsError> {
+        let w = self.take(&format!("{prefix}.weight"), &[n_out, n_in])?;
+        let b = self.take(&format!("{prefix}.bias"), &[n_out])?;
+        Ok(Dense { w, b, n_in })
+    }
+
+    fn take_net(&mut self, prefix: &str, n_head: usize) -> Result<Net, WeightsError> {
+        let t0 = self.take_dense(&format!("{prefix}trunk.0"), N_INPUT, HIDDEN[0])?;
+        let t1 = self.take_dense(&format!("{prefix}trunk.1"), HIDDEN[0], HIDDEN[1])?;
+        let t2 = self.take_dense(&format!("{prefix}trunk.2"), HIDDEN[1], HIDDEN[2])?;
+        let head = self.take_dense(&format!("{prefix}head"), HIDDEN[2], n_head)?;
+        Ok(Net { trunk: [t0, t1, t2], head })
+    }
+
+    fn finish(self) -> Result<(), WeightsError> {
+        let extra = self.metadata.offset_keys().into_iter().filter(|n| !self.seen.contains(n)).min();
+        match extra {
+            Some(name) => Err(WeightsError::UnknownTensor(name)),
+            None => Ok(()),
+        }
+    }
+}

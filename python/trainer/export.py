@@ -1,0 +1,390 @@
+"""Write, read and validate mode-network weight files (safetensors).
+
+The format is defined in ``crates/pushcore/src/mlp.rs`` (module docs) and mirrored here:
+
+* every tensor little-endian F32: ``norm.mean`` [4], ``norm.std`` [4], and for
+  ``architecture = "shared"`` ``trunk.{0,1,2}.weight`` [32,4] / [50,32] / [50,50] with
+  biases [32] / [50] / [50] and ``head.weight`` [24,50], ``head.bias`` [24]; for
+  ``"per_segment"`` the same trunk under ``seg{k}.`` (k = 0..7) with ``seg{k}.head.weight``
+  [3,50], ``seg{k}.head.bias`` [3]. No other tensors; all values finite; ``norm.std`` > 0.
+* ``__metadata__`` (strings, no other keys): ``format = "pushpy-modes"``,
+  ``format_version = "1"``, ``pusher`` ("point" | "line"), ``architecture``,
+  ``hidden = "32,50,50"``, ``segments`` (8 positive integers, e.g. "1,5,5,5,5,5,5,4"),
+  ``mode_order = "stick,slide_left,slide_right"``, ``symmetry`` ("true" | "false"),
+  ``dataset_digest`` (hex), optional ``train_report`` (JSON).
+
+Reading (:func:`load_numpy`) needs numpy only; :func:`export` imports torch when called.
+The container is written by :func:`serialize` rather than the ``safetensors`` package, whose
+metadata order varies from run to run: the same net always gives the same bytes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from trainer.model import ModeNet
+
+FORMAT = "pushpy-modes"
+FORMAT_VERSION = "1"
+MODE_ORDER = "stick,slide_left,slide_right"
+HIDDEN = (32, 50, 50)
+N_INPUT = 4
+N_SEGMENTS = 8
+N_MODES = 3
+PAPER_SEGMENTS = (1, 5, 5, 5, 5, 5, 5, 4)
+KNOWN_METADATA = frozenset(
+    {
+        "format",
+        "format_version",
+        "pusher",
+        "architecture",
+        "hidden",
+        "segments",
+        "mode_order",
+        "symmetry",
+        "dataset_digest",
+        "train_report",
+    }
+)
+
+
+class WeightsError(ValueError):
+    """A weights file is invalid. The subclasses mirror Rust's ``WeightsError`` variants."""
+
+
+class Truncated(WeightsError):
+    """The file ends before the length its header declares."""
+
+
+class Corrupt(WeightsError):
+    """Not a valid safetensors container."""
+
+
+class UnsupportedVersion(WeightsError):
+    """``format_version`` is not one this code reads."""
+
+
+class MissingMetadata(WeightsError):
+    """A required metadata key is absent."""
+
+
+class UnknownMetadata(WeightsError):
+    """A metadata key the format does not define."""
+
+
+class MetadataMismatch(WeightsError):
+    """A metadata value differs from what the caller or the format requires."""
+
+
+class InvalidMetadata(WeightsError):
+    """A metadata value outside its allowed set."""
+
+
+class MissingTensor(WeightsError):
+    """A required tensor is absent."""
+
+
+class UnknownTensor(WeightsError):
+    """A tensor the format does not define."""
+
+
+class WrongShape(WeightsError):
+    """A tensor with the wrong shape."""
+
+
+class WrongDtype(WeightsError):
+    """A tensor that is not F32."""
+
+
+class NonFinite(WeightsError):
+    """A tensor with NaN or infinite values."""
+
+
+class BadNormalisation(WeightsError):
+    """A ``norm.std`` entry that is not > 0."""
+
+
+@dataclass(frozen=True)
+class WeightsMeta:
+    """The validated metadata of a weights file."""
+
+    pusher: str
+    architecture: str
+    segments: tuple[int, ...]
+    symmetry: bool
+    dataset_digest: str
+    train_report: Any | None
+
+
+def expected_shapes(architecture: str) -> dict[str, tuple[int, ...]]:
+    """Every tensor of a file with this architecture and its shape, in reading order."""
+    if architecture not in ("shared", "per_segment"):
+        raise ValueError(f"unknown architecture {architecture!r}")
+    shapes: dict[str, tuple[int, ...]] = {"norm.mean": (N_INPUT,), "norm.std": (N_INPUT,)}
+    nets = (
+        [("", N_SEGMENTS * N_MODES)]
+        if architecture == "shared"
+        else [(f"seg{k}.", N_MODES) for k in range(N_SEGMENTS)]
+    )
+    widths = (N_INPUT, *HIDDEN)
+    for prefix, n_head in nets:
+        for j in range(len(HIDDEN)):
+            shapes[f"{prefix}trunk.{j}.weight"] = (widths[j + 1], widths[j])
+            shapes[f"{prefix}trunk.{j}.bias"] = (widths[j + 1],)
+        shapes[f"{prefix}head.weight"] = (n_head, HIDDEN[-1])
+        shapes[f"{prefix}head.bias"] = (n_head,)
+    return shapes
+
+
+def _join(v: Sequence[int]) -> str:
+    return ",".join(str(int(x)) for x in v)
+
+
+def serialize(tensors: Mapping[str, np.ndarray], metadata: Mapping[str, str]) -> bytes:
+    """A safetensors container of F32 ``tensors``, byte-for-byte reproducible.
+
+    Header keys are sorted, tensors stored in name order (the order ``safetensors`` itself
+    uses for equal dtypes), the header padded with spaces to a multiple of 8 bytes.
+    """
+    header: dict[str, Any] = {"__metadata__": dict(sorted(metadata.items()))}
+    chunks = []
+    offset = 0
+    for name in sorted(tensors):
+        arr = np.ascontiguousarray(tensors[name], dtype="<f4")
+        raw = arr.tobytes()
+        header[name] = {"dtype": "F32", "shape": list(arr.shape), "data_offsets": [offset, offset + len(raw)]}
+        chunks.append(raw)
+        offset += len(raw)
+    text = json.dumps(header, separators=(",", ":")).encode()
+    text += b" " * (-len(text) % 8)
+    return len(text).to_bytes(8, "little") + text + b"".join(chunks)
+
+
+def export(
+    net: ModeNet,
+    path: str | os.PathLike[str],
+    *,
+    pusher: str,
+    symmetry: bool,
+    dataset_digest: str,
+    report: Mapping[str, Any] | None = None,
+    segments: Sequence[int] = PAPER_SEGMENTS,
+) -> None:
+    """Writes ``net`` to ``path`` atomically (temporary file + ``os.replace``).
+
+    Parameters are stored as F32 (a float64 net is rounded). The bytes are validated with
+    :func:`load_bytes` before anything is written, so an invalid net (NaN weights, bad
+    normalisation, wrong widths) raises :class:`WeightsError` and leaves ``path`` untouched.
+    """
+    import torch
+
+    if tuple(net.hidden) != HIDDEN:
+        raise MetadataMismatch(f"hidden widths {net.hidden} != {HIDDEN}")
+    metadata = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "pusher": pusher,
+        "architecture": net.architecture,
+        "hidden": _join(HIDDEN),
+        "segments": _join(segments),
+        "mode_order": MODE_ORDER,
+        "symmetry": "true" if symmetry else "false",
+        "dataset_digest": dataset_digest,
+    }
+    if report is not None:
+        metadata["train_report"] = json.dumps(report, sort_keys=True, allow_nan=False)
+    with torch.no_grad():
+        tensors = {
+            name: np.ascontiguousarray(t.detach().cpu().to(torch.float32).numpy())
+            for name, t in net.file_tensors().items()
+        }
+    data = serialize(tensors, metadata)
+    load_bytes(data, expect_pusher=pusher, expect_segments=segments)
+
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_numpy(
+    path: str | os.PathLike[str],
+    expect_pusher: str | None = None,
+    expect_segments: Sequence[int] | None = None,
+) -> tuple[dict[str, np.ndarray], WeightsMeta]:
+    """Reads and validates a weights file as Rust's ``Mlp::load`` does.
+
+    Returns the tensors (float32 arrays under their file names) and the metadata. Raises a
+    :class:`WeightsError` subclass on any defect; ``expect_pusher`` / ``expect_segments``,
+    when given, must equal the file's.
+    """
+    return load_bytes(Path(path).read_bytes(), expect_pusher, expect_segments)
+
+
+def _parse(data: bytes) -> tuple[dict[str, Any], dict[str, str], bytes]:
+    """Splits a safetensors container into tensor infos, metadata and the data section."""
+    if len(data) < 8:
+        raise Truncated(f"{len(data)} bytes, need at least 8")
+    n = int.from_bytes(data[:8], "little")
+    if 8 + n > len(data):
+        raise Truncated(f"{len(data)} bytes, header declares at least {8 + n}")
+    body = data[8 + n :]
+    try:
+        header = json.loads(data[8 : 8 + n].decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise Corrupt(f"invalid header: {e}") from None
+    if not isinstance(header, dict):
+        raise Corrupt("header is not a JSON object")
+    raw_meta = header.pop("__metadata__", None) or {}
+    if not isinstance(raw_meta, dict) or not all(
+        isinstance(k, str) and isinstance(v, str) for k, v in raw_meta.items()
+    ):
+        raise Corrupt("__metadata__ must map strings to strings")
+    infos: dict[str, Any] = {}
+    for name, info in header.items():
+        try:
+            dtype = info["dtype"]
+            shape = tuple(info["shape"])
+            start, end = info["data_offsets"]
+        except (TypeError, KeyError, ValueError):
+            raise Corrupt(f"invalid entry for tensor {name!r}") from None
+        ints = (*shape, start, end)
+        if not isinstance(dtype, str) or not all(
+            isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in ints
+        ):
+            raise Corrupt(f"invalid entry for tensor {name!r}")
+        infos[name] = (dtype, shape, start, end)
+    if any(end > len(body) or start > len(body) for _, _, start, end in infos.values()):
+        raise Truncated("tensor offsets run past the end of the file")
+    itemsize = {"F32": 4, "F64": 8, "F16": 2, "BF16": 2, "I64": 8, "I32": 4, "U8": 1}
+    pos = 0
+    for name, (dtype, shape, start, end) in sorted(infos.items(), key=lambda kv: kv[1][2:]):
+        if start != pos or end < start:
+            raise Corrupt(f"invalid offsets for tensor {name!r}")
+        if dtype in itemsize and end - start != math.prod(shape) * itemsize[dtype]:
+            raise Corrupt(f"size of tensor {name!r} does not match its shape")
+        pos = end
+    if pos != len(body):
+        raise Corrupt("tensor data does not cover the file exactly")
+    return infos, raw_meta, body
+
+
+def load_bytes(
+    data: bytes,
+    expect_pusher: str | None = None,
+    expect_segments: Sequence[int] | None = None,
+) -> tuple[dict[str, np.ndarray], WeightsMeta]:
+    """:func:`load_numpy` on bytes held in memory."""
+    infos, md, body = _parse(data)
+
+    unknown = sorted(set(md) - KNOWN_METADATA)
+    if unknown:
+        raise UnknownMetadata(unknown[0])
+
+    def get(key: str) -> str:
+        if key not in md:
+            raise MissingMetadata(key)
+        return md[key]
+
+    def require(key: str, expected: str) -> None:
+        if get(key) != expected:
+            raise MetadataMismatch(f"{key} is {md[key]!r}, expected {expected!r}")
+
+    require("format", FORMAT)
+    if get("format_version") != FORMAT_VERSION:
+        raise UnsupportedVersion(md["format_version"])
+    pusher = get("pusher")
+    if expect_pusher is not None:
+        require("pusher", expect_pusher)
+    elif pusher not in ("point", "line"):
+        raise InvalidMetadata(f"pusher {pusher!r} must be 'point' or 'line'")
+    seg_str = get("segments")
+    parts = seg_str.split(",")
+    if len(parts) != N_SEGMENTS or not all(
+        p.isascii() and p.isdigit() and str(int(p)) == p and int(p) > 0 for p in parts
+    ):
+        raise InvalidMetadata(f"segments {seg_str!r} must be 8 comma-separated positive integers")
+    segments = tuple(int(p) for p in parts)
+    if expect_segments is not None and segments != tuple(int(s) for s in expect_segments):
+        raise MetadataMismatch(f"segments is {seg_str!r}, expected {_join(expect_segments)!r}")
+    require("hidden", _join(HIDDEN))
+    require("mode_order", MODE_ORDER)
+    architecture = get("architecture")
+    if architecture not in ("shared", "per_segment"):
+        raise InvalidMetadata(f"architecture {architecture!r} must be 'shared' or 'per_segment'")
+    symmetry_str = get("symmetry")
+    if symmetry_str not in ("true", "false"):
+        raise InvalidMetadata(f"symmetry {symmetry_str!r} must be 'true' or 'false'")
+    digest = get("dataset_digest")
+    if not digest or any(c not in "0123456789abcdefABCDEF" for c in digest):
+        raise InvalidMetadata(f"dataset_digest {digest!r} must be a non-empty hex string")
+    report = None
+    if "train_report" in md:
+        try:
+            report = json.loads(md["train_report"])
+        except json.JSONDecodeError:
+            raise InvalidMetadata("train_report must be a JSON document") from None
+
+    params: dict[str, np.ndarray] = {}
+    for name, shape in expected_shapes(architecture).items():
+        if name not in infos:
+            raise MissingTensor(name)
+        dtype, found, start, end = infos[name]
+        if dtype != "F32":
+            raise WrongDtype(f"{name} has dtype {dtype}, expected F32")
+        if found != shape:
+            raise WrongShape(f"{name} has shape {list(found)}, expected {list(shape)}")
+        arr = np.frombuffer(body, dtype="<f4", count=math.prod(shape), offset=start)
+        arr = arr.reshape(shape).astype(np.float32)
+        if not np.isfinite(arr).all():
+            raise NonFinite(name)
+        params[name] = arr
+        if name == "norm.std" and not (arr > 0).all():
+            i = int(np.argmin(arr > 0))
+            raise BadNormalisation(f"norm.std[{i}] = {arr[i]} must be > 0")
+    extra = sorted(set(infos) - set(params))
+    if extra:
+        raise UnknownTensor(extra[0])
+    meta = WeightsMeta(
+        pusher=pusher,
+        architecture=architecture,
+        segments=segments,
+        symmetry=symmetry_str == "true",
+        dataset_digest=digest,
+        train_report=report,
+    )
+    return params, meta
+
+
+def numpy_logits(params: Mapping[str, np.ndarray], meta: WeightsMeta, e: np.ndarray) -> np.ndarray:
+    """Reference forward pass in float64: segment-major logits [B, 24] for features [B, 4]."""
+    e = np.atleast_2d(np.asarray(e, dtype=np.float64))
+    p = {k: np.asarray(v, dtype=np.float64) for k, v in params.items()}
+    z0 = (e - p["norm.mean"]) / p["norm.std"]
+
+    def net(prefix: str) -> np.ndarray:
+        z = z0
+        for j in range(len(HIDDEN)):
+            z = np.maximum(z @ p[f"{prefix}trunk.{j}.weight"].T + p[f"{prefix}trunk.{j}.bias"], 0.0)
+        return z @ p[f"{prefix}head.weight"].T + p[f"{prefix}head.bias"]
+
+    if meta.architecture == "shared":
+        return net("")
+    return np.concatenate([net(f"seg{k}.") for k in range(N_SEGMENTS)], axis=1)
