@@ -1,0 +1,1180 @@
+//! Velocity-driven quasi-static plant: what a robot pushing a slider on a table does
+//! (SPEC §8).
+//!
+//! The plant receives a commanded pusher velocity in the world (zero-order hold) and moves
+//! the slider by quasi-static mechanics with **its own** [`Model`] (its own `mu_p` and limit
+//! surface, which may differ from the controller's). It never integrates a controller's
+//! `f(x, u)`.
+//!
+//! # Geometry
+//!
+//! Slider pose `s = (x, y, θ)`, pusher pose `P = (p_x, p_y, θ_p)` in the world. The bar of a
+//! line pusher points along `R(θ_p)(0, 1)` (flush with the face when `θ_p = θ`); its contacts
+//! are the end points `E_c = P + R(θ_p)(0, o_c)`, `o = (-d_w/2, +d_w/2)`; the point pusher's
+//! single contact is `P` itself. In the slider's body frame a contact sits at
+//! `q_c = R(θ)ᵀ (E_c - s)` with gap `g_c = -a/2 - q_c.x` (`>= 0`: not penetrating). A
+//! contact is *on the face* when `|q_c.y| <= b/2` and `q_c.x <= 0` (not beyond the slider's
+//! centre line); contacts off the face carry no force.
+//!
+//! # Mechanics, per substep of length `h`
+//!
+//! The command is the world velocity `v` of `P` and the bar's rate `ω_p` (ignored by the
+//! point pusher). End point velocity in body axes: `v_c = R(θ)ᵀ (v + ω_p perp(R(θ_p)(0, o_c)))`,
+//! `perp(a, b) = (-b, a)`. Per contact the unknowns are `z_c = (f_n, β⁺, β⁻, λ)`,
+//! `f_t = β⁺ - β⁻`, and
+//!
+//! ```text
+//! t        = A Σ_c J_cᵀ (n f_nc + d f_tc),   J_c = [[1, 0, -q_c.y], [0, 1, q_c.x]]
+//! v_rel,c  = v_c - J_c t                     (pusher relative to the slider's material point)
+//! g_c/h - v_rel,c.x  >= 0  ⟂  f_nc >= 0       (no penetration at the end of the substep)
+//! λ_c - v_rel,c.y    >= 0  ⟂  β⁺_c >= 0
+//! λ_c + v_rel,c.y    >= 0  ⟂  β⁻_c >= 0
+//! mu_p f_nc - β⁺_c - β⁻_c >= 0 ⟂ λ_c >= 0    (Coulomb cone, maximal dissipation)
+//! ```
+//!
+//! a Stewart-Trinkle style linear complementarity problem of size 4 (point) or 8 (line),
+//! solved by Lemke's method (`lcp.rs`). A pusher sliding towards `+d` relative to the slider
+//! (`v_rel.y > 0`, `ṗ > 0`) gets `f_t = +mu_p f_n`: SPEC §3's "sliding left". The slider
+//! pose then follows the exact SE(2) exponential of the body twist `t` over `h`, and the
+//! pusher moves kinematically (`P += v h`, `θ_p += ω_p h`).
+//!
+//! Two details keep the problem well posed. When both contacts of the line pusher stick, the
+//! split of the force between them along the line joining them is indeterminate (`J A Jᵀ`
+//! is singular). Lemke's method copes with that as it stands: its pivots are never on the
+//! singular direction, and it returns a vertex solution (e.g. all the tangential force on
+//! one contact when its cone allows); the twist is unique. No regularisation is used in the
+//! first attempt (an `ε` small enough to leave the twist untouched, ~1e-10, makes the pivots
+//! lose ~6 digits). Every result is checked against the LCP's conditions; if it fails, the
+//! solve is retried with the right-hand side perturbed to break exact ties, then also
+//! regularised (`1e-6 max diag(J A Jᵀ)` on the `β` block), then by enumerating the contact
+//! modes (at most 16 small linear systems). A penetration (from a disturbance, or a pusher
+//! coming back onto the face from beside the slider) is removed at most at
+//! [`MAX_DEPENETRATION_SPEED`].
+//!
+//! Each substep is an explicit midpoint step (see `Plant::substep`), so a sticking contact
+//! does not creep along the face.
+//!
+//! Separation falls out of the complementarity: a pusher moving away gets `f_n = 0`, the
+//! slider stays put and the gap opens; contact resumes when the pusher reaches the face.
+
+mod lcp;
+
+use crate::error::{check_finite, InputError, SettingsError};
+use crate::geometry::SliderParams;
+use crate::model::{wrap_angle, Input, Mode, Model, PusherKind, PusherParams, State, MAX_NC};
+use lcp::{Mat, Vec8, MAX_N};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// Largest integration substep \[s\] (SPEC §8).
+pub const MAX_DT: f64 = 1e-3;
+/// Largest supported latency \[s\].
+pub const MAX_LATENCY: f64 = 1.0;
+/// Commands that can be in flight at once (sent but not yet superseded by a command that has
+/// taken effect); e.g. 1 s of latency at 1 kHz.
+pub const COMMAND_BUFFER: usize = 1024;
+/// Longest `duration` accepted by [`Plant::step`] \[s\].
+pub const MAX_STEP_DURATION: f64 = 60.0;
+/// Fastest rate at which the plant pushes a penetrating pusher back out \[m/s\].
+pub const MAX_DEPENETRATION_SPEED: f64 = 0.1;
+/// A contact whose normal force is at most this is separated \[N\].
+pub const FORCE_TOL: f64 = 1e-9;
+/// A contact whose tangential relative speed is at most this sticks \[m/s\].
+pub const SLIP_TOL: f64 = 1e-8;
+
+/// Relative regularisation of the `β` block of the LCP in the retry after a failed solve
+/// (the first attempt has none; see the module docs).
+const REGULARISATION_RETRY: f64 = 1e-6;
+/// Accepted relative LCP residual.
+const LCP_RESIDUAL_TOL: f64 = 1e-4;
+/// Times closer than this are the same instant \[s\].
+const TIME_EPS: f64 = 1e-12;
+
+/// Settings of the plant. Defaults are the paper's parameters with no disturbances.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlantSettings {
+    /// The plant's slider (may differ from the controller's, e.g. `pressure_scale` for `c`).
+    pub slider: SliderParams,
+    /// The plant's pusher (kind, `mu_p`, `d_w`; `mu_p` may differ from the controller's).
+    pub pusher: PusherParams,
+    /// Largest integration substep \[s\], in `(0, 1e-3]`.
+    pub dt: f64,
+    /// Standard deviation of the pose measurement noise of [`Plant::measure`]: `x`, `y` \[m\]
+    /// and `θ` \[rad\]; each `>= 0`.
+    pub pose_noise_std: [f64; 3],
+    /// Control latency \[s\], in `[0, 1]`: a command takes effect this long after it is sent.
+    pub latency: f64,
+    /// Seed of the measurement noise.
+    pub seed: u64,
+}
+
+impl Default for PlantSettings {
+    fn default() -> Self {
+        Self {
+            slider: SliderParams::default(),
+            pusher: PusherParams::default(),
+            dt: MAX_DT,
+            pose_noise_std: [0.0; 3],
+            latency: 0.0,
+            seed: 0,
+        }
+    }
+}
+
+impl PlantSettings {
+    /// Checks every field (including the slider and pusher parameters).
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        Model::new(self.slider, self.pusher)?;
+        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= MAX_DT) {
+            return Err(SettingsError::Invalid { name: "plant.dt", value: self.dt, reason: "must lie in (0, 1e-3] s" });
+        }
+        const NAMES: [&str; 3] = ["plant.pose_noise_std[0]", "plant.pose_noise_std[1]", "plant.pose_noise_std[2]"];
+        for (name, &v) in NAMES.iter().zip(&self.pose_noise_std) {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SettingsError::Invalid { name, value: v, reason: "must be finite and >= 0" });
+            }
+        }
+        if !(self.latency.is_finite() && (0.0..=MAX_LATENCY).contains(&self.latency)) {
+            return Err(SettingsError::Invalid {
+                name: "plant.latency",
+                value: self.latency,
+                reason: "must lie in [0, 1] s",
+            });
+        }
+        Ok(())
+    }
+
+    /// Parses settings from JSON (missing keys take their defaults, unknown keys are an
+    /// error) and validates them.
+    pub fn from_json(text: &str) -> Result<Self, SettingsError> {
+        let s: Self = serde_json::from_str(text).map_err(|e| SettingsError::Parse(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+}
+
+/// The state of one contact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum ContactMode {
+    /// No normal force (moving away, or off the face).
+    Separated,
+    /// Loaded, no relative sliding.
+    Stick,
+    /// Loaded, the pusher slides towards `+d` relative to the slider (`ṗ > 0`,
+    /// `f_t = +mu_p f_n`).
+    SlideLeft,
+    /// Loaded, the pusher slides towards `-d` (`ṗ < 0`, `f_t = -mu_p f_n`).
+    SlideRight,
+}
+
+impl ContactMode {
+    /// The SPEC §3 mode of a loaded contact; `None` when separated.
+    pub fn mode(self) -> Option<Mode> {
+        match self {
+            ContactMode::Separated => None,
+            ContactMode::Stick => Some(Mode::Stick),
+            ContactMode::SlideLeft => Some(Mode::SlideLeft),
+            ContactMode::SlideRight => Some(Mode::SlideRight),
+        }
+    }
+}
+
+/// Outcome of the contact LCP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum LcpStatus {
+    /// Solved (possibly trivially: no contact can be loaded).
+    Solved,
+    /// Lemke's method failed in every attempt (as posed, with ties broken, regularised) and
+    /// so did the enumeration of contact modes; the contacts were treated as separated.
+    Failed,
+}
+
+/// One contact after a substep.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    /// Separated, sticking or sliding.
+    pub mode: ContactMode,
+    /// Normal force `f_n` \[N\] during the last substep.
+    pub normal_force: f64,
+    /// Tangential force `f_t` \[N\] during the last substep (along `d`, on the slider).
+    pub tangential_force: f64,
+    /// Gap `g = -a/2 - q.x` \[m\] at the current pose (negative: penetrating).
+    pub gap: f64,
+    /// Contact point `q` in the slider's body frame \[m\] at the current pose.
+    pub position: [f64; 2],
+    /// Whether the contact point lies on the pushed face (see the module docs).
+    pub on_face: bool,
+    /// Velocity of the pusher relative to the slider's material point, body axes \[m/s\],
+    /// during the last substep.
+    pub relative_velocity: [f64; 2],
+}
+
+impl Default for Contact {
+    fn default() -> Self {
+        Self {
+            mode: ContactMode::Separated,
+            normal_force: 0.0,
+            tangential_force: 0.0,
+            gap: 0.0,
+            position: [0.0; 2],
+            on_face: false,
+            relative_velocity: [0.0; 2],
+        }
+    }
+}
+
+/// The contacts of the pusher after a step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactInfo {
+    /// Number of meaningful entries in `contacts` (1 point, 2 line).
+    pub n_contacts: usize,
+    /// Per contact.
+    pub contacts: [Contact; MAX_NC],
+    /// The slider's body twist `[v_x, v_y, ω]` during the last substep.
+    pub twist: Vector3<f64>,
+}
+
+impl ContactInfo {
+    /// The meaningful contacts.
+    pub fn active(&self) -> &[Contact] {
+        &self.contacts[..self.n_contacts]
+    }
+
+    /// Whether any contact carries a normal force.
+    pub fn in_contact(&self) -> bool {
+        self.active().iter().any(|c| c.mode != ContactMode::Separated)
+    }
+
+    /// The pusher's overall mode: `None` when no contact is loaded, `Stick` when every loaded
+    /// contact sticks, otherwise the sliding direction of the first sliding contact.
+    pub fn mode(&self) -> Option<Mode> {
+        let mut out = None;
+        for c in self.active() {
+            match c.mode.mode() {
+                Some(Mode::Stick) => out = out.or(Some(Mode::Stick)),
+                Some(m) => return Some(m),
+                None => {}
+            }
+        }
+        out
+    }
+
+    /// The smallest gap over the contacts \[m\].
+    pub fn min_gap(&self) -> f64 {
+        self.active().iter().fold(f64::INFINITY, |g, c| g.min(c.gap))
+    }
+}
+
+/// What one call to [`Plant::step`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInfo {
+    /// Integration substeps taken.
+    pub substeps: u32,
+    /// Substeps whose LCP failed and were treated as separated.
+    pub lcp_failures: u32,
+    /// Substeps whose LCP needed a retry (ties broken, regularised, or the enumeration of
+    /// contact modes).
+    pub lcp_retries: u32,
+    /// Largest number of Lemke pivots in a substep.
+    pub max_pivots: u32,
+    /// Commands dropped because [`COMMAND_BUFFER`] commands were in flight (latency only).
+    pub dropped_commands: u32,
+    /// The contacts after the step.
+    pub contact: ContactInfo,
+}
+
+/// An instantaneous contact resolution, from [`resolve_velocity`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Resolution {
+    /// The slider's body twist `[v_x, v_y, ω]`.
+    pub twist: Vector3<f64>,
+    /// Rate of the pusher coordinate `p` along the face \[m/s\].
+    pub pdot: f64,
+    /// `[f_n.., f_t.., ṗ]` in the model's padded input layout.
+    pub input: Input,
+    /// Mode per contact (only the first `model.n_contacts()` are meaningful).
+    pub modes: [ContactMode; MAX_NC],
+    /// Outcome of the LCP.
+    pub status: LcpStatus,
+}
+
+/// Resolves the contact between a flush pusher at zero gap and the slider in state `x`
+/// (`[x, y, θ, p]`) when the pusher moves at world velocity `v_pusher = [v_x, v_y, ω_p]` (at
+/// the reference point `r = (-a/2, p)`; the bar turns at `ω_p`). This is the inverse of
+/// [`Model::pusher_velocity`]: for an admissible input `u` it returns `model.twist(p, u)`,
+/// `ṗ = u[ṗ]` and forces that produce that twist (the split of a sticking line pusher's
+/// force between its contacts is indeterminate; a vertex solution is returned).
+///
+/// # Errors
+/// Non-finite arguments, or `|p| > p_max`.
+pub fn resolve_velocity(model: &Model, x: &State, v_pusher: &Vector3<f64>) -> Result<Resolution, InputError> {
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err(InputError::NonFinite("state"));
+    }
+    if v_pusher.iter().any(|v| !v.is_finite()) {
+        return Err(InputError::NonFinite("pusher velocity"));
+    }
+    let p = x[3];
+    if p.abs() > model.p_max() * (1.0 + 1e-12) {
+        return Err(InputError::OffFace { p, limit: model.p_max() });
+    }
+    let ha = 0.5 * model.slider().params().a;
+    let (s, c) = x[2].sin_cos();
+    let vb = [c * v_pusher[0] + s * v_pusher[1], -s * v_pusher[0] + c * v_pusher[1]];
+    let omega = if model.kind() == PusherKind::Line { v_pusher[2] } else { 0.0 };
+    let mut geom = [ContactGeom::default(); MAX_NC];
+    for (k, g) in geom.iter_mut().enumerate().take(model.n_contacts()) {
+        let o = model.contact_offset(k);
+        *g = ContactGeom { q: [-ha, p + o], gap: 0.0, v: [vb[0] - omega * o, vb[1]], on_face: true };
+    }
+    let sol = solve_contacts(model, &geom, 1.0);
+    let mut input = [0.0; crate::model::MAX_NU];
+    for k in 0..model.n_contacts() {
+        input[model.fn_index(k)] = sol.f_n[k];
+        input[model.ft_index(k)] = sol.f_t[k];
+    }
+    // ṗ: the reference point (-a/2, p) relative to the slider's material point, along d.
+    let pdot = vb[1] - (sol.twist[1] - sol.twist[2] * ha);
+    input[model.pdot_index()] = pdot;
+    Ok(Resolution { twist: sol.twist, pdot, input, modes: sol.modes, status: sol.status })
+}
+
+/// Geometry of one contact for the LCP.
+#[derive(Debug, Clone, Copy, Default)]
+struct ContactGeom {
+    /// Contact point in the body frame.
+    q: [f64; 2],
+    /// Gap.
+    gap: f64,
+    /// Pusher end point velocity, body axes.
+    v: [f64; 2],
+    /// Whether the contact can carry force.
+    on_face: bool,
+}
+
+/// Result of the contact LCP of one substep.
+#[derive(Debug, Clone, Copy)]
+struct ContactSolution {
+    twist: Vector3<f64>,
+    f_n: [f64; MAX_NC],
+    f_t: [f64; MAX_NC],
+    v_rel: [[f64; 2]; MAX_NC],
+    modes: [ContactMode; MAX_NC],
+    status: LcpStatus,
+    retried: bool,
+    pivots: usize,
+}
+
+/// Builds and solves the LCP of the module docs for the contacts in `geom` over a substep `h`.
+fn solve_contacts(model: &Model, geom: &[ContactGeom; MAX_NC], h: f64) -> ContactSolution {
+    let nc = model.n_contacts();
+    let ls = model.ls();
+    let a_diag = [ls.a11, ls.a11, ls.a33];
+    let mu = model.pusher().mu_p;
+    let mut sol = ContactSolution {
+        twist: Vector3::zeros(),
+        f_n: [0.0; MAX_NC],
+        f_t: [0.0; MAX_NC],
+        v_rel: [[0.0; 2]; MAX_NC],
+        modes: [ContactMode::Separated; MAX_NC],
+        status: LcpStatus::Solved,
+        retried: false,
+        pivots: 0,
+    };
+    // The contacts that can carry force, and their Jacobians J_k (2 x 3).
+    let mut act = [0usize; MAX_NC];
+    let mut na = 0;
+    for c in 0..nc {
+        if geom[c].on_face {
+            act[na] = c;
+            na += 1;
+        }
+    }
+    let jac = |c: usize| {
+        let q = geom[c].q;
+        [[1.0, 0.0, -q[1]], [0.0, 1.0, q[0]]]
+    };
+    if na > 0 {
+        // W_kl = J_k A J_lᵀ.
+        let mut w = [[[[0.0; 2]; 2]; MAX_NC]; MAX_NC];
+        let mut wmax = 0.0f64;
+        for k in 0..na {
+            let jk = jac(act[k]);
+            for l in 0..na {
+                let jl = jac(act[l]);
+                for i in 0..2 {
+                    for j in 0..2 {
+                        w[k][l][i][j] = (0..3).map(|m| jk[i][m] * a_diag[m] * jl[j][m]).sum();
+                    }
+                }
+            }
+            wmax = wmax.max(w[k][k][0][0]).max(w[k][k][1][1]);
+        }
+        let n = 4 * na;
+        let mut m: Mat = [[0.0; MAX_N]; MAX_N];
+        let mut q: Vec8 = [0.0; MAX_N];
+        for k in 0..na {
+            let g = &geom[act[k]];
+            let (rn, rp, rm, rs) = (4 * k, 4 * k + 1, 4 * k + 2, 4 * k + 3);
+            let gap = g.gap.max(-MAX_DEPENETRATION_SPEED * h);
+            q[rn] = gap / h - g.v[0];
+            q[rp] = -g.v[1];
+            q[rm] = g.v[1];
+            for l in 0..na {
+                let wkl = &w[k][l];
+                let (cn, cp, cm) = (4 * l, 4 * l + 1, 4 * l + 2);
+                m[rn][cn] = wkl[0][0];
+                m[rn][cp] = wkl[0][1];
+                m[rn][cm] = -wkl[0][1];
+                m[rp][cn] = wkl[1][0];
+                m[rp][cp] = wkl[1][1];
+                m[rp][cm] = -wkl[1][1];
+                m[rm][cn] = -wkl[1][0];
+                m[rm][cp] = -wkl[1][1];
+                m[rm][cm] = wkl[1][1];
+            }
+            m[rp][rs] = 1.0;
+            m[rm][rs] = 1.0;
+            m[rs][rn] = mu;
+            m[rs][rp] = -1.0;
+            m[rs][rm] = -1.0;
+        }
+        let mut z: Vec8 = [0.0; MAX_N];
+        let mut solved = false;
+        if (0..na).all(|k| q[4 * k] >= 0.0) {
+            // No contact is approached beyond its gap: f = 0, β = 0, λ = |v_rel.y| solves the
+            // LCP. Taking it directly avoids the exactly tied rows (ρ± = ±v.y) that make this
+            // common case degenerate for pivoting.
+            for k in 0..na {
+                z[4 * k + 3] = q[4 * k + 1].abs();
+            }
+            solved = true;
+        }
+        // Attempts: as posed; with the right-hand side perturbed by distinct tiny amounts
+        // (breaks exact ties between contacts); and regularised as well.
+        let qscale = q[..n].iter().fold(0.0f64, |a, &b| a.max(b.abs())).max(1e-12);
+        let attempts = [(0.0, 0.0), (0.0, 1e-10), (REGULARISATION_RETRY, 1e-10)];
+        for (attempt, &(reg, pert)) in attempts.iter().enumerate() {
+            if solved {
+                break;
+            }
+            let reg = reg * wmax;
+            let mut mr = m;
+            let mut qr = q;
+            for k in 0..na {
+                mr[4 * k + 1][4 * k + 1] += reg;
+                mr[4 * k + 2][4 * k + 2] += reg;
+            }
+            for (i, v) in qr[..n].iter_mut().enumerate() {
+                *v += pert * qscale * (1.0 + i as f64) / n as f64;
+            }
+            if let Ok(piv) = lcp::lemke(&mr, &qr, n, &mut z) {
+                sol.pivots = sol.pivots.max(piv);
+                if lcp::residual(&mr, &qr, n, &z) <= LCP_RESIDUAL_TOL && z[..n].iter().all(|v| v.is_finite()) {
+                    solved = true;
+                    sol.retried = attempt > 0;
+                }
+            }
+        }
+        if !solved {
+            let mut gh = [0.0; MAX_NC];
+            let mut vk = [[0.0; 2]; MAX_NC];
+            for k in 0..na {
+                gh[k] = q[4 * k] + geom[act[k]].v[0];
+                vk[k] = geom[act[k]].v;
+            }
+            if let Some(f) = enumerate_modes(&w, &vk, &gh, mu, na, wmax) {
+                z = [0.0; MAX_N];
+                for k in 0..na {
+                    z[4 * k] = f[2 * k];
+                    z[4 * k + 1] = f[2 * k + 1].max(0.0);
+                    z[4 * k + 2] = (-f[2 * k + 1]).max(0.0);
+                }
+                solved = true;
+                sol.retried = true;
+            }
+        }
+        if solved {
+            let mut wrench = [0.0; 3];
+            for k in 0..na {
+                let c = act[k];
+                let (f_n, f_t) = (z[4 * k], z[4 * k + 1] - z[4 * k + 2]);
+                sol.f_n[c] = f_n;
+                sol.f_t[c] = f_t;
+                let jc = jac(c);
+                for (i, wi) in wrench.iter_mut().enumerate() {
+                    *wi += jc[0][i] * f_n + jc[1][i] * f_t;
+                }
+            }
+            sol.twist = Vector3::new(a_diag[0] * wrench[0], a_diag[1] * wrench[1], a_diag[2] * wrench[2]);
+        } else {
+            sol.status = LcpStatus::Failed;
+        }
+    }
+    for c in 0..nc {
+        let jc = jac(c);
+        let t = &sol.twist;
+        let vm = [jc[0][0] * t[0] + jc[0][2] * t[2], jc[1][1] * t[1] + jc[1][2] * t[2]];
+        sol.v_rel[c] = [geom[c].v[0] - vm[0], geom[c].v[1] - vm[1]];
+        sol.modes[c] = if sol.f_n[c] <= FORCE_TOL {
+            ContactMode::Separated
+        } else if sol.v_rel[c][1] > SLIP_TOL {
+            ContactMode::SlideLeft
+        } else if sol.v_rel[c][1] < -SLIP_TOL {
+            ContactMode::SlideRight
+        } else {
+            ContactMode::Stick
+        };
+    }
+    sol
+}
+
+/// Fallback when pivoting fails (near-singular `J A Jᵀ` of an almost flush line pusher): tries
+/// every combination of contact modes (separated, sticking, sliding either way), solving the
+/// linear equations each implies by Gaussian elimination with partial pivoting, and returns
+/// the forces `[f_n1, f_t1, f_n2, f_t2]` of the first combination that satisfies every
+/// condition of the LCP. `gh[k] = g_k / h`, `v[k]` the end point velocities in body axes.
+fn enumerate_modes(
+    w: &[[[[f64; 2]; 2]; MAX_NC]; MAX_NC],
+    v: &[[f64; 2]; MAX_NC],
+    gh: &[f64; MAX_NC],
+    mu: f64,
+    na: usize,
+    wmax: f64,
+) -> Option<[f64; 2 * MAX_NC]> {
+    const N: usize = 2 * MAX_NC;
+    let eps = 1e-12 * wmax;
+    let combos = 4usize.pow(na as u32);
+    // Fewest loaded contacts first (mode 0 = separated).
+    let mut order = [0usize; 16];
+    let mut len = 0;
+    for loaded in 0..=na {
+        for code in 0..combos {
+            let n_loaded = (0..na).filter(|&k| (code >> (2 * k)) & 3 != 0).count();
+            if n_loaded == loaded {
+                order[len] = code;
+                len += 1;
+            }
+        }
+    }
+    for &code in &order[..len] {
+        let n = 2 * na;
+        let mut a = [[0.0; N + 1]; N];
+        for k in 0..na {
+            let mode = (code >> (2 * k)) & 3;
+            let (rx, ry) = (2 * k, 2 * k + 1);
+            match mode {
+                0 => {
+                    a[rx][rx] = 1.0;
+                    a[ry][ry] = 1.0;
+                }
+                _ => {
+                    // Normal: Σ_l W_kl[0] F_l = v_k.x - g_k/h.
+                    for l in 0..na {
+                        a[rx][2 * l] = w[k][l][0][0];
+                        a[rx][2 * l + 1] = w[k][l][0][1];
+                    }
+                    a[rx][rx] += eps;
+                    a[rx][n] = v[k][0] - gh[k];
+                    if mode == 1 {
+                        // Stick: Σ_l W_kl[1] F_l = v_k.y.
+                        for l in 0..na {
+                            a[ry][2 * l] = w[k][l][1][0];
+                            a[ry][2 * l + 1] = w[k][l][1][1];
+                        }
+                        a[ry][ry] += eps;
+                        a[ry][n] = v[k][1];
+                    } else {
+                        // Slide: f_t = ±mu f_n.
+                        let sgn = if mode == 2 { 1.0 } else { -1.0 };
+                        a[ry][ry] = 1.0;
+                        a[ry][rx] = -sgn * mu;
+                    }
+                }
+            }
+        }
+        let Some(f) = solve_dense::<N>(&mut a, n) else {
+            continue;
+        };
+        let fscale = 1.0 + f[..n].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let vscale = 1.0 + v[..na].iter().fold(0.0f64, |m, x| m.max(x[0].abs()).max(x[1].abs()));
+        let (tf, tv) = (1e-9 * fscale, 1e-9 * vscale);
+        let ok = (0..na).all(|k| {
+            let mut vr = v[k];
+            for l in 0..na {
+                for i in 0..2 {
+                    vr[i] -= w[k][l][i][0] * f[2 * l] + w[k][l][i][1] * f[2 * l + 1];
+                }
+            }
+            let (f_n, f_t) = (f[2 * k], f[2 * k + 1]);
+            match (code >> (2 * k)) & 3 {
+                0 => gh[k] - vr[0] >= -tv,
+                1 => f_n >= -tf && f_t.abs() <= mu * f_n + tf,
+                2 => f_n >= -tf && vr[1] >= -tv,
+                _ => f_n >= -tf && vr[1] <= tv,
+            }
+        });
+        if ok && f[..n].iter().all(|x| x.is_finite()) {
+            let mut out = [0.0; N];
+            for k in 0..na {
+                out[2 * k] = f[2 * k].max(0.0);
+                out[2 * k + 1] = f[2 * k + 1].clamp(-mu * out[2 * k], mu * out[2 * k]);
+            }
+            return Some(out);
+        }
+    }
+    None
+}
+
+/// Solves the `n x n` system in the augmented matrix `a` by Gaussian elimination with partial
+/// pivoting; `None` if singular.
+fn solve_dense<const N: usize>(a: &mut [[f64; 2 * MAX_NC + 1]; N], n: usize) -> Option<[f64; N]> {
+    for col in 0..n {
+        let piv = (col..n).max_by(|&r, &s| a[r][col].abs().total_cmp(&a[s][col].abs()))?;
+        if a[piv][col].abs() < 1e-300 {
+            return None;
+        }
+        a.swap(col, piv);
+        for r in col + 1..n {
+            let f = a[r][col] / a[col][col];
+            for c in col..=n {
+                a[r][c] -= f * a[col][c];
+            }
+        }
+    }
+    let mut x = [0.0; N];
+    for r in (0..n).rev() {
+        let mut s = a[r][n];
+        for c in r + 1..n {
+            s -= a[r][c] * x[c];
+        }
+        x[r] = s / a[r][r];
+    }
+    Some(x)
+}
+
+/// Moves `pose` by the exact SE(2) exponential of body twist `t` over `h`.
+fn integrate_pose(pose: &mut Vector3<f64>, t: &Vector3<f64>, h: f64) {
+    let phi = t[2] * h;
+    let (vx, vy) = (t[0] * h, t[1] * h);
+    // sin φ / φ and (1 - cos φ) / φ, by their series near 0.
+    let (sc, cc) = if phi.abs() < 1e-4 {
+        let p2 = phi * phi;
+        (1.0 - p2 / 6.0, phi * (0.5 - p2 / 24.0))
+    } else {
+        (phi.sin() / phi, (1.0 - phi.cos()) / phi)
+    };
+    let (dx, dy) = (sc * vx - cc * vy, cc * vx + sc * vy);
+    let (s, c) = pose[2].sin_cos();
+    pose[0] += c * dx - s * dy;
+    pose[1] += s * dx + c * dy;
+    pose[2] += phi;
+}
+
+/// splitmix64 with Box-Muller normals: small, seedable, allocation-free.
+#[derive(Debug, Clone, Copy)]
+struct Rng {
+    state: u64,
+}
+
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `(0, 1]`.
+    fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) + 1) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    fn normal(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform(), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+/// A command and the time it takes effect.
+#[derive(Debug, Clone, Copy, Default)]
+struct Timed {
+    at: f64,
+    cmd: Vector3<f64>,
+}
+
+/// Ring buffer of commands in flight, allocated once.
+#[derive(Debug, Clone)]
+struct CommandQueue {
+    buf: Vec<Timed>,
+    head: usize,
+    len: usize,
+}
+
+impl CommandQueue {
+    fn new() -> Self {
+        Self { buf: vec![Timed::default(); COMMAND_BUFFER], head: 0, len: 0 }
+    }
+
+    fn get(&self, i: usize) -> &Timed {
+        &self.buf[(self.head + i) % COMMAND_BUFFER]
+    }
+
+    /// Appends a command; returns whether one had to be dropped to make room.
+    fn push(&mut self, at: f64, cmd: Vector3<f64>) -> bool {
+        let mut dropped = false;
+        if self.len == COMMAND_BUFFER {
+            // Drop the oldest command that has not taken effect: the front (in effect) moves
+            // into its slot.
+            let front = *self.get(0);
+            self.head = (self.head + 1) % COMMAND_BUFFER;
+            self.buf[self.head] = front;
+            self.len -= 1;
+            dropped = true;
+        }
+        let tail = (self.head + self.len) % COMMAND_BUFFER;
+        self.buf[tail] = Timed { at, cmd };
+        self.len += 1;
+        dropped
+    }
+
+    /// Forgets the commands superseded at time `t`; returns the command in effect at `t`
+    /// (zero before the first one arrives) and the time of the next change.
+    fn at(&mut self, t: f64) -> (Vector3<f64>, f64) {
+        while self.len >= 2 && self.get(1).at <= t + TIME_EPS {
+            self.head = (self.head + 1) % COMMAND_BUFFER;
+            self.len -= 1;
+        }
+        if self.len == 0 {
+            return (Vector3::zeros(), f64::INFINITY);
+        }
+        let front = *self.get(0);
+        if front.at > t + TIME_EPS {
+            (Vector3::zeros(), front.at)
+        } else if self.len >= 2 {
+            (front.cmd, self.get(1).at)
+        } else {
+            (front.cmd, f64::INFINITY)
+        }
+    }
+}
+
+/// The velocity-driven quasi-static plant (module docs).
+#[derive(Debug, Clone)]
+pub struct Plant {
+    settings: PlantSettings,
+    model: Model,
+    /// Slider pose `(x, y, θ)`, `θ` unwrapped.
+    slider: Vector3<f64>,
+    /// Pusher pose `(p_x, p_y, θ_p)`, `θ_p` unwrapped.
+    pusher: Vector3<f64>,
+    time: f64,
+    contact: ContactInfo,
+    rng: Rng,
+    queue: CommandQueue,
+}
+
+impl Plant {
+    /// A plant with the slider at `x0 = [x, y, θ, p]` and the pusher flush on the face at
+    /// contact coordinate `p`, gap 0.
+    ///
+    /// # Errors
+    /// Invalid settings, a non-finite `x0`, or `|p| > p_max`.
+    pub fn new(settings: PlantSettings, x0: &State) -> crate::Result<Self> {
+        settings.validate()?;
+        let model = Model::new(settings.slider, settings.pusher)?;
+        if x0.iter().any(|v| !v.is_finite()) {
+            return Err(InputError::NonFinite("initial state").into());
+        }
+        if x0[3].abs() > model.p_max() {
+            return Err(InputError::OffFace { p: x0[3], limit: model.p_max() }.into());
+        }
+        let slider = Vector3::new(x0[0], x0[1], x0[2]);
+        let ha = 0.5 * settings.slider.a;
+        let (s, c) = x0[2].sin_cos();
+        let pusher = Vector3::new(x0[0] - c * ha - s * x0[3], x0[1] - s * ha + c * x0[3], x0[2]);
+        Ok(Self::build(settings, model, slider, pusher))
+    }
+
+    /// A plant with explicit slider pose `(x, y, θ)` and pusher pose `(p_x, p_y, θ_p)`
+    /// (e.g. starting separated).
+    ///
+    /// # Errors
+    /// Invalid settings, non-finite poses, or a pusher penetrating the pushed face.
+    pub fn with_poses(
+        settings: PlantSettings,
+        slider_pose: &Vector3<f64>,
+        pusher_pose: &Vector3<f64>,
+    ) -> crate::Result<Self> {
+        settings.validate()?;
+        let model = Model::new(settings.slider, settings.pusher)?;
+        if slider_pose.iter().chain(pusher_pose.iter()).any(|v| !v.is_finite()) {
+            return Err(InputError::NonFinite("initial pose").into());
+        }
+        let plant = Self::build(settings, model, *slider_pose, *pusher_pose);
+        if plant.penetration() > 1e-12 {
+            return Err(InputError::Invalid("the pusher penetrates the pushed face").into());
+        }
+        Ok(plant)
+    }
+
+    fn build(settings: PlantSettings, model: Model, slider: Vector3<f64>, pusher: Vector3<f64>) -> Self {
+        let mut plant = Self {
+            settings,
+            model,
+            slider,
+            pusher,
+            time: 0.0,
+            contact: ContactInfo { n_contacts: model.n_contacts(), ..Default::default() },
+            rng: Rng { state: settings.seed },
+            queue: CommandQueue::new(),
+        };
+        plant.refresh_geometry();
+        plant
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &PlantSettings {
+        &self.settings
+    }
+
+    /// The plant's own model (built from its settings).
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// Simulated time \[s\].
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Slider pose `(x, y, θ)`, `θ` wrapped to `(-π, π]`.
+    pub fn slider_pose(&self) -> Vector3<f64> {
+        Vector3::new(self.slider[0], self.slider[1], wrap_angle(self.slider[2]))
+    }
+
+    /// Pusher pose `(p_x, p_y, θ_p)` of the reference point, `θ_p` wrapped to `(-π, π]`.
+    pub fn pusher_pose(&self) -> Vector3<f64> {
+        Vector3::new(self.pusher[0], self.pusher[1], wrap_angle(self.pusher[2]))
+    }
+
+    /// The true state `[x, y, θ, p]`, `p` the body-y coordinate of the pusher's reference
+    /// point (meaningful when separated too).
+    pub fn state(&self) -> State {
+        self.state_from(&self.slider)
+    }
+
+    /// A measured state: the slider pose with Gaussian noise of
+    /// [`PlantSettings::pose_noise_std`], and `p` computed from the (exactly known) pusher
+    /// position in the noisy slider frame, as a robot with a pose tracker would.
+    pub fn measure(&mut self) -> State {
+        let mut pose = self.slider;
+        for (i, &sd) in self.settings.pose_noise_std.iter().enumerate() {
+            if sd > 0.0 {
+                pose[i] += sd * self.rng.normal();
+            }
+        }
+        self.state_from(&pose)
+    }
+
+    fn state_from(&self, pose: &Vector3<f64>) -> State {
+        let (s, c) = pose[2].sin_cos();
+        let (dx, dy) = (self.pusher[0] - pose[0], self.pusher[1] - pose[1]);
+        State::new(pose[0], pose[1], wrap_angle(pose[2]), -s * dx + c * dy)
+    }
+
+    /// The smallest gap between the pusher's contacts and the face's line \[m\] (negative:
+    /// penetrating); off-face contacts count too.
+    pub fn gap(&self) -> f64 {
+        self.contact.min_gap()
+    }
+
+    /// The contacts: forces, mode and relative velocity of the last substep, and the
+    /// geometry (gap, position, on-face) at the current pose.
+    pub fn contact(&self) -> &ContactInfo {
+        &self.contact
+    }
+
+    /// An impulsive disturbance: the slider's pose jumps by `(dx, dy, dθ)` (world frame,
+    /// rotation about its centre) while the pusher stays put, so the contact point and the
+    /// gap change. If the jump would make the face penetrate the pusher, the slider is then
+    /// shifted back along its body x (away from the pusher) just enough for the face to touch.
+    ///
+    /// # Errors
+    /// A non-finite offset (the plant is unchanged).
+    pub fn push(&mut self, dx: f64, dy: f64, dtheta: f64) -> Result<(), InputError> {
+        check_finite("push", dx)?;
+        check_finite("push", dy)?;
+        check_finite("push", dtheta)?;
+        self.slider += Vector3::new(dx, dy, dtheta);
+        let pen = self.penetration();
+        if pen > 0.0 {
+            let (s, c) = self.slider[2].sin_cos();
+            self.slider[0] += c * pen;
+            self.slider[1] += s * pen;
+        }
+        self.refresh_geometry();
+        Ok(())
+    }
+
+    /// Advances the plant by `duration` seconds holding the commanded pusher velocity
+    /// `cmd = [v_x, v_y, ω_p]` (world frame, at the reference point; `ω_p` is ignored by the
+    /// point pusher), taking effect after the configured latency (until then the previous
+    /// command holds, zero before the first). Substeps are at most `dt` long and split at the
+    /// instants a command takes effect. Allocation-free.
+    ///
+    /// # Errors
+    /// A non-finite command, or `duration` not in `[0, 60]` s; the plant is unchanged.
+    pub fn step(&mut self, cmd: &Vector3<f64>, duration: f64) -> Result<StepInfo, InputError> {
+        if cmd.iter().any(|v| !v.is_finite()) {
+            return Err(InputError::NonFinite("pusher velocity command"));
+        }
+        if !(duration.is_finite() && (0.0..=MAX_STEP_DURATION).contains(&duration)) {
+            return Err(InputError::Invalid("step duration must lie in [0, 60] s"));
+        }
+        let mut info = StepInfo {
+            substeps: 0,
+            lcp_failures: 0,
+            lcp_retries: 0,
+            max_pivots: 0,
+            dropped_commands: 0,
+            contact: self.contact,
+        };
+        if self.queue.push(self.time + self.settings.latency, *cmd) {
+            info.dropped_commands += 1;
+        }
+        let t_end = self.time + duration;
+        let mut tau = self.time;
+        while t_end - tau > TIME_EPS {
+            let (v, next) = self.queue.at(tau);
+            let seg_end = next.min(t_end);
+            let len = seg_end - tau;
+            let n = ((len / self.settings.dt) * (1.0 - 1e-12)).ceil().max(1.0);
+            let h = len / n;
+            for _ in 0..n as u64 {
+                let sol = self.substep(&v, h);
+                info.substeps += 1;
+                info.lcp_failures += u32::from(sol.status == LcpStatus::Failed);
+                info.lcp_retries += u32::from(sol.retried);
+                info.max_pivots = info.max_pivots.max(sol.pivots as u32);
+            }
+            tau = seg_end;
+        }
+        self.time = t_end;
+        self.refresh_geometry();
+        info.contact = self.contact;
+        Ok(info)
+    }
+
+    /// Contact geometry for slider pose `slider`, pusher pose `pusher` and command `cmd`.
+    fn geometry(&self, slider: &Vector3<f64>, pusher: &Vector3<f64>, cmd: &Vector3<f64>) -> [ContactGeom; MAX_NC] {
+        let ha = 0.5 * self.settings.slider.a;
+        let hb = 0.5 * self.settings.slider.b;
+        let omega = if self.model.kind() == PusherKind::Line { cmd[2] } else { 0.0 };
+        let (s, c) = slider[2].sin_cos();
+        let (sp, cp) = pusher[2].sin_cos();
+        let mut geom = [ContactGeom::default(); MAX_NC];
+        for (k, g) in geom.iter_mut().enumerate().take(self.model.n_contacts()) {
+            let o = self.model.contact_offset(k);
+            let off = [-sp * o, cp * o];
+            let e = [pusher[0] + off[0], pusher[1] + off[1]];
+            let ve = [cmd[0] - omega * off[1], cmd[1] + omega * off[0]];
+            let (dx, dy) = (e[0] - slider[0], e[1] - slider[1]);
+            let q = [c * dx + s * dy, -s * dx + c * dy];
+            *g = ContactGeom {
+                q,
+                gap: -ha - q[0],
+                v: [c * ve[0] + s * ve[1], -s * ve[0] + c * ve[1]],
+                on_face: q[1].abs() <= hb && q[0] <= 0.0,
+            };
+        }
+        geom
+    }
+
+    /// The pusher pose after moving at `cmd` for `h`.
+    fn pusher_after(&self, cmd: &Vector3<f64>, h: f64) -> Vector3<f64> {
+        let turn = if self.model.kind() == PusherKind::Line { cmd[2] * h } else { 0.0 };
+        self.pusher + Vector3::new(cmd[0] * h, cmd[1] * h, turn)
+    }
+
+    /// Deepest penetration of an on-face contact (0 if none).
+    fn penetration(&self) -> f64 {
+        let geom = self.geometry(&self.slider, &self.pusher, &Vector3::zeros());
+        geom[..self.model.n_contacts()].iter().filter(|g| g.on_face).fold(0.0f64, |p, g| p.max(-g.gap))
+    }
+
+    fn refresh_geometry(&mut self) {
+        let geom = self.geometry(&self.slider, &self.pusher, &Vector3::zeros());
+        for (c, g) in self.contact.contacts.iter_mut().zip(&geom) {
+            c.gap = g.gap;
+            c.position = g.q;
+            c.on_face = g.on_face;
+        }
+    }
+
+    /// One explicit-midpoint substep: the LCP at the start predicts the slider's motion; the
+    /// LCP again at the predicted mid-substep poses (contact points and body axes, keeping
+    /// the start's gaps and on-face flags) gives the twist applied over the whole substep.
+    /// The midpoint makes a sticking pusher's ZOH straight-line path and the slider's arc
+    /// agree to `O(h³)` per substep; a single start-of-substep solve lets `p` drift at
+    /// `O(h ω v)`.
+    fn substep(&mut self, cmd: &Vector3<f64>, h: f64) -> ContactSolution {
+        let start = self.geometry(&self.slider, &self.pusher, cmd);
+        let pred = solve_contacts(&self.model, &start, h);
+        let sol = if pred.f_n.iter().all(|&f| f == 0.0) {
+            // Nothing loaded: the slider stays put and the corrector would repeat the same.
+            pred
+        } else {
+            let mut mid_slider = self.slider;
+            integrate_pose(&mut mid_slider, &pred.twist, 0.5 * h);
+            let mut mid = self.geometry(&mid_slider, &self.pusher_after(cmd, 0.5 * h), cmd);
+            for (m, s) in mid.iter_mut().zip(&start) {
+                m.gap = s.gap;
+                m.on_face = s.on_face;
+            }
+            let mut sol = solve_contacts(&self.model, &mid, h);
+            sol.pivots = sol.pivots.max(pred.pivots);
+            sol.retried |= pred.retried;
+            sol
+        };
+        integrate_pose(&mut self.slider, &sol.twist, h);
+        self.pusher = self.pusher_after(cmd, h);
+        self.contact.twist = sol.twist;
+        for c in 0..self.model.n_contacts() {
+            let ct = &mut self.contact.contacts[c];
+            ct.mode = sol.modes[c];
+            ct.normal_force = sol.f_n[c];
+            ct.tangential_force = sol.f_t[c];
+            ct.relative_velocity = sol.v_rel[c];
+        }
+        sol
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn se2_exponential_matches_fine_euler() {
+        let t = Vector3::new(0.05, -0.01, 0.8);
+        let mut exact = Vector3::new(0.1, -0.2, 0.3);
+        let mut euler = exact;
+        integrate_pose(&mut exact, &t, 0.5);
+        let n = 200_000;
+        for _ in 0..n {
+            let (s, c) = euler[2].sin_cos();
+            let h = 0.5 / n as f64;
+            euler += h * Vector3::new(c * t[0] - s * t[1], s * t[0] + c * t[1], t[2]);
+        }
+        assert_relative_eq!(exact, euler, epsilon = 1e-6);
+        // Straight motion through the series branch.
+        let mut p = Vector3::zeros();
+        integrate_pose(&mut p, &Vector3::new(1.0, 2.0, 0.0), 0.1);
+        assert_relative_eq!(p, Vector3::new(0.1, 0.2, 0.0), epsilon = 1e-15);
+    }
+
+    #[test]
+    fn normals_have_unit_variance() {
+        let mut rng = Rng { state: 7 };
+        let n = 100_000;
+        let (mut m, mut v) = (0.0, 0.0);
+        for _ in 0..n {
+            let x = rng.normal();
+            m += x;
+            v += x * x;
+        }
+        m /= n as f64;
+        v = v / n as f64 - m * m;
+        assert!(m.abs() < 0.02 && (v - 1.0).abs() < 0.02, "mean {m}, var {v}");
+    }
+
+    #[test]
+    fn queue_applies_latency_and_drops_when_full() {
+        let mut q = CommandQueue::new();
+        assert_eq!(q.at(0.0), (Vector3::zeros(), f64::INFINITY));
+        q.push(0.5, Vector3::x());
+        assert_eq!(q.at(0.0), (Vector3::zeros(), 0.5));
+        q.push(1.0, Vector3::y());
+        assert_eq!(q.at(0.6), (Vector3::x(), 1.0));
+        assert_eq!(q.at(1.0), (Vector3::y(), f64::INFINITY));
+        let mut dropped = 0;
+        for i in 0..COMMAND_BUFFER + 5 {
+            dropped += usize::from(q.push(2.0 + i as f64, Vector3::z()));
+        }
+        assert_eq!(dropped, 6);
+        assert_eq!(q.at(1.5).0, Vector3::y());
+    }
+
+    #[test]
+    fn point_push_straight_sticks() {
+        let m = Model::paper(PusherKind::Point);
+        let r = resolve_velocity(&m, &State::zeros(), &Vector3::new(0.05, 0.0, 0.0)).unwrap();
+        assert_eq!(r.modes[0], ContactMode::Stick);
+        assert_relative_eq!(r.twist, Vector3::new(0.05, 0.0, 0.0), epsilon = 1e-12);
+        assert_relative_eq!(r.input[0], 0.05 / m.ls().a11, max_relative = 1e-9);
+        // Moving away: nothing happens.
+        let r = resolve_velocity(&m, &State::zeros(), &Vector3::new(-0.05, 0.01, 0.0)).unwrap();
+        assert_eq!(r.modes[0], ContactMode::Separated);
+        assert_eq!(r.twist, Vector3::zeros());
+        assert_relative_eq!(r.pdot, 0.01);
+    }
+
+    #[test]
+    fn almost_flush_line_pusher_sequence_solves() {
+        // Found by the random-command property test: a near-singular J A Jᵀ on which
+        // pivoting alone loses its way.
+        let mut s = PlantSettings::default();
+        s.pusher.kind = PusherKind::Line;
+        s.pusher.mu_p = 0.05;
+        let m = Model::new(s.slider, s.pusher).unwrap();
+        let x0 = State::new(0.0, 0.0, 0.0, -0.8755367130600081 * m.p_max());
+        let mut plant = Plant::new(s, &x0).unwrap();
+        let mut cmds = [[0.0; 3]; 12];
+        cmds[8][2] = -0.0009534643764502607;
+        cmds[9][1] = 0.07761855810098946;
+        for c in &cmds {
+            let v = Vector3::new(c[0] + 0.1, c[1], 10.0 * c[2]);
+            let info = plant.step(&v, 0.004).unwrap();
+            assert_eq!(info.lcp_failures, 0);
+            assert!(plant.gap() > -1e-9);
+        }
+    }
+
+    #[test]
+    fn mode_enumeration_agrees_with_lemke() {
+        let m = Model::paper(PusherKind::Line);
+        let ls = m.ls();
+        let a = [ls.a11, ls.a11, ls.a33];
+        for (i, v) in [[0.05, 0.0], [0.05, 0.03], [0.02, -0.05], [-0.01, 0.02], [0.04, 0.011]].into_iter().enumerate() {
+            let omega = 0.3 * (i as f64 - 2.0);
+            let x = State::new(0.0, 0.0, 0.0, 0.01);
+            let r = resolve_velocity(&m, &x, &Vector3::new(v[0], v[1], omega)).unwrap();
+            let mut w = [[[[0.0; 2]; 2]; MAX_NC]; MAX_NC];
+            let mut vk = [[0.0; 2]; MAX_NC];
+            let jac = |c: usize| [[1.0, 0.0, -(0.01 + m.contact_offset(c))], [0.0, 1.0, -0.045]];
+            let mut wmax = 0.0f64;
+            for k in 0..2 {
+                vk[k] = [v[0] - omega * m.contact_offset(k), v[1]];
+                for l in 0..2 {
+                    for ii in 0..2 {
+                        for jj in 0..2 {
+                            w[k][l][ii][jj] = (0..3).map(|q| jac(k)[ii][q] * a[q] * jac(l)[jj][q]).sum();
+                            wmax = wmax.max(w[k][l][ii][jj].abs());
+                        }
+                    }
+                }
+            }
+            let f = enumerate_modes(&w, &vk, &[0.0; 2], m.pusher().mu_p, 2, wmax).unwrap();
+            let twist = |f_n: [f64; 2], f_t: [f64; 2]| {
+                let u = [f_n[0], f_n[1], f_t[0], f_t[1], 0.0];
+                m.twist(0.01, &u)
+            };
+            let te = twist([f[0], f[2]], [f[1], f[3]]);
+            assert_relative_eq!(te, r.twist, epsilon = 1e-8);
+        }
+    }
+}
