@@ -66,11 +66,7 @@ pub enum InputError {
 /// Checks that a slice has the expected length and only finite values.
 pub fn check_vec(what: &'static str, v: &[f64], expected: usize) -> Result<(), InputError> {
     if v.len() != expected {
-        return Err(InputError::Length {
-            what,
-            expected,
-            got: v.len(),
-        });
+        return Err(InputError::Length { what, expected, got: v.len() });
     }
     if v.iter().any(|x| !x.is_finite()) {
         return Err(InputError::NonFinite(what));
@@ -99,9 +95,9 @@ pub enum Error {
     /// The QP solver could not be set up.
     #[error("solver setup failed: {0}")]
     Solver(String),
-    /// A weights file is invalid.
-    #[error("invalid weights file: {0}")]
-    Weights(String),
+    /// A weights file is invalid; see [`crate::mlp::WeightsError`].
+    #[error(transparent)]
+    Weights(#[from] crate::mlp::WeightsError),
     /// A file could not be read or written.
     #[error("i/o error: {0}")]
     Io(String),

@@ -10,12 +10,20 @@
 //! project's specification.
 #![deny(missing_docs)]
 
+pub mod classifier;
 pub mod error;
 pub mod geometry;
+pub mod hybrid;
+pub mod mlp;
 pub mod model;
+pub mod mpc;
+pub mod plant;
 pub mod trajectory;
 
 pub use error::{Error, InputError, Result, SettingsError};
 pub use geometry::{LimitSurface, Slider, SliderParams};
 pub use model::{Mode, Model, PusherKind, PusherParams, State};
+pub use mpc::{Fallback, Mpc, MpcSettings, QpOutcome, Schedule, SolveStatus, StepResult};
+pub use nalgebra;
+pub use plant::{resolve_velocity, ContactInfo, ContactMode, Plant, PlantSettings, StepInfo};
 pub use trajectory::{nominal, PathTrack, Track, TrackPoint};

@@ -80,7 +80,8 @@ pub const MAX_DEPENETRATION_SPEED: f64 = 0.1;
 /// A contact whose normal force is at most this is separated \[N\].
 pub const FORCE_TOL: f64 = 1e-9;
 /// A contact whose tangential relative speed is at most this sticks \[m/s\].
-pub const SLIP_TOL: f64 = 1e-8;
+/// (1e-7 m/s: Lemke on the line pusher's degenerate LCP resolves slip only to ~1e-8.)
+pub const SLIP_TOL: f64 = 1e-7;
 
 /// Relative regularisation of the `β` block of the LCP in the retry after a failed solve
 /// (the first attempt has none; see the module docs).

@@ -1,0 +1,392 @@
+//! Convex MPC for a given contact-mode schedule (SPEC §5), and the controllers built on it.
+//!
+//! Given time `t` and state `x`, with `x̄_0 = x - x*(t)` (angle wrapped) and the nominal
+//! `(x*_i, u*_i) = (x*(t + i h), u*(t + i h))`:
+//!
+//! ```text
+//! min   Σ_{i=0}^{N-1} ( x̄_{i+1}ᵀ Q x̄_{i+1} + ū_iᵀ R ū_i ) + x̄_Nᵀ Q_N x̄_N
+//! s.t.  x̄_{i+1} = x̄_i + h (A_i x̄_i + B_i ū_i),      A_i, B_i = ∂f/∂(x, u) at (x*_i, u*_i)
+//!       u_i = ū_i + u*_i:  f_nc >= 0, |f_tc| <= mu_p f_nc, and the mode of step i's segment
+//!       |x̄_{i,p} + p*_i| <= p_max                    i = 1..N
+//! ```
+//!
+//! A segment may also be relaxed (friction cone only, `ṗ` free; see [`Schedule`]). The
+//! objective reported for a schedule is the QP optimum plus the mode cost
+//! `Σ_m W_m [m_m ≠ stick]` (SPEC §6). The applied input is `u_0 = ū_0 + u*(t)` and the
+//! command is [`Model::pusher_velocity`] at the **measured** state `x` (the robot pushes
+//! from where the pusher actually is; at the nominal the contact point would be wrong by
+//! `p̄_0`).
+//!
+//! The QP is built once with a sparsity pattern shared by all modes (see [`qp`] for the
+//! encoding) and updated in place every call, so after [`Mpc::new`] no call allocates in
+//! this crate. (Clarabel 0.11.1 itself allocates and frees one small block per `solve()`:
+//! its timer tree rebuilds one child map on every solve. See `tests/alloc.rs`.)
+//!
+//! Controllers on the same engine:
+//! * [`Mpc::step`]: a given schedule (learned modes, or the exact search's label).
+//! * [`Mpc::step_family`]: the best of [`MpcSettings::family`] (Hogan & Rodriguez 2016).
+//! * [`Mpc::step_sticking`]: all segments sticking.
+//!
+//! Failure handling, the same for all: if the controller's own schedule(s) give no usable
+//! solution (infeasible, iteration or time limit, numerical failure), the best feasible
+//! member of the family is used ([`Fallback::FamilyOfModes`]); if that fails too, the
+//! command is a safe stop (zero pusher velocity, zero input, infinite objective,
+//! [`Fallback::SafeStop`]). No call panics or returns NaN for any finite input.
+
+pub mod qp;
+pub mod schedule;
+pub mod settings;
+
+pub use qp::{QpOutcome, SolveStatus};
+pub use schedule::{Schedule, N_SCHEDULES, N_SEGMENTS};
+pub use settings::{default_family, MpcSettings};
+
+use crate::error::{Error, InputError, SettingsError};
+use crate::model::{wrap_angle, Input, Model, State, MAX_NU, NX};
+use crate::trajectory::Track;
+use nalgebra::Vector3;
+use qp::Session;
+use std::time::Instant;
+
+/// Which schedule produced the command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Fallback {
+    /// The controller's own schedule (for the family controller: its best member).
+    None,
+    /// The controller's schedule failed; family member `k` (index into
+    /// [`MpcSettings::family`]) was the best feasible replacement.
+    FamilyOfModes(usize),
+    /// Nothing was feasible: zero pusher velocity.
+    SafeStop,
+}
+
+/// The result of one control step. Buffers are allocated once by [`Mpc::new`].
+#[derive(Debug, Clone)]
+pub struct StepResult {
+    /// Applied input `u_0 = ū_0 + u*(t)`, padded to [`MAX_NU`] (zero on a safe stop).
+    pub u0: Input,
+    /// Commanded pusher velocity `[v_x, v_y, ω]` in the world frame [m/s, rad/s]:
+    /// `model.pusher_velocity(x, u_0)` at the measured state (zero on a safe stop).
+    pub command: Vector3<f64>,
+    /// QP optimum plus mode cost of the schedule used (`+∞` on a safe stop).
+    pub objective: f64,
+    /// QP optimum of the schedule used (`+∞` on a safe stop).
+    pub qp_objective: f64,
+    /// Status of the controller's own QP (for the family controller: of its best member,
+    /// or of the first member if all failed). A fallback's own status is always usable.
+    pub status: SolveStatus,
+    /// Which schedule produced the command.
+    pub fallback: Fallback,
+    /// The schedule whose solution is used; `None` on a safe stop.
+    pub schedule_used: Option<Schedule>,
+    /// Interior-point iterations over all QPs of this step.
+    pub iterations: u32,
+    /// Number of QPs solved in this step.
+    pub qp_solves: u32,
+    /// Wall-clock time of the whole step [s].
+    pub solve_time: f64,
+    states: Vec<State>,
+    state_errors: Vec<State>,
+    inputs: Vec<Input>,
+    input_errors: Vec<Input>,
+}
+
+impl StepResult {
+    fn new(n: usize) -> Self {
+        Self {
+            u0: [0.0; MAX_NU],
+            command: Vector3::zeros(),
+            objective: f64::INFINITY,
+            qp_objective: f64::INFINITY,
+            status: SolveStatus::NumericalError,
+            fallback: Fallback::SafeStop,
+            schedule_used: None,
+            iterations: 0,
+            qp_solves: 0,
+            solve_time: 0.0,
+            states: vec![State::zeros(); n + 1],
+            state_errors: vec![State::zeros(); n + 1],
+            inputs: vec![[0.0; MAX_NU]; n],
+            input_errors: vec![[0.0; MAX_NU]; n],
+        }
+    }
+
+    /// Predicted states `x_i = x*_i + x̄_i`, `i = 0..=N` (angle wrapped). On a safe stop:
+    /// the measured state, held.
+    pub fn states(&self) -> &[State] {
+        &self.states
+    }
+
+    /// Predicted errors `x̄_i`, `i = 0..=N` (`x̄_0` is the measured error).
+    pub fn state_errors(&self) -> &[State] {
+        &self.state_errors
+    }
+
+    /// Predicted inputs `u_i = u*_i + ū_i`, `i = 0..N`, padded (zero on a safe stop).
+    pub fn inputs(&self) -> &[Input] {
+        &self.inputs
+    }
+
+    /// Predicted input errors `ū_i`, `i = 0..N`, padded.
+    pub fn input_errors(&self) -> &[Input] {
+        &self.input_errors
+    }
+}
+
+/// Which schedules a step tries first.
+#[derive(Clone, Copy)]
+enum Primary {
+    Given(Schedule),
+    Family,
+}
+
+/// The MPC controller: a model, a track, settings and one Clarabel session.
+pub struct Mpc {
+    model: Model,
+    track: Track,
+    settings: MpcSettings,
+    session: Session,
+    /// `(t, x)` bit patterns of the prepared nominal, to skip re-evaluation.
+    prepared: Option<(u64, [u64; NX])>,
+    best_z: Vec<f64>,
+    result: StepResult,
+}
+
+impl std::fmt::Debug for Mpc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Mpc")
+            .field("model", &self.model)
+            .field("track", &self.track)
+            .field("settings", &self.settings)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Mpc {
+    /// Builds the QP pattern and the solver. `settings.pusher` must match the model.
+    pub fn new(model: Model, track: Track, settings: MpcSettings) -> Result<Self, Error> {
+        settings.validate()?;
+        track.validate()?;
+        if settings.pusher != model.kind() {
+            return Err(SettingsError::Other { name: "mpc.pusher", reason: "does not match the model's pusher" }.into());
+        }
+        let session = Session::new(model, &track, &settings)?;
+        let n = settings.horizon;
+        Ok(Self {
+            model,
+            track,
+            best_z: vec![0.0; session.asm.lay.n],
+            session,
+            settings,
+            prepared: None,
+            result: StepResult::new(n),
+        })
+    }
+
+    /// The paper's controller for `kind` on the paper's 8-track.
+    pub fn paper(kind: crate::model::PusherKind) -> Result<Self, Error> {
+        Self::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind))
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The nominal track.
+    pub fn track(&self) -> &Track {
+        &self.track
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &MpcSettings {
+        &self.settings
+    }
+
+    /// The result of the last step.
+    pub fn result(&self) -> &StepResult {
+        &self.result
+    }
+
+    /// Replaces the settings; pusher, horizon and segments must stay (they fix the QP's
+    /// structure), everything else may change.
+    pub fn update_settings(&mut self, settings: MpcSettings) -> Result<(), Error> {
+        settings.validate_as_update(&self.settings)?;
+        self.session.update_settings(&settings)?;
+        self.settings = settings;
+        self.prepared = None;
+        Ok(())
+    }
+
+    /// Replaces the nominal track.
+    pub fn set_track(&mut self, track: Track) -> Result<(), Error> {
+        track.validate()?;
+        self.track = track;
+        self.prepared = None;
+        Ok(())
+    }
+
+    fn check(&self, t: f64, x: &State) -> Result<(), InputError> {
+        crate::error::check_finite("time", t)?;
+        crate::error::check_vec("state", x.as_slice(), NX)?;
+        let limit = self.model.p_max();
+        if x[3].abs() > limit {
+            return Err(InputError::OffFace { p: x[3], limit });
+        }
+        Ok(())
+    }
+
+    fn prepare(&mut self, t: f64, x: &State) {
+        let key = (t.to_bits(), [0, 1, 2, 3].map(|j| x[j].to_bits()));
+        if self.prepared != Some(key) {
+            self.session.prepare(&self.track, t, x);
+            self.prepared = Some(key);
+        }
+    }
+
+    /// Solves the QP of `schedule` (which may have relaxed segments) at `(t, x)` and
+    /// returns only the outcome. No fallback. Repeated calls at the same `(t, x)` reuse
+    /// the nominal; this is the exact search's inner loop.
+    pub fn solve_qp(&mut self, t: f64, x: &State, schedule: &Schedule) -> Result<QpOutcome, InputError> {
+        self.check(t, x)?;
+        self.prepare(t, x);
+        Ok(self.session.solve(schedule))
+    }
+
+    /// As [`Mpc::solve_qp`], but with a freshly constructed (and freshly equilibrated)
+    /// Clarabel solver: the reference the in-place path is tested and benchmarked against.
+    /// Allocates.
+    pub fn solve_qp_fresh(&mut self, t: f64, x: &State, schedule: &Schedule) -> Result<QpOutcome, InputError> {
+        self.check(t, x)?;
+        self.prepare(t, x);
+        Ok(self.session.solve_fresh(schedule).0)
+    }
+
+    /// One control step with the given schedule (and the fallbacks of the module docs).
+    pub fn step(&mut self, t: f64, x: &State, schedule: &Schedule) -> Result<&StepResult, InputError> {
+        self.run(t, x, Primary::Given(*schedule))
+    }
+
+    /// One control step of the sticking-only controller.
+    pub fn step_sticking(&mut self, t: f64, x: &State) -> Result<&StepResult, InputError> {
+        self.run(t, x, Primary::Given(Schedule::STICK))
+    }
+
+    /// One control step of the family-of-modes controller: the best objective among
+    /// [`MpcSettings::family`] (the first on ties).
+    pub fn step_family(&mut self, t: f64, x: &State) -> Result<&StepResult, InputError> {
+        self.run(t, x, Primary::Family)
+    }
+
+    fn run(&mut self, t: f64, x: &State, primary: Primary) -> Result<&StepResult, InputError> {
+        let start = Instant::now();
+        self.check(t, x)?;
+        self.prepare(t, x);
+        let r = &mut self.result;
+        r.iterations = 0;
+        r.qp_solves = 0;
+
+        let mut best: Option<(Schedule, QpOutcome, Fallback)> = None;
+        let mut status = SolveStatus::NumericalError;
+        if let Primary::Given(s) = primary {
+            let o = self.session.solve(&s);
+            self.result.iterations += o.iterations;
+            self.result.qp_solves += 1;
+            status = o.status;
+            if o.status.is_ok() {
+                self.best_z.copy_from_slice(self.session.solution());
+                best = Some((s, o, Fallback::None));
+            }
+        }
+        if best.is_none() {
+            let is_primary = matches!(primary, Primary::Family);
+            for k in 0..self.settings.family.len() {
+                let s = self.settings.family[k];
+                if matches!(primary, Primary::Given(g) if g == s) {
+                    continue; // just failed
+                }
+                let o = self.session.solve(&s);
+                self.result.iterations += o.iterations;
+                self.result.qp_solves += 1;
+                if is_primary && k == 0 {
+                    status = o.status;
+                }
+                let better = match &best {
+                    None => true,
+                    Some((_, b, _)) => o.objective < b.objective,
+                };
+                if o.status.is_ok() && better {
+                    self.best_z.copy_from_slice(self.session.solution());
+                    let fb = if is_primary {
+                        status = o.status;
+                        Fallback::None
+                    } else {
+                        Fallback::FamilyOfModes(k)
+                    };
+                    best = Some((s, o, fb));
+                }
+            }
+        }
+        self.finish(x, status, best);
+        self.result.solve_time = start.elapsed().as_secs_f64();
+        Ok(&self.result)
+    }
+
+    fn finish(&mut self, x: &State, status: SolveStatus, best: Option<(Schedule, QpOutcome, Fallback)>) {
+        let asm = &self.session.asm;
+        let lay = asm.lay;
+        let r = &mut self.result;
+        r.status = status;
+        r.state_errors[0] = asm.xbar0;
+        r.states[0] = *x;
+        match best {
+            Some((s, o, fb)) => {
+                let z = &self.best_z;
+                r.u0 = o.u0;
+                r.command = self.model.pusher_velocity(x, &o.u0);
+                r.objective = o.objective;
+                r.qp_objective = o.qp_objective;
+                r.fallback = fb;
+                r.schedule_used = Some(s);
+                for i in 1..=lay.n_steps {
+                    let e = State::from_fn(|j, _| z[lay.xcol(i, j)]);
+                    let mut xi = asm.xs[i] + e;
+                    xi[2] = wrap_angle(xi[2]);
+                    r.state_errors[i] = e;
+                    r.states[i] = xi;
+                }
+                for i in 0..lay.n_steps {
+                    let mut ub = [0.0; MAX_NU];
+                    let mut ui = [0.0; MAX_NU];
+                    for j in 0..lay.nu {
+                        ub[j] = z[lay.ucol(i, j)];
+                        ui[j] = asm.us[i][j] + ub[j];
+                    }
+                    r.input_errors[i] = ub;
+                    r.inputs[i] = ui;
+                }
+            }
+            None => {
+                r.u0 = [0.0; MAX_NU];
+                r.command = Vector3::zeros();
+                r.objective = f64::INFINITY;
+                r.qp_objective = f64::INFINITY;
+                r.fallback = Fallback::SafeStop;
+                r.schedule_used = None;
+                for i in 1..=lay.n_steps {
+                    let mut e = x - asm.xs[i];
+                    e[2] = wrap_angle(e[2]);
+                    r.states[i] = *x;
+                    r.state_errors[i] = e;
+                }
+                for i in 0..lay.n_steps {
+                    r.inputs[i] = [0.0; MAX_NU];
+                    r.input_errors[i] = [0.0; MAX_NU];
+                    for j in 0..lay.nu {
+                        r.input_errors[i][j] = -asm.us[i][j];
+                    }
+                }
+            }
+        }
+    }
+}

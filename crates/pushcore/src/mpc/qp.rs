@@ -1,0 +1,594 @@
+//! QP assembly with a mode-independent sparsity pattern, and the Clarabel session.
+//!
+//! Clarabel solves `min ½ zᵀPz + qᵀz  s.t.  Az + s = b,  s ∈ K`. Here `q = 0`,
+//! `K = {0}^{n_eq} × R_+^{n_in}` and
+//!
+//! ```text
+//! z = [x̄_1 .. x̄_N | ū_0 .. ū_{N-1} | σ_{i,c} (i < N, c < C)]
+//! P = 2 blockdiag(Q, .., Q, Q + Q_N, R, .., R, 1, .., 1)
+//! ```
+//!
+//! The auxiliary `σ_{i,c}` let every contact mode use the same structural nonzeros: each
+//! step has `C` "mode rows" in the zero cone, each with entries on `f_nc, f_tc, ṗ` (ṗ in row
+//! 0 only) of step `i` and on its own `σ_{i,c}`. An auxiliary variable that no row pins has
+//! only its `P` entry, so it is exactly 0 at the optimum and costs nothing.
+//!
+//! | mode | mode row `c` (`= b`) | cone rows | `ṗ`-sign row |
+//! |---|---|---|---|
+//! | stick | `c = 0`: `ṗ̄ = -ṗ*`; `c > 0`: `σ = 0` | `μ f_n ∓ f_t >= 0` | dummy |
+//! | slide left | `f̄_t - μ f̄_n = μ f_n* - f_t*` | dummy | `ṗ >= 0` |
+//! | slide right | `f̄_t + μ f̄_n = -(μ f_n* + f_t*)` | dummy | `ṗ <= 0` |
+//! | relaxed | `σ = 0` | `μ f_n ∓ f_t >= 0` | dummy |
+//!
+//! A dummy row is `0ᵀz <= 1`: all coefficients zero, so its slack stays at 1 and the
+//! interior-point method keeps a strict interior (in the sliding modes one of the two cone
+//! rows would otherwise be tight by construction). Every step also has `f_nc >= 0` and the
+//! two bounds `±(x̄_{i+1,p} + p*_{i+1}) <= p_max`. The dynamics rows, in the zero cone, are
+//! `x̄_{i+1} - (I + h A_i) x̄_i - h B_i ū_i = 0` (the `x̄_0` term moves to `b` for `i = 0`).
+//!
+//! All values are written in a fixed order into one buffer (`Assembly::emit_a`) and
+//! scattered to the CSC order computed once, then passed to Clarabel's `update_A`/`update_b`.
+
+use super::schedule::Schedule;
+use super::settings::MpcSettings;
+use crate::error::Error;
+use crate::model::{wrap_angle, Input, JacU, JacX, Mode, Model, State, MAX_NU, NX};
+use crate::trajectory::{nominal, Track};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Structural nonzeros of `∂f/∂x` besides the diagonal (model docs: `ẋ, ẏ` depend on `θ`,
+/// `ω` on `p`). The assembly keeps the diagonal too, so `I + h A` fits.
+const A_OFFDIAG: [(usize, usize); 3] = [(0, 2), (1, 2), (2, 3)];
+
+/// Outcome of one QP solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SolveStatus {
+    /// Solved to the full tolerances.
+    Solved,
+    /// Solved to Clarabel's reduced tolerances only.
+    AlmostSolved,
+    /// The schedule is infeasible (a primal, or at reduced accuracy, infeasibility
+    /// certificate). Dual infeasibility cannot occur for this bounded convex QP and is also
+    /// reported here should the solver claim it.
+    Infeasible,
+    /// The iteration limit was reached.
+    MaxIterations,
+    /// The time limit was reached.
+    TimeLimit,
+    /// The solver failed numerically (or made insufficient progress, or returned
+    /// non-finite values).
+    NumericalError,
+}
+
+impl SolveStatus {
+    /// Whether the solution is usable (`Solved` or `AlmostSolved`).
+    pub fn is_ok(self) -> bool {
+        matches!(self, SolveStatus::Solved | SolveStatus::AlmostSolved)
+    }
+
+    fn from_clarabel(s: SolverStatus) -> Self {
+        match s {
+            SolverStatus::Solved => SolveStatus::Solved,
+            SolverStatus::AlmostSolved => SolveStatus::AlmostSolved,
+            SolverStatus::PrimalInfeasible
+            | SolverStatus::AlmostPrimalInfeasible
+            | SolverStatus::DualInfeasible
+            | SolverStatus::AlmostDualInfeasible => SolveStatus::Infeasible,
+            SolverStatus::MaxIterations => SolveStatus::MaxIterations,
+            SolverStatus::MaxTime | SolverStatus::CallbackTerminated => SolveStatus::TimeLimit,
+            SolverStatus::NumericalError | SolverStatus::InsufficientProgress | SolverStatus::Unsolved => {
+                SolveStatus::NumericalError
+            }
+        }
+    }
+}
+
+/// The result of one QP for a schedule: what the exact search needs, `Copy`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpOutcome {
+    /// Solver status.
+    pub status: SolveStatus,
+    /// QP optimum (the cost of SPEC §5, not halved); `+∞` unless `status.is_ok()`.
+    pub qp_objective: f64,
+    /// `qp_objective` plus the schedule's mode cost (SPEC §6); `+∞` unless `status.is_ok()`.
+    pub objective: f64,
+    /// First input `u_0 = ū_0 + u*(t)`, padded; zero unless `status.is_ok()`.
+    pub u0: Input,
+    /// Interior-point iterations.
+    pub iterations: u32,
+}
+
+/// Dimensions and index maps of the QP.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Layout {
+    pub n_steps: usize,
+    pub nu: usize,
+    pub nc: usize,
+    /// Variables.
+    pub n: usize,
+    /// Zero-cone rows (dynamics, then mode rows).
+    pub n_eq: usize,
+    /// Nonnegative-cone rows.
+    pub n_in: usize,
+}
+
+impl Layout {
+    fn new(n_steps: usize, nu: usize, nc: usize) -> Self {
+        Self { n_steps, nu, nc, n: n_steps * (NX + nu + nc), n_eq: n_steps * (NX + nc), n_in: n_steps * (3 * nc + 3) }
+    }
+    fn m(&self) -> usize {
+        self.n_eq + self.n_in
+    }
+    /// Column of `x̄_i[j]`, `i = 1..=N`.
+    #[inline]
+    pub fn xcol(&self, i: usize, j: usize) -> usize {
+        (i - 1) * NX + j
+    }
+    /// Column of `ū_i[j]`, `i = 0..N`.
+    #[inline]
+    pub fn ucol(&self, i: usize, j: usize) -> usize {
+        self.n_steps * NX + i * self.nu + j
+    }
+    #[inline]
+    fn scol(&self, i: usize, c: usize) -> usize {
+        self.n_steps * (NX + self.nu) + i * self.nc + c
+    }
+    #[inline]
+    fn dyn_row(&self, i: usize, j: usize) -> usize {
+        i * NX + j
+    }
+    #[inline]
+    fn mode_row(&self, i: usize, c: usize) -> usize {
+        self.n_steps * NX + i * self.nc + c
+    }
+    /// First nonnegative row of step `i`: `f_n` rows, `+` cone rows, `-` cone rows, ṗ sign,
+    /// p upper, p lower.
+    #[inline]
+    fn ineq_base(&self, i: usize) -> usize {
+        self.n_eq + i * (3 * self.nc + 3)
+    }
+}
+
+/// Per-call data: the nominal along the horizon, its Jacobians, and the modes per step.
+#[derive(Debug, Clone)]
+pub(crate) struct Assembly {
+    pub lay: Layout,
+    pub model: Model,
+    pub h: f64,
+    /// `x*(t + i h)`, `i = 0..=N`.
+    pub xs: Vec<State>,
+    /// `u*(t + i h)`, `i = 0..=N` (the last one is unused).
+    pub us: Vec<Input>,
+    ja: Vec<JacX>,
+    jb: Vec<JacU>,
+    /// `x̄_0`.
+    pub xbar0: State,
+    /// Mode of each step (`None` = relaxed).
+    modes: Vec<Option<Mode>>,
+    /// Segment index of each step.
+    seg_of_step: Vec<usize>,
+}
+
+impl Assembly {
+    fn new(model: Model, s: &MpcSettings) -> Self {
+        let lay = Layout::new(s.horizon, model.nu(), model.n_contacts());
+        let mut seg_of_step = Vec::with_capacity(s.horizon);
+        for (k, &len) in s.segments.iter().enumerate() {
+            seg_of_step.resize(seg_of_step.len() + len, k);
+        }
+        Self {
+            lay,
+            model,
+            h: s.step,
+            xs: vec![State::zeros(); s.horizon + 1],
+            us: vec![[0.0; MAX_NU]; s.horizon + 1],
+            ja: vec![JacX::zeros(); s.horizon],
+            jb: vec![JacU::zeros(); s.horizon],
+            xbar0: State::zeros(),
+            modes: vec![Some(Mode::Stick); s.horizon],
+            seg_of_step,
+        }
+    }
+
+    /// Evaluates the nominal and its Jacobians along the horizon from `t`, and `x̄_0`.
+    fn prepare(&mut self, track: &Track, t: f64, x: &State) {
+        for i in 0..=self.lay.n_steps {
+            let (xs, us) = nominal(&self.model, track, t + i as f64 * self.h);
+            self.xs[i] = xs;
+            self.us[i] = us;
+            if i < self.lay.n_steps {
+                let (ja, jb) = self.model.jacobians(&xs, &us);
+                debug_assert!(pattern_holds(&ja, &jb, &self.model));
+                self.ja[i] = ja;
+                self.jb[i] = jb;
+            }
+        }
+        let mut e = x - self.xs[0];
+        e[2] = wrap_angle(e[2]);
+        self.xbar0 = e;
+    }
+
+    fn set_schedule(&mut self, schedule: &Schedule) {
+        for (m, &k) in self.modes.iter_mut().zip(&self.seg_of_step) {
+            *m = schedule.segment(k);
+        }
+    }
+
+    /// Calls `f(row, col, value)` for every structural nonzero of `A`, always in the same
+    /// order and with the same `(row, col)` whatever the data: the construction records the
+    /// pattern from one pass, and every update writes values from another.
+    #[inline(always)]
+    fn emit_a(&self, mut f: impl FnMut(usize, usize, f64)) {
+        let l = &self.lay;
+        let m = &self.model;
+        let (h, mu, nc) = (self.h, m.pusher().mu_p, l.nc);
+        let pd = m.pdot_index();
+        for i in 0..l.n_steps {
+            let (ja, jb) = (&self.ja[i], &self.jb[i]);
+            // Dynamics.
+            for j in 0..NX {
+                f(l.dyn_row(i, j), l.xcol(i + 1, j), 1.0);
+            }
+            if i >= 1 {
+                for j in 0..NX {
+                    f(l.dyn_row(i, j), l.xcol(i, j), -(1.0 + h * ja[(j, j)]));
+                }
+                for &(r, c) in &A_OFFDIAG {
+                    f(l.dyn_row(i, r), l.xcol(i, c), -h * ja[(r, c)]);
+                }
+            }
+            for c in 0..nc {
+                for col in [m.fn_index(c), m.ft_index(c)] {
+                    for r in 0..3 {
+                        f(l.dyn_row(i, r), l.ucol(i, col), -h * jb[(r, col)]);
+                    }
+                }
+            }
+            f(l.dyn_row(i, 3), l.ucol(i, pd), -h * jb[(3, pd)]);
+
+            // Mode rows and the mode-dependent inequalities.
+            let mode = self.modes[i];
+            let sliding = matches!(mode, Some(Mode::SlideLeft | Mode::SlideRight));
+            let base = l.ineq_base(i);
+            for c in 0..nc {
+                let (cn, ct) = (l.ucol(i, m.fn_index(c)), l.ucol(i, m.ft_index(c)));
+                let row = l.mode_row(i, c);
+                let (vn, vt, vp, vs) = match mode {
+                    Some(Mode::Stick) if c == 0 => (0.0, 0.0, 1.0, 0.0),
+                    Some(Mode::SlideLeft) => (-mu, 1.0, 0.0, 0.0),
+                    Some(Mode::SlideRight) => (mu, 1.0, 0.0, 0.0),
+                    _ => (0.0, 0.0, 0.0, 1.0),
+                };
+                f(row, cn, vn);
+                f(row, ct, vt);
+                if c == 0 {
+                    f(row, l.ucol(i, pd), vp);
+                }
+                f(row, l.scol(i, c), vs);
+
+                f(base + c, cn, -1.0);
+                let (wn, wt) = if sliding { (0.0, 0.0) } else { (-mu, 1.0) };
+                f(base + nc + c, cn, wn);
+                f(base + nc + c, ct, wt);
+                f(base + 2 * nc + c, cn, wn);
+                f(base + 2 * nc + c, ct, -wt);
+            }
+            let vsign = match mode {
+                Some(Mode::SlideLeft) => -1.0,
+                Some(Mode::SlideRight) => 1.0,
+                _ => 0.0,
+            };
+            f(base + 3 * nc, l.ucol(i, pd), vsign);
+            f(base + 3 * nc + 1, l.xcol(i + 1, 3), 1.0);
+            f(base + 3 * nc + 2, l.xcol(i + 1, 3), -1.0);
+        }
+    }
+
+    /// Writes `b` (length `m`).
+    fn fill_b(&self, b: &mut [f64]) {
+        let l = &self.lay;
+        let m = &self.model;
+        let (h, mu, nc) = (self.h, m.pusher().mu_p, l.nc);
+        let pd = m.pdot_index();
+        let pmax = m.p_max();
+        b[..l.n_steps * NX].fill(0.0);
+        // (I + h A_0) x̄_0
+        let b0 = self.xbar0 + h * (self.ja[0] * self.xbar0);
+        b[..NX].copy_from_slice(b0.as_slice());
+        for i in 0..l.n_steps {
+            let us = &self.us[i];
+            let mode = self.modes[i];
+            let sliding = matches!(mode, Some(Mode::SlideLeft | Mode::SlideRight));
+            let base = l.ineq_base(i);
+            for c in 0..nc {
+                let (fnc, ftc) = (us[m.fn_index(c)], us[m.ft_index(c)]);
+                b[l.mode_row(i, c)] = match mode {
+                    Some(Mode::Stick) if c == 0 => -us[pd],
+                    Some(Mode::SlideLeft) => mu * fnc - ftc,
+                    Some(Mode::SlideRight) => -(mu * fnc + ftc),
+                    _ => 0.0,
+                };
+                b[base + c] = fnc;
+                if sliding {
+                    b[base + nc + c] = 1.0;
+                    b[base + 2 * nc + c] = 1.0;
+                } else {
+                    b[base + nc + c] = mu * fnc - ftc;
+                    b[base + 2 * nc + c] = mu * fnc + ftc;
+                }
+            }
+            b[base + 3 * nc] = match mode {
+                Some(Mode::SlideLeft) => us[pd],
+                Some(Mode::SlideRight) => -us[pd],
+                _ => 1.0,
+            };
+            let p_next = self.xs[i + 1][3];
+            b[base + 3 * nc + 1] = pmax - p_next;
+            b[base + 3 * nc + 2] = pmax + p_next;
+        }
+    }
+}
+
+fn pattern_holds(ja: &JacX, jb: &JacU, m: &Model) -> bool {
+    let in_a = |r: usize, c: usize| r == c || A_OFFDIAG.contains(&(r, c));
+    let pd = m.pdot_index();
+    let in_b = |r: usize, c: usize| if c == pd { r == 3 } else { r < 3 };
+    (0..NX).all(|r| (0..NX).all(|c| in_a(r, c) || ja[(r, c)] == 0.0))
+        && (0..NX).all(|r| (0..MAX_NU).all(|c| (c < m.nu() && in_b(r, c)) || jb[(r, c)] == 0.0))
+}
+
+/// The Clarabel session: one solver object built at construction and updated in place.
+pub(crate) struct Session {
+    pub asm: Assembly,
+    a_colptr: Vec<usize>,
+    a_rowval: Vec<usize>,
+    /// `A` values in CSC order.
+    a_nz: Vec<f64>,
+    /// CSC position of the `k`-th emitted entry.
+    perm: Vec<usize>,
+    b: Vec<f64>,
+    p: CscMatrix<f64>,
+    cones: [SupportedConeT<f64>; 2],
+    /// `½ diag(P)` per variable (the weights of the cost).
+    weights: Vec<f64>,
+    mode_cost: [f64; 8],
+    solver: DefaultSolver<f64>,
+    clarabel: DefaultSettings<f64>,
+    time_limit_ns: Option<u64>,
+    deadline: Arc<AtomicU64>,
+    epoch: Instant,
+}
+
+fn clarabel_settings(s: &MpcSettings) -> Result<DefaultSettings<f64>, Error> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .equilibrate_enable(true)
+        .direct_solve_method("qdldl".to_string())
+        .max_iter(s.max_iter)
+        .tol_gap_abs(s.tol_gap_abs)
+        .tol_gap_rel(s.tol_gap_rel)
+        .tol_feas(s.tol_feas)
+        .tol_infeas_abs(s.tol_infeas_abs)
+        .tol_infeas_rel(s.tol_infeas_rel)
+        // Clarabel's own time limit counts setup and earlier post-processing, which grow
+        // over a long-lived session; the limit is enforced by a termination callback.
+        .time_limit(f64::INFINITY)
+        .iterative_refinement_enable(s.iterative_refinement)
+        .build()
+        .map_err(|e| Error::Solver(e.to_string()))
+}
+
+fn weights(lay: &Layout, s: &MpcSettings) -> Vec<f64> {
+    let mut w = vec![1.0; lay.n];
+    for i in 1..=lay.n_steps {
+        for j in 0..NX {
+            let term = if i == lay.n_steps { s.q_terminal[j] } else { 0.0 };
+            w[lay.xcol(i, j)] = s.q[j] + term;
+        }
+    }
+    for i in 0..lay.n_steps {
+        for j in 0..lay.nu {
+            w[lay.ucol(i, j)] = s.r[j];
+        }
+    }
+    w
+}
+
+impl Session {
+    /// Builds the pattern and the solver, equilibrated on the all-sticking problem at
+    /// `t = 0` with zero error (every row then has its typical magnitude).
+    pub fn new(model: Model, track: &Track, s: &MpcSettings) -> Result<Self, Error> {
+        let mut asm = Assembly::new(model, s);
+        let lay = asm.lay;
+        asm.prepare(track, 0.0, &nominal(&model, track, 0.0).0);
+        asm.set_schedule(&Schedule::STICK);
+
+        let mut trip: Vec<(usize, usize)> = Vec::new();
+        asm.emit_a(|r, c, _| trip.push((c, r)));
+        let mut order: Vec<usize> = (0..trip.len()).collect();
+        order.sort_by_key(|&k| trip[k]);
+        let mut perm = vec![0; trip.len()];
+        let mut a_colptr = vec![0usize; lay.n + 1];
+        let mut a_rowval = Vec::with_capacity(trip.len());
+        for (pos, &k) in order.iter().enumerate() {
+            perm[k] = pos;
+            let (c, r) = trip[k];
+            assert!(r < lay.m() && c < lay.n, "entry outside the matrix");
+            a_colptr[c + 1] += 1;
+            a_rowval.push(r);
+        }
+        assert!(order.windows(2).all(|w| trip[w[0]] != trip[w[1]]), "duplicate structural entry in A");
+        for c in 0..lay.n {
+            a_colptr[c + 1] += a_colptr[c];
+        }
+
+        let w = weights(&lay, s);
+        let p = CscMatrix::new(
+            lay.n,
+            lay.n,
+            (0..=lay.n).collect(),
+            (0..lay.n).collect(),
+            w.iter().map(|v| 2.0 * v).collect(),
+        );
+        let cones = [SupportedConeT::ZeroConeT(lay.n_eq), SupportedConeT::NonnegativeConeT(lay.n_in)];
+        let nnz = trip.len();
+        let mut out_a = vec![0.0; nnz];
+        {
+            let mut k = 0;
+            asm.emit_a(|_, _, v| {
+                out_a[perm[k]] = v;
+                k += 1;
+            });
+        }
+        let mut b = vec![0.0; lay.m()];
+        asm.fill_b(&mut b);
+        let clarabel = clarabel_settings(s)?;
+        let a = CscMatrix::new(lay.m(), lay.n, a_colptr.clone(), a_rowval.clone(), out_a.clone());
+        let mut solver = DefaultSolver::new(&p, &vec![0.0; lay.n], &a, &b, &cones, clarabel.clone())
+            .map_err(|e| Error::Solver(e.to_string()))?;
+        if !solver.is_data_update_allowed() {
+            return Err(Error::Solver("clarabel modified the problem structure; data updates unavailable".into()));
+        }
+        let deadline = Arc::new(AtomicU64::new(u64::MAX));
+        let epoch = Instant::now();
+        {
+            let deadline = Arc::clone(&deadline);
+            solver.set_termination_callback(move |_| {
+                let d = deadline.load(Ordering::Relaxed);
+                d != u64::MAX && epoch.elapsed().as_nanos() as u64 > d
+            });
+        }
+        Ok(Self {
+            asm,
+            a_colptr,
+            a_rowval,
+            a_nz: out_a,
+            perm,
+            b,
+            p,
+            cones,
+            weights: w,
+            mode_cost: s.mode_cost,
+            solver,
+            clarabel,
+            time_limit_ns: s.time_limit.map(|t| (t * 1e9) as u64),
+            deadline,
+            epoch,
+        })
+    }
+
+    /// Applies changed (non-structural) settings: weights, step, tolerances, limits.
+    pub fn update_settings(&mut self, s: &MpcSettings) -> Result<(), Error> {
+        let clarabel = clarabel_settings(s)?;
+        self.solver.update_settings(clarabel.clone()).map_err(|e| Error::Solver(e.to_string()))?;
+        self.clarabel = clarabel;
+        self.weights = weights(&self.asm.lay, s);
+        for (pv, w) in self.p.nzval.iter_mut().zip(&self.weights) {
+            *pv = 2.0 * w;
+        }
+        self.solver.update_P(&self.p.nzval).map_err(|e| Error::Solver(e.to_string()))?;
+        self.mode_cost = s.mode_cost;
+        self.asm.h = s.step;
+        self.time_limit_ns = s.time_limit.map(|t| (t * 1e9) as u64);
+        Ok(())
+    }
+
+    /// Evaluates the nominal along the horizon and `x̄_0`.
+    pub fn prepare(&mut self, track: &Track, t: f64, x: &State) {
+        self.asm.prepare(track, t, x);
+    }
+
+    fn write_data(&mut self, schedule: &Schedule) {
+        self.asm.set_schedule(schedule);
+        let (a_nz, perm) = (&mut self.a_nz, &self.perm);
+        let mut k = 0;
+        self.asm.emit_a(|_, _, v| {
+            a_nz[perm[k]] = v;
+            k += 1;
+        });
+        self.asm.fill_b(&mut self.b);
+    }
+
+    /// Solves the prepared problem for `schedule` with the in-place update path.
+    pub fn solve(&mut self, schedule: &Schedule) -> QpOutcome {
+        self.write_data(schedule);
+        if self.solver.update_A(&self.a_nz).is_err() || self.solver.update_b(&self.b).is_err() {
+            return failed(SolveStatus::NumericalError, 0);
+        }
+        let d = match self.time_limit_ns {
+            Some(lim) => (self.epoch.elapsed().as_nanos() as u64).saturating_add(lim),
+            None => u64::MAX,
+        };
+        self.deadline.store(d, Ordering::Relaxed);
+        self.solver.solve();
+        let status = SolveStatus::from_clarabel(self.solver.solution.status);
+        let iters = self.solver.solution.iterations;
+        self.outcome(status, iters, schedule)
+    }
+
+    /// Solves the prepared problem for `schedule` with a freshly constructed solver (the
+    /// reference path: same data, new equilibration). The session's solution is untouched.
+    pub fn solve_fresh(&mut self, schedule: &Schedule) -> (QpOutcome, Vec<f64>) {
+        self.write_data(schedule);
+        let a = CscMatrix::new(
+            self.asm.lay.m(),
+            self.asm.lay.n,
+            self.a_colptr.clone(),
+            self.a_rowval.clone(),
+            self.a_nz.clone(),
+        );
+        let q = vec![0.0; self.asm.lay.n];
+        let Ok(mut solver) = DefaultSolver::new(&self.p, &q, &a, &self.b, &self.cones, self.clarabel.clone()) else {
+            return (failed(SolveStatus::NumericalError, 0), vec![]);
+        };
+        solver.solve();
+        let status = SolveStatus::from_clarabel(solver.solution.status);
+        let z = std::mem::take(&mut solver.solution.x);
+        let out = self.outcome_from(status, solver.solution.iterations, schedule, &z);
+        (out, z)
+    }
+
+    fn outcome(&self, status: SolveStatus, iters: u32, schedule: &Schedule) -> QpOutcome {
+        self.outcome_from(status, iters, schedule, &self.solver.solution.x)
+    }
+
+    fn outcome_from(&self, status: SolveStatus, iters: u32, schedule: &Schedule, z: &[f64]) -> QpOutcome {
+        if !status.is_ok() {
+            return failed(status, iters);
+        }
+        let lay = &self.asm.lay;
+        let n_cost = lay.n_steps * (NX + lay.nu);
+        let qp: f64 = z[..n_cost].iter().zip(&self.weights).map(|(v, w)| w * v * v).sum();
+        let mut u0 = self.asm.us[0];
+        for j in 0..lay.nu {
+            u0[j] += z[lay.ucol(0, j)];
+        }
+        if !qp.is_finite() || u0.iter().any(|v| !v.is_finite()) {
+            return failed(SolveStatus::NumericalError, iters);
+        }
+        QpOutcome {
+            status,
+            qp_objective: qp,
+            objective: qp + schedule.mode_cost(&self.mode_cost),
+            u0,
+            iterations: iters,
+        }
+    }
+
+    /// The primal solution of the last in-place solve.
+    pub fn solution(&self) -> &[f64] {
+        &self.solver.solution.x
+    }
+}
+
+fn failed(status: SolveStatus, iterations: u32) -> QpOutcome {
+    QpOutcome { status, qp_objective: f64::INFINITY, objective: f64::INFINITY, u0: [0.0; MAX_NU], iterations }
+}

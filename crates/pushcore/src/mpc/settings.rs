@@ -1,0 +1,313 @@
+//! Settings of the convex MPC (SPEC §5-6 weights, horizon, solver tolerances).
+
+use super::schedule::{Schedule, N_SEGMENTS};
+use crate::error::SettingsError;
+use crate::model::{Mode, PusherKind, NX};
+use serde::{Deserialize, Serialize};
+
+/// Settings of [`Mpc`](super::Mpc). `Default` and [`MpcSettings::paper`] give the paper's
+/// values (SPEC §5-6). A partial JSON/TOML document fills the missing fields from
+/// `MpcSettings::paper(pusher)` of the document's `pusher` (point if absent), so a line
+/// pusher document does not silently get the point pusher's weights; unknown keys are errors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(from = "PartialMpcSettings")]
+pub struct MpcSettings {
+    /// Which pusher the weights are for; must match the model. Fixed after construction.
+    pub pusher: PusherKind,
+    /// Horizon length `N` [steps]. Fixed after construction.
+    pub horizon: usize,
+    /// Discretisation step `h` [s].
+    pub step: f64,
+    /// Steps per segment; they must sum to `horizon`. Fixed after construction.
+    pub segments: [usize; N_SEGMENTS],
+    /// Diagonal of the stage state weight `Q` (on `[x, y, θ, p]` errors, SI units).
+    pub q: [f64; NX],
+    /// Diagonal of the terminal weight `Q_N`, added to `Q` on the last state.
+    pub q_terminal: [f64; NX],
+    /// Diagonal of the input weight `R`; length `nu` (3 point, 5 line), all `> 0`.
+    pub r: Vec<f64>,
+    /// Mode cost `W_m` of a non-sticking segment `m` (SPEC §6), `>= 0`.
+    pub mode_cost: [f64; N_SEGMENTS],
+    /// The family-of-modes schedules, tried in order (no relaxed segments). The
+    /// family-of-modes controller takes the best of them; every controller falls back to
+    /// them when its own schedule fails. May be empty (then failures stop safely).
+    pub family: Vec<Schedule>,
+    /// Clarabel `tol_gap_abs` (absolute duality gap) [-].
+    pub tol_gap_abs: f64,
+    /// Clarabel `tol_gap_rel` (relative duality gap) [-].
+    pub tol_gap_rel: f64,
+    /// Clarabel `tol_feas` (relative primal/dual residual) [-].
+    pub tol_feas: f64,
+    /// Clarabel `tol_infeas_abs` (absolute infeasibility certificate) [-].
+    pub tol_infeas_abs: f64,
+    /// Clarabel `tol_infeas_rel` (relative infeasibility certificate) [-].
+    pub tol_infeas_rel: f64,
+    /// Clarabel's iterative refinement of every KKT solve. Off by default: on these small,
+    /// well-scaled QPs it did not change any status or constraint violation measurably
+    /// (violations stay below 1e-9, the fresh-solver objectives agree to 1e-7 relative),
+    /// and turning it off makes each solve 2-2.5x faster.
+    pub iterative_refinement: bool,
+    /// Interior-point iteration limit per QP.
+    pub max_iter: u32,
+    /// Wall-clock limit per QP solve [s]; `None` = no limit.
+    pub time_limit: Option<f64>,
+}
+
+/// The family-of-modes default (after Hogan & Rodriguez, WAFR 2016): all sticking, and
+/// sliding left / right in the first one or two segments with sticking after. Sliding early
+/// is what recovers a tangential or angular error; the later segments stick so the slider
+/// returns to the nominal sticking contact.
+pub fn default_family() -> Vec<Schedule> {
+    let (s, l, r) = (Mode::Stick, Mode::SlideLeft, Mode::SlideRight);
+    let rest = [s; N_SEGMENTS];
+    let mut one_l = rest;
+    one_l[0] = l;
+    let mut one_r = rest;
+    one_r[0] = r;
+    let mut two_l = one_l;
+    two_l[1] = l;
+    let mut two_r = one_r;
+    two_r[1] = r;
+    vec![
+        Schedule::STICK,
+        Schedule::from_modes(one_l),
+        Schedule::from_modes(one_r),
+        Schedule::from_modes(two_l),
+        Schedule::from_modes(two_r),
+    ]
+}
+
+impl MpcSettings {
+    /// The paper's settings for `pusher` (SPEC §5): `N = 35`, `h = 0.03`, segments
+    /// `{1,5,5,5,5,5,5,4}`, the weights of SPEC §5, `W = 0.1 (0,3,1,1,1,0,0,0)`, the
+    /// [`default_family`], and solver tolerances of 1e-8: the exact search (SPEC §6) resolves
+    /// ties at `1e-6 |opt| + 1e-9`, so objectives must be accurate well below that (looser
+    /// tolerances of 1e-6 save only about 20% of the iterations).
+    pub fn paper(pusher: PusherKind) -> Self {
+        let (q, q_terminal, r) = match pusher {
+            PusherKind::Point => ([30.0, 30.0, 1.0, 0.0], [6000.0, 6000.0, 200.0, 0.0], vec![0.5, 0.5, 0.005]),
+            PusherKind::Line => {
+                ([10.0, 10.0, 10.0, 1.0], [2000.0, 2000.0, 2000.0, 200.0], vec![1.0, 1.0, 1.0, 1.0, 0.01])
+            }
+        };
+        Self {
+            pusher,
+            horizon: 35,
+            step: 0.03,
+            segments: [1, 5, 5, 5, 5, 5, 5, 4],
+            q,
+            q_terminal,
+            r,
+            mode_cost: [0.0, 0.3, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0],
+            family: default_family(),
+            tol_gap_abs: 1e-8,
+            tol_gap_rel: 1e-8,
+            tol_feas: 1e-8,
+            tol_infeas_abs: 1e-8,
+            tol_infeas_rel: 1e-8,
+            iterative_refinement: false,
+            max_iter: 100,
+            time_limit: None,
+        }
+    }
+
+    /// Parses a JSON document (partial documents fill in from [`MpcSettings::paper`]) and
+    /// validates it.
+    pub fn from_json(s: &str) -> Result<Self, SettingsError> {
+        let out: Self = serde_json::from_str(s).map_err(|e| SettingsError::Parse(e.to_string()))?;
+        out.validate()?;
+        Ok(out)
+    }
+
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        if self.horizon == 0 || self.horizon > 10_000 {
+            return Err(SettingsError::Invalid {
+                name: "mpc.horizon",
+                value: self.horizon as f64,
+                reason: "must be in 1..=10000",
+            });
+        }
+        if !(self.step.is_finite() && self.step > 0.0) {
+            return Err(SettingsError::Invalid {
+                name: "mpc.step",
+                value: self.step,
+                reason: "must be finite and > 0",
+            });
+        }
+        if self.segments.contains(&0) {
+            return Err(SettingsError::Other { name: "mpc.segments", reason: "every segment needs at least one step" });
+        }
+        if self.segments.iter().sum::<usize>() != self.horizon {
+            return Err(SettingsError::Other {
+                name: "mpc.segments",
+                reason: "segment lengths must sum to the horizon",
+            });
+        }
+        for (name, w) in [("mpc.q", &self.q), ("mpc.q_terminal", &self.q_terminal)] {
+            nonneg(name, w)?;
+        }
+        if self.r.len() != self.pusher.nu() {
+            return Err(SettingsError::Other { name: "mpc.r", reason: "needs one weight per input (3 point, 5 line)" });
+        }
+        for &v in &self.r {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SettingsError::Invalid {
+                    name: "mpc.r",
+                    value: v,
+                    reason: "input weights must be finite and > 0",
+                });
+            }
+        }
+        nonneg("mpc.mode_cost", &self.mode_cost)?;
+        if self.family.iter().any(Schedule::has_relaxed) {
+            return Err(SettingsError::Other {
+                name: "mpc.family",
+                reason: "family schedules cannot have relaxed segments",
+            });
+        }
+        for (name, v) in [
+            ("mpc.tol_gap_abs", self.tol_gap_abs),
+            ("mpc.tol_gap_rel", self.tol_gap_rel),
+            ("mpc.tol_feas", self.tol_feas),
+            ("mpc.tol_infeas_abs", self.tol_infeas_abs),
+            ("mpc.tol_infeas_rel", self.tol_infeas_rel),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v < 1.0) {
+                return Err(SettingsError::Invalid { name, value: v, reason: "tolerances must lie in (0, 1)" });
+            }
+        }
+        if self.max_iter == 0 {
+            return Err(SettingsError::Invalid { name: "mpc.max_iter", value: 0.0, reason: "must be >= 1" });
+        }
+        if let Some(t) = self.time_limit {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(SettingsError::Invalid {
+                    name: "mpc.time_limit",
+                    value: t,
+                    reason: "must be finite and > 0 (or absent for no limit)",
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks `self` as a replacement of `prev` in a running controller: valid, and the
+    /// fields that fix the QP's structure (pusher, horizon, segments) unchanged.
+    pub fn validate_as_update(&self, prev: &MpcSettings) -> Result<(), SettingsError> {
+        self.validate()?;
+        if self.pusher != prev.pusher {
+            return Err(SettingsError::Fixed("mpc.pusher"));
+        }
+        if self.horizon != prev.horizon {
+            return Err(SettingsError::Fixed("mpc.horizon"));
+        }
+        if self.segments != prev.segments {
+            return Err(SettingsError::Fixed("mpc.segments"));
+        }
+        Ok(())
+    }
+}
+
+impl Default for MpcSettings {
+    fn default() -> Self {
+        Self::paper(PusherKind::Point)
+    }
+}
+
+fn nonneg(name: &'static str, w: &[f64]) -> Result<(), SettingsError> {
+    for &v in w {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(SettingsError::Invalid { name, value: v, reason: "weights must be finite and >= 0" });
+        }
+    }
+    Ok(())
+}
+
+/// The serialised form: every field optional, filled from `MpcSettings::paper(pusher)`.
+#[derive(Deserialize)]
+#[serde(default, deny_unknown_fields)]
+#[derive(Default)]
+struct PartialMpcSettings {
+    pusher: Option<PusherKind>,
+    horizon: Option<usize>,
+    step: Option<f64>,
+    segments: Option<[usize; N_SEGMENTS]>,
+    q: Option<[f64; NX]>,
+    q_terminal: Option<[f64; NX]>,
+    r: Option<Vec<f64>>,
+    mode_cost: Option<[f64; N_SEGMENTS]>,
+    family: Option<Vec<Schedule>>,
+    tol_gap_abs: Option<f64>,
+    tol_gap_rel: Option<f64>,
+    tol_feas: Option<f64>,
+    tol_infeas_abs: Option<f64>,
+    tol_infeas_rel: Option<f64>,
+    iterative_refinement: Option<bool>,
+    max_iter: Option<u32>,
+    time_limit: Option<f64>,
+}
+
+impl From<PartialMpcSettings> for MpcSettings {
+    fn from(p: PartialMpcSettings) -> Self {
+        let d = MpcSettings::paper(p.pusher.unwrap_or(PusherKind::Point));
+        MpcSettings {
+            pusher: d.pusher,
+            horizon: p.horizon.unwrap_or(d.horizon),
+            step: p.step.unwrap_or(d.step),
+            segments: p.segments.unwrap_or(d.segments),
+            q: p.q.unwrap_or(d.q),
+            q_terminal: p.q_terminal.unwrap_or(d.q_terminal),
+            r: p.r.unwrap_or(d.r),
+            mode_cost: p.mode_cost.unwrap_or(d.mode_cost),
+            family: p.family.unwrap_or(d.family),
+            tol_gap_abs: p.tol_gap_abs.unwrap_or(d.tol_gap_abs),
+            tol_gap_rel: p.tol_gap_rel.unwrap_or(d.tol_gap_rel),
+            tol_feas: p.tol_feas.unwrap_or(d.tol_feas),
+            tol_infeas_abs: p.tol_infeas_abs.unwrap_or(d.tol_infeas_abs),
+            tol_infeas_rel: p.tol_infeas_rel.unwrap_or(d.tol_infeas_rel),
+            iterative_refinement: p.iterative_refinement.unwrap_or(d.iterative_refinement),
+            max_iter: p.max_iter.unwrap_or(d.max_iter),
+            time_limit: p.time_limit.or(d.time_limit),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_values_validate_and_round_trip() {
+        for kind in [PusherKind::Point, PusherKind::Line] {
+            let s = MpcSettings::paper(kind);
+            s.validate().unwrap();
+            let text = serde_json::to_string(&s).unwrap();
+            assert_eq!(MpcSettings::from_json(&text).unwrap(), s);
+        }
+    }
+
+    #[test]
+    fn partial_documents_fill_from_the_pusher() {
+        let s = MpcSettings::from_json(r#"{"pusher": "line", "max_iter": 30}"#).unwrap();
+        assert_eq!(s.r.len(), 5);
+        assert_eq!(s.max_iter, 30);
+        assert!(MpcSettings::from_json(r#"{"max_itr": 30}"#).is_err());
+        assert!(MpcSettings::from_json(r#"{"family": ["0000000*"]}"#).is_err());
+        assert!(MpcSettings::from_json(r#"{"horizon": 30}"#).is_err());
+    }
+
+    #[test]
+    fn fixed_fields_are_rejected_on_update() {
+        let a = MpcSettings::paper(PusherKind::Point);
+        let mut b = a.clone();
+        b.q[0] = 1.0;
+        b.max_iter = 20;
+        assert!(b.validate_as_update(&a).is_ok());
+        let mut c = a.clone();
+        c.segments = [5, 1, 5, 5, 5, 5, 5, 4];
+        assert_eq!(c.validate_as_update(&a), Err(SettingsError::Fixed("mpc.segments")));
+        let line = MpcSettings::paper(PusherKind::Line);
+        assert!(line.validate_as_update(&a).is_err());
+    }
+}

@@ -1,0 +1,148 @@
+//! No allocation in the control path after construction.
+//!
+//! A counting global allocator counts allocations (and bytes) while a flag is set.
+//! Clarabel 0.11.1 allocates one small block in every `solve()`: `DefaultInfo::reset`
+//! resets its "solve" timer, which clears that timer's child map, dropping the
+//! "IP iteration" timer together with its own child map; the first sub-timer started in the
+//! next solve allocates that map again (hashbrown, 4 buckets). No setting avoids it
+//! (timers are unconditional), so the test measures Clarabel's share on a bare
+//! Clarabel problem and asserts that the controller allocates exactly
+//! `qp_solves × (Clarabel's per-solve allocations)`, i.e. nothing of its own.
+
+mod common;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
+use pushcore::mpc::{Mpc, Schedule};
+use pushcore::{nominal, PusherKind, Track};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+struct Counting;
+
+static ON: AtomicBool = AtomicBool::new(false);
+static COUNT: AtomicUsize = AtomicUsize::new(0);
+static BYTES: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if ON.load(Ordering::Relaxed) {
+            COUNT.fetch_add(1, Ordering::Relaxed);
+            BYTES.fetch_add(l.size(), Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
+        if ON.load(Ordering::Relaxed) {
+            COUNT.fetch_add(1, Ordering::Relaxed);
+            BYTES.fetch_add(l.size(), Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc_zeroed(l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, new: usize) -> *mut u8 {
+        if ON.load(Ordering::Relaxed) {
+            COUNT.fetch_add(1, Ordering::Relaxed);
+            BYTES.fetch_add(new, Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(p, l, new) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations and bytes while running `f`. Only this thread allocates during the tests
+/// below (they run in one test function, so the harness is idle).
+fn counted<R>(f: impl FnOnce() -> R) -> (R, usize, usize) {
+    COUNT.store(0, Ordering::SeqCst);
+    BYTES.store(0, Ordering::SeqCst);
+    ON.store(true, Ordering::SeqCst);
+    let r = f();
+    ON.store(false, Ordering::SeqCst);
+    (r, COUNT.load(Ordering::SeqCst), BYTES.load(Ordering::SeqCst))
+}
+
+/// Clarabel's own allocations per `solve()` on a bare two-variable QP, in steady state.
+fn clarabel_per_solve() -> (usize, usize) {
+    let p = CscMatrix::new(2, 2, vec![0, 1, 2], vec![0, 1], vec![2.0, 2.0]);
+    let a = CscMatrix::new(2, 2, vec![0, 1, 2], vec![0, 1], vec![-1.0, -1.0]);
+    let settings = DefaultSettingsBuilder::default().verbose(false).presolve_enable(false).build().unwrap();
+    let cones = [SupportedConeT::NonnegativeConeT(2)];
+    let mut s = DefaultSolver::new(&p, &[1.0, -1.0], &a, &[1.0, 1.0], &cones, settings).unwrap();
+    s.solve();
+    let runs = 20;
+    let ((), n, bytes) = counted(|| {
+        for _ in 0..runs {
+            s.solve();
+        }
+    });
+    assert_eq!(n % runs, 0, "Clarabel's per-solve allocations vary: {n} in {runs}");
+    (n / runs, bytes / runs)
+}
+
+#[test]
+fn control_steps_do_not_allocate() {
+    let (per_solve, per_solve_bytes) = clarabel_per_solve();
+    println!("clarabel: {per_solve} allocation(s), {per_solve_bytes} bytes per solve()");
+    assert!(per_solve <= 1, "Clarabel allocates more than expected");
+
+    let schedules = [
+        Schedule::STICK,
+        Schedule::parse("10000000").unwrap(),
+        Schedule::parse("21100000").unwrap(),
+        Schedule::parse("*0000000").unwrap(),
+        Schedule::parse("02200111").unwrap(),
+        Schedule::RELAXED,
+    ];
+    for kind in [PusherKind::Point, PusherKind::Line] {
+        let mut c = Mpc::paper(kind).unwrap();
+        let track = Track::paper();
+        let dt = 0.004;
+        let (mut x, _) = nominal(c.model(), &track, 0.0);
+        x[1] += 0.02;
+        x[2] += 0.1;
+        // Warm-up outside the count: the first solve creates Clarabel's timer tree.
+        c.step_sticking(0.0, &x).unwrap();
+
+        let steps = 1200;
+        let ((solves, fallbacks), n, bytes) = counted(|| {
+            let (mut solves, mut fallbacks) = (0usize, 0usize);
+            for k in 0..steps {
+                let t = k as f64 * dt;
+                let r = match k % 8 {
+                    6 => c.step_family(t, &x).unwrap(),
+                    7 => c.step_sticking(t, &x).unwrap(),
+                    _ => c.step(t, &x, &schedules[k % schedules.len()]).unwrap(),
+                };
+                solves += r.qp_solves as usize;
+                fallbacks += usize::from(r.fallback != pushcore::Fallback::None);
+                let u0 = r.u0;
+                // The exact search's inner call, at the same (t, x).
+                solves += 1;
+                let q = c.solve_qp(t, &x, &schedules[(k + 3) % schedules.len()]).unwrap();
+                assert!(!q.objective.is_nan());
+                // Close the loop on the controller's own model (Euler), clipped to the face.
+                x += dt * c.model().f(&x, &u0);
+                let pm = c.model().p_max();
+                x[3] = x[3].clamp(-pm, pm);
+            }
+            (solves, fallbacks)
+        });
+        println!(
+            "{kind:?}: {steps} steps, {solves} QP solves ({fallbacks} fallbacks): \
+             {n} allocations, {bytes} bytes"
+        );
+        assert_eq!(
+            (n, bytes),
+            (solves * per_solve, solves * per_solve_bytes),
+            "the controller allocates beyond Clarabel's per-solve share"
+        );
+    }
+}
