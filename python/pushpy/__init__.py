@@ -8,8 +8,12 @@ package adds the command line, lap drivers and plots.
 
 from pushpy import _native
 from pushpy._native import (
+    HybridMpc,
     InputError,
+    LearnedMpc,
     LinePusher,
+    Mpc,
+    MpcResult,
     Plant,
     PointPusher,
     PushError,
@@ -24,6 +28,10 @@ from pushpy._native import (
 __version__: str = _native.__version__
 
 __all__ = [
+    "HybridMpc",
+    "LearnedMpc",
+    "Mpc",
+    "MpcResult",
     "InputError",
     "LinePusher",
     "Plant",

@@ -110,7 +110,8 @@ impl<'py> FloatArray<'py> {
         match v.shape() {
             [m] if *m == n => Ok((finite(what, v.iter().copied().collect())?, 1, false)),
             [k, m] if *m == n => {
-                let flat: Vec<f64> = v.to_shape(IxDyn(&[k * n])).map(|a| a.iter().copied().collect()).unwrap_or_default();
+                let flat: Vec<f64> =
+                    v.to_shape(IxDyn(&[k * n])).map(|a| a.iter().copied().collect()).unwrap_or_default();
                 Ok((finite(what, flat)?, *k, true))
             }
             s => Err(input_err(format!("{what} must have shape ({n},) or (k, {n}), got {s:?}"))),

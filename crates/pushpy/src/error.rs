@@ -36,7 +36,11 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     })?;
     m.add("SettingsError", s.bind(py))?;
     let i = INPUT_ERROR.get_or_try_init(py, || {
-        value_error_subclass(py, "InputError", "A state, input or array argument is invalid (NaN, wrong shape, off the face).")
+        value_error_subclass(
+            py,
+            "InputError",
+            "A state, input or array argument is invalid (NaN, wrong shape, off the face).",
+        )
     })?;
     m.add("InputError", i.bind(py))?;
     Ok(())

@@ -4,6 +4,7 @@
 mod convert;
 mod error;
 mod model;
+mod mpc;
 mod plant;
 mod track;
 
@@ -17,6 +18,10 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::PyLinePusher>()?;
     m.add_class::<track::PyTrack>()?;
     m.add_class::<plant::PyPlant>()?;
+    m.add_class::<mpc::PyMpc>()?;
+    m.add_class::<mpc::PyMpcResult>()?;
+    m.add_class::<mpc::PyHybridMpc>()?;
+    m.add_class::<mpc::PyLearnedMpc>()?;
     m.add_function(wrap_pyfunction!(plant::resolve_velocity, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

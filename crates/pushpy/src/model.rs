@@ -183,22 +183,42 @@ macro_rules! pusher_class {
             }
 
             /// `f(x, u)`; rows of `x` (4) and `u` (nu) may be stacked.
-            fn f<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+            fn f<'py>(
+                &self,
+                py: Python<'py>,
+                x: &Bound<'py, PyAny>,
+                u: &Bound<'py, PyAny>,
+            ) -> PyResult<Bound<'py, PyAny>> {
                 ModelOps(&self.inner).map_rows(py, x, u, |m, x, u| m.f(x, u).into())
             }
 
             /// Body twist `t = A w`.
-            fn twist<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+            fn twist<'py>(
+                &self,
+                py: Python<'py>,
+                x: &Bound<'py, PyAny>,
+                u: &Bound<'py, PyAny>,
+            ) -> PyResult<Bound<'py, PyAny>> {
                 ModelOps(&self.inner).map_rows(py, x, u, |m, x, u| m.twist(x[3], u).into())
             }
 
             /// Body wrench `w`.
-            fn wrench<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+            fn wrench<'py>(
+                &self,
+                py: Python<'py>,
+                x: &Bound<'py, PyAny>,
+                u: &Bound<'py, PyAny>,
+            ) -> PyResult<Bound<'py, PyAny>> {
                 ModelOps(&self.inner).map_rows(py, x, u, |m, x, u| m.wrench(x[3], u).into())
             }
 
             /// World pusher velocity `[v_x, v_y, ω]` implied by `(x, u)`.
-            fn pusher_velocity<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+            fn pusher_velocity<'py>(
+                &self,
+                py: Python<'py>,
+                x: &Bound<'py, PyAny>,
+                u: &Bound<'py, PyAny>,
+            ) -> PyResult<Bound<'py, PyAny>> {
                 ModelOps(&self.inner).map_rows(py, x, u, |m, x, u| m.pusher_velocity(x, u).into())
             }
 
@@ -222,7 +242,13 @@ macro_rules! pusher_class {
 
             /// Nominal sticking `(p*, u*)` for speed `v` and path curvature `kappa`.
             #[pyo3(signature = (speed, curvature, curvature_rate = 0.0))]
-            fn nominal_input<'py>(&self, py: Python<'py>, speed: f64, curvature: f64, curvature_rate: f64) -> PushResult<(f64, Bound<'py, PyArray1<f64>>)> {
+            fn nominal_input<'py>(
+                &self,
+                py: Python<'py>,
+                speed: f64,
+                curvature: f64,
+                curvature_rate: f64,
+            ) -> PushResult<(f64, Bound<'py, PyArray1<f64>>)> {
                 for (n, v) in [("speed", speed), ("curvature", curvature), ("curvature_rate", curvature_rate)] {
                     pushcore::error::check_finite(if n == "speed" { "speed" } else { "curvature" }, v)?;
                 }
@@ -238,7 +264,12 @@ macro_rules! pusher_class {
 }
 
 pusher_class!(PyPointPusher, "PointPusher", PusherKind::Point, "A point pusher on a slider (SPEC case A).");
-pusher_class!(PyLinePusher, "LinePusher", PusherKind::Line, "A line pusher (two rigid contacts) on a slider (SPEC case B).");
+pusher_class!(
+    PyLinePusher,
+    "LinePusher",
+    PusherKind::Line,
+    "A line pusher (two rigid contacts) on a slider (SPEC case B)."
+);
 
 /// Extracts the model of a `PointPusher` or `LinePusher` argument.
 pub fn model_arg(obj: &Bound<'_, PyAny>) -> PyResult<Model> {

@@ -65,7 +65,11 @@ impl PyPlant {
     /// pusher flush on the face at `p`.
     #[new]
     #[pyo3(signature = (x0, pusher = None, **kwargs))]
-    fn new(x0: &Bound<'_, PyAny>, pusher: Option<&Bound<'_, PyAny>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+    fn new(
+        x0: &Bound<'_, PyAny>,
+        pusher: Option<&Bound<'_, PyAny>>,
+        kwargs: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
         let x = FloatArray::new(x0, "x0")?.vector("x0", 4)?;
         if let Some(k) = kwargs {
             for key in ["slider", "pusher"] {
@@ -155,8 +159,9 @@ pub fn resolve_velocity<'py>(
     let model = model_arg(pusher)?;
     let xs = FloatArray::new(x, "x")?.vector("x", 4)?;
     let vs = FloatArray::new(v, "v")?.vector("v", 3)?;
-    let r = core_resolve(&model, &State::from_column_slice(&xs), &pushcore::nalgebra::Vector3::new(vs[0], vs[1], vs[2]))
-        .map_err(|e| crate::error::PushErr(e.into()))?;
+    let r =
+        core_resolve(&model, &State::from_column_slice(&xs), &pushcore::nalgebra::Vector3::new(vs[0], vs[1], vs[2]))
+            .map_err(|e| crate::error::PushErr(e.into()))?;
     let d = PyDict::new(py);
     d.set_item("twist", PyArray1::from_slice(py, r.twist.as_slice()))?;
     d.set_item("pdot", r.pdot)?;

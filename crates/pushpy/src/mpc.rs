@@ -1,0 +1,397 @@
+//! `Mpc`, `HybridMpc`, `LearnedMpc`: conversions around `pushcore::mpc`, `hybrid` and
+//! `classifier`. Solves run with the GIL released.
+
+use crate::convert::{to_json, times, FloatArray};
+use crate::error::{input_err, settings_err, PushErr};
+use crate::model::model_arg;
+use crate::track::PyTrack;
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use pushcore::classifier::{features, mirror_features, mirrors_at, Classifier};
+use pushcore::hybrid::{HybridMpc, HybridSolution, SearchSettings};
+use pushcore::mlp::{Expect, Mlp};
+use pushcore::mpc::{Fallback, Mpc, MpcSettings, QpOutcome, Schedule, SolveStatus, StepResult};
+use pushcore::{Model, State, Track};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+fn status_name(s: SolveStatus) -> &'static str {
+    match s {
+        SolveStatus::Solved => "solved",
+        SolveStatus::AlmostSolved => "almost_solved",
+        SolveStatus::Infeasible => "infeasible",
+        SolveStatus::MaxIterations => "max_iterations",
+        SolveStatus::TimeLimit => "time_limit",
+        SolveStatus::NumericalError => "numerical_error",
+    }
+}
+
+fn fallback_name(f: Fallback) -> String {
+    match f {
+        Fallback::None => "none".into(),
+        Fallback::FamilyOfModes(k) => format!("family_of_modes[{k}]"),
+        Fallback::SafeStop => "safe_stop".into(),
+    }
+}
+
+/// Parses a schedule: a string of 8 characters from "012*" or a sequence of 8 ints.
+pub fn schedule_arg(obj: &Bound<'_, PyAny>) -> PyResult<Schedule> {
+    if let Ok(s) = obj.extract::<String>() {
+        return Schedule::parse(&s).map_err(|e| input_err(e.to_string()));
+    }
+    let v: Vec<i64> = obj.extract().map_err(|_| input_err("schedule must be a string like \"00120000\" or 8 ints"))?;
+    let b: Vec<u8> = v
+        .iter()
+        .map(|&x| u8::try_from(x).map_err(|_| input_err(format!("schedule entries must be 0, 1 or 2, got {x}"))))
+        .collect::<PyResult<_>>()?;
+    Schedule::from_label_slice(&b).map_err(|e| input_err(e.to_string()))
+}
+
+fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<MpcSettings> {
+    let mut obj = match kwargs {
+        Some(k) => to_json(k.as_any())?,
+        None => serde_json::json!({}),
+    };
+    let map = obj.as_object_mut().ok_or_else(|| settings_err("settings must be keyword arguments"))?;
+    if map.contains_key("pusher") {
+        return Err(settings_err("pusher is given as the first argument"));
+    }
+    map.insert("pusher".into(), serde_json::Value::String(model.kind().name().into()));
+    MpcSettings::from_json(&obj.to_string()).map_err(|e| settings_err(e.to_string()))
+}
+
+fn state_arg(x: &Bound<'_, PyAny>) -> PyResult<State> {
+    Ok(State::from_column_slice(&FloatArray::new(x, "x")?.vector("x", 4)?))
+}
+
+fn track_arg(track: Option<PyRef<'_, PyTrack>>) -> Track {
+    track.map(|t| t.inner.clone()).unwrap_or_else(Track::paper)
+}
+
+fn outcome_dict<'py>(py: Python<'py>, o: &QpOutcome, nu: usize) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("objective", o.objective)?;
+    d.set_item("qp_objective", o.qp_objective)?;
+    d.set_item("status", status_name(o.status))?;
+    d.set_item("u0", PyArray1::from_slice(py, &o.u0[..nu]))?;
+    d.set_item("iterations", o.iterations)?;
+    Ok(d)
+}
+
+/// The result of one control step.
+#[pyclass(name = "MpcResult", module = "pushpy", frozen)]
+pub struct PyMpcResult {
+    #[pyo3(get)]
+    objective: f64,
+    #[pyo3(get)]
+    qp_objective: f64,
+    #[pyo3(get)]
+    status: &'static str,
+    #[pyo3(get)]
+    fallback: String,
+    #[pyo3(get)]
+    schedule_used: Option<String>,
+    #[pyo3(get)]
+    iterations: u32,
+    #[pyo3(get)]
+    qp_solves: u32,
+    #[pyo3(get)]
+    solve_time: f64,
+    u0: Vec<f64>,
+    command: [f64; 3],
+    states: Vec<Vec<f64>>,
+    inputs: Vec<Vec<f64>>,
+}
+
+impl PyMpcResult {
+    fn from_result(r: &StepResult, nu: usize) -> Self {
+        Self {
+            objective: r.objective,
+            qp_objective: r.qp_objective,
+            status: status_name(r.status),
+            fallback: fallback_name(r.fallback),
+            schedule_used: r.schedule_used.map(|s| s.to_string()),
+            iterations: r.iterations,
+            qp_solves: r.qp_solves,
+            solve_time: r.solve_time,
+            u0: r.u0[..nu].to_vec(),
+            command: [r.command[0], r.command[1], r.command[2]],
+            states: r.states().iter().map(|x| x.as_slice().to_vec()).collect(),
+            inputs: r.inputs().iter().map(|u| u[..nu].to_vec()).collect(),
+        }
+    }
+}
+
+#[pymethods]
+impl PyMpcResult {
+    /// Applied input `u_0`.
+    #[getter]
+    fn u0<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.u0)
+    }
+    /// World pusher velocity command `[vx, vy, ω]`.
+    #[getter]
+    fn command<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.command)
+    }
+    /// Predicted states `x_0..x_N` ((N+1) x 4).
+    #[getter]
+    fn states<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        PyArray2::from_vec2(py, &self.states).map_err(|e| input_err(e.to_string()))
+    }
+    /// Predicted inputs `u_0..u_{N-1}` (N x nu).
+    #[getter]
+    fn inputs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        PyArray2::from_vec2(py, &self.inputs).map_err(|e| input_err(e.to_string()))
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "MpcResult(status={}, objective={:.6}, fallback={}, schedule={:?}, iterations={}, solve_time={:.2e})",
+            self.status, self.objective, self.fallback, self.schedule_used, self.iterations, self.solve_time
+        )
+    }
+}
+
+/// The convex MPC of SPEC §5: `Mpc(pusher="point", track=Track.eight(), **settings)`.
+#[pyclass(name = "Mpc", module = "pushpy")]
+pub struct PyMpc {
+    inner: Mpc,
+}
+
+#[pymethods]
+impl PyMpc {
+    #[new]
+    #[pyo3(signature = (pusher = None, track = None, **kwargs))]
+    fn new(pusher: Option<&Bound<'_, PyAny>>, track: Option<PyRef<'_, PyTrack>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let model = match pusher {
+            Some(p) => model_arg(p)?,
+            None => Model::paper(pushcore::PusherKind::Point),
+        };
+        let settings = settings_arg(&model, kwargs)?;
+        Ok(Self { inner: Mpc::new(model, track_arg(track), settings).map_err(PushErr)? })
+    }
+
+    /// One control step with a given schedule (falls back to the family of modes, then a
+    /// safe stop).
+    fn step(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>, schedule: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
+        let (x, s) = (state_arg(x)?, schedule_arg(schedule)?);
+        let nu = self.inner.model().nu();
+        let inner = &mut self.inner;
+        py.detach(|| inner.step(t, &x, &s).map(|r| PyMpcResult::from_result(r, nu))).map_err(|e| PushErr(e.into()).into())
+    }
+
+    /// One step of the family-of-modes controller (best of `settings["family"]`).
+    fn step_family(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
+        let x = state_arg(x)?;
+        let nu = self.inner.model().nu();
+        let inner = &mut self.inner;
+        py.detach(|| inner.step_family(t, &x).map(|r| PyMpcResult::from_result(r, nu))).map_err(|e| PushErr(e.into()).into())
+    }
+
+    /// One step of the sticking-only controller.
+    fn step_sticking(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
+        let x = state_arg(x)?;
+        let nu = self.inner.model().nu();
+        let inner = &mut self.inner;
+        py.detach(|| inner.step_sticking(t, &x).map(|r| PyMpcResult::from_result(r, nu)))
+            .map_err(|e| PushErr(e.into()).into())
+    }
+
+    /// The QP of a schedule ("*" segments relaxed): objective (incl. mode cost), status, u0.
+    fn solve_qp<'py>(&mut self, py: Python<'py>, t: f64, x: &Bound<'py, PyAny>, schedule: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+        let (x, s) = (state_arg(x)?, schedule_arg(schedule)?);
+        let inner = &mut self.inner;
+        let o = py.detach(|| inner.solve_qp(t, &x, &s)).map_err(|e| PushErr(e.into()))?;
+        outcome_dict(py, &o, self.inner.model().nu())
+    }
+
+    /// The settings as a dict.
+    #[getter]
+    fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        crate::convert::to_py(py, self.inner.settings())
+    }
+}
+
+fn solution_stats<'py>(py: Python<'py>, s: &HybridSolution) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("lower_bound", s.search.lower_bound)?;
+    d.set_item("certified", s.search.certified)?;
+    d.set_item("feasible", s.search.feasible)?;
+    d.set_item("nodes", s.search.nodes)?;
+    d.set_item("failures", s.search.failures)?;
+    d.set_item("runner_up", s.search.runner_up)?;
+    d.set_item("seconds", s.seconds)?;
+    Ok(d)
+}
+
+/// The exact hybrid MPC (SPEC §6): `HybridMpc(pusher="point", track=Track.eight(), **settings)`.
+#[pyclass(name = "HybridMpc", module = "pushpy")]
+pub struct PyHybridMpc {
+    inner: HybridMpc,
+    model: Model,
+    track: Track,
+}
+
+#[pymethods]
+impl PyHybridMpc {
+    #[new]
+    #[pyo3(signature = (pusher = None, track = None, **kwargs))]
+    fn new(pusher: Option<&Bound<'_, PyAny>>, track: Option<PyRef<'_, PyTrack>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let model = match pusher {
+            Some(p) => model_arg(p)?,
+            None => Model::paper(pushcore::PusherKind::Point),
+        };
+        let settings = settings_arg(&model, kwargs)?;
+        let track = track_arg(track);
+        let inner = HybridMpc::new(model, track.clone(), settings, SearchSettings::default()).map_err(PushErr)?;
+        Ok(Self { inner, model, track })
+    }
+
+    /// Exact optimal schedule at `(t, x)`: `(schedule or None if nothing is feasible,
+    /// objective, stats)`.
+    fn solve<'py>(&mut self, py: Python<'py>, t: f64, x: &Bound<'py, PyAny>) -> PyResult<(Option<String>, f64, Bound<'py, PyDict>)> {
+        let x = state_arg(x)?;
+        let inner = &mut self.inner;
+        let s = py.detach(|| inner.solve(t, &x)).map_err(|e| PushErr(e.into()))?;
+        Ok((s.schedule.map(|s| s.to_string()), s.search.objective, solution_stats(py, &s)?))
+    }
+
+    /// Brute force over all 6561 schedules: `(label, objective, runner_up)` or None.
+    fn enumerate(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<Option<(String, f64, f64)>> {
+        let x = state_arg(x)?;
+        let inner = &mut self.inner;
+        let r = py.detach(|| inner.enumerate(t, &x)).map_err(|e| PushErr(e.into()))?;
+        Ok(r.map(|(s, j, ru)| (s.to_string(), j, ru)))
+    }
+
+    /// Labels many states (GIL released): dict of `labels` (n x 8 uint8, 255 where
+    /// infeasible), `objective`, `nodes`, `certified`, `status` ("ok" / "infeasible" /
+    /// "uncertified").
+    fn label_batch<'py>(&mut self, py: Python<'py>, times_: &Bound<'py, PyAny>, states: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+        let (ts, _) = times(times_)?;
+        let (xs, k, _) = FloatArray::new(states, "states")?.rows("states", 4)?;
+        if k != ts.len() {
+            return Err(input_err(format!("times and states must have the same length, got {} and {k}", ts.len())));
+        }
+        let inner = &mut self.inner;
+        let sols = py
+            .detach(|| {
+                ts.iter()
+                    .enumerate()
+                    .map(|(i, &t)| inner.solve(t, &State::from_column_slice(&xs[4 * i..4 * i + 4])))
+                    .collect::<Result<Vec<_>, _>>()
+            })
+            .map_err(|e| PushErr(e.into()))?;
+        let mut labels = Vec::with_capacity(8 * k);
+        let (mut obj, mut nodes, mut cert, mut status) = (vec![], vec![], vec![], vec![]);
+        for s in &sols {
+            match s.schedule.and_then(|s| s.labels()) {
+                Some(l) => labels.extend(l),
+                None => labels.extend([255u8; 8]),
+            }
+            obj.push(s.search.objective);
+            nodes.push(s.search.nodes as u64);
+            cert.push(s.search.certified);
+            status.push(if !s.search.feasible {
+                "infeasible"
+            } else if !s.search.certified {
+                "uncertified"
+            } else {
+                "ok"
+            });
+        }
+        let d = PyDict::new(py);
+        d.set_item("labels", PyArray1::from_vec(py, labels).reshape([k, 8])?)?;
+        d.set_item("objective", PyArray1::from_vec(py, obj))?;
+        d.set_item("nodes", PyArray1::from_vec(py, nodes))?;
+        d.set_item("certified", PyArray1::from_vec(py, cert))?;
+        d.set_item("status", status)?;
+        Ok(d)
+    }
+
+    /// Classifier inputs for states: `(features n x 4, mirrored n)`; with `symmetry`,
+    /// features on counter-clockwise lobes are mirrored (SPEC §7).
+    #[pyo3(signature = (times_, states, symmetry = true))]
+    fn features<'py>(
+        &self,
+        py: Python<'py>,
+        times_: &Bound<'py, PyAny>,
+        states: &Bound<'py, PyAny>,
+        symmetry: bool,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyArray1<bool>>)> {
+        let (ts, _) = times(times_)?;
+        let (xs, k, _) = FloatArray::new(states, "states")?.rows("states", 4)?;
+        if k != ts.len() {
+            return Err(input_err("times and states must have the same length"));
+        }
+        let mut out = Vec::with_capacity(4 * k);
+        let mut mir = Vec::with_capacity(k);
+        for (i, &t) in ts.iter().enumerate() {
+            let mut e = features(&self.model, &self.track, t, &State::from_column_slice(&xs[4 * i..4 * i + 4]));
+            let m = symmetry && mirrors_at(&self.track, t);
+            if m {
+                e = mirror_features(&e);
+            }
+            out.extend(e);
+            mir.push(m);
+        }
+        Ok((PyArray1::from_vec(py, out).reshape([k, 4])?.into_any(), PyArray1::from_vec(py, mir)))
+    }
+
+    /// One step of the "MPC (MIQP)" controller: the exact label, then the convex MPC.
+    fn step(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
+        let x = state_arg(x)?;
+        let nu = self.model.nu();
+        let inner = &mut self.inner;
+        py.detach(|| inner.step(t, &x).map(|(r, _)| PyMpcResult::from_result(r, nu))).map_err(|e| PushErr(e.into()).into())
+    }
+}
+
+/// "MPC (learned modes)": the classifier predicts the schedule, the convex MPC solves it.
+/// `LearnedMpc(model_path, pusher="point", track=Track.eight(), **settings)`.
+#[pyclass(name = "LearnedMpc", module = "pushpy")]
+pub struct PyLearnedMpc {
+    mpc: Mpc,
+    classifier: Classifier,
+}
+
+#[pymethods]
+impl PyLearnedMpc {
+    #[new]
+    #[pyo3(signature = (model_path, pusher = None, track = None, **kwargs))]
+    fn new(
+        model_path: std::path::PathBuf,
+        pusher: Option<&Bound<'_, PyAny>>,
+        track: Option<PyRef<'_, PyTrack>>,
+        kwargs: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let model = match pusher {
+            Some(p) => model_arg(p)?,
+            None => Model::paper(pushcore::PusherKind::Point),
+        };
+        let settings = settings_arg(&model, kwargs)?;
+        let mlp = Mlp::load(&model_path, &Expect { pusher: model.kind(), segments: &settings.segments }).map_err(PushErr)?;
+        let mpc = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
+        Ok(Self { mpc, classifier: Classifier::new(mlp) })
+    }
+
+    /// The predicted schedule at `(t, x)`.
+    fn predict(&self, t: f64, x: &Bound<'_, PyAny>) -> PyResult<String> {
+        let x = state_arg(x)?;
+        pushcore::error::check_finite("t", t).map_err(|e| PushErr(e.into()))?;
+        let m = self.classifier.predict(self.mpc.model(), self.mpc.track(), t, &x);
+        Ok(Schedule::from_modes(m).to_string())
+    }
+
+    /// One control step: predict, then solve the QP of that schedule.
+    fn step(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
+        let x = state_arg(x)?;
+        pushcore::error::check_finite("t", t).map_err(|e| PushErr(e.into()))?;
+        let nu = self.mpc.model().nu();
+        let (mpc, cls) = (&mut self.mpc, &self.classifier);
+        py.detach(|| {
+            let m = cls.predict(mpc.model(), mpc.track(), t, &x);
+            mpc.step(t, &x, &Schedule::from_modes(m)).map(|r| PyMpcResult::from_result(r, nu))
+        })
+        .map_err(|e| PushErr(e.into()).into())
+    }
+}
