@@ -1,7 +1,7 @@
 //! `Mpc`, `HybridMpc`, `LearnedMpc`: conversions around `pushcore::mpc`, `hybrid` and
 //! `classifier`. Solves run with the GIL released.
 
-use crate::convert::{to_json, times, FloatArray};
+use crate::convert::{times, to_json, FloatArray};
 use crate::error::{input_err, settings_err, PushErr};
 use crate::model::model_arg;
 use crate::track::PyTrack;
@@ -161,7 +161,11 @@ pub struct PyMpc {
 impl PyMpc {
     #[new]
     #[pyo3(signature = (pusher = None, track = None, **kwargs))]
-    fn new(pusher: Option<&Bound<'_, PyAny>>, track: Option<PyRef<'_, PyTrack>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+    fn new(
+        pusher: Option<&Bound<'_, PyAny>>,
+        track: Option<PyRef<'_, PyTrack>>,
+        kwargs: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
         let model = match pusher {
             Some(p) => model_arg(p)?,
             None => Model::paper(pushcore::PusherKind::Point),
@@ -172,11 +176,18 @@ impl PyMpc {
 
     /// One control step with a given schedule (falls back to the family of modes, then a
     /// safe stop).
-    fn step(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>, schedule: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        t: f64,
+        x: &Bound<'_, PyAny>,
+        schedule: &Bound<'_, PyAny>,
+    ) -> PyResult<PyMpcResult> {
         let (x, s) = (state_arg(x)?, schedule_arg(schedule)?);
         let nu = self.inner.model().nu();
         let inner = &mut self.inner;
-        py.detach(|| inner.step(t, &x, &s).map(|r| PyMpcResult::from_result(r, nu))).map_err(|e| PushErr(e.into()).into())
+        py.detach(|| inner.step(t, &x, &s).map(|r| PyMpcResult::from_result(r, nu)))
+            .map_err(|e| PushErr(e.into()).into())
     }
 
     /// One step of the family-of-modes controller (best of `settings["family"]`).
@@ -184,7 +195,8 @@ impl PyMpc {
         let x = state_arg(x)?;
         let nu = self.inner.model().nu();
         let inner = &mut self.inner;
-        py.detach(|| inner.step_family(t, &x).map(|r| PyMpcResult::from_result(r, nu))).map_err(|e| PushErr(e.into()).into())
+        py.detach(|| inner.step_family(t, &x).map(|r| PyMpcResult::from_result(r, nu)))
+            .map_err(|e| PushErr(e.into()).into())
     }
 
     /// One step of the sticking-only controller.
@@ -197,7 +209,13 @@ impl PyMpc {
     }
 
     /// The QP of a schedule ("*" segments relaxed): objective (incl. mode cost), status, u0.
-    fn solve_qp<'py>(&mut self, py: Python<'py>, t: f64, x: &Bound<'py, PyAny>, schedule: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+    fn solve_qp<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        x: &Bound<'py, PyAny>,
+        schedule: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let (x, s) = (state_arg(x)?, schedule_arg(schedule)?);
         let inner = &mut self.inner;
         let o = py.detach(|| inner.solve_qp(t, &x, &s)).map_err(|e| PushErr(e.into()))?;
@@ -235,7 +253,11 @@ pub struct PyHybridMpc {
 impl PyHybridMpc {
     #[new]
     #[pyo3(signature = (pusher = None, track = None, **kwargs))]
-    fn new(pusher: Option<&Bound<'_, PyAny>>, track: Option<PyRef<'_, PyTrack>>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+    fn new(
+        pusher: Option<&Bound<'_, PyAny>>,
+        track: Option<PyRef<'_, PyTrack>>,
+        kwargs: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
         let model = match pusher {
             Some(p) => model_arg(p)?,
             None => Model::paper(pushcore::PusherKind::Point),
@@ -248,7 +270,12 @@ impl PyHybridMpc {
 
     /// Exact optimal schedule at `(t, x)`: `(schedule or None if nothing is feasible,
     /// objective, stats)`.
-    fn solve<'py>(&mut self, py: Python<'py>, t: f64, x: &Bound<'py, PyAny>) -> PyResult<(Option<String>, f64, Bound<'py, PyDict>)> {
+    fn solve<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        x: &Bound<'py, PyAny>,
+    ) -> PyResult<(Option<String>, f64, Bound<'py, PyDict>)> {
         let x = state_arg(x)?;
         let inner = &mut self.inner;
         let s = py.detach(|| inner.solve(t, &x)).map_err(|e| PushErr(e.into()))?;
@@ -266,7 +293,12 @@ impl PyHybridMpc {
     /// Labels many states (GIL released): dict of `labels` (n x 8 uint8, 255 where
     /// infeasible), `objective`, `nodes`, `certified`, `status` ("ok" / "infeasible" /
     /// "uncertified").
-    fn label_batch<'py>(&mut self, py: Python<'py>, times_: &Bound<'py, PyAny>, states: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+    fn label_batch<'py>(
+        &mut self,
+        py: Python<'py>,
+        times_: &Bound<'py, PyAny>,
+        states: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let (ts, _) = times(times_)?;
         let (xs, k, _) = FloatArray::new(states, "states")?.rows("states", 4)?;
         if k != ts.len() {
@@ -277,7 +309,10 @@ impl PyHybridMpc {
             .detach(|| {
                 ts.iter()
                     .enumerate()
-                    .map(|(i, &t)| inner.solve(t, &State::from_column_slice(&xs[4 * i..4 * i + 4])))
+                    .map(|(i, &t)| {
+                        inner.forget();
+                        inner.solve(t, &State::from_column_slice(&xs[4 * i..4 * i + 4]))
+                    })
                     .collect::<Result<Vec<_>, _>>()
             })
             .map_err(|e| PushErr(e.into()))?;
@@ -342,7 +377,8 @@ impl PyHybridMpc {
         let x = state_arg(x)?;
         let nu = self.model.nu();
         let inner = &mut self.inner;
-        py.detach(|| inner.step(t, &x).map(|(r, _)| PyMpcResult::from_result(r, nu))).map_err(|e| PushErr(e.into()).into())
+        py.detach(|| inner.step(t, &x).map(|(r, _)| PyMpcResult::from_result(r, nu)))
+            .map_err(|e| PushErr(e.into()).into())
     }
 }
 
@@ -369,7 +405,8 @@ impl PyLearnedMpc {
             None => Model::paper(pushcore::PusherKind::Point),
         };
         let settings = settings_arg(&model, kwargs)?;
-        let mlp = Mlp::load(&model_path, &Expect { pusher: model.kind(), segments: &settings.segments }).map_err(PushErr)?;
+        let mlp =
+            Mlp::load(&model_path, &Expect { pusher: model.kind(), segments: &settings.segments }).map_err(PushErr)?;
         let mpc = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
         Ok(Self { mpc, classifier: Classifier::new(mlp) })
     }

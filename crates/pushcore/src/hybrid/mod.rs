@@ -54,7 +54,14 @@ impl HybridMpc {
         &mut self.mpc
     }
 
-    /// Exact optimal schedule at `(t, x)`.
+    /// Forgets the previous label, so the next solve's work (nodes) depends on `(t, x)` only.
+    /// The label itself never depends on it; dataset generation calls this so that every
+    /// column of a shard is a pure function of its samples.
+    pub fn forget(&mut self) {
+        self.previous = None;
+    }
+
+    /// Exact optimal schedule at `(t, x)` (the previous label is tried as a warm incumbent).
     ///
     /// # Errors
     /// NaN/inf state or time, a pusher off the face.

@@ -1,0 +1,303 @@
+"""`pushpy dataset`: labelled mode schedules from the exact hybrid MPC (SPEC §7).
+
+Samples: ``t ~ U[0, T)`` along the 8-track, body-frame error
+``e ~ N(0, diag(0.03, 0.03, 0.4, 0.025)^2)`` (redrawn while the pusher would leave the face),
+world state ``x = x*(t) ⊕ e``; the label is the exact search's schedule.
+
+Layout of an output directory::
+
+    manifest.json              seed, settings, counts, per-shard digests, dataset digest
+    train-00000.parquet ...    one shard per `shard_size` samples, written atomically
+    val-00000.parquet ...
+
+Every shard is a pure function of ``(seed, split, shard index)``, so the process pool and
+Ray give byte-identical labels, and a killed run resumes by skipping the shards that exist
+and verify (a shard is written to a temporary name and renamed, so none is ever half
+written).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ERROR_STD = (0.03, 0.03, 0.4, 0.025)
+FORMAT_VERSION = 1
+COLUMNS = (
+    "t",
+    "ex_world", "ey_world", "etheta", "ep",
+    "f0", "f1", "f2", "f3",
+    "mirrored", "label", "objective", "nodes", "status",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """What a dataset is a function of."""
+
+    pusher: str = "point"
+    n_train: int = 117_630
+    n_val: int = 58_815
+    seed: int = 0
+    shard_size: int = 2_000
+    symmetry: bool = True
+    radius: float = 0.15
+    speed: float = 0.05
+    error_std: tuple[float, float, float, float] = ERROR_STD
+    format_version: int = FORMAT_VERSION
+
+    def shards(self, split: str) -> int:
+        n = self.n_train if split == "train" else self.n_val
+        return (n + self.shard_size - 1) // self.shard_size
+
+    def shard_count(self, split: str, index: int) -> int:
+        n = self.n_train if split == "train" else self.n_val
+        return min(self.shard_size, n - index * self.shard_size)
+
+
+@dataclass
+class ShardResult:
+    split: str
+    index: int
+    columns: dict[str, np.ndarray] = field(default_factory=dict)
+    seconds: float = 0.0
+
+
+def sample_states(cfg: DatasetConfig, split: str, index: int) -> tuple[np.ndarray, np.ndarray]:
+    """Times and world states of one shard (deterministic in ``(seed, split, index)``)."""
+    import pushpy
+
+    pusher = pushpy.PointPusher() if cfg.pusher == "point" else pushpy.LinePusher()
+    track = pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed)
+    n = cfg.shard_count(split, index)
+    rng = np.random.default_rng([cfg.seed, 0 if split == "train" else 1, index])
+    ts = rng.uniform(0.0, track.period, n)
+    xs_star, _ = track.nominal(ts, pusher)
+    std = np.asarray(cfg.error_std)
+    e = rng.normal(0.0, std, (n, 4))
+    for _ in range(1000):
+        bad = np.abs(xs_star[:, 3] + e[:, 3]) > pusher.p_max
+        if not bad.any():
+            break
+        e[bad] = rng.normal(0.0, std, (int(bad.sum()), 4))
+    c, s = np.cos(xs_star[:, 2]), np.sin(xs_star[:, 2])
+    xs = xs_star.copy()
+    xs[:, 0] += c * e[:, 0] - s * e[:, 1]
+    xs[:, 1] += s * e[:, 0] + c * e[:, 1]
+    xs[:, 2] = np.angle(np.exp(1j * (xs_star[:, 2] + e[:, 2])))
+    xs[:, 3] += e[:, 3]
+    return ts, xs
+
+
+_HYBRID: dict[tuple[str, float, float], Any] = {}
+
+
+def label_shard(cfg: DatasetConfig, split: str, index: int) -> ShardResult:
+    """Labels one shard with the exact search (runs in a worker process or a Ray task)."""
+    import pushpy
+
+    start = time.perf_counter()
+    key = (cfg.pusher, cfg.radius, cfg.speed)
+    if key not in _HYBRID:
+        _HYBRID[key] = pushpy.HybridMpc(pusher=cfg.pusher, track=pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed))
+    hybrid = _HYBRID[key]
+    ts, xs = sample_states(cfg, split, index)
+    out = hybrid.label_batch(ts, xs)
+    feats, mirrored = hybrid.features(ts, xs, symmetry=cfg.symmetry)
+    xs_star, _ = pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed).nominal(ts, cfg.pusher)
+    ew = xs - xs_star
+    ew[:, 2] = np.angle(np.exp(1j * ew[:, 2]))
+    cols = {
+        "t": ts,
+        "ex_world": ew[:, 0],
+        "ey_world": ew[:, 1],
+        "etheta": ew[:, 2],
+        "ep": ew[:, 3],
+        **{f"f{k}": feats[:, k] for k in range(4)},
+        "mirrored": mirrored.astype(np.bool_),
+        "label": np.array(["".join(str(int(m)) for m in row) for row in out["labels"]]),
+        "objective": out["objective"],
+        "nodes": out["nodes"].astype(np.int64),
+        "status": out["status"],
+    }
+    return ShardResult(split, index, cols, time.perf_counter() - start)
+
+
+def shard_path(out: Path, split: str, index: int) -> Path:
+    return out / f"{split}-{index:05d}.parquet"
+
+
+def shard_digest(cols: dict[str, np.ndarray]) -> str:
+    """SHA-256 of a shard's contents, column by column in a fixed order."""
+    h = hashlib.sha256()
+    for name in COLUMNS:
+        a = np.asarray(cols[name])
+        h.update(name.encode())
+        h.update(a.astype("U").tobytes() if a.dtype.kind in "US" else np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def write_shard(out: Path, res: ShardResult) -> str:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.table({k: res.columns[k] for k in COLUMNS})
+    path = shard_path(out, res.split, res.index)
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    pq.write_table(table, tmp, compression="zstd")
+    os.replace(tmp, path)
+    digest = shard_digest(res.columns)
+    path.with_suffix(".sha256").write_text(digest + "\n")
+    return digest
+
+
+def read_shard(path: Path) -> dict[str, np.ndarray]:
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(path)
+    return {name: t.column(name).to_numpy(zero_copy_only=False) for name in COLUMNS}
+
+
+def existing_digest(out: Path, split: str, index: int) -> str | None:
+    """The digest of a complete, verified shard, or None (missing, corrupt or mismatched)."""
+    path = shard_path(out, split, index)
+    side = path.with_suffix(".sha256")
+    if not (path.exists() and side.exists()):
+        return None
+    try:
+        d = shard_digest(read_shard(path))
+    except Exception:  # noqa: BLE001 - a corrupt shard is simply redone
+        return None
+    return d if d == side.read_text().strip() else None
+
+
+def _run_pool(cfg: DatasetConfig, todo: list[tuple[str, int]], workers: int) -> Iterable[ShardResult]:
+    if workers <= 1:
+        for split, i in todo:
+            yield label_shard(cfg, split, i)
+        return
+    import multiprocessing as mp
+
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+        futures = [ex.submit(label_shard, cfg, split, i) for split, i in todo]
+        for f in futures:
+            yield f.result()
+
+
+def _run_ray(cfg: DatasetConfig, todo: list[tuple[str, int]], address: str | None, workers: int) -> Iterable[ShardResult]:
+    import ray
+
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    started = False
+    if not ray.is_initialized():
+        if address:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        started = True
+    try:
+        task = ray.remote(num_cpus=1)(label_shard)
+        refs = [task.remote(cfg, split, i) for split, i in todo]
+        for r in refs:
+            yield ray.get(r)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def generate(
+    cfg: DatasetConfig,
+    out: str | os.PathLike[str],
+    *,
+    executor: str = "pool",
+    workers: int | None = None,
+    ray_address: str | None = None,
+    progress: bool = True,
+    on_shard: Callable[[ShardResult], None] | None = None,
+) -> dict[str, Any]:
+    """Generates (or resumes) a dataset; returns the manifest."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    manifest_path = out / "manifest.json"
+    if manifest_path.exists():
+        old = json.loads(manifest_path.read_text())
+        if old.get("config") != _config_json(cfg):
+            raise ValueError(f"{out} holds a dataset with other settings; use another --out")
+    workers = workers or os.cpu_count() or 1
+    digests: dict[str, str] = {}
+    todo: list[tuple[str, int]] = []
+    for split in ("train", "val"):
+        for i in range(cfg.shards(split)):
+            d = existing_digest(out, split, i)
+            if d is None:
+                todo.append((split, i))
+            else:
+                digests[f"{split}-{i:05d}"] = d
+    _write_manifest(manifest_path, cfg, digests, complete=False)
+    total = sum(cfg.shard_count(s, i) for s, i in todo)
+    bar = None
+    if progress and total:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="label", desc=f"labelling {cfg.pusher}", smoothing=0.05)
+    if executor == "pool":
+        results = _run_pool(cfg, todo, workers)
+    elif executor == "ray":
+        results = _run_ray(cfg, todo, ray_address, workers)
+    else:
+        raise ValueError(f"unknown executor {executor!r}: use 'pool' or 'ray'")
+    for res in results:
+        digests[f"{res.split}-{res.index:05d}"] = write_shard(out, res)
+        _write_manifest(manifest_path, cfg, digests, complete=False)
+        if bar is not None:
+            bar.update(len(res.columns["t"]))
+        if on_shard is not None:
+            on_shard(res)
+    if bar is not None:
+        bar.close()
+    return _write_manifest(manifest_path, cfg, digests, complete=True)
+
+
+def _config_json(cfg: DatasetConfig) -> dict[str, Any]:
+    d = asdict(cfg)
+    d["error_std"] = list(d["error_std"])
+    return d
+
+
+def _write_manifest(path: Path, cfg: DatasetConfig, digests: dict[str, str], *, complete: bool) -> dict[str, Any]:
+    names = sorted(digests)
+    h = hashlib.sha256()
+    for n in names:
+        h.update(f"{n}:{digests[n]}\n".encode())
+    manifest = {
+        "format_version": FORMAT_VERSION,
+        "config": _config_json(cfg),
+        "counts": {"train": cfg.n_train, "val": cfg.n_val},
+        "shards": {n: digests[n] for n in names},
+        "complete": complete and len(names) == cfg.shards("train") + cfg.shards("val"),
+        "digest": h.hexdigest(),
+    }
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(manifest, indent=2) + "\n")
+    os.replace(tmp, path)
+    return manifest
+
+
+def load(out: str | os.PathLike[str], split: str) -> dict[str, np.ndarray]:
+    """All shards of one split, concatenated in shard order."""
+    out = Path(out)
+    manifest = json.loads((out / "manifest.json").read_text())
+    names = sorted(n for n in manifest["shards"] if n.startswith(split + "-"))
+    parts = [read_shard(out / f"{n}.parquet") for n in names]
+    if not parts:
+        raise ValueError(f"{out} has no {split} shards")
+    return {k: np.concatenate([p[k] for p in parts]) for k in COLUMNS}

@@ -1,0 +1,70 @@
+"""Dataset generation: determinism across executors, resumability (SPEC §7)."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from trainer import dataset as ds
+
+CFG = ds.DatasetConfig(pusher="point", n_train=24, n_val=8, shard_size=8, seed=11)
+
+
+def _labels(out):
+    return np.concatenate([ds.load(out, "train")["label"], ds.load(out, "val")["label"]])
+
+
+def test_sampling_is_deterministic_and_on_the_face():
+    t1, x1 = ds.sample_states(CFG, "train", 0)
+    t2, x2 = ds.sample_states(CFG, "train", 0)
+    np.testing.assert_array_equal(t1, t2)
+    np.testing.assert_array_equal(x1, x2)
+    assert np.all(np.abs(x1[:, 3]) <= 0.045)
+    t3, _ = ds.sample_states(CFG, "train", 1)
+    assert not np.array_equal(t1, t3)
+
+
+def test_pool_and_ray_give_identical_labels(tmp_path):
+    a = ds.generate(CFG, tmp_path / "pool", executor="pool", workers=2, progress=False)
+    b = ds.generate(CFG, tmp_path / "ray", executor="ray", workers=2, progress=False)
+    assert a["complete"] and b["complete"]
+    assert a["digest"] == b["digest"]
+    np.testing.assert_array_equal(_labels(tmp_path / "pool"), _labels(tmp_path / "ray"))
+    lab = ds.load(tmp_path / "pool", "train")
+    assert len(lab["label"]) == 24
+    assert set("".join(lab["label"])) <= set("012")
+    assert np.all(np.isfinite(lab["objective"]))
+
+
+def test_killed_run_resumes_to_the_same_dataset(tmp_path):
+    ref = ds.generate(CFG, tmp_path / "ref", executor="pool", workers=1, progress=False)
+
+    class Killed(Exception):
+        pass
+
+    seen = []
+
+    def kill_after_two(res):
+        seen.append(res.index)
+        if len(seen) == 2:
+            raise Killed
+
+    with pytest.raises(Killed):
+        ds.generate(CFG, tmp_path / "run", executor="pool", workers=1, progress=False, on_shard=kill_after_two)
+    m = json.loads((tmp_path / "run" / "manifest.json").read_text())
+    assert not m["complete"] and len(m["shards"]) == 2
+    # A half-written shard left by a kill is a temporary file, never a shard.
+    (tmp_path / "run" / "train-00002.parquet.tmp123").write_bytes(b"garbage")
+    # A corrupt shard is redone.
+    (tmp_path / "run" / "train-00001.parquet").write_bytes(b"not parquet")
+    done = ds.generate(CFG, tmp_path / "run", executor="pool", workers=1, progress=False)
+    assert done["complete"] and done["digest"] == ref["digest"]
+    assert not any(p.endswith(".parquet") and "tmp" in p for p in os.listdir(tmp_path / "run") if p.endswith(".parquet"))
+
+
+def test_other_settings_in_the_same_directory_are_refused(tmp_path):
+    ds.generate(CFG, tmp_path, executor="pool", workers=1, progress=False)
+    with pytest.raises(ValueError, match="other settings"):
+        ds.generate(ds.DatasetConfig(pusher="point", n_train=24, n_val=8, shard_size=8, seed=12), tmp_path,
+                    workers=1, progress=False)  # fmt: skip
