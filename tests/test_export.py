@@ -157,9 +157,7 @@ def test_files_are_standard_safetensors_and_reproducible(tmp_path: Path) -> None
     assert again.read_bytes() == path.read_bytes()
 
 
-FIXTURE = (
-    Path(__file__).resolve().parents[1] / "crates/pushcore/tests/fixtures/point_shared.safetensors"
-).read_bytes()
+FIXTURE = (Path(__file__).resolve().parents[1] / "crates/pushcore/tests/fixtures/point_shared.safetensors").read_bytes()
 
 
 @settings(max_examples=200, deadline=None)

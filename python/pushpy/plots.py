@@ -111,9 +111,7 @@ def histogram(path: str | os.PathLike[str], values_us: np.ndarray, *, title: str
     return _save(fig, path)
 
 
-def bars(
-    path: str | os.PathLike[str], labels: Sequence[str], values: Sequence[float], *, title: str, ylabel: str
-) -> Path:
+def bars(path: str | os.PathLike[str], labels: Sequence[str], values: Sequence[float], *, title: str, ylabel: str) -> Path:
     """A bar chart (e.g. per-segment accuracy)."""
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.bar(labels, values, color="C0")

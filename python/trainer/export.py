@@ -131,11 +131,7 @@ def expected_shapes(architecture: str) -> dict[str, tuple[int, ...]]:
     if architecture not in ("shared", "per_segment"):
         raise ValueError(f"unknown architecture {architecture!r}")
     shapes: dict[str, tuple[int, ...]] = {"norm.mean": (N_INPUT,), "norm.std": (N_INPUT,)}
-    nets = (
-        [("", N_SEGMENTS * N_MODES)]
-        if architecture == "shared"
-        else [(f"seg{k}.", N_MODES) for k in range(N_SEGMENTS)]
-    )
+    nets = [("", N_SEGMENTS * N_MODES)] if architecture == "shared" else [(f"seg{k}.", N_MODES) for k in range(N_SEGMENTS)]
     widths = (N_INPUT, *HIDDEN)
     for prefix, n_head in nets:
         for j in range(len(HIDDEN)):
@@ -205,8 +201,7 @@ def export(
         metadata["train_report"] = json.dumps(report, sort_keys=True, allow_nan=False)
     with torch.no_grad():
         tensors = {
-            name: np.ascontiguousarray(t.detach().cpu().to(torch.float32).numpy())
-            for name, t in net.file_tensors().items()
+            name: np.ascontiguousarray(t.detach().cpu().to(torch.float32).numpy()) for name, t in net.file_tensors().items()
         }
     data = serialize(tensors, metadata)
     load_bytes(data, expect_pusher=pusher, expect_segments=segments)
@@ -253,9 +248,7 @@ def _parse(data: bytes) -> tuple[dict[str, Any], dict[str, str], bytes]:
     if not isinstance(header, dict):
         raise Corrupt("header is not a JSON object")
     raw_meta = header.pop("__metadata__", None) or {}
-    if not isinstance(raw_meta, dict) or not all(
-        isinstance(k, str) and isinstance(v, str) for k, v in raw_meta.items()
-    ):
+    if not isinstance(raw_meta, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in raw_meta.items()):
         raise Corrupt("__metadata__ must map strings to strings")
     infos: dict[str, Any] = {}
     for name, info in header.items():
@@ -266,9 +259,7 @@ def _parse(data: bytes) -> tuple[dict[str, Any], dict[str, str], bytes]:
         except (TypeError, KeyError, ValueError):
             raise Corrupt(f"invalid entry for tensor {name!r}") from None
         ints = (*shape, start, end)
-        if not isinstance(dtype, str) or not all(
-            isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in ints
-        ):
+        if not isinstance(dtype, str) or not all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in ints):
             raise Corrupt(f"invalid entry for tensor {name!r}")
         infos[name] = (dtype, shape, start, end)
     if any(end > len(body) or start > len(body) for _, _, start, end in infos.values()):
@@ -317,9 +308,7 @@ def load_bytes(
         raise InvalidMetadata(f"pusher {pusher!r} must be 'point' or 'line'")
     seg_str = get("segments")
     parts = seg_str.split(",")
-    if len(parts) != N_SEGMENTS or not all(
-        p.isascii() and p.isdigit() and str(int(p)) == p and int(p) > 0 for p in parts
-    ):
+    if len(parts) != N_SEGMENTS or not all(p.isascii() and p.isdigit() and str(int(p)) == p and int(p) > 0 for p in parts):
         raise InvalidMetadata(f"segments {seg_str!r} must be 8 comma-separated positive integers")
     segments = tuple(int(p) for p in parts)
     if expect_segments is not None and segments != tuple(int(s) for s in expect_segments):
