@@ -1,0 +1,181 @@
+"""Type stubs of the Rust extension ``pushpy._native`` (hand-written; see crates/pushpy)."""
+
+from collections.abc import Sequence
+from os import PathLike
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+ArrayLike = npt.ArrayLike
+FloatArray = npt.NDArray[np.float64]
+Schedule = str | Sequence[int]
+Mode = int | str | None
+
+__version__: str
+
+class PushError(Exception):
+    """Root of every error raised by pushpy."""
+
+class SettingsError(PushError, ValueError):
+    """A setting is unknown, out of range or not changeable."""
+
+class InputError(PushError, ValueError):
+    """A state, input or array argument is invalid (NaN, wrong shape, off the face)."""
+
+class WeightsError(PushError):
+    """A model weights file is invalid or does not match."""
+
+class SolverError(PushError):
+    """The QP solver could not be set up or failed."""
+
+class Slider:
+    """A rectangular slider (SPEC §1): ``Slider(a=0.09, b=0.09, mass=0.827, gravity=9.81, mu_g=0.35,
+    pressure_scale=1.0)``."""
+
+    def __init__(self, **params: float) -> None: ...
+    @property
+    def f_max(self) -> float:
+        """``mu_g m g`` [N]."""
+    @property
+    def m_max(self) -> float:
+        """Maximum friction moment [N m]."""
+    @property
+    def c(self) -> float:
+        """``m_max / f_max`` [m]."""
+    @property
+    def limit_surface(self) -> FloatArray:
+        """Diagonal of ``A`` in ``t = A w``."""
+    @property
+    def params(self) -> dict[str, float]: ...
+
+class _Pusher:
+    kind: str
+    nu: int
+    n_contacts: int
+    p_max: float
+    mu_p: float
+    slider: Slider
+    def f(self, x: ArrayLike, u: ArrayLike) -> FloatArray:
+        """``f(x, u)``; rows of x (k x 4) and u (k x nu) may be stacked."""
+    def twist(self, x: ArrayLike, u: ArrayLike) -> FloatArray: ...
+    def wrench(self, x: ArrayLike, u: ArrayLike) -> FloatArray: ...
+    def pusher_velocity(self, x: ArrayLike, u: ArrayLike) -> FloatArray:
+        """World pusher velocity ``[vx, vy, omega]`` implied by (x, u)."""
+    def jacobians(self, x: ArrayLike, u: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Analytic ``(df/dx, df/du)``."""
+    def mode_violation(self, u: ArrayLike, mode: Mode = None) -> float:
+        """Largest violation of the mode's constraints (<= 0: admissible)."""
+    def nominal_input(self, speed: float, curvature: float, curvature_rate: float = 0.0) -> tuple[float, FloatArray]: ...
+
+class PointPusher(_Pusher):
+    """Point pusher (case A): ``PointPusher(slider=None, mu_p=0.3)``."""
+
+    def __init__(self, slider: Slider | None = None, **params: float) -> None: ...
+
+class LinePusher(_Pusher):
+    """Line pusher (case B): ``LinePusher(slider=None, mu_p=0.3, line_width=0.03)``."""
+
+    def __init__(self, slider: Slider | None = None, **params: float) -> None: ...
+
+PusherLike = PointPusher | LinePusher | str
+
+class Track:
+    """A nominal trajectory (SPEC §4)."""
+
+    @staticmethod
+    def eight(radius: float = 0.15, speed: float = 0.05) -> Track: ...
+    @staticmethod
+    def circle(radius: float = 0.15, speed: float = 0.05, ccw: bool = True) -> Track: ...
+    @staticmethod
+    def line(speed: float = 0.05, heading: float = 0.0) -> Track: ...
+    @staticmethod
+    def path(waypoints: ArrayLike, speed: float = 0.05, ramp: float = 0.0) -> Track: ...
+    @staticmethod
+    def from_json(text: str) -> Track: ...
+    def to_json(self) -> str: ...
+    @property
+    def period(self) -> float | None: ...
+    @property
+    def duration(self) -> float: ...
+    def pose(self, t: float | ArrayLike) -> FloatArray: ...
+    def twist(self, t: float | ArrayLike) -> FloatArray: ...
+    def nominal(self, t: float | ArrayLike, pusher: PusherLike | None = None) -> tuple[FloatArray, FloatArray]:
+        """``(x*(t), u*(t))``; t may be an array (rows stacked)."""
+
+class Plant:
+    """The velocity-driven quasi-static plant (SPEC §8)."""
+
+    def __init__(self, x0: ArrayLike, pusher: PusherLike | None = None, **settings: Any) -> None: ...
+    def step(self, cmd: ArrayLike, duration: float) -> dict[str, Any]: ...
+    @property
+    def state(self) -> FloatArray: ...
+    def measure(self) -> FloatArray: ...
+    @property
+    def slider_pose(self) -> FloatArray: ...
+    @property
+    def pusher_pose(self) -> FloatArray: ...
+    @property
+    def gap(self) -> float: ...
+    @property
+    def time(self) -> float: ...
+    @property
+    def contact(self) -> dict[str, Any]: ...
+    def push(self, dx: float, dy: float, dtheta: float) -> None: ...
+
+def resolve_velocity(pusher: PusherLike, x: ArrayLike, v: ArrayLike) -> dict[str, Any]:
+    """Instantaneous contact resolution for a flush pusher at zero gap."""
+
+class MpcResult:
+    objective: float
+    qp_objective: float
+    status: str
+    fallback: str
+    schedule_used: str | None
+    iterations: int
+    qp_solves: int
+    solve_time: float
+    @property
+    def u0(self) -> FloatArray: ...
+    @property
+    def command(self) -> FloatArray: ...
+    @property
+    def states(self) -> FloatArray: ...
+    @property
+    def inputs(self) -> FloatArray: ...
+
+class Mpc:
+    """Convex MPC for a given schedule (SPEC §5)."""
+
+    def __init__(self, pusher: PusherLike | None = None, track: Track | None = None, **settings: Any) -> None: ...
+    def step(self, t: float, x: ArrayLike, schedule: Schedule) -> MpcResult: ...
+    def step_family(self, t: float, x: ArrayLike) -> MpcResult: ...
+    def step_sticking(self, t: float, x: ArrayLike) -> MpcResult: ...
+    def solve_qp(self, t: float, x: ArrayLike, schedule: Schedule) -> dict[str, Any]: ...
+    @property
+    def settings(self) -> dict[str, Any]: ...
+
+class HybridMpc:
+    """Exact hybrid MPC (SPEC §6)."""
+
+    def __init__(self, pusher: PusherLike | None = None, track: Track | None = None, **settings: Any) -> None: ...
+    def solve(self, t: float, x: ArrayLike) -> tuple[str | None, float, dict[str, Any]]: ...
+    def enumerate(self, t: float, x: ArrayLike) -> tuple[str, float, float] | None: ...
+    def label_batch(self, times_: ArrayLike, states: ArrayLike) -> dict[str, Any]: ...
+    def features(
+        self, times_: ArrayLike, states: ArrayLike, symmetry: bool = True
+    ) -> tuple[FloatArray, npt.NDArray[np.bool_]]: ...
+    def step(self, t: float, x: ArrayLike) -> MpcResult: ...
+
+class LearnedMpc:
+    """MPC (learned modes): classifier + convex MPC."""
+
+    def __init__(
+        self,
+        model_path: str | PathLike[str],
+        pusher: PusherLike | None = None,
+        track: Track | None = None,
+        **settings: Any,
+    ) -> None: ...
+    def predict(self, t: float, x: ArrayLike) -> str: ...
+    def step(self, t: float, x: ArrayLike) -> MpcResult: ...
