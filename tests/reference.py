@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -60,15 +61,18 @@ LAYOUT = {"point": ((0,), (1,), 2), "line": ((0, 1), (2, 3), 4)}
 # SPEC §7 sampling of errors in the nominal body frame.
 ERROR_STD = np.array([0.03, 0.03, 0.4, 0.025])
 
-# Tight Clarabel tolerances for the reference (the Rust core uses 1e-8).
+# Tight Clarabel tolerances for the reference (the Rust core uses 1e-10).
+# u0 is weakly determined by the cost (an error du in u0 changes it only by ~R du^2), so a
+# 1e-6 comparison of u0 needs the reference far below that: at 1e-11 one line-pusher case
+# was still 8.7e-7 off the 1e-13 solution; at 1e-12 the reference stays within ~1e-8 of it.
 CLARABEL_REF = dict(
-    tol_gap_abs=1e-11,
-    tol_gap_rel=1e-11,
-    tol_feas=1e-11,
+    tol_gap_abs=1e-12,
+    tol_gap_rel=1e-12,
+    tol_feas=1e-12,
     tol_infeas_abs=1e-10,
     tol_infeas_rel=1e-10,
-    tol_ktratio=1e-9,
-    max_iter=200,
+    tol_ktratio=1e-10,
+    max_iter=500,
 )
 
 
@@ -260,18 +264,30 @@ def _predicted(hz: Horizon, xbar: np.ndarray, ubar: np.ndarray):
 
 
 def solve_schedule(hz: Horizon, schedule, **clarabel_opts) -> QpResult:
-    """SPEC §5 for ``schedule`` in cvxpy + Clarabel."""
+    """SPEC §5 for ``schedule`` in cvxpy + Clarabel.
+
+    With the default (reference) tolerances, a solve that ends ``almost_solved`` (Clarabel
+    could not reach 1e-12) is repeated at 1e-11 and then 1e-10, and the first fully solved
+    result is returned; explicit ``clarabel_opts`` are used as given.
+    """
     modes = parse_schedule(schedule)
     X, U, u_abs, cons, cost = _common(hz)
     cons += _mode_constraints(hz, u_abs, modes)
     prob = cp.Problem(cp.Minimize(cost), cons)
-    opts = {**CLARABEL_REF, **clarabel_opts}
+    ladder = [{}] if clarabel_opts else [{}, _tols(1e-11), _tols(1e-10)]
     t0 = time.perf_counter()
-    try:
-        prob.solve(solver=cp.CLARABEL, **opts)
-        status = _STATUS.get(prob.status, "numerical_error")
-    except cp.SolverError:
-        status = "numerical_error"
+    for extra in ladder:
+        opts = {**CLARABEL_REF, **clarabel_opts, **extra}
+        try:
+            with warnings.catch_warnings():
+                # Reported through the status instead.
+                warnings.filterwarnings("ignore", "Solution may be inaccurate", UserWarning)
+                prob.solve(solver=cp.CLARABEL, **opts)
+            status = _STATUS.get(prob.status, "numerical_error")
+        except cp.SolverError:
+            status = "numerical_error"
+        if status != "almost_solved":
+            break
     wall = time.perf_counter() - t0
     st = prob.solver_stats.solve_time if prob.solver_stats is not None else math.nan
     if status not in ("solved", "almost_solved"):
@@ -281,6 +297,10 @@ def solve_schedule(hz: Horizon, schedule, **clarabel_opts) -> QpResult:
     qp = float(np.sum(hz.state_weights() * xbar**2) + np.sum(hz.input_weights() * ubar**2))
     states, inputs = _predicted(hz, xbar, ubar)
     return QpResult(status, qp + mode_cost(modes), qp, inputs[0].copy(), states, inputs, st, wall)
+
+
+def _tols(v: float) -> dict:
+    return dict(tol_gap_abs=v, tol_gap_rel=v, tol_feas=v)
 
 
 # --- The same QP for the clarabel Python API ------------------------------------------------
@@ -483,10 +503,15 @@ class MiqpResult:
     nodes: int
 
 
+# SCIP accuracy. The quadratic cost reaches SCIP as second-order cones (cvxpy's conic
+# interface), which SCIP separates by outer approximation: feastol 1e-8 puts the cost evaluated
+# at its solution within ~5e-7 relative of the exact QP optimum of its schedule, enough for a
+# 1e-5 comparison. Tighter settings (gap 1e-9, feastol 1e-9) ran into 120 s time limits without
+# closing the gap, at 1e-7 / 1e-8 instances take 1-10 s.
 SCIP_PARAMS = {
-    "limits/gap": 1e-9,
-    "numerics/feastol": 1e-9,
-    "numerics/dualfeastol": 1e-9,
+    "limits/gap": 1e-7,
+    "numerics/feastol": 1e-8,
+    "numerics/dualfeastol": 1e-8,
 }
 
 

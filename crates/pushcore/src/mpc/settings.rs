@@ -80,9 +80,10 @@ pub fn default_family() -> Vec<Schedule> {
 impl MpcSettings {
     /// The paper's settings for `pusher` (SPEC §5): `N = 35`, `h = 0.03`, segments
     /// `{1,5,5,5,5,5,5,4}`, the weights of SPEC §5, `W = 0.1 (0,3,1,1,1,0,0,0)`, the
-    /// [`default_family`], and solver tolerances of 1e-8: the exact search (SPEC §6) resolves
-    /// ties at `1e-6 |opt| + 1e-9`, so objectives must be accurate well below that (looser
-    /// tolerances of 1e-6 save only about 20% of the iterations).
+    /// [`default_family`], and solver tolerances of 1e-10 (gap, feasibility). The objective
+    /// is flat in `u_0` (an error `δu` costs only `R δu²`), so a 1e-8 gap left `u_0` up to 7e-6
+    /// off the exact optimum in 1-2 % of cases; 1e-10 brings it under 1e-7 for about 12 %
+    /// more iterations. The exact search (SPEC §6) resolves ties at `1e-6 |opt| + 1e-9`.
     pub fn paper(pusher: PusherKind) -> Self {
         let (q, q_terminal, r) = match pusher {
             PusherKind::Point => ([30.0, 30.0, 1.0, 0.0], [6000.0, 6000.0, 200.0, 0.0], vec![0.5, 0.5, 0.005]),
@@ -100,9 +101,9 @@ impl MpcSettings {
             r,
             mode_cost: [0.0, 0.3, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0],
             family: default_family(),
-            tol_gap_abs: 1e-8,
-            tol_gap_rel: 1e-8,
-            tol_feas: 1e-8,
+            tol_gap_abs: 1e-10,
+            tol_gap_rel: 1e-10,
+            tol_feas: 1e-10,
             tol_infeas_abs: 1e-8,
             tol_infeas_rel: 1e-8,
             iterative_refinement: false,
