@@ -18,6 +18,7 @@ pub mod mlp;
 pub mod model;
 pub mod mpc;
 pub mod plant;
+pub mod sim;
 pub mod trajectory;
 
 pub use error::{Error, InputError, Result, SettingsError};
