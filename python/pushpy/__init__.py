@@ -18,11 +18,13 @@ from pushpy._native import (
     PointPusher,
     PushError,
     SettingsError,
+    Sim,
     Slider,
     SolverError,
     Track,
     WeightsError,
     resolve_velocity,
+    write_mcap,
 )
 
 __version__: str = _native.__version__
@@ -38,10 +40,12 @@ __all__ = [
     "PointPusher",
     "PushError",
     "SettingsError",
+    "Sim",
     "Slider",
     "SolverError",
     "Track",
     "WeightsError",
     "__version__",
     "resolve_velocity",
+    "write_mcap",
 ]

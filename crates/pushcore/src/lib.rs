@@ -14,6 +14,7 @@ pub mod classifier;
 pub mod error;
 pub mod geometry;
 pub mod hybrid;
+pub mod log;
 pub mod mlp;
 pub mod model;
 pub mod mpc;

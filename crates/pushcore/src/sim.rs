@@ -386,6 +386,21 @@ impl Sim {
         &self.trace
     }
 
+    /// The controller's kind.
+    pub fn controller_kind(&self) -> ControllerKind {
+        self.controller.kind()
+    }
+
+    /// The controller's model.
+    pub fn model(&self) -> Model {
+        self.model
+    }
+
+    /// The track.
+    pub fn track(&self) -> &Track {
+        &self.track
+    }
+
     /// The plant.
     pub fn plant(&self) -> &Plant {
         &self.plant

@@ -6,6 +6,7 @@ mod error;
 mod model;
 mod mpc;
 mod plant;
+mod sim;
 mod track;
 
 use pyo3::prelude::*;
@@ -22,6 +23,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<mpc::PyMpcResult>()?;
     m.add_class::<mpc::PyHybridMpc>()?;
     m.add_class::<mpc::PyLearnedMpc>()?;
+    m.add_class::<sim::PySim>()?;
+    m.add_function(wrap_pyfunction!(sim::write_mcap, m)?)?;
     m.add_function(wrap_pyfunction!(plant::resolve_velocity, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
