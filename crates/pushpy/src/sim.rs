@@ -16,7 +16,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 fn arr2<'py, T: numpy::Element + Copy>(py: Python<'py>, v: &[T], cols: usize) -> PyResult<Bound<'py, PyAny>> {
-    let rows = if cols == 0 { 0 } else { v.len() / cols };
+    let rows = v.len().checked_div(cols).unwrap_or(0);
     Ok(PyArray1::from_slice(py, v).reshape([rows, cols])?.into_any())
 }
 
