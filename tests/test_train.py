@@ -60,3 +60,12 @@ def test_loader_refuses_a_model_for_the_other_pusher(trained):
         pushpy.LearnedMpc(str(root / "model" / "model.safetensors"), "line")
     with pytest.raises(pushpy.PushError):
         pushpy.LearnedMpc(str(root / "missing.safetensors"), "point")
+
+
+def test_modemap_figure(trained, tmp_path):
+    from pushpy import modemap
+
+    root, _ = trained
+    res = modemap.modemap("point", root / "model" / "model.safetensors", tmp_path, n=7)
+    assert (tmp_path / "modemap_point.png").stat().st_size > 1000
+    assert 0.0 <= res["agreement"] <= 1.0

@@ -121,3 +121,30 @@ def bars(path: str | os.PathLike[str], labels: Sequence[str], values: Sequence[f
     for i, v in enumerate(values):
         ax.text(i, v, f"{v:.3f}", ha="center", va="bottom", fontsize=8)
     return _save(fig, path)
+
+
+def mode_maps(
+    path: str | os.PathLike[str],
+    ex_mm: np.ndarray,
+    ey_mm: np.ndarray,
+    exact: np.ndarray,
+    learned: np.ndarray | None,
+    *,
+    title: str,
+) -> Path:
+    """First-segment mode over an error grid: exact search and (if given) the classifier."""
+    from matplotlib.colors import ListedColormap
+
+    cmap = ListedColormap(["#4c72b0", "#dd8452", "#55a868"])
+    panels = [("exact search (MIQP)", exact)] + ([("classifier", learned)] if learned is not None else [])
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.6), squeeze=False)
+    for ax, (name, grid) in zip(axes[0], panels, strict=True):
+        im = ax.pcolormesh(ex_mm, ey_mm, grid, cmap=cmap, vmin=-0.5, vmax=2.5, shading="nearest")
+        ax.set_title(name)
+        ax.set_xlabel("e_x [mm]")
+        ax.set_ylabel("e_y [mm]")
+        ax.set_aspect("equal")
+    cb = fig.colorbar(im, ax=axes[0].tolist(), ticks=[0, 1, 2])
+    cb.ax.set_yticklabels(["stick", "slide left", "slide right"])
+    fig.suptitle(title, fontsize=9)
+    return _save(fig, path)
