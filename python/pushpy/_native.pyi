@@ -179,3 +179,33 @@ class LearnedMpc:
     ) -> None: ...
     def predict(self, t: float, x: ArrayLike) -> str: ...
     def step(self, t: float, x: ArrayLike) -> MpcResult: ...
+
+class Sim:
+    """A closed-loop run (SPEC §9), advanced in chunks."""
+
+    def __init__(
+        self,
+        controller: str = "fom",
+        pusher: PusherLike | None = None,
+        track: Track | None = None,
+        model_path: str | PathLike[str] | None = None,
+        duration: float = 10.0,
+        rate: float = 250.0,
+        start_offset: ArrayLike | None = None,
+        pushes: Sequence[ArrayLike] | None = None,
+        plant: PointPusher | LinePusher | str | None = None,
+        pose_noise_std: ArrayLike | None = None,
+        latency: float = 0.0,
+        seed: int = 0,
+    ) -> None: ...
+    def advance(self, until: float) -> None: ...
+    @property
+    def done(self) -> bool: ...
+    @property
+    def time(self) -> float: ...
+    def trace(self) -> dict[str, Any]:
+        """Per control step: t, x, x_meas, x_star, u0, command, pusher, gap, contact, schedule,
+        objective, status, fallback, iterations, qp_solves, compute_time; push_rows."""
+
+def write_mcap(path: str | PathLike[str], sim: Sim, scenario: str = "nominal") -> dict[str, Any]:
+    """Writes the run to an MCAP file (Foxglove schemas), atomically."""
