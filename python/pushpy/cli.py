@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 
-def _demo(args: argparse.Namespace) -> int:
+def _openloop(args: argparse.Namespace) -> int:
     from pushpy import openloop
 
     out = Path(args.out)
@@ -23,6 +23,60 @@ def _demo(args: argparse.Namespace) -> int:
         print(f"{k:<36} {1e3 * r['final_position_error_m']:>17.3f} {1e3 * r['max_position_error_m']:>15.3f}")
     (out / "openloop.json").write_text(json.dumps(rows, indent=2))
     print(f"plots in {out}/")
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    """The nominal 7-lap run of both pushers with the learned controller (fom if no model yet)."""
+    from pushpy import laps
+
+    out = Path(args.out)
+    tables = []
+    for kind in ("point", "line"):
+        model = Path(args.models) / f"{kind}.safetensors"
+        controller = "learned"
+        if not model.is_file():
+            print(f"note: {model} not found (not trained yet?); running the family-of-modes baseline (fom) for the "
+                  f"{kind} pusher instead", file=sys.stderr)  # fmt: skip
+            controller = "fom"
+        cfg = laps.LapsConfig(pusher=kind, controller=controller, model=str(model), laps=args.laps, scenario="nominal",
+                              out=str(out / kind), progress=not args.quiet)  # fmt: skip
+        r = laps.resolve(cfg)
+        _, m, paths = laps.run(r)
+        tables.append(laps.metrics_table(m, title=laps._title(r)))
+        print(tables[-1])
+        print(f"outputs in {r.out}/\n")
+    return 0
+
+
+def _laps(args: argparse.Namespace) -> int:
+    from pushpy import laps
+
+    keys = laps.SCENARIO_KEYS
+    overrides = {k: getattr(args, k) for k in keys if hasattr(args, k)}
+    cfg = laps.config_from(overrides, args.scenario_file)
+    cfg.mcap = not args.no_mcap
+    cfg.progress = not args.quiet
+    r = laps.resolve(cfg)
+    _, m, paths = laps.run(r)
+    if args.json:
+        print(json.dumps({"config": r.as_json(), "metrics": m}, indent=2))
+    else:
+        print(laps.metrics_table(m, title=laps._title(r)))
+        if not args.quiet:
+            print(f"outputs in {r.out}/: " + ", ".join(p.name for p in paths.values()))
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from pushpy import laps
+
+    if args.miqp_rate <= 0 or args.rate <= 0:
+        raise ValueError("rates must be > 0")
+    doc, paths = laps.compare(args.pusher, args.scenario, laps=args.laps, out=args.out, model=args.model,
+                              miqp_rate=args.miqp_rate, rate=args.rate, progress=not args.quiet)  # fmt: skip
+    print(laps.compare_table(doc))
+    print(f"wrote {paths['md']} and {paths['json']}")
     return 0
 
 
@@ -60,9 +114,51 @@ def _train(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pushpy", description="Real-time hybrid MPC for planar pushing")
     sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("demo", help="the demo run of `make demo`")
-    d.add_argument("--out", default="out", help="output directory")
+    d = sub.add_parser("demo", help="the demo run of `make demo`: 7 nominal laps of both pushers")
+    d.add_argument("--out", default="out", help="output directory (results in OUT/point, OUT/line)")
+    d.add_argument("--models", default="models", help="directory of point.safetensors / line.safetensors")
+    d.add_argument("--laps", type=float, default=7.0, help=argparse.SUPPRESS)
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=_demo)
+
+    o = sub.add_parser("openloop", help="open-loop plant demo (no feedback), first lobe of the 8-track")
+    o.add_argument("--out", default="out/openloop", help="output directory")
+    o.set_defaults(func=_openloop)
+
+    lp = sub.add_parser("laps", help="closed-loop laps of the 8-track: metrics, plots, MCAP log (SPEC §9)")
+    lp.add_argument("--pusher", choices=["point", "line"], default=None, help="default: point")
+    lp.add_argument("--controller", choices=["learned", "miqp", "fom", "stick"], default=None, help="default: learned")
+    lp.add_argument("--model", default=None, help="weights of the learned controller (default: models/{pusher}.safetensors)")
+    lp.add_argument("--scenario", default=None, help="nominal (default), perturbed or mismatch")
+    lp.add_argument("--scenario-file", default=None, help="JSON object with any of these options (e.g. plant_mu_p); "
+                    "flags given on the command line win")  # fmt: skip
+    lp.add_argument("--laps", type=float, default=None, help="laps of 37.7 s (default: 7; perturbed: 1)")
+    lp.add_argument("--duration", type=float, default=None, help="simulated time [s] (overrides --laps)")
+    lp.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default: 250; miqp: 20)")
+    lp.add_argument("--plant-mu-p", type=float, default=None, help="plant's pusher friction (mismatch default: 0.2)")
+    lp.add_argument("--plant-c", type=float, default=None, help="scale of the plant's c (mismatch default: 1.1)")
+    lp.add_argument("--noise", type=float, default=None, help="pose noise std, position [m]")
+    lp.add_argument("--noise-theta", type=float, default=None, help="pose noise std, angle [rad] (default: noise / 0.045)")
+    lp.add_argument("--latency", type=float, default=None, help="control latency [s]")
+    lp.add_argument("--latency-periods", type=float, default=None, help="control latency [control periods]")
+    lp.add_argument("--pushes", default=None, help='impulsive pushes "t:dx:dy:dtheta,..." [s, m, m, rad]')
+    lp.add_argument("--seed", type=int, default=None, help="noise seed")
+    lp.add_argument("--out", default=None, help="output directory (default: out/{pusher}-{controller}-{scenario})")
+    lp.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
+    lp.add_argument("--no-mcap", action="store_true", help="do not write run.mcap")
+    lp.add_argument("--quiet", action="store_true", help="no progress bar")
+    lp.set_defaults(func=_laps)
+
+    c = sub.add_parser("compare", help="every controller on one scenario, side by side")
+    c.add_argument("--pusher", choices=["point", "line"], default="point")
+    c.add_argument("--scenario", choices=["nominal", "perturbed", "mismatch"], default="nominal")
+    c.add_argument("--laps", type=float, default=None, help="default: the scenario's (7; perturbed: 1)")
+    c.add_argument("--model", default=None, help="learned weights (default: models/{pusher}.safetensors)")
+    c.add_argument("--rate", type=float, default=250.0, help="rate of learned, fom and stick [Hz]")
+    c.add_argument("--miqp-rate", type=float, default=20.0, help="rate of the MIQP controller [Hz]")
+    c.add_argument("--out", default=None, help="output directory (default: out/compare-{pusher}-{scenario})")
+    c.add_argument("--quiet", action="store_true", help="no progress bars")
+    c.set_defaults(func=_compare)
 
     g = sub.add_parser("dataset", help="label states with the exact hybrid MPC (SPEC §7)")
     g.add_argument("--pusher", choices=["point", "line"], default="point")
@@ -100,6 +196,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"pushpy {args.command}: error: {e}", file=sys.stderr)
             return 2
         raise
+    except KeyboardInterrupt:
+        print(f"pushpy {args.command}: interrupted (no outputs of the unfinished run were written)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

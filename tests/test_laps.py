@@ -1,0 +1,308 @@
+"""Closed-loop laps: controllers on both pushers, metrics, outputs, MCAP, the CLI's errors."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+import pushpy
+from pushpy import cli, laps
+
+ROOT = Path(__file__).resolve().parents[1]
+FIXTURES = ROOT / "crates" / "pushcore" / "tests" / "fixtures"
+RANDOM_WEIGHTS = {"point": FIXTURES / "point_shared.safetensors", "line": FIXTURES / "line_per_segment.safetensors"}
+PERIOD = float(pushpy.Track.eight().period)
+START = math.hypot(*laps.NOMINAL_OFFSET[:2])  # 20 mm
+
+
+def _short(tmp_path: Path, **kw) -> laps.LapsConfig:
+    base = dict(pusher="point", controller="fom", duration=2.0, rate=50.0, out=str(tmp_path / "out"), progress=False)
+    base.update(kw)
+    return laps.LapsConfig(**base)
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory: pytest.TempPathFactory):
+    """One short nominal run with every output written."""
+    out = tmp_path_factory.mktemp("laps") / "run"
+    cfg = laps.LapsConfig(pusher="point", controller="fom", duration=2.0, rate=50.0, out=str(out), progress=False)
+    trace, m, paths = laps.run(cfg)
+    return out, trace, m, paths
+
+
+# ---------------------------------------------------------------------------------------
+# Closed loop
+
+
+@pytest.mark.parametrize("pusher", ["point", "line"])
+@pytest.mark.parametrize(
+    ("controller", "duration", "rate", "bound"),
+    [
+        # the family of modes removes most of the 20 mm start offset in 3 s (about 2 mm left)
+        ("fom", 3.0, 50.0, 0.5 * START),
+        # MIQP at a slow 10 Hz for 2 s: still clearly converging
+        ("miqp", 2.0, 10.0, 0.9 * START),
+        # sticking only: must not diverge
+        ("stick", 3.0, 50.0, START),
+    ],
+)
+def test_controllers_reduce_the_start_offset(tmp_path, pusher, controller, duration, rate, bound):
+    trace, m, paths = laps.run(_short(tmp_path, pusher=pusher, controller=controller, duration=duration, rate=rate),
+                               write=False)  # fmt: skip
+    assert paths == {}
+    assert not (tmp_path / "out").exists()
+    assert len(trace["t"]) == round(duration * rate) == m["steps"]
+    pos, _ = laps.errors(trace)
+    assert pos[0] == pytest.approx(START)
+    assert m["final_position_error_m"] < bound
+    assert m["fallback_safe_stop"] == 0
+
+
+@pytest.mark.parametrize("pusher", ["point", "line"])
+def test_learned_controller_runs(tmp_path, pusher):
+    trained = ROOT / "models" / f"{pusher}.safetensors"
+    model = trained if trained.is_file() else RANDOM_WEIGHTS[pusher]
+    trace, m, _ = laps.run(_short(tmp_path, pusher=pusher, controller="learned", model=str(model), duration=3.0),
+                           write=False)  # fmt: skip
+    pos, ang = laps.errors(trace)
+    assert np.isfinite(pos).all() and np.isfinite(ang).all()
+    if trained.is_file():
+        assert m["final_position_error_m"] < 0.5 * START
+        assert m["fallback_safe_stop"] == 0
+    else:
+        # Random weights predict arbitrary schedules: only check that the loop stays sane
+        # (finite, no run-away error), not that it tracks.
+        assert pos.max() < 0.1
+
+
+def test_mismatch_plant_and_noise_change_the_run(tmp_path):
+    nominal, _, _ = laps.run(_short(tmp_path), write=False)
+    mismatch, _, _ = laps.run(_short(tmp_path, scenario="mismatch", noise=0.0005, latency_periods=1), write=False)
+    assert not np.allclose(nominal["x"], mismatch["x"])
+    assert not np.allclose(mismatch["x"], mismatch["x_meas"])  # noise on the measurement only
+    r = laps.resolve(_short(tmp_path, scenario="mismatch", noise=0.0009, latency_periods=2))
+    assert (r.plant_mu_p, r.plant_c) == (laps.MISMATCH_MU_P, laps.MISMATCH_C_SCALE)
+    assert r.pose_noise_std == pytest.approx((0.0009, 0.0009, 0.02))
+    assert r.latency == pytest.approx(2 / 50.0)
+
+
+def test_perturbed_scenario_pushes_sideways_with_alternating_sign(tmp_path):
+    r = laps.resolve(laps.LapsConfig(controller="fom", scenario="perturbed", out=str(tmp_path)))
+    assert r.laps == 1.0 and r.start_offset == (0.0, 0.0, 0.0, 0.0)
+    assert [p[0] / PERIOD for p in r.pushes] == pytest.approx(laps.PUSH_FRACTIONS)
+    track = pushpy.Track.eight()
+    for i, (t, dx, dy, dth) in enumerate(r.pushes):
+        heading = track.pose(t)[2]
+        assert math.hypot(dx, dy) == pytest.approx(laps.PUSH_LATERAL)
+        assert dx * math.cos(heading) + dy * math.sin(heading) == pytest.approx(0.0, abs=1e-12)  # sideways
+        assert dth == pytest.approx(laps.PUSH_TURN * (-1) ** i)
+
+
+# ---------------------------------------------------------------------------------------
+# Metrics
+
+
+def test_metrics_json_matches_a_recomputation_from_the_trace(written):
+    out, trace, m, _ = written
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["config"]["controller"] == "fom"
+    again = laps.metrics(trace, PERIOD)
+    assert doc["metrics"].keys() == again.keys()
+    for k, v in again.items():
+        if isinstance(v, float):
+            assert doc["metrics"][k] == pytest.approx(v, rel=1e-12), k
+        else:
+            assert doc["metrics"][k] == v, k
+    # independently: the run is shorter than a lap, so the window is its last quarter
+    x, xs, t = trace["x"], trace["x_star"], trace["t"]
+    w = t >= 0.75 * 2.0 - 1e-9
+    e = np.sqrt(((x[w, :2] - xs[w, :2]) ** 2).sum(axis=1))
+    assert "last quarter" in m["window"]
+    assert m["position_error_rms_m"] == pytest.approx(np.sqrt(np.mean(e**2)))
+    assert m["position_error_max_m"] == pytest.approx(e.max())
+    assert m["compute_time_p99_ms"] == pytest.approx(1e3 * np.percentile(trace["compute_time"], 99))
+    assert m["bandwidth_hz"] == pytest.approx(1e3 / m["compute_time_p99_ms"])
+    assert m["stick_share"] == pytest.approx(np.mean(trace["contact"] == 0))
+    assert "| position error RMS [mm] |" in (out / "metrics.md").read_text()
+
+
+def _synthetic(err: np.ndarray, rate: float = 100.0, push_rows=()) -> dict:
+    n = len(err)
+    x = np.zeros((n, 4))
+    x[:, 0] = err
+    x[:, 2] = np.linspace(-3.0, 3.0, n)  # theta* = 0: orientation errors wrap
+    sched = np.zeros((n, 8), dtype=np.uint8)
+    sched[n // 2 :, 0] = 1
+    sched[-1] = 255
+    return {"t": np.arange(n) / rate, "x": x, "x_star": np.zeros((n, 4)), "compute_time": np.full(n, 1e-3),
+            "fallback": np.r_[np.zeros(n - 1, int), 2], "contact": np.zeros(n, np.int8), "schedule": sched,
+            "push_rows": list(push_rows)}  # fmt: skip
+
+
+def test_metrics_on_a_synthetic_trace():
+    rate, n = 100.0, int(1.5 * PERIOD * 100)
+    err = np.full(n, 0.001)
+    err[n - int(PERIOD * rate) - 5 :] = 0.002  # only the last lap counts
+    m = laps.metrics(_synthetic(err, rate), PERIOD)
+    assert m["window"] == "last lap"
+    assert m["position_error_mean_m"] == pytest.approx(0.002)
+    assert m["mode_switches"] == 1  # the safe-stop row is not a mode
+    assert (m["fallback_safe_stop"], m["fallback_family"]) == (1, 0)
+    assert m["orientation_error_max_rad"] <= math.pi
+
+
+def test_recovery_time():
+    rate = 100.0
+    err = np.full(600, 0.001)
+    err[100:150] = 0.02  # push at row 100, back under 5 mm at row 150 for good
+    err[300:320] = 0.02  # push at row 300, back at 320 ...
+    err[360] = 0.006  # ... but over again before 0.5 s have passed: recovered at 361
+    t = np.arange(600) / rate
+    assert laps.recovery_times(t, err, [100, 300]) == pytest.approx([0.5, 0.61])
+    err[550:] = 0.01  # a push near the end that is never recovered within the run
+    assert laps.recovery_times(t, err, [100, 300, 550])[2] is None
+
+
+# ---------------------------------------------------------------------------------------
+# Outputs
+
+
+def test_mcap_reads_back(written):
+    out, trace, _, paths = written
+    assert set(paths) == {"metrics.json", "metrics.md", "track.png", "error.png", "modes.png", "compute.png", "run.mcap"}
+    assert all(p.stat().st_size > 0 for p in paths.values())
+    assert sorted(p.name for p in out.iterdir()) == sorted(paths)  # no staging or tmp files
+    rows = len(trace["t"])
+    with open(out / "run.mcap", "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        counts = {c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()}
+        assert {"/run", "/tf", "/scene", "/metrics"} <= counts.keys()
+        assert counts["/tf"] == 2 * rows and counts["/metrics"] == rows and counts["/run"] == 1
+        pos = [json.loads(m.data)["position_error"] for _, _, m in reader.iter_messages(topics=["/metrics"])]
+    np.testing.assert_allclose(pos, laps.errors(trace)[0], rtol=1e-12, atol=1e-15)
+
+
+class _Interrupting:
+    """Wraps pushpy.Sim and raises on its second chunk, as Ctrl-C would."""
+
+    def __init__(self, exc: BaseException, **kw):
+        self.inner, self.exc, self.calls = pushpy.Sim(**kw), exc, 0
+
+    def advance(self, until: float) -> None:
+        self.calls += 1
+        if self.calls == 2:
+            raise self.exc
+        self.inner.advance(until)
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+@pytest.mark.parametrize("exc", [KeyboardInterrupt(), RuntimeError("boom")])
+def test_interrupted_run_leaves_no_files(tmp_path, monkeypatch, capsys, exc):
+    monkeypatch.setattr(laps, "Sim", lambda **kw: _Interrupting(exc, **kw))
+    out = tmp_path / "out"
+    argv = ["laps", "--controller", "fom", "--duration", "3", "--rate", "50", "--quiet", "--out", str(out)]
+    if isinstance(exc, KeyboardInterrupt):
+        assert cli.main(argv) == 130
+        assert "interrupted" in capsys.readouterr().err
+    else:
+        with pytest.raises(RuntimeError):
+            cli.main(argv)
+    assert not out.exists() or list(out.iterdir()) == []
+
+
+def test_failure_while_writing_leaves_no_files(tmp_path, monkeypatch):
+    from pushpy import plots
+
+    def fail(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(plots, "mode_timeline", fail)
+    with pytest.raises(OSError, match="disk full"):
+        laps.run(_short(tmp_path, duration=0.5))
+    assert list((tmp_path / "out").iterdir()) == []
+
+
+# ---------------------------------------------------------------------------------------
+# Command line
+
+
+def test_cli_laps_json_and_scenario_file(tmp_path, capsys):
+    scen = tmp_path / "s.json"
+    scen.write_text(json.dumps({"controller": "stick", "plant-mu-p": 0.25, "duration": 100, "pushes": "0.5:0:0.01:0"}))
+    out = tmp_path / "o"
+    argv = ["laps", "--scenario-file", str(scen), "--duration", "1", "--rate", "50", "--quiet", "--no-mcap",
+            "--json", "--out", str(out)]  # fmt: skip
+    assert cli.main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    cfg = doc["config"]
+    assert (cfg["controller"], cfg["plant_mu_p"], cfg["duration"]) == ("stick", 0.25, 1.0)  # the flag wins
+    assert cfg["pushes"] == [[0.5, 0.0, 0.01, 0.0]] and doc["metrics"]["push_times_s"] == [0.5]
+    assert not (out / "run.mcap").exists() and (out / "metrics.json").exists()
+
+
+BAD = [
+    (["--scenario", "windy"], "unknown scenario"),
+    (["--pushes", "1:0:0.01"], "pushes"),
+    (["--pushes", "1:a:0:0"], "pushes"),
+    (["--pushes", "99:0:0.01:0"], "not inside the run"),
+    (["--rate", "-5"], "rate"),
+    (["--noise", "-1"], "noise"),
+    (["--latency", "0.01", "--latency-periods", "1"], "not both"),
+    (["--controller", "learned", "--model", "/nonexistent/m.safetensors"], "not found"),
+]
+
+
+@pytest.mark.parametrize(("flags", "message"), BAD)
+def test_cli_bad_flags_exit_2(tmp_path, capsys, flags, message):
+    argv = ["laps", "--controller", "fom", "--duration", "2", "--quiet", "--out", str(tmp_path / "o"), *flags]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pushpy laps: error:") and message in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [('{"controler": "fom"}', "unknown key 'controler'"), ('{"controller": ', "invalid JSON"), ("[1]", "JSON object"),
+     ('{"rate": "fast"}', "rate must be a finite number")],
+)  # fmt: skip
+def test_cli_bad_scenario_file_exit_2(tmp_path, capsys, text, message):
+    scen = tmp_path / "s.json"
+    scen.write_text(text)
+    assert cli.main(["laps", "--scenario-file", str(scen), "--controller", "fom", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pushpy laps: error:") and message in err and err.count("\n") == 1
+
+
+def test_demo_falls_back_to_fom_without_models(tmp_path, capsys):
+    out = tmp_path / "demo"
+    argv = ["demo", "--out", str(out), "--models", str(tmp_path / "none"), "--laps", "0.02", "--quiet"]
+    assert cli.main(argv) == 0
+    cap = capsys.readouterr()
+    assert cap.err.count("running the family-of-modes baseline (fom)") == 2
+    assert cap.out.count("| position error RMS [mm] |") == 2
+    for kind in ("point", "line"):
+        doc = json.loads((out / kind / "metrics.json").read_text())
+        assert (doc["config"]["pusher"], doc["config"]["controller"]) == (kind, "fom")
+        assert (out / kind / "run.mcap").exists()
+
+
+def test_compare_skips_a_missing_model(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    argv = ["compare", "--pusher", "point", "--laps", "0.03", "--model", str(tmp_path / "none.safetensors"),
+            "--quiet", "--out", str(out)]  # fmt: skip
+    assert cli.main(argv) == 0
+    doc = json.loads((out / "compare.json").read_text())
+    assert list(doc["controllers"]) == ["miqp", "fom", "stick"]
+    assert doc["controllers"]["miqp"]["rate_hz"] == 20.0 and doc["controllers"]["fom"]["rate_hz"] == 250.0
+    assert any("learned skipped" in n for n in doc["notes"])
+    md = (out / "compare.md").read_text()
+    assert "250 Hz vs MIQP 20 Hz" in md and "| miqp | 20 |" in md
