@@ -33,7 +33,7 @@ def test_rust_predicts_what_torch_predicts(trained):
     from trainer.model import ModeNet
 
     root, _ = trained
-    path = root / "model" / "model.safetensors"
+    path = root / "model" / "point.safetensors"
     learned = pushpy.LearnedMpc(str(path), "point", pushpy.Track.eight())
     from trainer.export import load_numpy, numpy_logits
 
@@ -57,7 +57,7 @@ def test_rust_predicts_what_torch_predicts(trained):
 def test_loader_refuses_a_model_for_the_other_pusher(trained):
     root, _ = trained
     with pytest.raises(pushpy.WeightsError, match="pusher"):
-        pushpy.LearnedMpc(str(root / "model" / "model.safetensors"), "line")
+        pushpy.LearnedMpc(str(root / "model" / "point.safetensors"), "line")
     with pytest.raises(pushpy.PushError):
         pushpy.LearnedMpc(str(root / "missing.safetensors"), "point")
 
@@ -66,6 +66,6 @@ def test_modemap_figure(trained, tmp_path):
     from pushpy import modemap
 
     root, _ = trained
-    res = modemap.modemap("point", root / "model" / "model.safetensors", tmp_path, n=7)
+    res = modemap.modemap("point", root / "model" / "point.safetensors", tmp_path, n=7)
     assert (tmp_path / "modemap_point.png").stat().st_size > 1000
     assert 0.0 <= res["agreement"] <= 1.0

@@ -107,7 +107,7 @@ def _train(args: argparse.Namespace) -> int:
     print(f"schedule accuracy: {report['schedule_accuracy']:.3f}")
     r = report["regret"]
     print(f"cost regret: median {100 * r['median']:.3f} %, p95 {100 * r['p95']:.3f} %, infeasible {r['infeasible']}")
-    print(f"wrote {args.out}/model.safetensors and report.json")
+    print(f"wrote {args.out}/{report['dataset']['config']['pusher']}.safetensors, .report.json, .accuracy.png")
     return 0
 
 

@@ -60,7 +60,10 @@ def prepare(split: dict[str, np.ndarray], symmetry: bool) -> tuple[np.ndarray, n
 
 
 def train(data_dir: str | os.PathLike[str], out: str | os.PathLike[str], cfg: TrainConfig) -> dict[str, Any]:
-    """Trains, exports `<out>/model.safetensors` and `<out>/report.json`; returns the report."""
+    """Trains and writes `<out>/<pusher>.safetensors`, `<pusher>.report.json` and `<pusher>.accuracy.png`.
+
+    `models/` holds the shipped files in exactly this layout (`pushpy train --out models`).
+    """
     import torch
     from torch import nn
 
@@ -134,16 +137,17 @@ def train(data_dir: str | os.PathLike[str], out: str | os.PathLike[str], cfg: Tr
         }
     )
     out.mkdir(parents=True, exist_ok=True)
-    model_path = out / "model.safetensors"
+    pusher = dcfg["pusher"]
+    model_path = out / f"{pusher}.safetensors"
     summary = {k: report[k] for k in ("segment_accuracy", "schedule_accuracy", "regret")}
     export(net, model_path, pusher=dcfg["pusher"], symmetry=symmetry, dataset_digest=manifest["digest"],
            report=summary)  # fmt: skip
-    tmp = out / "report.json.tmp"
+    tmp = out / f"{pusher}.report.json.tmp"
     tmp.write_text(json.dumps(report, indent=2) + "\n")
-    os.replace(tmp, out / "report.json")
+    os.replace(tmp, out / f"{pusher}.report.json")
     from pushpy import plots
 
-    plots.bars(out / "segment_accuracy.png", [str(k + 1) for k in range(8)], report["segment_accuracy"],
+    plots.bars(out / f"{pusher}.accuracy.png", [str(k + 1) for k in range(8)], report["segment_accuracy"],
                title=f"{dcfg['pusher']} pusher: validation accuracy per segment", ylabel="accuracy")  # fmt: skip
     return report
 
