@@ -111,6 +111,17 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _modemap(args: argparse.Namespace) -> int:
+    from pushpy import modemap
+
+    model = args.model if args.model is not None else f"models/{args.pusher}.safetensors"
+    if not Path(model).exists():
+        print(f"note: {model} not found: drawing the exact search's map only", file=sys.stderr)
+    res = modemap.modemap(args.pusher, model, args.out, t=args.t, extent=args.extent, n=args.grid)
+    print(json.dumps(res))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pushpy", description="Real-time hybrid MPC for planar pushing")
     sub = p.add_subparsers(dest="command", required=True)
@@ -173,6 +184,15 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--quiet", action="store_true")
     g.add_argument("--out", required=True)
     g.set_defaults(func=_dataset)
+
+    mm = sub.add_parser("modemap", help="first-segment mode over an error grid: exact search vs classifier")
+    mm.add_argument("--pusher", choices=["point", "line"], default="point")
+    mm.add_argument("--model", default=None, help="default: models/{pusher}.safetensors")
+    mm.add_argument("--t", type=float, default=None, help="time on the track (default: 3/4 of a lap)")
+    mm.add_argument("--extent", type=float, default=0.03, help="half-width of the error grid [m]")
+    mm.add_argument("--grid", type=int, default=25)
+    mm.add_argument("--out", default="out")
+    mm.set_defaults(func=_modemap)
 
     t = sub.add_parser("train", help="train the mode classifier on a dataset")
     t.add_argument("--data", required=True)
