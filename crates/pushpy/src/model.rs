@@ -284,3 +284,8 @@ pub fn model_arg(obj: &Bound<'_, PyAny>) -> PyResult<Model> {
     }
     Err(input_err("pusher must be a PointPusher, a LinePusher, \"point\" or \"line\""))
 }
+
+/// The model of an optional pusher argument; the paper's point pusher when absent.
+pub fn model_or_point(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Model> {
+    obj.map_or_else(|| Ok(Model::paper(PusherKind::Point)), model_arg)
+}

@@ -3,7 +3,6 @@
 
 use crate::convert::{times, to_json, FloatArray};
 use crate::error::{input_err, settings_err, PushErr};
-use crate::model::model_arg;
 use crate::track::PyTrack;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pushcore::classifier::{features, mirror_features, mirrors_at, Classifier};
@@ -166,10 +165,7 @@ impl PyMpc {
         track: Option<PyRef<'_, PyTrack>>,
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let model = match pusher {
-            Some(p) => model_arg(p)?,
-            None => Model::paper(pushcore::PusherKind::Point),
-        };
+        let model = crate::model::model_or_point(pusher)?;
         let settings = settings_arg(&model, kwargs)?;
         Ok(Self { inner: Mpc::new(model, track_arg(track), settings).map_err(PushErr)? })
     }
@@ -258,10 +254,7 @@ impl PyHybridMpc {
         track: Option<PyRef<'_, PyTrack>>,
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let model = match pusher {
-            Some(p) => model_arg(p)?,
-            None => Model::paper(pushcore::PusherKind::Point),
-        };
+        let model = crate::model::model_or_point(pusher)?;
         let settings = settings_arg(&model, kwargs)?;
         let track = track_arg(track);
         let inner = HybridMpc::new(model, track.clone(), settings, SearchSettings::default()).map_err(PushErr)?;
@@ -400,10 +393,7 @@ impl PyLearnedMpc {
         track: Option<PyRef<'_, PyTrack>>,
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let model = match pusher {
-            Some(p) => model_arg(p)?,
-            None => Model::paper(pushcore::PusherKind::Point),
-        };
+        let model = crate::model::model_or_point(pusher)?;
         let settings = settings_arg(&model, kwargs)?;
         let mlp =
             Mlp::load(&model_path, &Expect { pusher: model.kind(), segments: &settings.segments }).map_err(PushErr)?;

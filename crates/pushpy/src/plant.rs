@@ -79,10 +79,7 @@ impl PyPlant {
             }
         }
         let mut settings: PlantSettings = settings_from_kwargs(kwargs)?;
-        let model = match pusher {
-            Some(p) => model_arg(p)?,
-            None => pushcore::Model::paper(pushcore::PusherKind::Point),
-        };
+        let model = crate::model::model_or_point(pusher)?;
         settings.slider = *model.slider().params();
         settings.pusher = *model.pusher();
         let inner = Plant::new(settings, &State::from_column_slice(&x)).map_err(crate::error::PushErr)?;

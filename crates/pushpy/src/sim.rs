@@ -97,10 +97,7 @@ impl PySim {
         seed: u64,
     ) -> PyResult<Self> {
         let kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
-        let model = match pusher {
-            Some(p) => model_arg(p)?,
-            None => Model::paper(pushcore::PusherKind::Point),
-        };
+        let model = crate::model::model_or_point(pusher)?;
         let plant_model = match plant {
             Some(p) => model_arg(p)?,
             None => model,

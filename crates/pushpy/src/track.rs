@@ -2,9 +2,8 @@
 
 use crate::convert::{times, to_py, FloatArray};
 use crate::error::{settings_err, PushResult};
-use crate::model::model_arg;
 use numpy::{PyArray1, PyArrayMethods};
-use pushcore::{nominal, Model, PathTrack, PusherKind, Track};
+use pushcore::{nominal, PathTrack, Track};
 use pyo3::prelude::*;
 
 /// A nominal trajectory: the 8-track, a circle, a line or a smooth user path.
@@ -104,10 +103,7 @@ impl PyTrack {
         t: &Bound<'py, PyAny>,
         pusher: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-        let model = match pusher {
-            Some(p) => model_arg(p)?,
-            None => Model::paper(PusherKind::Point),
-        };
+        let model = crate::model::model_or_point(pusher)?;
         let (ts, batched) = times(t)?;
         let nu = model.nu();
         let (mut xs, mut us) = (Vec::with_capacity(4 * ts.len()), Vec::with_capacity(nu * ts.len()));
