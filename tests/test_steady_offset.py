@@ -52,10 +52,10 @@ def _loop(kind: str, hold: str) -> float:
             x = plant.state
         elif hold == "force":
             u = np.asarray(r.u0)
-            x = _rk4(lambda z: pusher.f(z, u), x, dt)
+            x = _rk4(lambda z, u=u: pusher.f(z, u), x, dt)
         else:
             v = np.asarray(r.command)
-            x = _rk4(lambda z: pusher.f(z, pushpy.resolve_velocity(pusher, z, v)["input"]), x, dt)
+            x = _rk4(lambda z, v=v: pusher.f(z, pushpy.resolve_velocity(pusher, z, v)["input"]), x, dt)
         if t + dt > DURATION - 2.0:
             xs = track.nominal(t + dt, pusher)[0]
             errors.append(np.hypot(x[0] - xs[0], x[1] - xs[1]))
