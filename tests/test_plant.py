@@ -60,11 +60,10 @@ def test_plant_tracks_model_rollout(pusher):
         k4 = pusher.f(x + dt * k3, u)
         plant.step(pusher.pusher_velocity(x + dt / 2 * k2, u), dt)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    # Measured: p drifts by about omega v dt^2 / 2 per 1 ms substep against the model's
-    # constant-u rollout (1.7e-6 m over 0.2 s, i.e. 8 um/s), which the point pusher's open-loop
-    # instability turns into 2e-5 rad of heading. Far below what the controller resolves, but
-    # larger than the O(dt^3) a midpoint scheme should give: an open item of the plant.
-    np.testing.assert_allclose(plant.state, x, atol=5e-5)
+    # The plant's explicit-midpoint substep keeps a sticking contact from creeping along the
+    # face: measured 7e-10 m of p and 1.2e-9 rad after 0.2 s (point), 6e-11 m (line). A
+    # single start-of-substep solve drifted p by omega v dt / 2 (8 um/s) and fails this.
+    np.testing.assert_allclose(plant.state, x, atol=1e-8)
     assert plant.contact["in_contact"]
 
 
