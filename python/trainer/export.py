@@ -209,6 +209,7 @@ def export(
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o644)  # mkstemp's 0600 would make the shipped weights private
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
