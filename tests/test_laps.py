@@ -64,20 +64,26 @@ def test_controllers_reduce_the_start_offset(tmp_path, pusher, controller, durat
 
 
 @pytest.mark.parametrize("pusher", ["point", "line"])
-def test_learned_controller_runs(tmp_path, pusher):
-    trained = ROOT / "models" / f"{pusher}.safetensors"
-    model = trained if trained.is_file() else RANDOM_WEIGHTS[pusher]
-    trace, m, _ = laps.run(_short(tmp_path, pusher=pusher, controller="learned", model=str(model), duration=3.0),
+def test_shipped_learned_controller_tracks(tmp_path, pusher):
+    shipped = ROOT / "models" / f"{pusher}.safetensors"
+    assert shipped.is_file(), f"{shipped} is committed with the project"
+    trace, m, _ = laps.run(_short(tmp_path, pusher=pusher, controller="learned", model=str(shipped), duration=3.0),
                            write=False)  # fmt: skip
     pos, ang = laps.errors(trace)
     assert np.isfinite(pos).all() and np.isfinite(ang).all()
-    if trained.is_file():
-        assert m["final_position_error_m"] < 0.5 * START
-        assert m["fallback_safe_stop"] == 0
-    else:
-        # Random weights predict arbitrary schedules: only check that the loop stays sane
-        # (finite, no run-away error), not that it tracks.
-        assert pos.max() < 0.1
+    assert m["final_position_error_m"] < 0.5 * START
+    assert m["fallback_safe_stop"] == 0
+
+
+@pytest.mark.parametrize("pusher", ["point", "line"])
+def test_random_weights_keep_the_loop_sane(tmp_path, pusher):
+    # Random weights predict arbitrary schedules: the loop must stay finite and bounded
+    # (no run-away error, no exception), not track.
+    trace, _, _ = laps.run(_short(tmp_path, pusher=pusher, controller="learned", model=str(RANDOM_WEIGHTS[pusher]),
+                                  duration=3.0), write=False)  # fmt: skip
+    pos, ang = laps.errors(trace)
+    assert np.isfinite(pos).all() and np.isfinite(ang).all()
+    assert pos.max() < 0.1
 
 
 def test_mismatch_plant_and_noise_change_the_run(tmp_path):
@@ -306,3 +312,30 @@ def test_compare_skips_a_missing_model(tmp_path, capsys):
     assert any("learned skipped" in n for n in doc["notes"])
     md = (out / "compare.md").read_text()
     assert "250 Hz vs MIQP 20 Hz" in md and "| miqp | 20 |" in md
+
+
+def test_sweep_runs_every_case_and_reports_them(tmp_path, monkeypatch):
+    # Short runs: the sweep's contract (one row per case, overrides reach the plant, the
+    # table and the JSON agree, the exit code reflects the tracking limit), not its numbers.
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--pusher", "point", "--controller", "fom", "--laps", "0.02", "--rate", "50", "--quiet",
+            "--out", str(out)]  # fmt: skip
+    rc = cli.main(argv)
+    doc = json.loads((out / "sweep.json").read_text())
+    assert [r["case"] for r in doc["rows"]] == [c for c, _ in laps.SWEEP_CASES]
+    # 0.75 s from a 20 mm start: no case is back under 5 mm yet, so none tracks and the
+    # command says so with its exit code.
+    assert all(not r["tracking"] for r in doc["rows"]) and rc == 1
+    means = [r["metrics"]["position_error_mean_m"] for r in doc["rows"]]
+    assert len(set(means)) == len(means), "every override must change the run"
+    md = (out / "sweep.md").read_text()
+    assert md.count("| NO |") == len(laps.SWEEP_CASES) and "plant mu_p 0.2" in md
+    monkeypatch.setattr(laps, "SWEEP_TRACKING_LIMIT", 1.0)
+    assert cli.main(argv) == 0
+
+
+def test_sweep_rejects_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="laps"):
+        laps.sweep("point", "fom", laps=-1.0, out=tmp_path)
+    with pytest.raises(ValueError, match="controller"):
+        laps.sweep("point", "pid", out=tmp_path)

@@ -80,6 +80,16 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from pushpy import laps
+
+    doc, paths = laps.sweep(args.pusher, args.controller, laps=args.laps, rate=args.rate, model=args.model,
+                            out=args.out, progress=not args.quiet)  # fmt: skip
+    print(laps.sweep_table(doc))
+    print(f"wrote {paths['md']} and {paths['json']}")
+    return 0 if all(row["tracking"] for row in doc["rows"]) else 1
+
+
 def _dataset(args: argparse.Namespace) -> int:
     from trainer import dataset as ds
 
@@ -170,6 +180,16 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", default=None, help="output directory (default: out/compare-{pusher}-{scenario})")
     c.add_argument("--quiet", action="store_true", help="no progress bars")
     c.set_defaults(func=_compare)
+
+    sw = sub.add_parser("sweep", help="the mismatch sweep (mu_p, c, noise, latency), one row per case")
+    sw.add_argument("--pusher", choices=["point", "line"], default="point")
+    sw.add_argument("--controller", choices=["learned", "miqp", "fom", "stick"], default="learned")
+    sw.add_argument("--laps", type=float, default=2.0, help="laps per case (default: 2)")
+    sw.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default: 250; miqp: 20)")
+    sw.add_argument("--model", default=None, help="learned weights (default: models/{pusher}.safetensors)")
+    sw.add_argument("--out", default=None, help="output directory (default: out/sweep-{pusher}-{controller})")
+    sw.add_argument("--quiet", action="store_true", help="no progress bars")
+    sw.set_defaults(func=_sweep)
 
     g = sub.add_parser("dataset", help="label states with the exact hybrid MPC (SPEC §7)")
     g.add_argument("--pusher", choices=["point", "line"], default="point")

@@ -587,3 +587,65 @@ def compare_table(doc: Mapping[str, Any]) -> str:
     )
     lines += [f"\nNote: {n}" for n in doc["notes"]]
     return "\n".join(lines) + "\n"
+
+
+#: The mismatch sweep of the issue's protocol: one plant or sensing change per row, applied
+#: to the nominal start (label, config overrides).
+SWEEP_CASES: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("nominal plant", {}),
+    ("plant mu_p 0.2", {"plant_mu_p": 0.2}),
+    ("plant mu_p 0.4", {"plant_mu_p": 0.4}),
+    ("plant c x0.9", {"plant_c": 0.9}),
+    ("plant c x1.1", {"plant_c": 1.1}),
+    ("pose noise 1 mm", {"noise": 0.001}),
+    ("latency 1 period", {"latency_periods": 1.0}),
+)
+#: A sweep row passes when its last-lap mean error stays under this [m] and no safe stop.
+SWEEP_TRACKING_LIMIT = 0.005
+
+
+def sweep(
+    pusher: str, controller: str = "learned", *, laps: float = 2.0, rate: float | None = None,
+    model: str | None = None, out: str | os.PathLike[str] | None = None, progress: bool = True,
+) -> tuple[dict[str, Any], dict[str, Path]]:  # fmt: skip
+    """Runs the mismatch sweep (:data:`SWEEP_CASES`) for one pusher and controller; writes
+    ``sweep.json``, ``sweep.md`` and a subdirectory of outputs per case (without MCAP)."""
+    pusher = _choice("pusher", pusher, PUSHERS)
+    controller = _choice("controller", controller, CONTROLLERS)
+    laps = _number("laps", laps, positive=True)
+    out_dir = Path(out) if out is not None else Path("out") / f"sweep-{pusher}-{controller}"
+    rows: list[dict[str, Any]] = []
+    for i, (label, overrides) in enumerate(SWEEP_CASES):
+        cfg = LapsConfig(pusher=pusher, controller=controller, model=model, laps=laps, rate=rate, scenario="nominal",
+                         out=str(out_dir / f"case{i}"), mcap=False, progress=progress, **overrides)  # fmt: skip
+        r = resolve(cfg)
+        _, m, _ = run(r)
+        tracking = m["position_error_mean_m"] <= SWEEP_TRACKING_LIMIT and m["fallback_safe_stop"] == 0
+        rows.append({"case": label, "overrides": overrides, "rate_hz": r.rate, "tracking": tracking, "metrics": m})
+    doc = {"pusher": pusher, "controller": controller, "laps": laps, "limit_m": SWEEP_TRACKING_LIMIT, "rows": rows}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "json": _write_text(out_dir / "sweep.json", json.dumps(doc, indent=2) + "\n"),
+        "md": _write_text(out_dir / "sweep.md", sweep_table(doc)),
+    }
+    return doc, paths
+
+
+def sweep_table(doc: Mapping[str, Any]) -> str:
+    """The sweep as Markdown."""
+    lines = [
+        f"### {doc['pusher']} pusher, {doc['controller']}: mismatch sweep ({doc['laps']:g} laps, errors over the last lap)",
+        "",
+        "| case | mean [mm] | RMS [mm] | max [mm] | θ RMS [deg] | family / safe stop | tracking |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in doc["rows"]:
+        m = row["metrics"]
+        lines.append(
+            f"| {row['case']} | {1e3 * m['position_error_mean_m']:.3f} | {1e3 * m['position_error_rms_m']:.3f} "
+            f"| {1e3 * m['position_error_max_m']:.3f} | {math.degrees(m['orientation_error_rms_rad']):.3f} "
+            f"| {m['fallback_family']} / {m['fallback_safe_stop']} | {'yes' if row['tracking'] else 'NO'} |"
+        )
+    lines.append("")
+    lines.append(f"Tracking: last-lap mean position error <= {1e3 * doc['limit_m']:g} mm and no safe stop.")
+    return "\n".join(lines) + "\n"
