@@ -138,11 +138,12 @@ def mode_maps(
     cmap = ListedColormap(["#4c72b0", "#dd8452", "#55a868"])
     panels = [("exact search (MIQP)", exact)] + ([("classifier", learned)] if learned is not None else [])
     fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.6), squeeze=False)
-    for ax, (name, grid) in zip(axes[0], panels, strict=True):
+    for i, (ax, (name, grid)) in enumerate(zip(axes[0], panels, strict=True)):
         im = ax.pcolormesh(ex_mm, ey_mm, grid, cmap=cmap, vmin=-0.5, vmax=2.5, shading="nearest")
         ax.set_title(name)
         ax.set_xlabel("e_x [mm]")
-        ax.set_ylabel("e_y [mm]")
+        if i == 0:  # the panels share their axes; a second label would overlap the first panel
+            ax.set_ylabel("e_y [mm]")
         ax.set_aspect("equal")
     cb = fig.colorbar(im, ax=axes[0].tolist(), ticks=[0, 1, 2])
     cb.ax.set_yticklabels(["stick", "slide left", "slide right"])
