@@ -449,6 +449,15 @@ def _write_text(path: Path, text: str) -> Path:
     return path
 
 
+def _write_report(out_dir: Path, name: str, doc: Mapping[str, Any], table: str) -> dict[str, Path]:
+    """Writes ``<name>.json`` and ``<name>.md`` (the table) into ``out_dir``, each atomically."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return {
+        "json": _write_text(out_dir / f"{name}.json", json.dumps(doc, indent=2) + "\n"),
+        "md": _write_text(out_dir / f"{name}.md", table),
+    }
+
+
 def _title(r: Resolved) -> str:
     return f"{r.pusher} pusher, {r.controller} @ {r.rate:g} Hz, {r.scenario}"
 
@@ -549,12 +558,7 @@ def compare(
             )
     doc = {"pusher": pusher, "scenario": scenario, "paper_bandwidth_hz": PAPER_BANDWIDTH[pusher], "notes": notes,
            "controllers": results}  # fmt: skip
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = {
-        "json": _write_text(out_dir / "compare.json", json.dumps(doc, indent=2) + "\n"),
-        "md": _write_text(out_dir / "compare.md", compare_table(doc)),
-    }
-    return doc, paths
+    return doc, _write_report(out_dir, "compare", doc, compare_table(doc))
 
 
 def compare_table(doc: Mapping[str, Any]) -> str:
@@ -623,12 +627,7 @@ def sweep(
         tracking = m["position_error_mean_m"] <= SWEEP_TRACKING_LIMIT and m["fallback_safe_stop"] == 0
         rows.append({"case": label, "overrides": overrides, "rate_hz": r.rate, "tracking": tracking, "metrics": m})
     doc = {"pusher": pusher, "controller": controller, "laps": laps, "limit_m": SWEEP_TRACKING_LIMIT, "rows": rows}
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = {
-        "json": _write_text(out_dir / "sweep.json", json.dumps(doc, indent=2) + "\n"),
-        "md": _write_text(out_dir / "sweep.md", sweep_table(doc)),
-    }
-    return doc, paths
+    return doc, _write_report(out_dir, "sweep", doc, sweep_table(doc))
 
 
 def sweep_table(doc: Mapping[str, Any]) -> str:
