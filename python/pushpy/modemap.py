@@ -45,7 +45,9 @@ def modemap(
 ) -> dict[str, Any]:
     """Computes both maps and writes ``modemap_<pusher>.png``; returns agreement figures."""
     track = pushpy.Track.eight()
-    t = 0.75 * track.period if t is None else t
+    period = track.period
+    assert period is not None  # the 8-track is periodic
+    t = 0.75 * period if t is None else t
     (ex, ey), states = grid_states(pusher, t, extent, n, np.radians(etheta_deg), 0.0)
     hyb = pushpy.HybridMpc(pusher, track)
     ts = np.full(len(states), t)

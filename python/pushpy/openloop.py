@@ -23,7 +23,9 @@ def run(
     """
     pusher = PointPusher() if pusher_kind == "point" else LinePusher()
     track = Track.eight()
-    lobe = track.period / 2
+    period = track.period
+    assert period is not None  # the 8-track is periodic
+    lobe = period / 2
     x0, _ = track.nominal(0.0, pusher)
     plant = Plant(x0 + np.asarray(offset), pusher)
     dt = 1.0 / rate

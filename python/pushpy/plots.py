@@ -26,7 +26,7 @@ def _save(fig: plt.Figure, path: str | os.PathLike[str]) -> Path:
     return path
 
 
-def slider_outline(pose: Sequence[float], a: float, b: float) -> np.ndarray:
+def slider_outline(pose: Sequence[float] | np.ndarray, a: float, b: float) -> np.ndarray:
     """Corners (5 x 2, closed) of the slider rectangle at world pose ``[x, y, theta]``."""
     x, y, th = pose
     c, s = np.cos(th), np.sin(th)
