@@ -339,3 +339,20 @@ def test_sweep_rejects_bad_arguments(tmp_path):
         laps.sweep("point", "fom", laps=-1.0, out=tmp_path)
     with pytest.raises(ValueError, match="controller"):
         laps.sweep("point", "pid", out=tmp_path)
+
+
+def test_openloop_demo_shows_why_feedback_is_needed(tmp_path, capsys):
+    assert cli.main(["openloop", "--out", str(tmp_path)]) == 0
+    rows = json.loads((tmp_path / "openloop.json").read_text())
+    # The line pusher is open-loop stable: on the track, the model's own pusher velocity
+    # keeps the plant within a fraction of a millimetre over a lobe (the velocity hold turns
+    # the heading by omega T / 2), and a start offset persists but does not grow.
+    assert rows["line"]["max_position_error_m"] < 0.5e-3
+    assert rows["line (offset 20 mm, 0.1 rad)"]["max_position_error_m"] < 0.021
+    # The point pusher is open-loop unstable: even from the track, rounding grows into a
+    # large error within one lobe.
+    assert rows["point"]["max_position_error_m"] > 0.01
+    for kind in ("point", "line"):
+        assert rows[f"{kind} (offset 20 mm, 0.1 rad)"]["final_position_error_m"] > 0.01
+        assert (tmp_path / f"openloop_{kind}.png").is_file()
+    assert "open-loop plant demo" in capsys.readouterr().out

@@ -21,7 +21,9 @@ def _openloop(args: argparse.Namespace) -> int:
     print(f"{'case':<36} {'final error [mm]':>17} {'max error [mm]':>15}")
     for k, r in rows.items():
         print(f"{k:<36} {1e3 * r['final_position_error_m']:>17.3f} {1e3 * r['max_position_error_m']:>15.3f}")
-    (out / "openloop.json").write_text(json.dumps(rows, indent=2))
+    from pushpy.laps import _write_text
+
+    _write_text(out / "openloop.json", json.dumps(rows, indent=2) + "\n")
     print(f"plots in {out}/")
     return 0
 
