@@ -263,6 +263,9 @@ BAD = [
     (["--noise", "-1"], "noise"),
     (["--latency", "0.01", "--latency-periods", "1"], "not both"),
     (["--controller", "learned", "--model", "/nonexistent/m.safetensors"], "not found"),
+    (["--mpc", '{"qq": [1, 1, 1, 1]}'], "unknown field `qq`"),
+    (["--mpc", '{"q": [1, 1, 1]}'], 'mpc settings {"q": [1, 1, 1]}: invalid settings: invalid length 3'),
+    (["--mpc", '{"r": [1, 1, 1]}', "--pusher", "line"], 'mpc settings {"r": [1, 1, 1]}'),
 ]
 
 
@@ -356,3 +359,27 @@ def test_openloop_demo_shows_why_feedback_is_needed(tmp_path, capsys):
         assert rows[f"{kind} (offset 20 mm, 0.1 rad)"]["final_position_error_m"] > 0.01
         assert (tmp_path / f"openloop_{kind}.png").is_file()
     assert "open-loop plant demo" in capsys.readouterr().out
+
+
+def test_mpc_settings_reach_the_controller(tmp_path):
+    paper = pushpy.Mpc("point", pushpy.Track.eight()).settings
+    base, _, _ = laps.run(_short(tmp_path), write=False)
+    same, _, _ = laps.run(_short(tmp_path, mpc={"q": list(paper["q"])}), write=False)
+    np.testing.assert_array_equal(base["x"], same["x"])  # the paper's own values: the same run
+    q = list(paper["q"])
+    q[3] = 3000.0
+    tuned, m, _ = laps.run(_short(tmp_path, mpc={"q": q}), write=True)
+    assert not np.allclose(base["x"], tuned["x"])
+    doc = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert doc["config"]["mpc"] == {"q": q}
+    assert '"q":[30.0,30.0,1.0,3000.0]' in (tmp_path / "out" / "metrics.md").read_text().replace(" ", "")
+
+
+@pytest.mark.parametrize(
+    ("text", "message"), [("[1]", "JSON object"), ("{bad", "invalid JSON"), ("/nonexistent.json", "cannot read")]
+)
+def test_cli_mpc_flag_needs_a_json_object(tmp_path, capsys, text, message):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["laps", "--controller", "fom", "--mpc", text, "--out", str(tmp_path / "o")])
+    assert e.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

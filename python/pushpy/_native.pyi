@@ -197,6 +197,7 @@ class Sim:
         pose_noise_std: ArrayLike | None = None,
         latency: float = 0.0,
         seed: int = 0,
+        mpc_settings: dict[str, Any] | None = None,
     ) -> None: ...
     def advance(self, until: float) -> None: ...
     @property

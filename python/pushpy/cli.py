@@ -51,6 +51,19 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _json_object(text: str) -> dict:
+    """A JSON object given inline (``{...}``) or as the path of a file holding one."""
+    try:
+        data = json.loads(text if text.lstrip()[:1] in ("{", "[") else Path(text).read_text())
+    except OSError as e:
+        raise argparse.ArgumentTypeError(f"cannot read {text}: {e.strerror or e}") from None
+    except json.JSONDecodeError as e:
+        raise argparse.ArgumentTypeError(f"invalid JSON ({e})") from None
+    if not isinstance(data, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object, got {type(data).__name__}")
+    return data
+
+
 def _laps(args: argparse.Namespace) -> int:
     from pushpy import laps
 
@@ -166,6 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--latency-periods", type=float, default=None, help="control latency [control periods]")
     lp.add_argument("--pushes", default=None, help='impulsive pushes "t:dx:dy:dtheta,..." [s, m, m, rad]')
     lp.add_argument("--seed", type=int, default=None, help="noise seed")
+    lp.add_argument("--mpc", type=_json_object, default=None, metavar="JSON",
+                    help="MPC settings over SPEC §5 (inline JSON or a file), e.g. '{\"q\": [30, 30, 1, 3000]}'")  # fmt: skip
     lp.add_argument("--out", default=None, help="output directory (default: out/{pusher}-{controller}-{scenario})")
     lp.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
     lp.add_argument("--no-mcap", action="store_true", help="do not write run.mcap")

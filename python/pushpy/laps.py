@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from pushpy import LinePusher, PointPusher, Sim, Slider, Track, write_mcap
+from pushpy import LinePusher, Mpc, PointPusher, SettingsError, Sim, Slider, Track, write_mcap
 
 PUSHERS = ("point", "line")
 CONTROLLERS = ("learned", "miqp", "fom", "stick")
@@ -77,6 +77,7 @@ class LapsConfig:
     latency_periods: float | None = None  # [control periods], alternative to latency
     pushes: str | Sequence[Sequence[float]] | None = None  # "t:dx:dy:dtheta,..." or rows
     seed: int = 0
+    mpc: Mapping[str, Any] | None = None  # MpcSettings overrides, e.g. {"q": [30, 30, 1, 3000]}
     out: str | None = None  # default out/{pusher}-{controller}-{scenario}
     mcap: bool = True
     progress: bool = True
@@ -104,6 +105,7 @@ class Resolved:
     pose_noise_std: tuple[float, float, float]
     latency: float
     seed: int
+    mpc: dict[str, Any] | None
     out: Path
     mcap: bool
     progress: bool
@@ -231,11 +233,21 @@ def resolve(cfg: LapsConfig) -> Resolved:
             )
     if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or cfg.seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {cfg.seed!r}")
+    mpc = None
+    if cfg.mpc is not None:
+        if not isinstance(cfg.mpc, Mapping):
+            raise ValueError(f"mpc settings must be a JSON object of MpcSettings keys, got {type(cfg.mpc).__name__}")
+        mpc = dict(cfg.mpc)
+        # Checked here, against the pusher's own weights, so a misspelt key fails before the run.
+        try:
+            Mpc(pusher, track, **mpc)
+        except SettingsError as e:
+            raise SettingsError(f"mpc settings {json.dumps(mpc)}: {e}") from None
     out = Path(cfg.out) if cfg.out is not None else Path("out") / f"{pusher}-{controller}-{scenario}"
     return Resolved(
         pusher=pusher, controller=controller, model=model, scenario=scenario, duration=duration, laps=laps,
         rate=rate, start_offset=offset, pushes=pushes, plant_mu_p=mu_p, plant_c=c,
-        pose_noise_std=(noise, noise, noise_theta), latency=latency, seed=cfg.seed, out=out,
+        pose_noise_std=(noise, noise, noise_theta), latency=latency, seed=cfg.seed, mpc=mpc, out=out,
         mcap=bool(cfg.mcap), progress=bool(cfg.progress),
     )  # fmt: skip
 
@@ -413,7 +425,7 @@ def make_sim(r: Resolved) -> Sim:
     return Sim(
         controller=r.controller, pusher=r.pusher, track=Track.eight(), model_path=r.model, duration=r.duration,
         rate=r.rate, start_offset=r.start_offset, pushes=list(r.pushes), plant=plant, pose_noise_std=r.pose_noise_std,
-        latency=r.latency, seed=r.seed,
+        latency=r.latency, seed=r.seed, mpc_settings=r.mpc,
     )  # fmt: skip
 
 
@@ -459,7 +471,8 @@ def _write_report(out_dir: Path, name: str, doc: Mapping[str, Any], table: str) 
 
 
 def _title(r: Resolved) -> str:
-    return f"{r.pusher} pusher, {r.controller} @ {r.rate:g} Hz, {r.scenario}"
+    custom = ", MPC settings " + json.dumps(r.mpc, separators=(",", ":")) if r.mpc else ""
+    return f"{r.pusher} pusher, {r.controller} @ {r.rate:g} Hz, {r.scenario}{custom}"
 
 
 def write_outputs(r: Resolved, sim: Sim, trace: Mapping[str, Any], m: Mapping[str, Any]) -> dict[str, Path]:

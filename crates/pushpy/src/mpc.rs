@@ -45,7 +45,9 @@ pub fn schedule_arg(obj: &Bound<'_, PyAny>) -> PyResult<Schedule> {
     Schedule::from_label_slice(&b).map_err(|e| input_err(e.to_string()))
 }
 
-fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<MpcSettings> {
+/// The controller's settings: the paper's for `model`'s pusher, overridden by `kwargs`
+/// (unknown keys and non-finite values are errors).
+pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<MpcSettings> {
     let mut obj = match kwargs {
         Some(k) => to_json(k.as_any())?,
         None => serde_json::json!({}),

@@ -59,8 +59,8 @@ fn make_controller(
     model: Model,
     track: &Track,
     model_path: Option<&str>,
+    settings: MpcSettings,
 ) -> PyResult<Controller> {
-    let settings = MpcSettings::paper(model.kind());
     let mpc = || Mpc::new(model, track.clone(), settings.clone()).map_err(|e| PyErr::from(PushErr(e)));
     Ok(match kind {
         ControllerKind::Learned => {
@@ -81,7 +81,8 @@ fn make_controller(
 impl PySim {
     #[new]
     #[pyo3(signature = (controller = "fom", pusher = None, track = None, model_path = None, duration = 10.0, rate = 250.0,
-                        start_offset = None, pushes = None, plant = None, pose_noise_std = None, latency = 0.0, seed = 0))]
+                        start_offset = None, pushes = None, plant = None, pose_noise_std = None, latency = 0.0, seed = 0,
+                        mpc_settings = None))]
     fn new(
         controller: &str,
         pusher: Option<&Bound<'_, PyAny>>,
@@ -95,6 +96,7 @@ impl PySim {
         pose_noise_std: Option<&Bound<'_, PyAny>>,
         latency: f64,
         seed: u64,
+        mpc_settings: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
         let model = crate::model::model_or_point(pusher)?;
@@ -130,7 +132,8 @@ impl PySim {
         }
         s.plant = ps;
         let path = model_path.as_ref().map(|p| p.to_string_lossy().into_owned());
-        let ctrl = make_controller(kind, model, &track, path.as_deref())?;
+        let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
+        let ctrl = make_controller(kind, model, &track, path.as_deref(), settings)?;
         Ok(Self { inner: Some(Sim::new(ctrl, track, s).map_err(PushErr)?) })
     }
 
