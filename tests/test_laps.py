@@ -383,3 +383,15 @@ def test_cli_mpc_flag_needs_a_json_object(tmp_path, capsys, text, message):
         cli.main(["laps", "--controller", "fom", "--mpc", text, "--out", str(tmp_path / "o")])
     assert e.value.code == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_compare_and_sweep_pass_mpc_settings_on(tmp_path):
+    mpc = {"q": [30.0, 30.0, 1.0, 3000.0]}
+    doc, paths = laps.compare("point", "nominal", laps=0.01, out=tmp_path / "c", model=str(RANDOM_WEIGHTS["point"]),
+                              rate=50.0, miqp_rate=20.0, progress=False, mpc=mpc)  # fmt: skip
+    assert doc["mpc"] == mpc and '"q":[30.0,30.0,1.0,3000.0]' in paths["md"].read_text()
+    for ctrl in laps.CONTROLLERS:
+        run_doc = json.loads((tmp_path / "c" / ctrl / "metrics.json").read_text())
+        assert run_doc["config"]["mpc"] == mpc
+    doc, paths = laps.sweep("point", "fom", laps=0.01, rate=50.0, out=tmp_path / "s", progress=False, mpc=mpc)
+    assert doc["mpc"] == mpc and "MPC settings" in paths["md"].read_text()

@@ -89,7 +89,7 @@ def _compare(args: argparse.Namespace) -> int:
     if args.miqp_rate <= 0 or args.rate <= 0:
         raise ValueError("rates must be > 0")
     doc, paths = laps.compare(args.pusher, args.scenario, laps=args.laps, out=args.out, model=args.model,
-                              miqp_rate=args.miqp_rate, rate=args.rate, progress=not args.quiet)  # fmt: skip
+                              miqp_rate=args.miqp_rate, rate=args.rate, progress=not args.quiet, mpc=args.mpc)  # fmt: skip
     print(laps.compare_table(doc))
     print(f"wrote {paths['md']} and {paths['json']}")
     return 0
@@ -99,7 +99,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from pushpy import laps
 
     doc, paths = laps.sweep(args.pusher, args.controller, laps=args.laps, rate=args.rate, model=args.model,
-                            out=args.out, progress=not args.quiet)  # fmt: skip
+                            out=args.out, progress=not args.quiet, mpc=args.mpc)  # fmt: skip
     print(laps.sweep_table(doc))
     print(f"wrote {paths['md']} and {paths['json']}")
     return 0 if all(row["tracking"] for row in doc["rows"]) else 1
@@ -196,6 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--miqp-rate", type=float, default=20.0, help="rate of the MIQP controller [Hz]")
     c.add_argument("--out", default=None, help="output directory (default: out/compare-{pusher}-{scenario})")
     c.add_argument("--quiet", action="store_true", help="no progress bars")
+    c.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings over SPEC §5, as for laps")
     c.set_defaults(func=_compare)
 
     sw = sub.add_parser("sweep", help="the mismatch sweep (mu_p, c, noise, latency), one row per case")
@@ -206,6 +207,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--model", default=None, help="learned weights (default: models/{pusher}.safetensors)")
     sw.add_argument("--out", default=None, help="output directory (default: out/sweep-{pusher}-{controller})")
     sw.add_argument("--quiet", action="store_true", help="no progress bars")
+    sw.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings over SPEC §5, as for laps")
     sw.set_defaults(func=_sweep)
 
     g = sub.add_parser("dataset", help="label states with the exact hybrid MPC (SPEC §7)")

@@ -470,9 +470,13 @@ def _write_report(out_dir: Path, name: str, doc: Mapping[str, Any], table: str) 
     }
 
 
+def _mpc_note(doc: Mapping[str, Any]) -> str:
+    mpc = doc.get("mpc")
+    return ", MPC settings " + json.dumps(mpc, separators=(",", ":")) if mpc else ""
+
+
 def _title(r: Resolved) -> str:
-    custom = ", MPC settings " + json.dumps(r.mpc, separators=(",", ":")) if r.mpc else ""
-    return f"{r.pusher} pusher, {r.controller} @ {r.rate:g} Hz, {r.scenario}{custom}"
+    return f"{r.pusher} pusher, {r.controller} @ {r.rate:g} Hz, {r.scenario}{_mpc_note({'mpc': r.mpc})}"
 
 
 def write_outputs(r: Resolved, sim: Sim, trace: Mapping[str, Any], m: Mapping[str, Any]) -> dict[str, Path]:
@@ -542,6 +546,7 @@ PAPER_BANDWIDTH = {"point": {"learned": 250.0, "miqp": 20.0}, "line": {"learned"
 def compare(
     pusher: str, scenario: str, *, laps: float | None = None, out: str | os.PathLike[str] | None = None,
     model: str | None = None, miqp_rate: float = 20.0, rate: float = 250.0, progress: bool = True,
+    mpc: Mapping[str, Any] | None = None,
 ) -> tuple[dict[str, Any], dict[str, Path]]:  # fmt: skip
     """Runs every controller on one scenario; writes ``compare.json``, ``compare.md`` and a
     subdirectory of outputs per controller (without MCAP). Learned is skipped, with a note,
@@ -554,7 +559,7 @@ def compare(
     for ctrl in CONTROLLERS:
         cfg = LapsConfig(pusher=pusher, controller=ctrl, model=model, laps=laps, scenario=scenario,
                          rate=miqp_rate if ctrl == "miqp" else rate, out=str(out_dir / ctrl), mcap=False,
-                         progress=progress)  # fmt: skip
+                         progress=progress, mpc=mpc)  # fmt: skip
         try:
             r = resolve(cfg)
         except FileNotFoundError as e:
@@ -570,7 +575,7 @@ def compare(
                 "so this rate would not be real time on this machine"
             )
     doc = {"pusher": pusher, "scenario": scenario, "paper_bandwidth_hz": PAPER_BANDWIDTH[pusher], "notes": notes,
-           "controllers": results}  # fmt: skip
+           "mpc": dict(mpc) if mpc else None, "controllers": results}  # fmt: skip
     return doc, _write_report(out_dir, "compare", doc, compare_table(doc))
 
 
@@ -580,7 +585,7 @@ def compare_table(doc: Mapping[str, Any]) -> str:
     first = next(iter(doc["controllers"].values()), None)
     window = first["metrics"]["window"] if first else "-"
     lines = [
-        f"### {doc['pusher']} pusher, {doc['scenario']} scenario (errors over the {window})",
+        f"### {doc['pusher']} pusher, {doc['scenario']} scenario (errors over the {window}){_mpc_note(doc)}",
         "",
         "| controller | rate [Hz] | mean [mm] | RMS [mm] | max [mm] | θ RMS [deg] | p99 compute [ms] "
         "| bandwidth 1/p99 [Hz] | paper bandwidth [Hz] | family / safe stop | recovery [s] |",
@@ -624,6 +629,7 @@ SWEEP_TRACKING_LIMIT = 0.005
 def sweep(
     pusher: str, controller: str = "learned", *, laps: float = 2.0, rate: float | None = None,
     model: str | None = None, out: str | os.PathLike[str] | None = None, progress: bool = True,
+    mpc: Mapping[str, Any] | None = None,
 ) -> tuple[dict[str, Any], dict[str, Path]]:  # fmt: skip
     """Runs the mismatch sweep (:data:`SWEEP_CASES`) for one pusher and controller; writes
     ``sweep.json``, ``sweep.md`` and a subdirectory of outputs per case (without MCAP)."""
@@ -634,19 +640,22 @@ def sweep(
     rows: list[dict[str, Any]] = []
     for i, (label, overrides) in enumerate(SWEEP_CASES):
         cfg = LapsConfig(pusher=pusher, controller=controller, model=model, laps=laps, rate=rate, scenario="nominal",
-                         out=str(out_dir / f"case{i}"), mcap=False, progress=progress, **overrides)  # fmt: skip
+                         out=str(out_dir / f"case{i}"), mcap=False, progress=progress, mpc=mpc,
+                         **overrides)  # fmt: skip
         r = resolve(cfg)
         _, m, _ = run(r)
         tracking = m["position_error_mean_m"] <= SWEEP_TRACKING_LIMIT and m["fallback_safe_stop"] == 0
         rows.append({"case": label, "overrides": overrides, "rate_hz": r.rate, "tracking": tracking, "metrics": m})
-    doc = {"pusher": pusher, "controller": controller, "laps": laps, "limit_m": SWEEP_TRACKING_LIMIT, "rows": rows}
+    doc = {"pusher": pusher, "controller": controller, "laps": laps, "limit_m": SWEEP_TRACKING_LIMIT,
+           "mpc": dict(mpc) if mpc else None, "rows": rows}  # fmt: skip
     return doc, _write_report(out_dir, "sweep", doc, sweep_table(doc))
 
 
 def sweep_table(doc: Mapping[str, Any]) -> str:
     """The sweep as Markdown."""
     lines = [
-        f"### {doc['pusher']} pusher, {doc['controller']}: mismatch sweep ({doc['laps']:g} laps, errors over the last lap)",
+        f"### {doc['pusher']} pusher, {doc['controller']}: mismatch sweep ({doc['laps']:g} laps, errors over the "
+        f"last lap){_mpc_note(doc)}",
         "",
         "| case | mean [mm] | RMS [mm] | max [mm] | θ RMS [deg] | family / safe stop | tracking |",
         "|---|---|---|---|---|---|---|",
