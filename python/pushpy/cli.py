@@ -147,6 +147,13 @@ def _modemap(args: argparse.Namespace) -> int:
     return 0
 
 
+def _batch_flags(p: argparse.ArgumentParser) -> None:
+    """The flags that compare and sweep pass on to each of their runs."""
+    p.add_argument("--model", default=None, help="learned weights (default: models/{pusher}.safetensors)")
+    p.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings over SPEC §5, as for laps")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pushpy", description="Real-time hybrid MPC for planar pushing")
     sub = p.add_subparsers(dest="command", required=True)
@@ -191,12 +198,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--pusher", choices=["point", "line"], default="point")
     c.add_argument("--scenario", choices=["nominal", "perturbed", "mismatch"], default="nominal")
     c.add_argument("--laps", type=float, default=None, help="default: the scenario's (7; perturbed: 1)")
-    c.add_argument("--model", default=None, help="learned weights (default: models/{pusher}.safetensors)")
     c.add_argument("--rate", type=float, default=250.0, help="rate of learned, fom and stick [Hz]")
     c.add_argument("--miqp-rate", type=float, default=20.0, help="rate of the MIQP controller [Hz]")
     c.add_argument("--out", default=None, help="output directory (default: out/compare-{pusher}-{scenario})")
-    c.add_argument("--quiet", action="store_true", help="no progress bars")
-    c.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings over SPEC §5, as for laps")
+    _batch_flags(c)
     c.set_defaults(func=_compare)
 
     sw = sub.add_parser("sweep", help="the mismatch sweep (mu_p, c, noise, latency), one row per case")
@@ -204,10 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--controller", choices=["learned", "miqp", "fom", "stick"], default="learned")
     sw.add_argument("--laps", type=float, default=2.0, help="laps per case (default: 2)")
     sw.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default: 250; miqp: 20)")
-    sw.add_argument("--model", default=None, help="learned weights (default: models/{pusher}.safetensors)")
     sw.add_argument("--out", default=None, help="output directory (default: out/sweep-{pusher}-{controller})")
-    sw.add_argument("--quiet", action="store_true", help="no progress bars")
-    sw.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings over SPEC §5, as for laps")
+    _batch_flags(sw)
     sw.set_defaults(func=_sweep)
 
     g = sub.add_parser("dataset", help="label states with the exact hybrid MPC (SPEC §7)")
