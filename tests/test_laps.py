@@ -296,12 +296,14 @@ def test_demo_falls_back_to_fom_without_models(tmp_path, capsys):
     argv = ["demo", "--out", str(out), "--models", str(tmp_path / "none"), "--laps", "0.02", "--quiet"]
     assert cli.main(argv) == 0
     cap = capsys.readouterr()
-    assert cap.err.count("running the family-of-modes baseline (fom)") == 2
-    assert cap.out.count("| position error RMS [mm] |") == 2
+    # Both pushers on both plants (the built-in one and MuJoCo), side by side in out/.
+    assert cap.err.count("running the family-of-modes baseline (fom)") == 4
+    assert cap.out.count("| position error RMS [mm] |") == 4
     for kind in ("point", "line"):
-        doc = json.loads((out / kind / "metrics.json").read_text())
-        assert (doc["config"]["pusher"], doc["config"]["controller"]) == (kind, "fom")
-        assert (out / kind / "run.mcap").exists()
+        for name, plant in ((kind, "builtin"), (f"{kind}-mujoco", "mujoco")):
+            doc = json.loads((out / name / "metrics.json").read_text())
+            assert (doc["config"]["pusher"], doc["config"]["controller"], doc["config"]["plant"]) == (kind, "fom", plant)
+            assert (out / name / "run.mcap").exists()
 
 
 def test_compare_skips_a_missing_model(tmp_path, capsys):

@@ -198,15 +198,44 @@ class Sim:
         latency: float = 0.0,
         seed: int = 0,
         mpc_settings: dict[str, Any] | None = None,
+        robot_settings: dict[str, Any] | None = None,
+        pusher_start_gap: float = 0.0,
+        engine: Any | None = None,
     ) -> None: ...
     def advance(self, until: float) -> None: ...
     @property
     def done(self) -> bool: ...
     @property
     def time(self) -> float: ...
+    @property
+    def plant_name(self) -> str: ...
     def trace(self) -> dict[str, Any]:
         """Per control step: t, x, x_meas, x_star, u0, command, pusher, gap, contact, schedule,
-        objective, status, fallback, iterations, qp_solves, compute_time; push_rows."""
+        objective, status, fallback, iterations, qp_solves, compute_time, phase, limited;
+        push_rows."""
+
+class Robot:
+    """A controller a robot can run (SPEC §12): measured poses in, a limited command out."""
+
+    def __init__(
+        self,
+        controller: str = "learned",
+        pusher: PusherLike | None = None,
+        track: Track | None = None,
+        model_path: str | PathLike[str] | None = None,
+        rate: float = 250.0,
+        mpc_settings: dict[str, Any] | None = None,
+        robot_settings: dict[str, Any] | None = None,
+    ) -> None: ...
+    def step(self, t: float, slider_pose: ArrayLike, pusher_pose: ArrayLike) -> dict[str, Any]:
+        """command, raw_command, phase (contact / approach / bad_measurement / stop), limited,
+        state, p, gap, contact_made, compute_time, schedule, objective, u0, fallback."""
+    def step_state(self, t: float, x: ArrayLike) -> dict[str, Any]: ...
+    def reset(self) -> None: ...
+    @property
+    def in_contact(self) -> bool: ...
+    @property
+    def settings(self) -> dict[str, Any]: ...
 
 def write_mcap(path: str | PathLike[str], sim: Sim, scenario: str = "nominal") -> dict[str, Any]:
     """Writes the run to an MCAP file (Foxglove schemas), atomically."""

@@ -29,25 +29,30 @@ def _openloop(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    """The nominal 7-lap run of both pushers with the learned controller (fom if no model yet)."""
+    """The nominal 7-lap run of both pushers with the learned controller (fom if no model yet),
+    on the built-in plant (``OUT/point``, ``OUT/line``) and on MuJoCo (``OUT/point-mujoco``,
+    ``OUT/line-mujoco``)."""
     from pushpy import laps
 
     out = Path(args.out)
     tables = []
-    for kind in ("point", "line"):
-        model = Path(args.models) / f"{kind}.safetensors"
-        controller = "learned"
-        if not model.is_file():
-            print(f"note: {model} not found (not trained yet?); running the family-of-modes baseline (fom) for the "
-                  f"{kind} pusher instead", file=sys.stderr)  # fmt: skip
-            controller = "fom"
-        cfg = laps.LapsConfig(pusher=kind, controller=controller, model=str(model), laps=args.laps, scenario="nominal",
-                              out=str(out / kind), progress=not args.quiet)  # fmt: skip
-        r = laps.resolve(cfg)
-        _, m, paths = laps.run(r)
-        tables.append(laps.metrics_table(m, title=laps._title(r)))
-        print(tables[-1])
-        print(f"outputs in {r.out}/\n")
+    plants = ["builtin"] if args.no_mujoco else ["builtin", "mujoco"]
+    for plant in plants:
+        for kind in ("point", "line"):
+            model = Path(args.models) / f"{kind}.safetensors"
+            controller = "learned"
+            if not model.is_file():
+                print(f"note: {model} not found (not trained yet?); running the family-of-modes baseline (fom) for the "
+                      f"{kind} pusher instead", file=sys.stderr)  # fmt: skip
+                controller = "fom"
+            name = kind if plant == "builtin" else f"{kind}-{plant}"
+            cfg = laps.LapsConfig(pusher=kind, controller=controller, model=str(model), laps=args.laps,
+                                  scenario="nominal", plant=plant, out=str(out / name), progress=not args.quiet)  # fmt: skip
+            r = laps.resolve(cfg)
+            _, m, paths = laps.run(r)
+            tables.append(laps.metrics_table(m, title=laps._title(r)))
+            print(tables[-1])
+            print(f"outputs in {r.out}/\n")
     return 0
 
 
@@ -72,6 +77,7 @@ def _laps(args: argparse.Namespace) -> int:
     cfg = laps.config_from(overrides, args.scenario_file)
     cfg.mcap = not args.no_mcap
     cfg.progress = not args.quiet
+    cfg.video = args.video
     r = laps.resolve(cfg)
     _, m, paths = laps.run(r)
     if args.json:
@@ -89,7 +95,8 @@ def _compare(args: argparse.Namespace) -> int:
     if args.miqp_rate <= 0 or args.rate <= 0:
         raise ValueError("rates must be > 0")
     doc, paths = laps.compare(args.pusher, args.scenario, laps=args.laps, out=args.out, model=args.model,
-                              miqp_rate=args.miqp_rate, rate=args.rate, progress=not args.quiet, mpc=args.mpc)  # fmt: skip
+                              miqp_rate=args.miqp_rate, rate=args.rate, progress=not args.quiet, mpc=args.mpc,
+                              plant=args.plant or "builtin", mujoco=args.mujoco, robot=args.robot)  # fmt: skip
     print(laps.compare_table(doc))
     print(f"wrote {paths['md']} and {paths['json']}")
     return 0
@@ -99,7 +106,8 @@ def _sweep(args: argparse.Namespace) -> int:
     from pushpy import laps
 
     doc, paths = laps.sweep(args.pusher, args.controller, laps=args.laps, rate=args.rate, model=args.model,
-                            out=args.out, progress=not args.quiet, mpc=args.mpc)  # fmt: skip
+                            out=args.out, progress=not args.quiet, mpc=args.mpc, plant=args.plant or "builtin",
+                            mujoco=args.mujoco, robot=args.robot)  # fmt: skip
     print(laps.sweep_table(doc))
     print(f"wrote {paths['md']} and {paths['json']}")
     return 0 if all(row["tracking"] for row in doc["rows"]) else 1
@@ -152,6 +160,16 @@ def _batch_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default=None, help="learned weights (default: models/{pusher}.safetensors)")
     p.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings over SPEC §5, as for laps")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _plant_flags(p)
+
+
+def _plant_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--plant", choices=["builtin", "mujoco"], default=None,
+                   help="plant: the built-in quasi-static one (default) or MuJoCo (SPEC §10)")  # fmt: skip
+    p.add_argument("--mujoco", type=_json_object, default=None, metavar="JSON",
+                   help='MuJoCo scene settings, e.g. \'{"ring_scale": 0.9, "servo_omega": 120}\'')  # fmt: skip
+    p.add_argument("--robot", type=_json_object, default=None, metavar="JSON",
+                   help='robot-layer settings (SPEC §12), e.g. \'{"speed_limit": 0.1, "accel_limit": 2}\'')  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -162,6 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--models", default="models", help="directory of point.safetensors / line.safetensors")
     d.add_argument("--laps", type=float, default=7.0, help=argparse.SUPPRESS)
     d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.add_argument("--no-mujoco", action="store_true", help="only the built-in plant")
     d.set_defaults(func=_demo)
 
     o = sub.add_parser("openloop", help="open-loop plant demo (no feedback), first lobe of the 8-track")
@@ -188,6 +207,10 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--seed", type=int, default=None, help="noise seed")
     lp.add_argument("--mpc", type=_json_object, default=None, metavar="JSON",
                     help="MPC settings over SPEC §5 (inline JSON or a file), e.g. '{\"q\": [30, 30, 1, 3000]}'")  # fmt: skip
+    _plant_flags(lp)
+    lp.add_argument("--pusher-start-gap", type=float, default=None,
+                    help="start with the pusher this far behind the face [m] (default: 0 builtin, 0.02 mujoco)")  # fmt: skip
+    lp.add_argument("--video", default=None, metavar="PATH", help="MP4 of a MuJoCo run (offscreen, MUJOCO_GL=egl)")
     lp.add_argument("--out", default=None, help="output directory (default: out/{pusher}-{controller}-{scenario})")
     lp.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
     lp.add_argument("--no-mcap", action="store_true", help="do not write run.mcap")

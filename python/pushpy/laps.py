@@ -18,6 +18,14 @@ Scenarios:
 * ``mismatch``: the nominal start, with the plant's own ``mu_p`` = 0.2 and ``c`` scaled by
   1.1 (the controller keeps the paper's 0.3 and 1.0) unless ``plant_mu_p`` / ``plant_c``
   say otherwise. The plant overrides apply in any scenario.
+
+Plants (``plant``): ``builtin`` (SPEC §8, the pusher starts touching the face) or ``mujoco``
+(SPEC §10, :mod:`pushpy.mujoco_plant`; the pusher starts ``pusher_start_gap`` = 2 cm behind
+the face, so every run exercises the approach of SPEC §12). On MuJoCo, ``plant_c`` scales
+the support ring's radius (a pressure mismatch), ``plant_mu_p`` sets the pusher-slider
+friction, and ``mujoco`` holds any other :class:`pushpy.mujoco_plant.MujocoSettings` field.
+Every controller runs behind the robot layer (``robot``: limits, contact detection,
+approach; :class:`pushpy.Robot`).
 """
 
 from __future__ import annotations
@@ -34,9 +42,12 @@ from typing import Any
 
 import numpy as np
 
-from pushpy import LinePusher, Mpc, PointPusher, SettingsError, Sim, Slider, Track, write_mcap
+from pushpy import LinePusher, Mpc, PointPusher, Robot, SettingsError, Sim, Slider, Track, write_mcap
 
 PUSHERS = ("point", "line")
+PLANTS = ("builtin", "mujoco")
+#: Default gap between pusher and face at the start [m], per plant.
+START_GAP = {"builtin": 0.0, "mujoco": 0.02}
 CONTROLLERS = ("learned", "miqp", "fom", "stick")
 SCENARIOS = ("nominal", "perturbed", "mismatch")
 
@@ -78,13 +89,18 @@ class LapsConfig:
     pushes: str | Sequence[Sequence[float]] | None = None  # "t:dx:dy:dtheta,..." or rows
     seed: int = 0
     mpc: Mapping[str, Any] | None = None  # MpcSettings overrides, e.g. {"q": [30, 30, 1, 3000]}
+    plant: str = "builtin"  # builtin or mujoco
+    mujoco: Mapping[str, Any] | None = None  # MujocoSettings overrides
+    robot: Mapping[str, Any] | None = None  # RobotSettings overrides (limits, approach)
+    pusher_start_gap: float | None = None  # [m], default 0 (builtin) / 0.02 (mujoco)
+    video: str | None = None  # MP4 of a MuJoCo run
     out: str | None = None  # default out/{pusher}-{controller}-{scenario}
     mcap: bool = True
     progress: bool = True
 
 
 #: Keys a scenario file may hold (the config's fields but the output switches).
-SCENARIO_KEYS = tuple(f.name for f in dataclasses.fields(LapsConfig) if f.name not in ("mcap", "progress"))
+SCENARIO_KEYS = tuple(f.name for f in dataclasses.fields(LapsConfig) if f.name not in ("mcap", "progress", "video"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,6 +122,11 @@ class Resolved:
     latency: float
     seed: int
     mpc: dict[str, Any] | None
+    plant: str
+    mujoco: dict[str, Any] | None
+    robot: dict[str, Any] | None
+    pusher_start_gap: float
+    video: str | None
     out: Path
     mcap: bool
     progress: bool
@@ -243,13 +264,60 @@ def resolve(cfg: LapsConfig) -> Resolved:
             Mpc(pusher, track, **mpc)
         except SettingsError as e:
             raise SettingsError(f"mpc settings {json.dumps(mpc)}: {e}") from None
-    out = Path(cfg.out) if cfg.out is not None else Path("out") / f"{pusher}-{controller}-{scenario}"
+    plant = _choice("plant", cfg.plant, PLANTS)
+    gap = (
+        START_GAP[plant] if cfg.pusher_start_gap is None else _number("pusher_start_gap", cfg.pusher_start_gap, nonneg=True)
+    )
+    robot = _settings_dict("robot", cfg.robot)
+    if robot is not None:
+        try:
+            Robot("fom", pusher, track, robot_settings=robot)
+        except SettingsError as e:
+            raise SettingsError(f"robot settings {json.dumps(robot)}: {e}") from None
+    mujoco = _settings_dict("mujoco", cfg.mujoco)
+    if plant == "builtin" and (mujoco is not None or cfg.video is not None):
+        raise ValueError("mujoco settings and --video need --plant mujoco")
+    if plant == "mujoco":
+        from pushpy.mujoco_plant import MujocoSettings
+
+        ms = MujocoSettings.from_mapping(_mujoco_overrides(mujoco, mu_p, c, (noise, noise, noise_theta), latency, cfg.seed))
+        ms.validate(Slider().c, 0.09, 0.09)
+    out = Path(cfg.out) if cfg.out is not None else Path("out") / _run_name(pusher, controller, scenario, plant)
     return Resolved(
         pusher=pusher, controller=controller, model=model, scenario=scenario, duration=duration, laps=laps,
         rate=rate, start_offset=offset, pushes=pushes, plant_mu_p=mu_p, plant_c=c,
-        pose_noise_std=(noise, noise, noise_theta), latency=latency, seed=cfg.seed, mpc=mpc, out=out,
-        mcap=bool(cfg.mcap), progress=bool(cfg.progress),
+        pose_noise_std=(noise, noise, noise_theta), latency=latency, seed=cfg.seed, mpc=mpc, plant=plant,
+        mujoco=mujoco, robot=robot, pusher_start_gap=gap, video=cfg.video, out=out, mcap=bool(cfg.mcap),
+        progress=bool(cfg.progress),
     )  # fmt: skip
+
+
+def _run_name(pusher: str, controller: str, scenario: str, plant: str) -> str:
+    base = f"{pusher}-{controller}-{scenario}"
+    return base if plant == "builtin" else f"{base}-{plant}"
+
+
+def _settings_dict(name: str, v: Any) -> dict[str, Any] | None:
+    if v is None:
+        return None
+    if not isinstance(v, Mapping):
+        raise ValueError(f"{name} settings must be a JSON object, got {type(v).__name__}")
+    return dict(v)
+
+
+def _mujoco_overrides(
+    mujoco: Mapping[str, Any] | None, mu_p: float | None, c: float | None, noise: Sequence[float], latency: float,
+    seed: int,
+) -> dict[str, Any]:  # fmt: skip
+    """The MuJoCo settings of a run: the plant mismatch (``mu_p``, ``c`` as the ring's scale),
+    noise, latency and seed, under explicit ``mujoco`` overrides."""
+    ms: dict[str, Any] = {"pose_noise_std": tuple(noise), "latency": latency, "seed": seed}
+    if mu_p is not None:
+        ms["mu_p"] = mu_p
+    if c is not None:
+        ms["ring_scale"] = c
+    ms.update(mujoco or {})
+    return ms
 
 
 def load_scenario(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -372,6 +440,8 @@ def metrics(trace: Mapping[str, Any], period: float) -> dict[str, Any]:
         "fallback_safe_stop": int(np.sum(fb == 2)),
         "stick_share": float(np.mean(contact == 0)),
         "separated_share": float(np.mean(contact == -1)),
+        "approach_steps": int(np.sum(np.asarray(trace["phase"]) == 1)) if "phase" in trace else 0,
+        "limited_share": float(np.mean(np.asarray(trace["limited"]) > 0)) if "limited" in trace else 0.0,
         "mode_switches": int(np.count_nonzero(np.diff(first))) if len(first) > 1 else 0,
         "steps": n,
         "duration_s": float(duration),
@@ -399,6 +469,10 @@ def metrics_table(m: Mapping[str, Any], *, title: str | None = None) -> str:
         ("fallbacks: family / safe stop", f"{m['fallback_family']} / {m['fallback_safe_stop']}"),
         ("steps sticking", f"{100 * m['stick_share']:.1f} %"),
         ("steps separated", f"{100 * m['separated_share']:.1f} %"),
+        (
+            "steps approaching / commands limited",
+            f"{m.get('approach_steps', 0)} / {100 * m.get('limited_share', 0.0):.1f} %",
+        ),
         ("mode switches (first segment)", str(m["mode_switches"])),
         ("steps / simulated time", f"{m['steps']} / {m['duration_s']:.1f} s"),
     ]
@@ -417,21 +491,61 @@ def _pusher_model(kind: str, mu_p: float | None = None, c_scale: float | None = 
     return PointPusher(slider, **params) if kind == "point" else LinePusher(slider, **params)
 
 
-def make_sim(r: Resolved) -> Sim:
-    """The :class:`pushpy.Sim` of a resolved config."""
+def make_mujoco_plant(r: Resolved) -> Any:
+    """The MuJoCo plant of a resolved config, at its start poses."""
+    from pushpy.mujoco_plant import MujocoPlant, MujocoSettings, start_poses
+
+    track = Track.eight()
+    ms = MujocoSettings.from_mapping(
+        _mujoco_overrides(r.mujoco, r.plant_mu_p, r.plant_c, r.pose_noise_std, r.latency, r.seed)
+    )
+    model = _pusher_model(r.pusher)
+    xs, _ = track.nominal(0.0, model)
+    x0 = np.asarray(xs, dtype=float) + np.asarray(r.start_offset)
+    slider_pose, pusher_pose = start_poses(r.pusher, x0, a=0.09, gap=r.pusher_start_gap, tip_radius=ms.tip_radius)
+    period = float(track.period or r.duration)
+    ts = np.linspace(0.0, period, 400)
+    path = np.array([track.pose(float(t))[:2] for t in ts]) if r.video else None
+    return MujocoPlant(r.pusher, slider_pose, pusher_pose, settings=ms, track_points=path)
+
+
+def make_sim(r: Resolved) -> tuple[Sim, Any]:
+    """The :class:`pushpy.Sim` of a resolved config and its external plant (``None`` for
+    the built-in one)."""
+    common: dict[str, Any] = dict(
+        controller=r.controller, pusher=r.pusher, track=Track.eight(), model_path=r.model, duration=r.duration,
+        rate=r.rate, start_offset=r.start_offset, pushes=list(r.pushes), mpc_settings=r.mpc,
+        pusher_start_gap=r.pusher_start_gap,
+    )  # fmt: skip
+    if r.plant == "mujoco":
+        engine = make_mujoco_plant(r)
+        robot = {"tip_radius": engine.tip_radius, **(r.robot or {})}
+        if r.video:
+            engine.record(r.video)
+        return Sim(**common, robot_settings=robot, engine=engine), engine
     plant = None
     if r.plant_mu_p is not None or r.plant_c is not None:
         plant = _pusher_model(r.pusher, r.plant_mu_p, r.plant_c)
-    return Sim(
-        controller=r.controller, pusher=r.pusher, track=Track.eight(), model_path=r.model, duration=r.duration,
-        rate=r.rate, start_offset=r.start_offset, pushes=list(r.pushes), plant=plant, pose_noise_std=r.pose_noise_std,
-        latency=r.latency, seed=r.seed, mpc_settings=r.mpc,
-    )  # fmt: skip
+    sim = Sim(**common, plant=plant, pose_noise_std=r.pose_noise_std, latency=r.latency, seed=r.seed,
+              robot_settings=r.robot)  # fmt: skip
+    return sim, None
 
 
 def simulate(r: Resolved, *, on_chunk: Callable[[float], None] | None = None) -> Sim:
     """Runs the sim to the end in ``CHUNK``-second pieces (a progress bar unless ``r.progress`` is false)."""
-    sim = make_sim(r)
+    sim, engine = make_sim(r)
+    try:
+        _advance(r, sim, on_chunk)
+    except BaseException:
+        if engine is not None:
+            engine.abort_video()  # no half-written video
+        raise
+    if engine is not None and r.video:
+        engine.close()
+    return sim
+
+
+def _advance(r: Resolved, sim: Sim, on_chunk: Callable[[float], None] | None) -> None:
     bar = None
     if r.progress:
         from tqdm import tqdm
@@ -448,7 +562,6 @@ def simulate(r: Resolved, *, on_chunk: Callable[[float], None] | None = None) ->
     finally:
         if bar is not None:
             bar.close()
-    return sim
 
 
 def _write_text(path: Path, text: str) -> Path:
@@ -470,13 +583,19 @@ def _write_report(out_dir: Path, name: str, doc: Mapping[str, Any], table: str) 
     }
 
 
+def _plant_note(doc: Mapping[str, Any]) -> str:
+    plant = doc.get("plant", "builtin")
+    return "" if plant == "builtin" else f" on {plant}"
+
+
 def _mpc_note(doc: Mapping[str, Any]) -> str:
     mpc = doc.get("mpc")
     return ", MPC settings " + json.dumps(mpc, separators=(",", ":")) if mpc else ""
 
 
 def _title(r: Resolved) -> str:
-    return f"{r.pusher} pusher, {r.controller} @ {r.rate:g} Hz, {r.scenario}{_mpc_note({'mpc': r.mpc})}"
+    plant = "" if r.plant == "builtin" else f" on {r.plant}"
+    return f"{r.pusher} pusher, {r.controller} @ {r.rate:g} Hz, {r.scenario}{plant}{_mpc_note({'mpc': r.mpc})}"
 
 
 def write_outputs(r: Resolved, sim: Sim, trace: Mapping[str, Any], m: Mapping[str, Any]) -> dict[str, Path]:
@@ -546,20 +665,23 @@ PAPER_BANDWIDTH = {"point": {"learned": 250.0, "miqp": 20.0}, "line": {"learned"
 def compare(
     pusher: str, scenario: str, *, laps: float | None = None, out: str | os.PathLike[str] | None = None,
     model: str | None = None, miqp_rate: float = 20.0, rate: float = 250.0, progress: bool = True,
-    mpc: Mapping[str, Any] | None = None,
+    mpc: Mapping[str, Any] | None = None, plant: str = "builtin", mujoco: Mapping[str, Any] | None = None,
+    robot: Mapping[str, Any] | None = None,
 ) -> tuple[dict[str, Any], dict[str, Path]]:  # fmt: skip
     """Runs every controller on one scenario; writes ``compare.json``, ``compare.md`` and a
     subdirectory of outputs per controller (without MCAP). Learned is skipped, with a note,
     when its weights file is missing."""
     pusher = _choice("pusher", pusher, PUSHERS)
     scenario = _choice("scenario", scenario, SCENARIOS)
-    out_dir = Path(out) if out is not None else Path("out") / f"compare-{pusher}-{scenario}"
+    plant = _choice("plant", plant, PLANTS)
+    suffix = "" if plant == "builtin" else f"-{plant}"
+    out_dir = Path(out) if out is not None else Path("out") / f"compare-{pusher}-{scenario}{suffix}"
     results: dict[str, Any] = {}
     notes: list[str] = []
     for ctrl in CONTROLLERS:
         cfg = LapsConfig(pusher=pusher, controller=ctrl, model=model, laps=laps, scenario=scenario,
                          rate=miqp_rate if ctrl == "miqp" else rate, out=str(out_dir / ctrl), mcap=False,
-                         progress=progress, mpc=mpc)  # fmt: skip
+                         progress=progress, mpc=mpc, plant=plant, mujoco=mujoco, robot=robot)  # fmt: skip
         try:
             r = resolve(cfg)
         except FileNotFoundError as e:
@@ -574,8 +696,9 @@ def compare(
                 f"miqp: p99 compute {m['compute_time_p99_ms']:.1f} ms exceeds its {1e3 / r.rate:.1f} ms period, "
                 "so this rate would not be real time on this machine"
             )
-    doc = {"pusher": pusher, "scenario": scenario, "paper_bandwidth_hz": PAPER_BANDWIDTH[pusher], "notes": notes,
-           "mpc": dict(mpc) if mpc else None, "controllers": results}  # fmt: skip
+    doc = {"pusher": pusher, "scenario": scenario, "plant": plant, "paper_bandwidth_hz": PAPER_BANDWIDTH[pusher],
+           "notes": notes, "mpc": dict(mpc) if mpc else None, "mujoco": dict(mujoco) if mujoco else None,
+           "robot": dict(robot) if robot else None, "controllers": results}  # fmt: skip
     return doc, _write_report(out_dir, "compare", doc, compare_table(doc))
 
 
@@ -585,7 +708,8 @@ def compare_table(doc: Mapping[str, Any]) -> str:
     first = next(iter(doc["controllers"].values()), None)
     window = first["metrics"]["window"] if first else "-"
     lines = [
-        f"### {doc['pusher']} pusher, {doc['scenario']} scenario (errors over the {window}){_mpc_note(doc)}",
+        f"### {doc['pusher']} pusher, {doc['scenario']} scenario{_plant_note(doc)} (errors over the {window})"
+        f"{_mpc_note(doc)}",
         "",
         "| controller | rate [Hz] | mean [mm] | RMS [mm] | max [mm] | θ RMS [deg] | p99 compute [ms] "
         "| bandwidth 1/p99 [Hz] | paper bandwidth [Hz] | family / safe stop | recovery [s] |",
@@ -629,33 +753,40 @@ SWEEP_TRACKING_LIMIT = 0.005
 def sweep(
     pusher: str, controller: str = "learned", *, laps: float = 2.0, rate: float | None = None,
     model: str | None = None, out: str | os.PathLike[str] | None = None, progress: bool = True,
-    mpc: Mapping[str, Any] | None = None,
+    mpc: Mapping[str, Any] | None = None, plant: str = "builtin", mujoco: Mapping[str, Any] | None = None,
+    robot: Mapping[str, Any] | None = None,
 ) -> tuple[dict[str, Any], dict[str, Path]]:  # fmt: skip
     """Runs the mismatch sweep (:data:`SWEEP_CASES`) for one pusher and controller; writes
-    ``sweep.json``, ``sweep.md`` and a subdirectory of outputs per case (without MCAP)."""
+    ``sweep.json``, ``sweep.md`` and a subdirectory of outputs per case (without MCAP). On
+    MuJoCo the ``c`` cases scale the support ring's radius (a pressure mismatch)."""
     pusher = _choice("pusher", pusher, PUSHERS)
     controller = _choice("controller", controller, CONTROLLERS)
+    plant = _choice("plant", plant, PLANTS)
     laps = _number("laps", laps, positive=True)
-    out_dir = Path(out) if out is not None else Path("out") / f"sweep-{pusher}-{controller}"
+    suffix = "" if plant == "builtin" else f"-{plant}"
+    out_dir = Path(out) if out is not None else Path("out") / f"sweep-{pusher}-{controller}{suffix}"
     rows: list[dict[str, Any]] = []
     for i, (label, overrides) in enumerate(SWEEP_CASES):
+        if plant == "mujoco":
+            label = label.replace("plant c x", "support ring x")
         cfg = LapsConfig(pusher=pusher, controller=controller, model=model, laps=laps, rate=rate, scenario="nominal",
-                         out=str(out_dir / f"case{i}"), mcap=False, progress=progress, mpc=mpc,
-                         **overrides)  # fmt: skip
+                         out=str(out_dir / f"case{i}"), mcap=False, progress=progress, mpc=mpc, plant=plant,
+                         mujoco=mujoco, robot=robot, **overrides)  # fmt: skip
         r = resolve(cfg)
         _, m, _ = run(r)
         tracking = m["position_error_mean_m"] <= SWEEP_TRACKING_LIMIT and m["fallback_safe_stop"] == 0
         rows.append({"case": label, "overrides": overrides, "rate_hz": r.rate, "tracking": tracking, "metrics": m})
-    doc = {"pusher": pusher, "controller": controller, "laps": laps, "limit_m": SWEEP_TRACKING_LIMIT,
-           "mpc": dict(mpc) if mpc else None, "rows": rows}  # fmt: skip
+    doc = {"pusher": pusher, "controller": controller, "plant": plant, "laps": laps, "limit_m": SWEEP_TRACKING_LIMIT,
+           "mpc": dict(mpc) if mpc else None, "mujoco": dict(mujoco) if mujoco else None,
+           "robot": dict(robot) if robot else None, "rows": rows}  # fmt: skip
     return doc, _write_report(out_dir, "sweep", doc, sweep_table(doc))
 
 
 def sweep_table(doc: Mapping[str, Any]) -> str:
     """The sweep as Markdown."""
     lines = [
-        f"### {doc['pusher']} pusher, {doc['controller']}: mismatch sweep ({doc['laps']:g} laps, errors over the "
-        f"last lap){_mpc_note(doc)}",
+        f"### {doc['pusher']} pusher, {doc['controller']}{_plant_note(doc)}: mismatch sweep ({doc['laps']:g} laps, "
+        f"errors over the last lap){_mpc_note(doc)}",
         "",
         "| case | mean [mm] | RMS [mm] | max [mm] | θ RMS [deg] | family / safe stop | tracking |",
         "|---|---|---|---|---|---|---|",

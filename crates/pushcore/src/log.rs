@@ -48,6 +48,8 @@ pub struct LogMeta {
     pub scenario: String,
     /// Control rate [Hz].
     pub rate: f64,
+    /// Plant that ran (`"builtin"`, `"mujoco"`, ...).
+    pub plant: String,
 }
 
 /// What [`write_mcap`] wrote.
@@ -97,7 +99,7 @@ fn check_trace(tr: &Trace, model: &Model) -> Result<(), InputError> {
     if tr.nu != model.nu() {
         return Err(InputError::Length { what: "trace.nu", expected: model.nu(), got: tr.nu });
     }
-    let columns: [(&'static str, usize, usize); 15] = [
+    let columns: [(&'static str, usize, usize); 18] = [
         ("trace.x", tr.x.len(), 4),
         ("trace.x_meas", tr.x_meas.len(), 4),
         ("trace.x_star", tr.x_star.len(), 4),
@@ -113,6 +115,9 @@ fn check_trace(tr: &Trace, model: &Model) -> Result<(), InputError> {
         ("trace.iterations", tr.iterations.len(), 1),
         ("trace.qp_solves", tr.qp_solves.len(), 1),
         ("trace.compute_time", tr.compute_time.len(), 1),
+        ("trace.phase", tr.phase.len(), 1),
+        ("trace.limited", tr.limited.len(), 1),
+        ("trace.disturbance", tr.disturbance.len(), 4),
     ];
     for (what, got, per_row) in columns {
         if got != per_row * n {
@@ -181,6 +186,7 @@ fn write_to<W: Write + Seek>(
         controller: &meta.controller,
         scenario: &meta.scenario,
         rate: Num(meta.rate),
+        plant: &meta.plant,
         pusher: model.kind().name(),
         a: Num(p.a),
         b: Num(p.b),
@@ -225,6 +231,9 @@ fn write_to<W: Write + Seek>(
             compute_time: Num(tr.compute_time[k]),
             gap: Num(tr.gap[k]),
             contact: tr.contact[k],
+            phase: tr.phase[k],
+            limited: tr.limited[k],
+            disturbance: Nums(&tr.disturbance[4 * k..4 * k + 4]),
         };
         log.message(metrics, t, &m)?;
     }
@@ -519,6 +528,9 @@ struct StepMetrics<'a> {
     compute_time: Num,
     gap: Num,
     contact: i8,
+    phase: u8,
+    limited: u8,
+    disturbance: Nums<'a>,
 }
 
 #[derive(Serialize)]
@@ -527,6 +539,7 @@ struct RunInfo<'a> {
     controller: &'a str,
     scenario: &'a str,
     rate: Num,
+    plant: &'a str,
     pusher: &'static str,
     a: Num,
     b: Num,
@@ -544,6 +557,7 @@ impl RunInfo<'_> {
             ("controller", self.controller.to_string()),
             ("scenario", self.scenario.to_string()),
             ("rate", self.rate.0.to_string()),
+            ("plant", self.plant.to_string()),
             ("pusher", self.pusher.to_string()),
             ("a", self.a.0.to_string()),
             ("b", self.b.0.to_string()),
@@ -719,14 +733,17 @@ pub const STEP_METRICS_SCHEMA: &str = concat!(
     r#""fallback":{"title":"pushpy.Fallback","oneOf":[{"title":"NONE","const":0},{"title":"FAMILY_OF_MODES","const":1},{"title":"SAFE_STOP","const":2}]},"#,
     r#""iterations":{"type":"integer","minimum":0},"qp_solves":{"type":"integer","minimum":0},"#,
     r#""compute_time":{"type":"number","description":"[s]"},"gap":{"type":"number","description":"[m]"},"#,
-    r#""contact":{"title":"pushpy.ContactMode","oneOf":[{"title":"SEPARATED","const":-1},{"title":"STICK","const":0},{"title":"SLIDE_LEFT","const":1},{"title":"SLIDE_RIGHT","const":2}]}"#,
+    r#""contact":{"title":"pushpy.ContactMode","oneOf":[{"title":"SEPARATED","const":-1},{"title":"STICK","const":0},{"title":"SLIDE_LEFT","const":1},{"title":"SLIDE_RIGHT","const":2}]},"#,
+    r#""phase":{"title":"pushpy.Phase","oneOf":[{"title":"CONTACT","const":0},{"title":"APPROACH","const":1},{"title":"BAD_MEASUREMENT","const":2},{"title":"STOP","const":3}]},"#,
+    r#""disturbance":{"type":"array","items":{"type":["number","null"]},"description":"offset-free estimate (d_x, d_y [m/s, body], d_omega [rad/s], d_p [m/s])"},"#,
+    r#""limited":{"type":"integer","minimum":0,"description":"bits: 1 speed, 2 acceleration, 4 turn-rate limit active"}"#,
     "}}"
 );
 
 /// `pushpy.RunInfo`.
 pub const RUN_INFO_SCHEMA: &str = concat!(
     r#"{"title":"pushpy.RunInfo","type":"object","properties":{"version":{"type":"string"},"controller":{"type":"string"},"#,
-    r#""scenario":{"type":"string"},"rate":{"type":"number","description":"[Hz]"},"pusher":{"type":"string"},"#,
+    r#""scenario":{"type":"string"},"rate":{"type":"number","description":"[Hz]"},"plant":{"type":"string"},"pusher":{"type":"string"},"#,
     r#""a":{"type":"number","description":"[m]"},"b":{"type":"number","description":"[m]"},"#,
     r#""line_width":{"type":"number","description":"[m]"},"rows":{"type":"integer","minimum":0},"#,
     r#""push_rows":{"type":"array","items":{"type":"integer","minimum":0}}}}"#

@@ -2,10 +2,13 @@
 //! substeps, zero-order hold of the commanded pusher velocity, optional latency and noise
 //! (the plant's), impulsive pushes at given times.
 //!
-//! Each control period: measure the plant (`Plant::measure`), run the controller, hold its
-//! command for one period (`Plant::step`), record one row of the [`Trace`]. The trace is
-//! allocated for the whole run up front, so the loop itself does not allocate in this
-//! crate.
+//! Each control period: measure the plant's poses ([`PlantBackend::measure`]: the slider
+//! pose, with the plant's noise, and the pusher pose), run the controller behind the robot
+//! layer of SPEC §12 ([`crate::robot::Robot`]: poses to state, approach, limits), hold its
+//! command for one period ([`PlantBackend::step`]), record one row of the [`Trace`]. The
+//! plant is the built-in quasi-static [`Plant`] or any other engine behind
+//! [`PlantBackend`] (the Python bindings put MuJoCo there). The trace is allocated for the
+//! whole run up front, so the loop itself does not allocate in this crate.
 
 use crate::classifier::Classifier;
 use crate::error::{Error, InputError, SettingsError};
@@ -13,6 +16,7 @@ use crate::hybrid::HybridMpc;
 use crate::model::{Mode, Model, State, MAX_NU};
 use crate::mpc::{Fallback, Mpc, Schedule, SolveStatus, StepResult, N_SEGMENTS};
 use crate::plant::{ContactMode, Plant, PlantSettings};
+use crate::robot::{contact_estimate, Robot, RobotSettings};
 use crate::trajectory::{nominal, Track};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -126,6 +130,16 @@ impl Controller {
         *self.mpc().model()
     }
 
+    /// The controller's track.
+    pub fn track(&mut self) -> &Track {
+        self.mpc().track()
+    }
+
+    /// Sets the command-rate limit of the controller's MPC ([`Mpc::set_command_limit`]).
+    pub fn set_command_limit(&mut self, limit: Option<([f64; 2], f64)>) {
+        self.mpc().set_command_limit(limit);
+    }
+
     fn mpc(&mut self) -> &mut Mpc {
         match self {
             Controller::Learned { mpc, .. } | Controller::Fom(mpc) | Controller::Stick(mpc) => mpc,
@@ -139,13 +153,56 @@ impl Controller {
     /// A non-finite state or time, or a pusher off the face.
     pub fn step(&mut self, t: f64, x: &State) -> Result<ControlOutput, InputError> {
         let start = Instant::now();
+        if t.is_finite() && x.iter().all(|v| v.is_finite()) {
+            self.mpc().observe(t, x);
+        }
+        let out = self.step_inner(t, x, start);
+        if let Ok(o) = &out {
+            self.mpc().remember(t, x, &o.u0);
+        }
+        out
+    }
+
+    /// The disturbance estimate of the offset-free MPC (zero when off).
+    pub fn disturbance(&mut self) -> [f64; 4] {
+        self.mpc().disturbance()
+    }
+
+    /// The next observation of the offset-free MPC is skipped (the command applied was
+    /// not the controller's own).
+    pub fn forget_step(&mut self) {
+        self.mpc().forget_step();
+    }
+
+    fn step_inner(&mut self, t: f64, x: &State, start: Instant) -> Result<ControlOutput, InputError> {
         match self {
             Controller::Learned { mpc, classifier } => {
                 crate::error::check_finite("t", t)?;
                 let modes = classifier.predict(mpc.model(), mpc.track(), t, x);
                 let r = mpc.step(t, x, &Schedule::from_modes(modes))?;
-                let q = r.qp_solves;
-                Ok(output(r, q, start.elapsed().as_secs_f64()))
+                let mut best = output(r, r.qp_solves, 0.0);
+                // Under a command-rate limit the predicted first mode may be out of reach in
+                // one period (a velocity jump): plan from the mode the last command is in.
+                if let Some((v_prev, dv)) = mpc.command_limit() {
+                    let c = best.command;
+                    let off = (c[0] - v_prev[0]).abs().max((c[1] - v_prev[1]).abs());
+                    if off > 1.1 * dv {
+                        // Relax the first segment to the friction cone: the command can then
+                        // move continuously from the last one towards the predicted mode.
+                        let relaxed = Schedule::from_modes(modes).with_segment(0, None);
+                        let r2 = mpc.step(t, x, &relaxed)?;
+                        let second = output(r2, best.qp_solves + r2.qp_solves, 0.0);
+                        let better =
+                            second.status.is_ok() && (!best.status.is_ok() || second.objective < best.objective);
+                        if better {
+                            best = second;
+                        } else {
+                            best.qp_solves = second.qp_solves;
+                        }
+                    }
+                }
+                best.compute_time = start.elapsed().as_secs_f64();
+                Ok(best)
             }
             Controller::Miqp(h) => {
                 let (r, sol) = h.step(t, x)?;
@@ -190,6 +247,10 @@ pub struct SimSettings {
     pub pushes: Vec<Push>,
     /// The plant (its own parameters, noise, latency).
     pub plant: PlantSettings,
+    /// The robot layer (limits, contact detection, approach); its `period` is set from `rate`.
+    pub robot: RobotSettings,
+    /// Start with the pusher this far from the face, centred on `p` [m] (0: touching).
+    pub pusher_start_gap: f64,
 }
 
 impl Default for SimSettings {
@@ -200,6 +261,8 @@ impl Default for SimSettings {
             start_offset: [0.0, 0.02, 0.1, 0.0],
             pushes: vec![],
             plant: PlantSettings::default(),
+            robot: RobotSettings::default(),
+            pusher_start_gap: 0.0,
         }
     }
 }
@@ -229,7 +292,20 @@ impl SimSettings {
                 return Err(SettingsError::Other { name: "sim.pushes", reason: "times and offsets must be finite" });
             }
         }
+        if !(self.pusher_start_gap.is_finite() && (0.0..=0.5).contains(&self.pusher_start_gap)) {
+            return Err(SettingsError::Invalid {
+                name: "sim.pusher_start_gap",
+                value: self.pusher_start_gap,
+                reason: "must be in [0, 0.5] m",
+            });
+        }
+        self.robot_settings().validate()?;
         self.plant.validate()
+    }
+
+    /// The robot settings with the period of `rate`.
+    pub fn robot_settings(&self) -> RobotSettings {
+        RobotSettings { period: 1.0 / self.rate, ..self.robot }
     }
 
     /// Number of control steps.
@@ -274,8 +350,15 @@ pub struct Trace {
     pub iterations: Vec<u32>,
     /// QPs solved in the step.
     pub qp_solves: Vec<u32>,
-    /// Compute time of the control step [s].
+    /// Compute time of the control step [s] (robot layer included).
     pub compute_time: Vec<f64>,
+    /// Robot layer phase ([`crate::robot::Phase::code`]): 0 contact, 1 approach, 2 bad
+    /// measurement, 3 stop.
+    pub phase: Vec<u8>,
+    /// Limits active on the command (bits of [`crate::robot::LIMIT_SPEED`] etc.).
+    pub limited: Vec<u8>,
+    /// Disturbance estimate of the offset-free MPC after the step (4 per row; zero when off).
+    pub disturbance: Vec<f64>,
     /// Index of the first row at or after each push.
     pub push_rows: Vec<usize>,
 }
@@ -300,6 +383,9 @@ impl Trace {
             iterations: Vec::with_capacity(n),
             qp_solves: Vec::with_capacity(n),
             compute_time: Vec::with_capacity(n),
+            phase: Vec::with_capacity(n),
+            limited: Vec::with_capacity(n),
+            disturbance: Vec::with_capacity(4 * n),
             push_rows: Vec::with_capacity(pushes),
         }
     }
@@ -326,11 +412,90 @@ fn status_code(s: SolveStatus) -> u8 {
     }
 }
 
+/// What a closed loop needs from a plant: the built-in [`Plant`], or an external engine.
+///
+/// Poses are `(x, y, θ)` in the world; the pusher pose is its reference point (the point
+/// pusher's tip centre, the line pusher's bar centre) and the bar's angle.
+pub trait PlantBackend: Send + Sync + std::fmt::Debug {
+    /// What the robot measures now: `(slider pose, pusher pose)`, with the plant's noise.
+    ///
+    /// # Errors
+    /// The engine failed.
+    fn measure(&mut self) -> Result<(Vector3<f64>, Vector3<f64>), Error>;
+    /// Holds the world pusher velocity `cmd = [v_x, v_y, ω]` for `duration` (after the plant's
+    /// latency); returns the contact code after it (-1 separated, 0 stick, 1 slide left,
+    /// 2 slide right).
+    ///
+    /// # Errors
+    /// The engine failed or rejected the command.
+    fn step(&mut self, cmd: &Vector3<f64>, duration: f64) -> Result<i8, Error>;
+    /// An impulsive push: the slider's pose jumps by `(dx, dy, dθ)` (world).
+    ///
+    /// # Errors
+    /// The engine failed.
+    fn push(&mut self, dx: f64, dy: f64, dtheta: f64) -> Result<(), Error>;
+    /// The true slider pose.
+    fn slider_pose(&self) -> Vector3<f64>;
+    /// The true pusher pose.
+    fn pusher_pose(&self) -> Vector3<f64>;
+    /// The true gap between pusher and face [m] (negative: penetrating).
+    fn gap(&self) -> f64;
+    /// A short name (`"builtin"`, `"mujoco"`).
+    fn name(&self) -> &'static str;
+}
+
+impl PlantBackend for Plant {
+    fn measure(&mut self) -> Result<(Vector3<f64>, Vector3<f64>), Error> {
+        Ok((self.measure_pose(), Plant::pusher_pose(self)))
+    }
+
+    fn step(&mut self, cmd: &Vector3<f64>, duration: f64) -> Result<i8, Error> {
+        let info = Plant::step(self, cmd, duration)?;
+        Ok(match info.contact.mode() {
+            None => -1,
+            Some(m) => m as i8,
+        })
+    }
+
+    fn push(&mut self, dx: f64, dy: f64, dtheta: f64) -> Result<(), Error> {
+        Ok(Plant::push(self, dx, dy, dtheta)?)
+    }
+
+    fn slider_pose(&self) -> Vector3<f64> {
+        Plant::slider_pose(self)
+    }
+
+    fn pusher_pose(&self) -> Vector3<f64> {
+        Plant::pusher_pose(self)
+    }
+
+    fn gap(&self) -> f64 {
+        Plant::gap(self)
+    }
+
+    fn name(&self) -> &'static str {
+        "builtin"
+    }
+}
+
+/// The start poses of a run: the slider at `x*(0) + start_offset`, the pusher on the face
+/// at `p` and `pusher_start_gap` behind it (bar flush).
+pub fn start_poses(model: &Model, track: &Track, settings: &SimSettings) -> (Vector3<f64>, Vector3<f64>) {
+    let (xs, _) = nominal(model, track, 0.0);
+    let o = settings.start_offset;
+    let x0 = State::new(xs[0] + o[0], xs[1] + o[1], xs[2] + o[2], xs[3] + o[3]);
+    let bx = -0.5 * model.slider().params().a - settings.pusher_start_gap;
+    let (s, c) = x0[2].sin_cos();
+    let slider = Vector3::new(x0[0], x0[1], x0[2]);
+    let pusher = Vector3::new(x0[0] + c * bx - s * x0[3], x0[1] + s * bx + c * x0[3], x0[2]);
+    (slider, pusher)
+}
+
 /// A closed-loop run that can be advanced in chunks (for progress reporting).
 #[derive(Debug)]
 pub struct Sim {
-    controller: Controller,
-    plant: Plant,
+    robot: Robot,
+    plant: Box<dyn PlantBackend>,
     track: Track,
     model: Model,
     settings: SimSettings,
@@ -341,13 +506,14 @@ pub struct Sim {
 }
 
 impl Sim {
-    /// Builds the plant at `x*(0) + start_offset` (the plant is constructed from
+    /// Builds the built-in plant at the start poses ([`start_poses`]; from
     /// `settings.plant`) and allocates the trace.
     ///
     /// # Errors
     /// Invalid settings, or a start that puts the pusher off the face.
-    pub fn new(mut controller: Controller, track: Track, settings: SimSettings) -> Result<Self, Error> {
+    pub fn new(controller: Controller, track: Track, settings: SimSettings) -> Result<Self, Error> {
         settings.validate()?;
+        let mut controller = controller;
         let model = controller.model();
         if settings.plant.pusher.kind != model.kind() {
             return Err(SettingsError::Other {
@@ -357,13 +523,34 @@ impl Sim {
             .into());
         }
         let (xs, _) = nominal(&model, &track, 0.0);
-        let o = settings.start_offset;
-        let x0 = State::new(xs[0] + o[0], xs[1] + o[1], xs[2] + o[2], xs[3] + o[3]);
-        let plant = Plant::new(settings.plant, &x0)?;
+        let p0 = xs[3] + settings.start_offset[3];
+        if p0.abs() > model.p_max() {
+            return Err(InputError::OffFace { p: p0, limit: model.p_max() }.into());
+        }
+        let (slider, pusher) = start_poses(&model, &track, &settings);
+        let plant = Plant::with_poses(settings.plant, &slider, &pusher)?;
+        Self::with_plant(controller, track, settings, Box::new(plant))
+    }
+
+    /// A run on any plant (already placed at its start poses; `settings.plant` is not used
+    /// but for its pusher kind).
+    ///
+    /// # Errors
+    /// Invalid settings.
+    pub fn with_plant(
+        controller: Controller,
+        track: Track,
+        settings: SimSettings,
+        plant: Box<dyn PlantBackend>,
+    ) -> Result<Self, Error> {
+        settings.validate()?;
+        let mut controller = controller;
+        let model = controller.model();
+        let robot = Robot::new(controller, settings.robot_settings())?;
         let mut pushes = settings.pushes.clone();
         pushes.sort_by(|a, b| a.time.total_cmp(&b.time));
         let trace = Trace::with_capacity(settings.steps(), model.nu(), pushes.len());
-        Ok(Self { controller, plant, track, model, settings, trace, step: 0, next_push: 0, pushes })
+        Ok(Self { robot, plant, track, model, settings, trace, step: 0, next_push: 0, pushes })
     }
 
     /// Whether the run is complete.
@@ -387,8 +574,8 @@ impl Sim {
     }
 
     /// The controller's kind.
-    pub fn controller_kind(&self) -> ControllerKind {
-        self.controller.kind()
+    pub fn controller_kind(&mut self) -> ControllerKind {
+        self.robot.controller().kind()
     }
 
     /// The controller's model.
@@ -402,17 +589,19 @@ impl Sim {
     }
 
     /// The plant.
-    pub fn plant(&self) -> &Plant {
-        &self.plant
+    pub fn plant(&self) -> &dyn PlantBackend {
+        self.plant.as_ref()
     }
 
     /// Runs control steps until simulated time `until` (or the end).
     ///
     /// # Errors
-    /// Only on states the controller rejects (NaN, which the plant never produces).
+    /// Only when the plant fails (the controller answers every finite or non-finite
+    /// measurement with a command).
     pub fn advance(&mut self, until: f64) -> Result<(), Error> {
         let period = 1.0 / self.settings.rate;
         let nu = self.model.nu();
+        let tip = self.settings.robot.tip_radius;
         while !self.done() && self.time() < until - 1e-12 {
             let t = self.time();
             while self.next_push < self.pushes.len() && self.pushes[self.next_push].time <= t + 1e-12 {
@@ -421,42 +610,58 @@ impl Sim {
                 self.trace.push_rows.push(self.step);
                 self.next_push += 1;
             }
-            let x_true = self.plant.state();
-            let mut x_meas = self.plant.measure();
-            // A measurement may put the contact just past the face; the controller needs a
-            // state on it (the plant itself keeps the truth).
-            let pm = self.model.p_max();
-            x_meas[3] = x_meas[3].clamp(-pm, pm);
-            let out = self.controller.step(t, &x_meas)?;
-            let info = self.plant.step(&out.command, period)?;
+            let (slider_true, pusher_true) = (self.plant.slider_pose(), self.plant.pusher_pose());
+            let p_true = contact_estimate(&self.model, tip, &slider_true, &pusher_true).p;
+            let x_true = State::new(slider_true[0], slider_true[1], slider_true[2], p_true);
+            let (slider_meas, pusher_meas) = self.plant.measure()?;
+            let out = self.robot.step(t, &slider_meas, &pusher_meas);
+            let contact = self.plant.step(&out.command, period)?;
             let (xs, _) = nominal(&self.model, &self.track, t);
+            let x_meas = match out.estimate {
+                Some(e) => State::new(slider_meas[0], slider_meas[1], slider_meas[2], e.p),
+                None => out.state,
+            };
             let tr = &mut self.trace;
             tr.t.push(t);
             tr.x.extend_from_slice(x_true.as_slice());
             tr.x_meas.extend_from_slice(x_meas.as_slice());
             tr.x_star.extend_from_slice(xs.as_slice());
-            tr.u0.extend_from_slice(&out.u0[..nu]);
             tr.command.extend_from_slice(out.command.as_slice());
             tr.pusher.extend_from_slice(self.plant.pusher_pose().as_slice());
             tr.gap.push(self.plant.gap());
-            tr.contact.push(match info.contact.mode() {
-                None => -1,
-                Some(m) => m as i8,
-            });
-            match out.schedule.and_then(|s| s.labels()) {
-                Some(l) => tr.schedule.extend_from_slice(&l),
-                None => tr.schedule.extend_from_slice(&[255; N_SEGMENTS]),
+            tr.contact.push(contact);
+            match out.control {
+                Some(c) => {
+                    tr.u0.extend_from_slice(&c.u0[..nu]);
+                    match c.schedule.and_then(|s| s.labels()) {
+                        Some(l) => tr.schedule.extend_from_slice(&l),
+                        None => tr.schedule.extend_from_slice(&[255; N_SEGMENTS]),
+                    }
+                    tr.objective.push(c.objective);
+                    tr.status.push(status_code(c.status));
+                    tr.fallback.push(match c.fallback {
+                        Fallback::None => 0,
+                        Fallback::FamilyOfModes(_) => 1,
+                        Fallback::SafeStop => 2,
+                    });
+                    tr.iterations.push(c.iterations);
+                    tr.qp_solves.push(c.qp_solves);
+                }
+                None => {
+                    tr.u0.extend_from_slice(&[0.0; MAX_NU][..nu]);
+                    tr.schedule.extend_from_slice(&[255; N_SEGMENTS]);
+                    tr.objective.push(f64::NAN);
+                    tr.status.push(status_code(SolveStatus::Solved));
+                    // A stop of the robot layer (controller error) counts as a safe stop.
+                    tr.fallback.push(if out.phase == crate::robot::Phase::Stop { 2 } else { 0 });
+                    tr.iterations.push(0);
+                    tr.qp_solves.push(0);
+                }
             }
-            tr.objective.push(out.objective);
-            tr.status.push(status_code(out.status));
-            tr.fallback.push(match out.fallback {
-                Fallback::None => 0,
-                Fallback::FamilyOfModes(_) => 1,
-                Fallback::SafeStop => 2,
-            });
-            tr.iterations.push(out.iterations);
-            tr.qp_solves.push(out.qp_solves);
             tr.compute_time.push(out.compute_time);
+            tr.phase.push(out.phase.code());
+            tr.limited.push(out.limited);
+            tr.disturbance.extend_from_slice(&self.robot.controller().disturbance());
             self.step += 1;
         }
         Ok(())

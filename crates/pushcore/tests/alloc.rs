@@ -146,3 +146,44 @@ fn control_steps_do_not_allocate() {
         );
     }
 }
+
+/// The robot layer (SPEC §12) around the MPC: measured poses in, limited commands out,
+/// through contact, approach (off the face, separated) and bad measurements.
+#[test]
+fn robot_steps_do_not_allocate() {
+    use pushcore::nalgebra::Vector3;
+    use pushcore::robot::{Phase, Robot, RobotSettings};
+    use pushcore::sim::Controller;
+    let (per_solve, per_solve_bytes) = clarabel_per_solve();
+    for kind in [PusherKind::Point, PusherKind::Line] {
+        for limit_in_mpc in [false, true] {
+            let mpc = Mpc::paper(kind).unwrap();
+            let track = Track::paper();
+            let settings = RobotSettings { accel_limit: 2.0, limit_in_mpc, ..Default::default() };
+            let mut robot = Robot::new(Controller::Fom(mpc), settings).unwrap();
+            let (x, _) = nominal(robot.model(), &track, 0.0);
+            let slider = Vector3::new(x[0], x[1], x[2]);
+            let (s, c) = x[2].sin_cos();
+            let at = |bx: f64, by: f64| Vector3::new(x[0] + c * bx - s * by, x[1] + s * bx + c * by, x[2]);
+            let poses = [at(-0.045, 0.0), at(-0.045, 0.2), at(-0.07, 0.0), at(0.08, 0.0), at(-0.0451, 0.01)];
+            let nan = Vector3::new(f64::NAN, 0.0, 0.0);
+            robot.step(0.0, &slider, &poses[0]);
+            let steps = 400;
+            let ((solves, phases), n, bytes) = counted(|| {
+                let (mut solves, mut phases) = (0usize, [0usize; 4]);
+                for k in 0..steps {
+                    let t = k as f64 * 0.004;
+                    let pusher = if k % 37 == 5 { nan } else { poses[(k / 20) % poses.len()] };
+                    let out = robot.step(t, &slider, &pusher);
+                    solves += out.control.map_or(0, |c| c.qp_solves as usize);
+                    phases[out.phase.code() as usize] += 1;
+                }
+                (solves, phases)
+            });
+            println!("{kind:?} (limit in MPC: {limit_in_mpc}): phases {phases:?}, {solves} QPs, {n} allocations");
+            assert!(phases[Phase::Contact.code() as usize] > 0 && phases[Phase::Approach.code() as usize] > 0);
+            assert!(phases[Phase::BadMeasurement.code() as usize] > 0);
+            assert_eq!((n, bytes), (solves * per_solve, solves * per_solve_bytes), "the robot layer allocates");
+        }
+    }
+}

@@ -20,7 +20,7 @@ fn run(kind: PusherKind, duration: f64, rate: f64) -> (Trace, Model) {
 }
 
 fn meta(rate: f64) -> LogMeta {
-    LogMeta { controller: "fom".into(), scenario: "nominal".into(), rate }
+    LogMeta { controller: "fom".into(), scenario: "nominal".into(), rate, plant: "builtin".into() }
 }
 
 /// A fresh, empty directory under the system temp dir; removed on drop.

@@ -24,6 +24,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<mpc::PyHybridMpc>()?;
     m.add_class::<mpc::PyLearnedMpc>()?;
     m.add_class::<sim::PySim>()?;
+    m.add_class::<sim::PyRobot>()?;
     m.add_function(wrap_pyfunction!(sim::write_mcap, m)?)?;
     m.add_function(wrap_pyfunction!(plant::resolve_velocity, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -9,11 +9,111 @@ use pushcore::classifier::Classifier;
 use pushcore::hybrid::{HybridMpc, SearchSettings};
 use pushcore::mlp::{Expect, Mlp};
 use pushcore::mpc::{Mpc, MpcSettings};
+use pushcore::nalgebra::Vector3;
 use pushcore::plant::PlantSettings;
-use pushcore::sim::{Controller, ControllerKind, Push, Sim, SimSettings, Trace};
+use pushcore::robot::{Robot, RobotOutput, RobotSettings, LIMIT_ACCEL, LIMIT_SPEED, LIMIT_TURN};
+use pushcore::sim::{Controller, ControllerKind, PlantBackend, Push, Sim, SimSettings, Trace};
 use pushcore::{Model, Track};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+
+/// A plant written in Python (e.g. `pushpy.mujoco_plant.MujocoPlant`) behind
+/// [`PlantBackend`]. The object provides `measure() -> (slider_pose, pusher_pose)`,
+/// `step(command, duration) -> contact code`, `push(dx, dy, dtheta)`,
+/// `truth() -> (slider_pose, pusher_pose, gap)` and a `name` attribute. The truth is read
+/// once after every step and push, so the trait's getters need no Python call.
+#[derive(Debug)]
+struct PyPlantBackend {
+    obj: Py<PyAny>,
+    slider: Vector3<f64>,
+    pusher: Vector3<f64>,
+    gap: f64,
+    name: &'static str,
+}
+
+fn plant_failure(e: PyErr) -> pushcore::Error {
+    pushcore::Error::Io(format!("external plant failed: {e}"))
+}
+
+fn pose3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vector3<f64>> {
+    let v: Vec<f64> = obj.extract().map_err(|_| input_err(format!("{what} must be 3 numbers")))?;
+    if v.len() != 3 {
+        return Err(input_err(format!("{what} must have 3 entries, got {}", v.len())));
+    }
+    Ok(Vector3::new(v[0], v[1], v[2]))
+}
+
+impl PyPlantBackend {
+    fn new(obj: Bound<'_, PyAny>) -> PyResult<Self> {
+        for m in ["measure", "step", "push", "truth"] {
+            if !obj.hasattr(m)? {
+                return Err(settings_err(format!("the plant object has no method {m}()")));
+            }
+        }
+        let name = match obj.getattr("name").and_then(|n| n.extract::<String>()) {
+            Ok(n) if n == "mujoco" => "mujoco",
+            _ => "external",
+        };
+        let mut b = Self { obj: obj.unbind(), slider: Vector3::zeros(), pusher: Vector3::zeros(), gap: 0.0, name };
+        Python::attach(|py| b.refresh(py))?;
+        Ok(b)
+    }
+
+    fn refresh(&mut self, py: Python<'_>) -> PyResult<()> {
+        let t = self.obj.bind(py).call_method0("truth")?;
+        let (s, p, g): (Bound<'_, PyAny>, Bound<'_, PyAny>, f64) = t.extract()?;
+        self.slider = pose3(&s, "truth()[0]")?;
+        self.pusher = pose3(&p, "truth()[1]")?;
+        self.gap = g;
+        Ok(())
+    }
+}
+
+impl PlantBackend for PyPlantBackend {
+    fn measure(&mut self) -> Result<(Vector3<f64>, Vector3<f64>), pushcore::Error> {
+        Python::attach(|py| -> PyResult<_> {
+            let m = self.obj.bind(py).call_method0("measure")?;
+            let (s, p): (Bound<'_, PyAny>, Bound<'_, PyAny>) = m.extract()?;
+            // Non-finite measurements are allowed through: the robot layer handles them.
+            Ok((pose3(&s, "measure()[0]")?, pose3(&p, "measure()[1]")?))
+        })
+        .map_err(plant_failure)
+    }
+
+    fn step(&mut self, cmd: &Vector3<f64>, duration: f64) -> Result<i8, pushcore::Error> {
+        Python::attach(|py| -> PyResult<i8> {
+            let c = self.obj.bind(py).call_method1("step", ((cmd[0], cmd[1], cmd[2]), duration))?;
+            let code: i8 = c.extract()?;
+            self.refresh(py)?;
+            Ok(code)
+        })
+        .map_err(plant_failure)
+    }
+
+    fn push(&mut self, dx: f64, dy: f64, dtheta: f64) -> Result<(), pushcore::Error> {
+        Python::attach(|py| -> PyResult<()> {
+            self.obj.bind(py).call_method1("push", (dx, dy, dtheta))?;
+            self.refresh(py)
+        })
+        .map_err(plant_failure)
+    }
+
+    fn slider_pose(&self) -> Vector3<f64> {
+        self.slider
+    }
+
+    fn pusher_pose(&self) -> Vector3<f64> {
+        self.pusher
+    }
+
+    fn gap(&self) -> f64 {
+        self.gap
+    }
+
+    fn name(&self) -> &'static str {
+        self.name
+    }
+}
 
 fn arr2<'py, T: numpy::Element + Copy>(py: Python<'py>, v: &[T], cols: usize) -> PyResult<Bound<'py, PyAny>> {
     let rows = v.len().checked_div(cols).unwrap_or(0);
@@ -39,6 +139,9 @@ pub fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDic
     d.set_item("iterations", PyArray1::from_slice(py, &tr.iterations))?;
     d.set_item("qp_solves", PyArray1::from_slice(py, &tr.qp_solves))?;
     d.set_item("compute_time", PyArray1::from_slice(py, &tr.compute_time))?;
+    d.set_item("phase", PyArray1::from_slice(py, &tr.phase))?;
+    d.set_item("limited", PyArray1::from_slice(py, &tr.limited))?;
+    d.set_item("disturbance", arr2(py, &tr.disturbance, 4)?)?;
     d.set_item("push_rows", tr.push_rows.clone())?;
     Ok(d)
 }
@@ -47,8 +150,13 @@ pub fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDic
 ///
 /// `Sim(controller="fom", pusher="point", track=Track.eight(), model_path=None,
 /// duration=10.0, rate=250.0, start_offset=(0, 0.02, 0.1, 0), pushes=(), plant=None,
-/// pose_noise_std=(0, 0, 0), latency=0.0, seed=0)`. `plant` is a PointPusher/LinePusher
-/// carrying the plant's own parameters (mismatch); default: the controller's.
+/// pose_noise_std=(0, 0, 0), latency=0.0, seed=0, mpc_settings=None, robot_settings=None,
+/// pusher_start_gap=0.0, engine=None)`. `plant` is a PointPusher/LinePusher carrying the
+/// built-in plant's own parameters (mismatch); default: the controller's. `engine` is
+/// another plant (an object with the `measure/step/push/truth` protocol, e.g.
+/// `pushpy.mujoco_plant.MujocoPlant`), already at its start poses; it carries its own
+/// noise and latency, and `plant`, `pose_noise_std`, `latency` and `seed` must then be left
+/// at their defaults.
 #[pyclass(name = "Sim", module = "pushpy")]
 pub struct PySim {
     inner: Option<Sim>,
@@ -82,7 +190,7 @@ impl PySim {
     #[new]
     #[pyo3(signature = (controller = "fom", pusher = None, track = None, model_path = None, duration = 10.0, rate = 250.0,
                         start_offset = None, pushes = None, plant = None, pose_noise_std = None, latency = 0.0, seed = 0,
-                        mpc_settings = None))]
+                        mpc_settings = None, robot_settings = None, pusher_start_gap = 0.0, engine = None))]
     fn new(
         controller: &str,
         pusher: Option<&Bound<'_, PyAny>>,
@@ -97,6 +205,9 @@ impl PySim {
         latency: f64,
         seed: u64,
         mpc_settings: Option<&Bound<'_, PyDict>>,
+        robot_settings: Option<&Bound<'_, PyDict>>,
+        pusher_start_gap: f64,
+        engine: Option<Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
         let model = crate::model::model_or_point(pusher)?;
@@ -131,10 +242,30 @@ impl PySim {
             ps.pose_noise_std.copy_from_slice(&v);
         }
         s.plant = ps;
+        s.robot = crate::convert::settings_from_kwargs(robot_settings)?;
+        s.pusher_start_gap = pusher_start_gap;
         let path = model_path.as_ref().map(|p| p.to_string_lossy().into_owned());
         let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
         let ctrl = make_controller(kind, model, &track, path.as_deref(), settings)?;
-        Ok(Self { inner: Some(Sim::new(ctrl, track, s).map_err(PushErr)?) })
+        let sim = match engine {
+            None => Sim::new(ctrl, track, s).map_err(PushErr)?,
+            Some(obj) => {
+                if plant.is_some() || pose_noise_std.is_some() || latency != 0.0 || seed != 0 {
+                    return Err(settings_err(
+                        "plant, pose_noise_std, latency and seed configure the built-in plant; give them to the engine",
+                    ));
+                }
+                let backend = PyPlantBackend::new(obj)?;
+                Sim::with_plant(ctrl, track, s, Box::new(backend)).map_err(PushErr)?
+            }
+        };
+        Ok(Self { inner: Some(sim) })
+    }
+
+    /// The plant's name (`"builtin"`, `"mujoco"`, `"external"`).
+    #[getter]
+    fn plant_name(&self) -> &'static str {
+        self.inner.as_ref().map_or("none", |s| s.plant().name())
     }
 
     /// Runs until simulated time `until` [s] (or the end).
@@ -176,6 +307,7 @@ pub fn write_mcap<'py>(
         controller: s.controller_kind().name().into(),
         scenario: scenario.into(),
         rate: s.settings().rate,
+        plant: s.plant().name().into(),
     };
     let (model, track) = (s.model(), s.track().clone());
     let summary = py.detach(|| pushcore::log::write_mcap(&path, s.trace(), &model, &track, &meta)).map_err(PushErr)?;
@@ -184,4 +316,148 @@ pub fn write_mcap<'py>(
     d.set_item("bytes", summary.bytes)?;
     d.set_item("channels", summary.channels)?;
     Ok(d)
+}
+
+fn limit_names(bits: u8) -> Vec<&'static str> {
+    [(LIMIT_SPEED, "speed"), (LIMIT_ACCEL, "acceleration"), (LIMIT_TURN, "turn_rate")]
+        .into_iter()
+        .filter(|(b, _)| bits & b != 0)
+        .map(|(_, n)| n)
+        .collect()
+}
+
+fn robot_output<'py>(py: Python<'py>, o: &RobotOutput, nu: usize) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("command", PyArray1::from_slice(py, o.command.as_slice()))?;
+    d.set_item("raw_command", PyArray1::from_slice(py, o.raw_command.as_slice()))?;
+    d.set_item("phase", o.phase.name())?;
+    d.set_item("limited", limit_names(o.limited))?;
+    d.set_item("state", PyArray1::from_slice(py, o.state.as_slice()))?;
+    d.set_item("p", o.estimate.map(|e| e.p))?;
+    d.set_item("gap", o.estimate.map(|e| e.gap))?;
+    d.set_item("contact_made", o.contact_made)?;
+    d.set_item("compute_time", o.compute_time)?;
+    match &o.control {
+        Some(c) => {
+            d.set_item(
+                "schedule",
+                c.schedule.and_then(|s| s.labels()).map(|l| l.iter().map(|m| char::from(b'0' + m)).collect::<String>()),
+            )?;
+            d.set_item("objective", c.objective)?;
+            d.set_item("u0", PyArray1::from_slice(py, &c.u0[..nu]))?;
+            d.set_item(
+                "fallback",
+                match c.fallback {
+                    pushcore::Fallback::None => "none",
+                    pushcore::Fallback::FamilyOfModes(_) => "family_of_modes",
+                    pushcore::Fallback::SafeStop => "safe_stop",
+                },
+            )?;
+        }
+        None => {
+            d.set_item("schedule", py.None())?;
+            d.set_item("objective", py.None())?;
+            d.set_item("u0", py.None())?;
+            d.set_item("fallback", py.None())?;
+        }
+    }
+    Ok(d)
+}
+
+/// A controller a robot can run (SPEC §12): any controller kind behind the robot layer.
+///
+/// `Robot(controller="learned", pusher=None, track=None, model_path=None, rate=250.0,
+/// mpc_settings=None, robot_settings=None)`. `step(t, slider_pose, pusher_pose)` takes what
+/// a robot measures; `step_state(t, x)` a state. Neither raises for any measurement: off the
+/// face, separated or far away it approaches, on NaN it holds then ramps down; the result
+/// dict says which (`phase`) and which limits acted (`limited`).
+#[pyclass(name = "Robot", module = "pushpy")]
+pub struct PyRobot {
+    inner: Robot,
+    nu: usize,
+}
+
+#[pymethods]
+impl PyRobot {
+    #[new]
+    #[pyo3(signature = (controller = "learned", pusher = None, track = None, model_path = None, rate = 250.0,
+                        mpc_settings = None, robot_settings = None))]
+    fn new(
+        controller: &str,
+        pusher: Option<&Bound<'_, PyAny>>,
+        track: Option<PyRef<'_, PyTrack>>,
+        model_path: Option<std::path::PathBuf>,
+        rate: f64,
+        mpc_settings: Option<&Bound<'_, PyDict>>,
+        robot_settings: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
+        if !(rate.is_finite() && (1.0..=1e4).contains(&rate)) {
+            return Err(settings_err(format!("invalid setting rate = {rate}: must be in [1, 1e4] Hz")));
+        }
+        let model = crate::model::model_or_point(pusher)?;
+        let track = track.map(|t| t.inner.clone()).unwrap_or_else(Track::paper);
+        let path = model_path.as_ref().map(|p| p.to_string_lossy().into_owned());
+        let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
+        let ctrl = make_controller(kind, model, &track, path.as_deref(), settings)?;
+        let rs: RobotSettings = crate::convert::settings_from_kwargs(robot_settings)?;
+        let rs = RobotSettings { period: 1.0 / rate, ..rs };
+        Ok(Self { inner: Robot::new(ctrl, rs).map_err(PushErr)?, nu: model.nu() })
+    }
+
+    /// One step from measured poses `(x, y, θ)` of the slider and the pusher.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        slider_pose: &Bound<'py, PyAny>,
+        pusher_pose: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let s = raw3(slider_pose, "slider_pose")?;
+        let p = raw3(pusher_pose, "pusher_pose")?;
+        let r = &mut self.inner;
+        let o = py.detach(|| r.step(t, &s, &p));
+        robot_output(py, &o, self.nu)
+    }
+
+    /// One step from a state `x = [x, y, θ, p]` (the pusher touching the face at `p`).
+    fn step_state<'py>(&mut self, py: Python<'py>, t: f64, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+        let v = FloatArray::new(x, "x")?;
+        let view = v.view();
+        if view.shape() != [4] {
+            return Err(input_err(format!("x must have shape (4,), got {:?}", view.shape())));
+        }
+        let x = pushcore::State::new(view[[0]], view[[1]], view[[2]], view[[3]]);
+        let r = &mut self.inner;
+        let o = py.detach(|| r.step_state(t, &x));
+        robot_output(py, &o, self.nu)
+    }
+
+    /// Forgets the contact state and the last command.
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// Whether the last step was in contact.
+    #[getter]
+    fn in_contact(&self) -> bool {
+        self.inner.in_contact()
+    }
+
+    /// The robot settings as a dict.
+    #[getter]
+    fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        crate::convert::to_py(py, self.inner.settings())
+    }
+}
+
+/// Three numbers, NaN allowed (the robot layer handles non-finite measurements); a wrong
+/// shape is still an error.
+fn raw3(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vector3<f64>> {
+    let a = FloatArray::new(obj, what)?;
+    let v = a.view();
+    if v.shape() != [3] {
+        return Err(input_err(format!("{what} must have shape (3,), got {:?}", v.shape())));
+    }
+    Ok(Vector3::new(v[[0]], v[[1]], v[[2]]))
 }

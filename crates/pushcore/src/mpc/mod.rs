@@ -33,10 +33,12 @@
 //! command is a safe stop (zero pusher velocity, zero input, infinite objective,
 //! [`Fallback::SafeStop`]). No call panics or returns NaN for any finite input.
 
+pub mod observer;
 pub mod qp;
 pub mod schedule;
 pub mod settings;
 
+pub use observer::{ObserverEvent, OffsetFree};
 pub use qp::{QpOutcome, SolveStatus};
 pub use schedule::{Schedule, N_SCHEDULES, N_SEGMENTS};
 pub use settings::{default_family, MpcSettings};
@@ -45,6 +47,7 @@ use crate::error::{Error, InputError, SettingsError};
 use crate::model::{wrap_angle, Input, Model, State, MAX_NU, NX};
 use crate::trajectory::Track;
 use nalgebra::Vector3;
+use observer::Observer;
 use qp::Session;
 use std::time::Instant;
 
@@ -150,6 +153,7 @@ pub struct Mpc {
     prepared: Option<(u64, [u64; NX])>,
     best_z: Vec<f64>,
     result: StepResult,
+    observer: Observer,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -172,6 +176,7 @@ impl Mpc {
         }
         let session = Session::new(model, &track, &settings)?;
         let n = settings.horizon;
+        let settings_offset_free = settings.offset_free;
         Ok(Self {
             model,
             track,
@@ -180,6 +185,7 @@ impl Mpc {
             settings,
             prepared: None,
             result: StepResult::new(n),
+            observer: Observer::new(settings_offset_free),
         })
     }
 
@@ -213,6 +219,8 @@ impl Mpc {
     pub fn update_settings(&mut self, settings: MpcSettings) -> Result<(), Error> {
         settings.validate_as_update(&self.settings)?;
         self.session.update_settings(&settings)?;
+        self.observer.set_settings(settings.offset_free);
+        self.session.set_disturbance(self.observer.estimate());
         self.settings = settings;
         self.prepared = None;
         Ok(())
@@ -224,6 +232,49 @@ impl Mpc {
         self.track = track;
         self.prepared = None;
         Ok(())
+    }
+
+    /// Offset-free tracking: updates the disturbance estimate from the measurement `x` at
+    /// `t` against the step remembered last ([`Mpc::remember`]) and makes the next solves
+    /// plan with it (module `observer`). A no-op when `offset_free` is off.
+    pub fn observe(&mut self, t: f64, x: &State) -> ObserverEvent {
+        let ev = self.observer.observe(&self.model, t, x);
+        self.session.set_disturbance(self.observer.estimate());
+        ev
+    }
+
+    /// Records the step just applied (time, measured state, input) for the next
+    /// [`Mpc::observe`].
+    pub fn remember(&mut self, t: f64, x: &State, u: &Input) {
+        self.observer.remember(t, x, u);
+    }
+
+    /// The next observation is skipped: the command applied was not the MPC's.
+    pub fn forget_step(&mut self) {
+        self.observer.forget();
+    }
+
+    /// Zeroes the disturbance estimate.
+    pub fn reset_observer(&mut self) {
+        self.observer.reset();
+        self.session.set_disturbance(self.observer.estimate());
+    }
+
+    /// The disturbance estimate `d = (d_x, d_y, d_ω, d_p)` (body frame).
+    pub fn disturbance(&self) -> [f64; NX] {
+        self.observer.estimate()
+    }
+
+    /// Bounds the change of the first command from `v_prev = (v_x, v_y)` to at most `dv`
+    /// [m/s] per axis (soft; the QP module's command-rate rows), for the next steps and
+    /// solves until cleared with `None`. The robot layer sets it from its acceleration limit.
+    pub fn set_command_limit(&mut self, limit: Option<([f64; 2], f64)>) {
+        self.session.set_command_limit(limit);
+    }
+
+    /// The command-rate limit in force ([`Mpc::set_command_limit`]).
+    pub fn command_limit(&self) -> Option<([f64; 2], f64)> {
+        self.session.command_limit()
     }
 
     fn check(&self, t: f64, x: &State) -> Result<(), InputError> {

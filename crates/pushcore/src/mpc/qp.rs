@@ -26,6 +26,20 @@
 //! two bounds `±(x̄_{i+1,p} + p*_{i+1}) <= p_max`. The dynamics rows, in the zero cone, are
 //! `x̄_{i+1} - (I + h A_i) x̄_i - h B_i ū_i = 0` (the `x̄_0` term moves to `b` for `i = 0`).
 //!
+//! **Command rate rows.** A robot cannot change the pusher's velocity at once (SPEC §12's
+//! acceleration limit). When the caller sets a limit ([`Session::set_command_limit`]: the
+//! previous command `v_prev` and the largest change `Δ` per control period), four rows
+//! bound the first command `v_0 = G(x_0) u_0` (the pusher velocity of SPEC §2 at the measured
+//! state, exactly linear in `u_0`):
+//! `±(G_k ū_0 + G_k u*_0 - v_prev,k) - s <= Δ` for the world axes `k = x, y`, with one
+//! slack `s` weighted by [`RATE_SLACK_WEIGHT`] in `P` (soft, so no schedule becomes
+//! infeasible because of it; its cost is part of the reported objective, so a schedule
+//! whose first mode the robot cannot reach in one period ranks worse). Without a
+//! limit the rows are `-s <= 1` and `s = 0`: the problem of SPEC §5 exactly.
+//!
+//! **Offset-free model.** A disturbance estimate `d` (`observer.rs`) adds `h D(θ*_i) d` to
+//! the right-hand side of every step's dynamics rows: only `b` changes.
+//!
 //! All values are written in a fixed order into one buffer (`Assembly::emit_a`) and
 //! scattered to the CSC order computed once, then passed to Clarabel's `update_A`/`update_b`.
 
@@ -45,6 +59,13 @@ use std::time::Instant;
 /// Structural nonzeros of `∂f/∂x` besides the diagonal (model docs: `ẋ, ẏ` depend on `θ`,
 /// `ω` on `p`). The assembly keeps the diagonal too, so `I + h A` fits.
 const A_OFFDIAG: [(usize, usize); 3] = [(0, 2), (1, 2), (2, 3)];
+
+/// Weight of the command-rate slack `s` in the cost (per (m/s)²): 1 mm/s over the limit
+/// costs as much as ~13 mm of terminal position error.
+pub const RATE_SLACK_WEIGHT: f64 = 1e6;
+
+/// Command-rate rows after the per-step rows.
+const RATE_ROWS: usize = 4;
 
 /// Outcome of one QP solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -120,7 +141,24 @@ pub(crate) struct Layout {
 
 impl Layout {
     fn new(n_steps: usize, nu: usize, nc: usize) -> Self {
-        Self { n_steps, nu, nc, n: n_steps * (NX + nu + nc), n_eq: n_steps * (NX + nc), n_in: n_steps * (3 * nc + 3) }
+        Self {
+            n_steps,
+            nu,
+            nc,
+            n: n_steps * (NX + nu + nc) + 1,
+            n_eq: n_steps * (NX + nc),
+            n_in: n_steps * (3 * nc + 3) + RATE_ROWS,
+        }
+    }
+    /// Column of the command-rate slack.
+    #[inline]
+    fn rate_col(&self) -> usize {
+        self.n_steps * (NX + self.nu + self.nc)
+    }
+    /// First command-rate row.
+    #[inline]
+    fn rate_row(&self) -> usize {
+        self.n_eq + self.n_steps * (3 * self.nc + 3)
     }
     fn m(&self) -> usize {
         self.n_eq + self.n_in
@@ -173,6 +211,10 @@ pub(crate) struct Assembly {
     modes: Vec<Option<Mode>>,
     /// Segment index of each step.
     seg_of_step: Vec<usize>,
+    /// Command-rate limit: previous command `(v_x, v_y)` and largest change per period.
+    pub rate_limit: Option<([f64; 2], f64)>,
+    /// Disturbance estimate `d` of the offset-free model (body frame, `observer.rs`).
+    pub disturbance: [f64; NX],
 }
 
 impl Assembly {
@@ -193,6 +235,8 @@ impl Assembly {
             xbar0: State::zeros(),
             modes: vec![Some(Mode::Stick); s.horizon],
             seg_of_step,
+            rate_limit: None,
+            disturbance: [0.0; NX],
         }
     }
 
@@ -212,6 +256,31 @@ impl Assembly {
         let mut e = x - self.xs[0];
         e[2] = wrap_angle(e[2]);
         self.xbar0 = e;
+    }
+
+    /// `G(x_0)` (rows: world x, y) of the first command `v_0 = G u_0` (module docs).
+    fn command_gain(&self) -> [[f64; MAX_NU]; 2] {
+        let m = &self.model;
+        let ls = m.ls();
+        let ha = 0.5 * m.slider().params().a;
+        let x = self.xs[0] + self.xbar0;
+        let p = x[3];
+        let (sn, cs) = x[2].sin_cos();
+        let mut gb = [[0.0; MAX_NU]; 2];
+        for c in 0..m.n_contacts() {
+            let pc = p + m.contact_offset(c);
+            gb[0][m.fn_index(c)] = ls.a11 + ls.a33 * pc * p;
+            gb[0][m.ft_index(c)] = ls.a33 * ha * p;
+            gb[1][m.fn_index(c)] = ls.a33 * pc * ha;
+            gb[1][m.ft_index(c)] = ls.a11 + ls.a33 * ha * ha;
+        }
+        gb[1][m.pdot_index()] = 1.0;
+        let mut g = [[0.0; MAX_NU]; 2];
+        for j in 0..MAX_NU {
+            g[0][j] = cs * gb[0][j] - sn * gb[1][j];
+            g[1][j] = sn * gb[0][j] + cs * gb[1][j];
+        }
+        g
     }
 
     fn set_schedule(&mut self, schedule: &Schedule) {
@@ -288,6 +357,13 @@ impl Assembly {
             f(base + 3 * nc + 1, l.xcol(i + 1, 3), 1.0);
             f(base + 3 * nc + 2, l.xcol(i + 1, 3), -1.0);
         }
+        let g = if self.rate_limit.is_some() { self.command_gain() } else { [[0.0; MAX_NU]; 2] };
+        for (r, (k, sign)) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)].into_iter().enumerate() {
+            for j in 0..l.nu {
+                f(l.rate_row() + r, l.ucol(0, j), sign * g[k][j]);
+            }
+            f(l.rate_row() + r, l.rate_col(), -1.0);
+        }
     }
 
     /// Writes `b` (length `m`).
@@ -301,6 +377,15 @@ impl Assembly {
         // (I + h A_0) x̄_0
         let b0 = self.xbar0 + h * (self.ja[0] * self.xbar0);
         b[..NX].copy_from_slice(b0.as_slice());
+        if self.disturbance.iter().any(|&v| v != 0.0) {
+            // Offset-free model: x̄_{i+1} = ... + h D(θ*_i) d on every step.
+            for i in 0..l.n_steps {
+                let dw = super::observer::to_world(self.xs[i][2], &self.disturbance);
+                for j in 0..NX {
+                    b[l.dyn_row(i, j)] += h * dw[j];
+                }
+            }
+        }
         for i in 0..l.n_steps {
             let us = &self.us[i];
             let mode = self.modes[i];
@@ -331,6 +416,19 @@ impl Assembly {
             let p_next = self.xs[i + 1][3];
             b[base + 3 * nc + 1] = pmax - p_next;
             b[base + 3 * nc + 2] = pmax + p_next;
+        }
+        let r0 = l.rate_row();
+        match self.rate_limit {
+            None => b[r0..r0 + RATE_ROWS].fill(1.0),
+            Some((v_prev, dv)) => {
+                let g = self.command_gain();
+                for k in 0..2 {
+                    let gu: f64 = (0..l.nu).map(|j| g[k][j] * self.us[0][j]).sum();
+                    let off = gu - v_prev[k];
+                    b[r0 + 2 * k] = dv - off;
+                    b[r0 + 2 * k + 1] = dv + off;
+                }
+            }
         }
     }
 }
@@ -399,6 +497,7 @@ fn weights(lay: &Layout, s: &MpcSettings) -> Vec<f64> {
             w[lay.ucol(i, j)] = s.r[j];
         }
     }
+    w[lay.rate_col()] = RATE_SLACK_WEIGHT;
     w
 }
 
@@ -408,8 +507,12 @@ impl Session {
     pub fn new(model: Model, track: &Track, s: &MpcSettings) -> Result<Self, Error> {
         let mut asm = Assembly::new(model, s);
         let lay = asm.lay;
-        asm.prepare(track, 0.0, &nominal(&model, track, 0.0).0);
+        let (x_nom, u_nom) = nominal(&model, track, 0.0);
+        asm.prepare(track, 0.0, &x_nom);
         asm.set_schedule(&Schedule::STICK);
+        // Equilibrate with the command-rate rows in their typical, active form.
+        let v_nom = model.pusher_velocity(&x_nom, &u_nom);
+        asm.rate_limit = Some(([v_nom[0], v_nom[1]], 0.008));
 
         let mut trip: Vec<(usize, usize)> = Vec::new();
         asm.emit_a(|r, c, _| trip.push((c, r)));
@@ -450,6 +553,7 @@ impl Session {
         }
         let mut b = vec![0.0; lay.m()];
         asm.fill_b(&mut b);
+        asm.rate_limit = None;
         let clarabel = clarabel_settings(s)?;
         let a = CscMatrix::new(lay.m(), lay.n, a_colptr.clone(), a_rowval.clone(), out_a.clone());
         let mut solver = DefaultSolver::new(&p, &vec![0.0; lay.n], &a, &b, &cones, clarabel.clone())
@@ -499,6 +603,22 @@ impl Session {
         self.asm.h = s.step;
         self.time_limit_ns = s.time_limit.map(|t| (t * 1e9) as u64);
         Ok(())
+    }
+
+    /// Sets (or clears) the command-rate limit of the next solves: the previous command
+    /// `(v_x, v_y)` and the largest change `dv` [m/s] (module docs).
+    pub fn set_command_limit(&mut self, limit: Option<([f64; 2], f64)>) {
+        self.asm.rate_limit = limit;
+    }
+
+    /// The command-rate limit in force.
+    pub fn command_limit(&self) -> Option<([f64; 2], f64)> {
+        self.asm.rate_limit
+    }
+
+    /// Sets the disturbance the next solves plan with.
+    pub fn set_disturbance(&mut self, d: [f64; NX]) {
+        self.asm.disturbance = d;
     }
 
     /// Evaluates the nominal along the horizon and `x̄_0`.
@@ -566,7 +686,10 @@ impl Session {
         }
         let lay = &self.asm.lay;
         let n_cost = lay.n_steps * (NX + lay.nu);
-        let qp: f64 = z[..n_cost].iter().zip(&self.weights).map(|(v, w)| w * v * v).sum();
+        // The command-rate slack is part of the optimum (zero when no limit is set).
+        let slack = z[lay.rate_col()];
+        let qp: f64 = z[..n_cost].iter().zip(&self.weights).map(|(v, w)| w * v * v).sum::<f64>()
+            + RATE_SLACK_WEIGHT * slack * slack;
         let mut u0 = self.asm.us[0];
         for j in 0..lay.nu {
             u0[j] += z[lay.ucol(0, j)];

@@ -1,5 +1,6 @@
 //! Settings of the convex MPC (SPEC §5-6 weights, horizon, solver tolerances).
 
+use super::observer::OffsetFree;
 use super::schedule::{Schedule, N_SEGMENTS};
 use crate::error::SettingsError;
 use crate::model::{Mode, PusherKind, NX};
@@ -51,6 +52,9 @@ pub struct MpcSettings {
     pub max_iter: u32,
     /// Wall-clock limit per QP solve [s]; `None` = no limit.
     pub time_limit: Option<f64>,
+    /// Offset-free tracking: a disturbance observer the MPC plans with
+    /// ([`super::observer`]); off in [`MpcSettings::paper`].
+    pub offset_free: OffsetFree,
 }
 
 /// The family-of-modes default (after Hogan & Rodriguez, WAFR 2016): all sticking, and
@@ -109,7 +113,14 @@ impl MpcSettings {
             iterative_refinement: false,
             max_iter: 100,
             time_limit: None,
+            offset_free: OffsetFree::off(),
         }
+    }
+
+    /// The project's default for `pusher`: the paper's settings with offset-free tracking
+    /// on (the observer of [`super::observer`] at its defaults).
+    pub fn default_for(pusher: PusherKind) -> Self {
+        Self { offset_free: OffsetFree::default(), ..Self::paper(pusher) }
     }
 
     /// Parses a JSON document (partial documents fill in from [`MpcSettings::paper`]) and
@@ -178,6 +189,7 @@ impl MpcSettings {
                 return Err(SettingsError::Invalid { name, value: v, reason: "tolerances must lie in (0, 1)" });
             }
         }
+        self.offset_free.validate()?;
         if self.max_iter == 0 {
             return Err(SettingsError::Invalid { name: "mpc.max_iter", value: 0.0, reason: "must be >= 1" });
         }
@@ -247,6 +259,7 @@ struct PartialMpcSettings {
     iterative_refinement: Option<bool>,
     max_iter: Option<u32>,
     time_limit: Option<f64>,
+    offset_free: Option<OffsetFree>,
 }
 
 impl From<PartialMpcSettings> for MpcSettings {
@@ -270,6 +283,7 @@ impl From<PartialMpcSettings> for MpcSettings {
             iterative_refinement: p.iterative_refinement.unwrap_or(d.iterative_refinement),
             max_iter: p.max_iter.unwrap_or(d.max_iter),
             time_limit: p.time_limit.or(d.time_limit),
+            offset_free: p.offset_free.unwrap_or(d.offset_free),
         }
     }
 }

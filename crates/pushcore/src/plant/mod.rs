@@ -871,13 +871,21 @@ impl Plant {
     /// [`PlantSettings::pose_noise_std`], and `p` computed from the (exactly known) pusher
     /// position in the noisy slider frame, as a robot with a pose tracker would.
     pub fn measure(&mut self) -> State {
+        let pose = self.measure_pose();
+        self.state_from(&pose)
+    }
+
+    /// A measured slider pose `(x, y, θ)`: the true one with Gaussian noise of
+    /// [`PlantSettings::pose_noise_std`] (`θ` wrapped).
+    pub fn measure_pose(&mut self) -> Vector3<f64> {
         let mut pose = self.slider;
         for (i, &sd) in self.settings.pose_noise_std.iter().enumerate() {
             if sd > 0.0 {
                 pose[i] += sd * self.rng.normal();
             }
         }
-        self.state_from(&pose)
+        pose[2] = wrap_angle(pose[2]);
+        pose
     }
 
     fn state_from(&self, pose: &Vector3<f64>) -> State {

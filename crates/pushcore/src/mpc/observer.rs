@@ -1,0 +1,272 @@
+//! Offset-free MPC: a constant-disturbance model and its observer.
+//!
+//! The model of SPEC §2 is only as good as its limit surface, `mu_p` and the plant's
+//! velocity tracking. What it gets wrong persistently shows up as a bias between measured
+//! and predicted motion. The disturbance model adds a constant velocity offset expressed in
+//! the slider's body frame, `d = (d_x, d_y, d_ω, d_p)`:
+//!
+//! ```text
+//! ẋ = f(x, u) + D(θ) d,     D(θ) = blockdiag(R(θ), 1, 1)
+//! ```
+//!
+//! (body frame, because a wrong `c` or a lagging pusher makes the slider move slower or
+//! crab sideways relative to itself, which is constant along a lobe, while the same error in
+//! the world frame rotates with the slider). The MPC plans with it: each step of the
+//! horizon gets `h D(θ*_i) d` on the right-hand side of its dynamics rows, so the structure
+//! of the QP and the number of solves are unchanged.
+//!
+//! The observer is a first-order filter on the one-period prediction error. After a control
+//! period `Δ` with applied input `u` from measured `x⁻`, the prediction is
+//! `x̂ = x⁻ + Δ (f(x⁻, u) + D(θ⁻) d)`; with the measurement `x` the innovation
+//! `e = x - x̂` updates `d ← d + D(θ⁻)ᵀ e / τ` (so `d` approaches the true offset with time
+//! constant `τ`), then each component is clamped to its bound. A position innovation above
+//! `jump` (a push, a measurement glitch) is not a model error: the update is skipped, and
+//! above `reset_jump` the estimate is reset to zero. An update is also skipped when the
+//! previous command was not the MPC's own (approach, limited, held), when the period is
+//! not in `(0, 0.1]` s, or when no previous step is known.
+
+use crate::error::SettingsError;
+use crate::model::{wrap_angle, Input, Model, State, NX};
+use serde::{Deserialize, Serialize};
+
+/// Settings of the disturbance observer (module docs). `OffsetFree::off()` is SPEC §5's MPC.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OffsetFree {
+    /// Estimate and plan with the disturbance.
+    pub enabled: bool,
+    /// Observer time constant `τ` [s].
+    pub time_constant: f64,
+    /// Bound on `|d_x|, |d_y|, |d_p|` [m/s].
+    pub max_velocity: f64,
+    /// Bound on `|d_ω|` [rad/s].
+    pub max_rate: f64,
+    /// Position innovation above which an update is skipped [m].
+    pub jump: f64,
+    /// Position innovation above which the estimate is reset [m].
+    pub reset_jump: f64,
+}
+
+impl Default for OffsetFree {
+    fn default() -> Self {
+        Self { enabled: true, time_constant: 1.0, max_velocity: 0.02, max_rate: 0.2, jump: 0.003, reset_jump: 0.01 }
+    }
+}
+
+impl OffsetFree {
+    /// Switched off (the paper's MPC), other fields at their defaults.
+    pub fn off() -> Self {
+        Self { enabled: false, ..Self::default() }
+    }
+
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        for (name, v) in [
+            ("mpc.offset_free.time_constant", self.time_constant),
+            ("mpc.offset_free.max_velocity", self.max_velocity),
+            ("mpc.offset_free.max_rate", self.max_rate),
+            ("mpc.offset_free.jump", self.jump),
+            ("mpc.offset_free.reset_jump", self.reset_jump),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SettingsError::Invalid { name, value: v, reason: "must be finite and > 0" });
+            }
+        }
+        if self.time_constant < 0.01 {
+            return Err(SettingsError::Invalid {
+                name: "mpc.offset_free.time_constant",
+                value: self.time_constant,
+                reason: "must be >= 0.01 s (faster makes the estimate follow noise)",
+            });
+        }
+        if self.reset_jump < self.jump {
+            return Err(SettingsError::Other { name: "mpc.offset_free.reset_jump", reason: "must be >= jump" });
+        }
+        Ok(())
+    }
+}
+
+/// What the observer did on its last call.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObserverEvent {
+    /// Off, or nothing to compare with.
+    Idle,
+    /// Updated from the innovation.
+    Updated,
+    /// Skipped (a jump, a foreign command, an odd period).
+    Skipped,
+    /// Reset to zero after a large jump.
+    Reset,
+}
+
+/// The disturbance estimate and the last step it predicts from (module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observer {
+    settings: OffsetFree,
+    d: [f64; NX],
+    prev: Option<(f64, State, Input)>,
+    event: ObserverEvent,
+}
+
+/// `D(θ) v`: body velocity offsets to world rates.
+pub fn to_world(theta: f64, d: &[f64; NX]) -> [f64; NX] {
+    let (s, c) = theta.sin_cos();
+    [c * d[0] - s * d[1], s * d[0] + c * d[1], d[2], d[3]]
+}
+
+impl Observer {
+    /// A zero estimate.
+    pub fn new(settings: OffsetFree) -> Self {
+        Self { settings, d: [0.0; NX], prev: None, event: ObserverEvent::Idle }
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &OffsetFree {
+        &self.settings
+    }
+
+    /// Replaces the settings (the estimate is kept, or zeroed when switched off).
+    pub fn set_settings(&mut self, s: OffsetFree) {
+        self.settings = s;
+        if !s.enabled {
+            self.reset();
+        }
+    }
+
+    /// The estimate `d` (zero when off).
+    pub fn estimate(&self) -> [f64; NX] {
+        self.d
+    }
+
+    /// What the last [`Observer::observe`] did.
+    pub fn event(&self) -> ObserverEvent {
+        self.event
+    }
+
+    /// Zeroes the estimate and forgets the previous step.
+    pub fn reset(&mut self) {
+        self.d = [0.0; NX];
+        self.prev = None;
+    }
+
+    /// Forgets the previous step: the next observation is skipped (the command in between
+    /// was not the one remembered).
+    pub fn forget(&mut self) {
+        self.prev = None;
+    }
+
+    /// Records the step just taken: time, measured state and applied input.
+    pub fn remember(&mut self, t: f64, x: &State, u: &Input) {
+        if self.settings.enabled {
+            self.prev = Some((t, *x, *u));
+        }
+    }
+
+    /// Updates the estimate from the measurement `x` at `t` (module docs).
+    pub fn observe(&mut self, model: &Model, t: f64, x: &State) -> ObserverEvent {
+        self.event = self.update(model, t, x);
+        self.event
+    }
+
+    fn update(&mut self, model: &Model, t: f64, x: &State) -> ObserverEvent {
+        let s = self.settings;
+        if !s.enabled {
+            self.d = [0.0; NX];
+            return ObserverEvent::Idle;
+        }
+        let Some((tp, xp, up)) = self.prev.take() else {
+            return ObserverEvent::Idle;
+        };
+        let dt = t - tp;
+        if !(dt > 0.0 && dt <= 0.1) || x.iter().any(|v| !v.is_finite()) {
+            return ObserverEvent::Skipped;
+        }
+        let f = model.f(&xp, &up);
+        let dw = to_world(xp[2], &self.d);
+        let mut e = [0.0; NX];
+        for j in 0..NX {
+            e[j] = x[j] - (xp[j] + dt * (f[j] + dw[j]));
+        }
+        e[2] = wrap_angle(e[2]);
+        let exy = e[0].hypot(e[1]);
+        if exy > s.reset_jump {
+            self.d = [0.0; NX];
+            return ObserverEvent::Reset;
+        }
+        if exy > s.jump || e[2].abs() > 0.05 || e[3].abs() > s.jump {
+            return ObserverEvent::Skipped;
+        }
+        let (sn, cs) = xp[2].sin_cos();
+        let eb = [cs * e[0] + sn * e[1], -sn * e[0] + cs * e[1], e[2], e[3]];
+        let bounds = [s.max_velocity, s.max_velocity, s.max_rate, s.max_velocity];
+        for j in 0..NX {
+            self.d[j] = (self.d[j] + eb[j] / s.time_constant).clamp(-bounds[j], bounds[j]);
+        }
+        ObserverEvent::Updated
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::PusherKind;
+
+    #[test]
+    fn converges_to_a_constant_body_offset_and_stays_bounded() {
+        let model = Model::paper(PusherKind::Point);
+        let mut obs = Observer::new(OffsetFree::default());
+        let truth = [-0.002, 0.001, 0.01, 0.0];
+        let u = [0.8, 0.05, 0.0, 0.0, 0.0];
+        let mut x = State::new(0.0, 0.0, 0.3, 0.005);
+        let dt = 0.004;
+        for k in 0..3000 {
+            let t = k as f64 * dt;
+            obs.observe(&model, t, &x);
+            obs.remember(t, &x, &u);
+            let f = model.f(&x, &u);
+            let dw = to_world(x[2], &truth);
+            for j in 0..NX {
+                x[j] += dt * (f[j] + dw[j]);
+            }
+        }
+        let d = obs.estimate();
+        for j in 0..NX {
+            assert!((d[j] - truth[j]).abs() < 1e-4, "d = {d:?}");
+        }
+        // A push resets or skips, never blows up.
+        x[1] += 0.05;
+        assert_eq!(obs.observe(&model, 12.0, &x), ObserverEvent::Reset);
+        assert_eq!(obs.estimate(), [0.0; NX]);
+    }
+
+    #[test]
+    fn bounded_under_noise() {
+        let model = Model::paper(PusherKind::Line);
+        let mut obs = Observer::new(OffsetFree::default());
+        let u = [0.1, 0.1, 0.0, 0.0, 0.0];
+        let mut rng = 12345u64;
+        let mut noise = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng as f64 / u64::MAX as f64 - 0.5) * 0.004
+        };
+        let x = State::new(0.0, 0.0, 0.0, 0.0);
+        for k in 0..20_000 {
+            let t = k as f64 * 0.004;
+            let xm = State::new(x[0] + noise(), x[1] + noise(), x[2] + noise(), x[3]);
+            obs.observe(&model, t, &xm);
+            obs.remember(t, &xm, &u);
+            let d = obs.estimate();
+            assert!(d[0].abs() <= 0.02 && d[1].abs() <= 0.02 && d[2].abs() <= 0.2 && d[3].abs() <= 0.02);
+        }
+    }
+
+    #[test]
+    fn settings_are_checked() {
+        assert!(OffsetFree::default().validate().is_ok());
+        assert!(OffsetFree { time_constant: 0.0, ..Default::default() }.validate().is_err());
+        assert!(OffsetFree { jump: 0.02, reset_jump: 0.01, ..Default::default() }.validate().is_err());
+    }
+}

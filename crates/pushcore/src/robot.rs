@@ -1,0 +1,689 @@
+//! A controller a robot can run (SPEC §12): measured poses in, a limited pusher velocity out,
+//! and no finite measurement that raises.
+//!
+//! # Measurement to state
+//!
+//! A robot measures the slider pose `s = (x, y, θ)` and the pusher pose `P = (p_x, p_y, θ_p)`
+//! of its reference point (the tip's centre for a round tip of radius `r_tip`, the bar's
+//! centre for the line pusher). In the slider's body frame the contacts sit at
+//! `q_c = R(θ)ᵀ (P + R(θ_p)(0, o_c) - s)` (`o = 0` point, `o = ∓d_w/2` line), with gap
+//! `g_c = -a/2 - r_tip - q_c.x`. The pusher coordinate is `p = q.y` of the reference point
+//! and the gap `g = max_c g_c` (the line pusher is in contact when both ends are). It is in
+//! contact when `-release_gap <= g <= contact_gap` (1 mm; a deeper "penetration" is a
+//! pusher inside or behind the slider), `|p| <= p_max + face_tolerance` and, for the
+//! line pusher, the bar is within `max_misalignment` of the face; `p` is then clamped to
+//! `[-p_max, p_max]` and `x = [x, y, θ, p]` goes to the MPC.
+//!
+//! Once in contact, the controller keeps the MPC for up to `release_steps` consecutive
+//! measurements that say otherwise (pose noise of 1 mm makes a touching pusher look 1-2 mm
+//! away every few steps), and hands back to the approach at once when the gap exceeds
+//! `release_gap`.
+//!
+//! # Approach
+//!
+//! Separated, off the face or at the start, the pusher goes to the nominal contact point
+//! `p_t = clamp(p*(t), ±0.8 p_max)` from outside the slider, in body-frame waypoints:
+//! beside or behind the slider it first moves out sideways to `|q.y| = b/2 + clearance`,
+//! then along the side to the stand-off line `x = x_c - standoff` (`x_c = -a/2 - r_tip`),
+//! then along the face to `p_t`, then straight in at `approach_speed_final` until contact.
+//! Transit moves are proportional (gain `approach_gain`) and capped at `approach_speed`. The
+//! line pusher's bar turns to the face at the same time (gain `approach_gain`).
+//!
+//! # Limits
+//!
+//! Every command, the MPC's and the approach's, is limited in this order: speed
+//! `|v| <= speed_limit`, acceleration `|v - v_prev| <= accel_limit * period` (a change
+//! vector scaled down, so the direction of the change is kept), and for the line pusher
+//! `|ω| <= turn_rate_limit`. Each active limit sets a bit of [`RobotOutput::limited`].
+//! With `limit_in_mpc` (off by default) the MPC also knows the acceleration limit: its first
+//! command is bounded to `v_prev ± accel_limit * period / √2` per axis (soft rows of the QP),
+//! and the learned controller re-plans with a relaxed first segment when its predicted
+//! first mode is out of reach. Measured at SPEC's 2 m/s² (point, learned, built-in plant,
+//! half a lap from the nominal start): clipping alone 3.8 mm, with the MPC rows 2.1 mm,
+//! unlimited 0.6 mm; the paper's MPC asks for velocity steps the limit forbids either way.
+//!
+//! # Bad measurements
+//!
+//! A non-finite time or pose is not used: the previous command is held for up to
+//! `hold_steps` steps, then the command ramps down to zero at the acceleration limit. A
+//! controller error (which a finite, clamped state should never give) is a safe stop
+//! (ramped the same way). Nothing here allocates after construction.
+
+use crate::error::{Error, SettingsError};
+use crate::model::{wrap_angle, Model, PusherKind, State};
+use crate::sim::{ControlOutput, Controller};
+use crate::trajectory::{nominal, Track};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// Bit of [`RobotOutput::limited`]: the speed limit was active.
+pub const LIMIT_SPEED: u8 = 1;
+/// Bit of [`RobotOutput::limited`]: the acceleration limit was active.
+pub const LIMIT_ACCEL: u8 = 2;
+/// Bit of [`RobotOutput::limited`]: the turn-rate limit was active.
+pub const LIMIT_TURN: u8 = 4;
+
+/// Settings of the robot layer. Defaults: SPEC §12, but for the acceleration limit: SPEC's
+/// 2 m/s² puts the paper's MPC into a limit cycle between schedules (its sliding corrections
+/// are velocity steps of up to 0.1 m/s within one 4 ms period), measured at 7 laps' start:
+/// built-in plant 3.8 mm instead of 0.65 mm (point, learned), MuJoCo 4.3 mm instead of
+/// 1.9 mm; 25 m/s² (0.1 m/s per period at 250 Hz) leaves both unchanged and still bounds
+/// what the robot is asked for. `{"accel_limit": 2}` restores SPEC's value.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotSettings {
+    /// Control period [s] (the acceleration limit acts per period).
+    pub period: f64,
+    /// Pusher speed limit [m/s].
+    pub speed_limit: f64,
+    /// Pusher acceleration limit [m/s²].
+    pub accel_limit: f64,
+    /// Line pusher turn-rate limit [rad/s].
+    pub turn_rate_limit: f64,
+    /// In contact when the gap is at most this [m].
+    pub contact_gap: f64,
+    /// Leave contact at once when the gap exceeds this [m].
+    pub release_gap: f64,
+    /// Leave contact after this many consecutive out-of-contact measurements.
+    pub release_steps: u32,
+    /// `|p|` up to `p_max` plus this counts as on the face (and is clamped) [m].
+    pub face_tolerance: f64,
+    /// Line pusher: largest bar angle to the face that counts as in contact [rad].
+    pub max_misalignment: f64,
+    /// Radius of the pusher's round tip: its reference point is the tip's centre [m].
+    pub tip_radius: f64,
+    /// Transit speed of the approach [m/s].
+    pub approach_speed: f64,
+    /// Speed of the final move onto the face [m/s].
+    pub approach_speed_final: f64,
+    /// Proportional gain of the approach's transit moves [1/s].
+    pub approach_gain: f64,
+    /// Distance from the face of the stand-off line [m].
+    pub standoff: f64,
+    /// Clearance beside the slider while going round it [m].
+    pub clearance: f64,
+    /// Steps the last command is held on a bad measurement before ramping down.
+    pub hold_steps: u32,
+    /// Give the acceleration limit to the MPC as well (its soft command-rate rows), so its
+    /// plan starts from what the robot can do instead of being clipped afterwards.
+    pub limit_in_mpc: bool,
+}
+
+impl Default for RobotSettings {
+    fn default() -> Self {
+        Self {
+            period: 1.0 / 250.0,
+            speed_limit: 0.2,
+            accel_limit: 25.0,
+            turn_rate_limit: 2.0,
+            contact_gap: 1e-3,
+            release_gap: 5e-3,
+            release_steps: 5,
+            face_tolerance: 3e-3,
+            max_misalignment: 0.15,
+            tip_radius: 0.0,
+            approach_speed: 0.1,
+            approach_speed_final: 0.05,
+            approach_gain: 5.0,
+            standoff: 0.01,
+            clearance: 0.015,
+            hold_steps: 5,
+            limit_in_mpc: false,
+        }
+    }
+}
+
+fn require(name: &'static str, value: f64, ok: bool, reason: &'static str) -> Result<(), SettingsError> {
+    if value.is_finite() && ok {
+        Ok(())
+    } else {
+        Err(SettingsError::Invalid { name, value, reason })
+    }
+}
+
+impl RobotSettings {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        let pos = |name, v: f64| require(name, v, v > 0.0, "must be > 0");
+        pos("robot.period", self.period)?;
+        pos("robot.speed_limit", self.speed_limit)?;
+        pos("robot.accel_limit", self.accel_limit)?;
+        pos("robot.turn_rate_limit", self.turn_rate_limit)?;
+        pos("robot.contact_gap", self.contact_gap)?;
+        require("robot.release_gap", self.release_gap, self.release_gap >= self.contact_gap, "must be >= contact_gap")?;
+        require("robot.face_tolerance", self.face_tolerance, self.face_tolerance >= 0.0, "must be >= 0")?;
+        require(
+            "robot.max_misalignment",
+            self.max_misalignment,
+            self.max_misalignment > 0.0 && self.max_misalignment < 1.0,
+            "must be in (0, 1) rad",
+        )?;
+        require("robot.tip_radius", self.tip_radius, (0.0..0.05).contains(&self.tip_radius), "must be in [0, 0.05) m")?;
+        pos("robot.approach_speed", self.approach_speed)?;
+        require(
+            "robot.approach_speed_final",
+            self.approach_speed_final,
+            self.approach_speed_final > 0.0 && self.approach_speed_final <= self.approach_speed,
+            "must be in (0, approach_speed]",
+        )?;
+        pos("robot.approach_gain", self.approach_gain)?;
+        pos("robot.standoff", self.standoff)?;
+        pos("robot.clearance", self.clearance)?;
+        if self.speed_limit < self.approach_speed {
+            return Err(SettingsError::Other { name: "robot.approach_speed", reason: "must not exceed speed_limit" });
+        }
+        Ok(())
+    }
+
+    /// Parses a JSON object of settings (unknown keys are errors).
+    pub fn from_json(text: &str) -> Result<Self, SettingsError> {
+        let s: Self = serde_json::from_str(text).map_err(|e| SettingsError::Parse(e.to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+}
+
+/// What the robot layer did in a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// In contact: the MPC's command.
+    Contact,
+    /// Not in contact: approaching the face.
+    Approach,
+    /// A non-finite measurement: holding or ramping down the previous command.
+    BadMeasurement,
+    /// The controller failed on a finite state: ramping down to zero.
+    Stop,
+}
+
+impl Phase {
+    /// Code used in traces: 0 contact, 1 approach, 2 bad measurement, 3 stop.
+    pub fn code(self) -> u8 {
+        match self {
+            Phase::Contact => 0,
+            Phase::Approach => 1,
+            Phase::BadMeasurement => 2,
+            Phase::Stop => 3,
+        }
+    }
+
+    /// `"contact"`, `"approach"`, `"bad_measurement"`, `"stop"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Contact => "contact",
+            Phase::Approach => "approach",
+            Phase::BadMeasurement => "bad_measurement",
+            Phase::Stop => "stop",
+        }
+    }
+}
+
+/// Contact geometry of a measurement (module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactEstimate {
+    /// Body-frame position of the pusher's reference point `q`.
+    pub q: [f64; 2],
+    /// Pusher coordinate `p = q.y` (unclamped) [m].
+    pub p: f64,
+    /// Gap `max_c g_c` [m] (negative: penetrating).
+    pub gap: f64,
+    /// Bar angle relative to the face `wrap(θ_p - θ)` (0 for the point pusher).
+    pub misalignment: f64,
+}
+
+/// The contact geometry of slider pose `slider` and pusher pose `pusher` (module docs).
+pub fn contact_estimate(
+    model: &Model,
+    tip_radius: f64,
+    slider: &Vector3<f64>,
+    pusher: &Vector3<f64>,
+) -> ContactEstimate {
+    let ha = 0.5 * model.slider().params().a;
+    let (s, c) = slider[2].sin_cos();
+    let (dx, dy) = (pusher[0] - slider[0], pusher[1] - slider[1]);
+    let q = [c * dx + s * dy, -s * dx + c * dy];
+    let (misalignment, mut gap) = match model.kind() {
+        PusherKind::Point => (0.0, -ha - tip_radius - q[0]),
+        PusherKind::Line => {
+            let rel = wrap_angle(pusher[2] - slider[2]);
+            let (sr, _) = rel.sin_cos();
+            let mut g = f64::NEG_INFINITY;
+            for k in 0..model.n_contacts() {
+                // In body axes the end point sits at q + R(rel)(0, o).
+                let ex = q[0] - sr * model.contact_offset(k);
+                g = g.max(-ha - tip_radius - ex);
+            }
+            (rel, g)
+        }
+    };
+    if !gap.is_finite() {
+        gap = f64::INFINITY;
+    }
+    ContactEstimate { q, p: q[1], gap, misalignment }
+}
+
+/// One step's result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotOutput {
+    /// The command sent to the robot `[v_x, v_y, ω]` (world), after the limits.
+    pub command: Vector3<f64>,
+    /// The command before the limits.
+    pub raw_command: Vector3<f64>,
+    /// What was done.
+    pub phase: Phase,
+    /// Bits [`LIMIT_SPEED`], [`LIMIT_ACCEL`], [`LIMIT_TURN`] of the limits that acted.
+    pub limited: u8,
+    /// The state given to the MPC (contact) or estimated (otherwise; `p` unclamped).
+    pub state: State,
+    /// The measured geometry (`None` on a bad measurement).
+    pub estimate: Option<ContactEstimate>,
+    /// The MPC's output when it ran (phase `Contact`).
+    pub control: Option<ControlOutput>,
+    /// This step entered contact (approach handed over to the MPC).
+    pub contact_made: bool,
+    /// Wall time of the whole step [s].
+    pub compute_time: f64,
+}
+
+/// The robot layer around a [`Controller`] (module docs).
+#[derive(Debug)]
+pub struct Robot {
+    controller: Controller,
+    model: Model,
+    track: Track,
+    settings: RobotSettings,
+    last_command: Vector3<f64>,
+    in_contact: bool,
+    out_count: u32,
+    bad_count: u32,
+}
+
+impl Robot {
+    /// Wraps `controller` (its model and track are the robot's).
+    ///
+    /// # Errors
+    /// Invalid settings.
+    pub fn new(mut controller: Controller, settings: RobotSettings) -> Result<Self, Error> {
+        settings.validate()?;
+        let model = controller.model();
+        let track = controller.track().clone();
+        Ok(Self {
+            controller,
+            model,
+            track,
+            settings,
+            last_command: Vector3::zeros(),
+            in_contact: false,
+            out_count: 0,
+            bad_count: 0,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &RobotSettings {
+        &self.settings
+    }
+
+    /// Replaces the settings (validated); the contact state and last command are kept.
+    ///
+    /// # Errors
+    /// Invalid settings (nothing changes).
+    pub fn set_settings(&mut self, settings: RobotSettings) -> Result<(), SettingsError> {
+        settings.validate()?;
+        self.settings = settings;
+        Ok(())
+    }
+
+    /// The controller.
+    pub fn controller(&mut self) -> &mut Controller {
+        &mut self.controller
+    }
+
+    /// The controller's model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// Whether the last step was in contact.
+    pub fn in_contact(&self) -> bool {
+        self.in_contact
+    }
+
+    /// The last command sent.
+    pub fn last_command(&self) -> Vector3<f64> {
+        self.last_command
+    }
+
+    /// Forgets the contact state and the last command (e.g. when a new run starts).
+    pub fn reset(&mut self) {
+        self.last_command = Vector3::zeros();
+        self.in_contact = false;
+        self.out_count = 0;
+        self.bad_count = 0;
+    }
+
+    /// One step from a state `x = [x, y, θ, p]`: the pusher is taken to touch the face at
+    /// `p` (gap 0, bar flush). An off-face `p` gives an approach, a non-finite one a hold.
+    pub fn step_state(&mut self, t: f64, x: &State) -> RobotOutput {
+        let ha = 0.5 * self.model.slider().params().a;
+        let slider = Vector3::new(x[0], x[1], x[2]);
+        let (s, c) = x[2].sin_cos();
+        let bx = -ha - self.settings.tip_radius;
+        let pusher = Vector3::new(x[0] + c * bx - s * x[3], x[1] + s * bx + c * x[3], x[2]);
+        self.step(t, &slider, &pusher)
+    }
+
+    /// One step from measured poses (module docs). Never fails.
+    pub fn step(&mut self, t: f64, slider: &Vector3<f64>, pusher: &Vector3<f64>) -> RobotOutput {
+        let start = std::time::Instant::now();
+        let finite = t.is_finite() && slider.iter().chain(pusher.iter()).all(|v| v.is_finite());
+        if !finite {
+            self.bad_count = self.bad_count.saturating_add(1);
+            let target = if self.bad_count <= self.settings.hold_steps { self.last_command } else { Vector3::zeros() };
+            let x = State::new(f64::NAN, f64::NAN, f64::NAN, f64::NAN);
+            return self.finish(target, Phase::BadMeasurement, x, None, None, false, start);
+        }
+        self.bad_count = 0;
+        let est = contact_estimate(&self.model, self.settings.tip_radius, slider, pusher);
+        let pm = self.model.p_max();
+        let on_face = est.p.abs() <= pm + self.settings.face_tolerance;
+        let aligned = est.misalignment.abs() <= self.settings.max_misalignment;
+        // A gap below -release_gap is no contact but a pusher inside or behind the slider.
+        let near = est.gap <= self.settings.contact_gap && est.gap >= -self.settings.release_gap;
+        let touching = near && on_face && aligned;
+        let was = self.in_contact;
+        if touching {
+            self.out_count = 0;
+            self.in_contact = true;
+        } else if self.in_contact {
+            self.out_count += 1;
+            let keep = self.out_count <= self.settings.release_steps
+                && est.gap.abs() <= self.settings.release_gap
+                && on_face
+                && aligned;
+            self.in_contact = keep;
+        }
+        let theta = wrap_angle(slider[2]);
+        if self.in_contact {
+            let x = State::new(slider[0], slider[1], theta, est.p.clamp(-pm, pm));
+            let limit = if self.settings.limit_in_mpc {
+                // Per axis, so the box's corners stay inside the (round) limit.
+                let dv = self.settings.accel_limit * self.settings.period * std::f64::consts::FRAC_1_SQRT_2;
+                Some(([self.last_command[0], self.last_command[1]], dv))
+            } else {
+                None
+            };
+            self.controller.set_command_limit(limit);
+            match self.controller.step(t, &x) {
+                Ok(out) => {
+                    let mut cmd = out.command;
+                    if self.model.kind() == PusherKind::Line {
+                        // Keep the bar flush: the MPC assumes it, a servo drifts.
+                        cmd[2] -= self.settings.approach_gain * est.misalignment;
+                    }
+                    return self.finish(cmd, Phase::Contact, x, Some(est), Some(out), !was, start);
+                }
+                Err(_) => {
+                    self.in_contact = false;
+                    return self.finish(Vector3::zeros(), Phase::Stop, x, Some(est), None, false, start);
+                }
+            }
+        }
+        let target = self.approach(t, slider, &est);
+        let x = State::new(slider[0], slider[1], theta, est.p);
+        self.finish(target, Phase::Approach, x, Some(est), None, false, start)
+    }
+
+    /// The approach command (module docs), world frame.
+    fn approach(&self, t: f64, slider: &Vector3<f64>, est: &ContactEstimate) -> Vector3<f64> {
+        let st = &self.settings;
+        let prm = self.slider_dims();
+        let (ha, hb) = (0.5 * prm.0, 0.5 * prm.1);
+        let (xs, _) = nominal(&self.model, &self.track, t);
+        let p_t = xs[3].clamp(-0.8 * self.model.p_max(), 0.8 * self.model.p_max());
+        let half_bar = match self.model.kind() {
+            PusherKind::Point => 0.0,
+            PusherKind::Line => 0.5 * self.model.pusher().line_width,
+        };
+        let x_c = -ha - st.tip_radius;
+        let x_pre = x_c - st.standoff;
+        let side = hb + st.tip_radius + half_bar + st.clearance;
+        let q = est.q;
+        let sy = if q[1] >= 0.0 { 1.0 } else { -1.0 };
+        // Body-frame velocity.
+        let transit = |goal: [f64; 2]| -> [f64; 2] {
+            let d = [goal[0] - q[0], goal[1] - q[1]];
+            let v = [st.approach_gain * d[0], st.approach_gain * d[1]];
+            let n = v[0].hypot(v[1]);
+            if n > st.approach_speed {
+                [v[0] * st.approach_speed / n, v[1] * st.approach_speed / n]
+            } else {
+                v
+            }
+        };
+        let in_front = q[0] <= x_c + 0.5 * st.contact_gap || (q[0] <= x_c + st.standoff && q[1].abs() <= hb);
+        let vb = if in_front {
+            let lateral_ok = (q[1] - p_t).abs() <= 2e-3;
+            let aligned = est.misalignment.abs() <= 0.5 * st.max_misalignment;
+            if lateral_ok && aligned && q[0] >= x_pre - 2e-3 {
+                // Final approach: straight in, lateral error corrected.
+                let vy = (st.approach_gain * (p_t - q[1])).clamp(-st.approach_speed_final, st.approach_speed_final);
+                [st.approach_speed_final, vy]
+            } else if lateral_ok && aligned {
+                transit([x_pre, p_t])
+            } else {
+                // Back off to the stand-off line (never towards the face) and slide along it.
+                transit([q[0].min(x_pre), p_t])
+            }
+        } else if q[1].abs() < side - 1e-3 {
+            // Beside-behind the face line and within the slider's width: out sideways first.
+            transit([q[0].max(x_pre), sy * side])
+        } else {
+            // Clear of the side: along it to the stand-off line.
+            transit([x_pre, sy * side])
+        };
+        let (s, c) = slider[2].sin_cos();
+        let omega = match self.model.kind() {
+            PusherKind::Point => 0.0,
+            PusherKind::Line => -st.approach_gain * est.misalignment,
+        };
+        Vector3::new(c * vb[0] - s * vb[1], s * vb[0] + c * vb[1], omega)
+    }
+
+    fn slider_dims(&self) -> (f64, f64) {
+        let p = self.model.slider().params();
+        (p.a, p.b)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        &mut self,
+        raw: Vector3<f64>,
+        phase: Phase,
+        state: State,
+        estimate: Option<ContactEstimate>,
+        control: Option<ControlOutput>,
+        contact_made: bool,
+        start: std::time::Instant,
+    ) -> RobotOutput {
+        let (command, limited) = self.limit(&raw);
+        if phase != Phase::Contact || limited & (LIMIT_SPEED | LIMIT_ACCEL) != 0 {
+            // The MPC's observer must not learn from a command that was not its own.
+            self.controller.forget_step();
+        }
+        self.last_command = command;
+        RobotOutput {
+            command,
+            raw_command: raw,
+            phase,
+            limited,
+            state,
+            estimate,
+            control,
+            contact_made,
+            compute_time: start.elapsed().as_secs_f64(),
+        }
+    }
+
+    /// Applies the limits (module docs) to `raw` given the last command.
+    fn limit(&self, raw: &Vector3<f64>) -> (Vector3<f64>, u8) {
+        let st = &self.settings;
+        let mut v = *raw;
+        if !v.iter().all(|c| c.is_finite()) {
+            v = Vector3::zeros();
+        }
+        let mut bits = 0;
+        let speed = v[0].hypot(v[1]);
+        if speed > st.speed_limit {
+            let k = st.speed_limit / speed;
+            v[0] *= k;
+            v[1] *= k;
+            bits |= LIMIT_SPEED;
+        }
+        let dv = [v[0] - self.last_command[0], v[1] - self.last_command[1]];
+        let n = dv[0].hypot(dv[1]);
+        let max_dv = st.accel_limit * st.period;
+        if n > max_dv * (1.0 + 1e-12) {
+            let k = max_dv / n;
+            v[0] = self.last_command[0] + k * dv[0];
+            v[1] = self.last_command[1] + k * dv[1];
+            bits |= LIMIT_ACCEL;
+        }
+        if self.model.kind() == PusherKind::Line {
+            if v[2].abs() > st.turn_rate_limit {
+                v[2] = v[2].clamp(-st.turn_rate_limit, st.turn_rate_limit);
+                bits |= LIMIT_TURN;
+            }
+        } else {
+            v[2] = 0.0;
+        }
+        (v, bits)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mpc::{Mpc, MpcSettings};
+
+    fn robot(kind: PusherKind) -> Robot {
+        let mpc = Mpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind)).unwrap();
+        Robot::new(Controller::Fom(mpc), RobotSettings::default()).unwrap()
+    }
+
+    #[test]
+    fn estimate_matches_the_geometry() {
+        let m = Model::paper(PusherKind::Point);
+        let slider = Vector3::new(0.1, -0.2, 0.7);
+        let (s, c) = 0.7f64.sin_cos();
+        // Body point (-0.045 - 0.002, 0.01): 2 mm gap, p = 0.01.
+        let (bx, by) = (-0.047, 0.01);
+        let pusher = Vector3::new(0.1 + c * bx - s * by, -0.2 + s * bx + c * by, 0.0);
+        let e = contact_estimate(&m, 0.0, &slider, &pusher);
+        assert!((e.p - 0.01).abs() < 1e-12 && (e.gap - 0.002).abs() < 1e-12, "{e:?}");
+        let e = contact_estimate(&m, 0.002, &slider, &pusher);
+        assert!(e.gap.abs() < 1e-12);
+    }
+
+    #[test]
+    fn off_face_far_and_behind_give_approach_commands_within_limits() {
+        for kind in [PusherKind::Point, PusherKind::Line] {
+            let mut r = robot(kind);
+            let slider = Vector3::new(0.0, 0.0, 0.0);
+            for pusher in [
+                Vector3::new(-0.046, 0.2, 0.0),  // off the face
+                Vector3::new(0.08, 0.0, 0.0),    // behind the slider
+                Vector3::new(-3.0, 5.0, 1.0),    // far away
+                Vector3::new(-0.02, 0.01, 0.0),  // inside (a push moved the slider onto it)
+                Vector3::new(-0.0455, 0.0, 2.0), // misaligned bar
+            ] {
+                r.reset();
+                let out = r.step(1.0, &slider, &pusher);
+                let expect =
+                    if kind == PusherKind::Point && pusher[2] == 2.0 { Phase::Contact } else { Phase::Approach };
+                assert_eq!(out.phase, expect, "{kind:?} {pusher:?}");
+                assert!(out.command.iter().all(|v| v.is_finite()));
+                assert!(out.command.xy().norm() <= 0.2 * 1.0000001);
+            }
+        }
+    }
+
+    #[test]
+    fn non_finite_measurements_hold_then_ramp_down() {
+        let mut r = robot(PusherKind::Point);
+        let x = State::new(0.0, 0.0, 0.0, 0.0);
+        for k in 0..50 {
+            let _ = r.step_state(k as f64 * 0.004, &x);
+        }
+        let before = r.last_command();
+        assert!(before.norm() > 0.01);
+        let nan = Vector3::new(f64::NAN, 0.0, 0.0);
+        let out = r.step(0.2, &nan, &nan);
+        assert_eq!(out.phase, Phase::BadMeasurement);
+        assert_eq!(out.command, before);
+        let mut last = out;
+        for _ in 0..200 {
+            last = r.step(f64::NAN, &nan, &nan);
+        }
+        assert_eq!(last.command.norm(), 0.0);
+    }
+
+    #[test]
+    fn limits_hold_on_a_jump() {
+        let mut r = robot(PusherKind::Line);
+        r.set_settings(RobotSettings { accel_limit: 2.0, ..Default::default() }).unwrap();
+        let x = State::new(0.0, 0.05, 0.5, 0.0); // large start error
+        let mut prev = Vector3::zeros();
+        for k in 0..100 {
+            let out = r.step_state(k as f64 * 0.004, &x);
+            let dv = (out.command.xy() - prev.xy()).norm();
+            assert!(dv <= 2.0 * 0.004 * (1.0 + 1e-9), "step {k}: dv {dv}");
+            assert!(out.command.xy().norm() <= 0.2 + 1e-12 && out.command[2].abs() <= 2.0 + 1e-12);
+            prev = out.command;
+        }
+    }
+
+    #[test]
+    fn settings_are_checked() {
+        let bad = RobotSettings { speed_limit: -1.0, ..Default::default() };
+        assert!(bad.validate().is_err());
+        assert!(RobotSettings::from_json(r#"{"speed_lmit": 0.1}"#).is_err());
+        assert!(RobotSettings::from_json(r#"{"speed_limit": 0.3}"#).is_ok());
+    }
+}
+
+#[cfg(test)]
+mod rate_tests {
+    use crate::model::{Model, PusherKind, State};
+    use crate::mpc::{Mpc, MpcSettings, Schedule};
+    use crate::trajectory::{nominal, Track};
+
+    #[test]
+    fn the_mpc_respects_its_command_rate_rows() {
+        for kind in [PusherKind::Point, PusherKind::Line] {
+            let model = Model::paper(kind);
+            let track = Track::paper();
+            let mut mpc = Mpc::new(model, track.clone(), MpcSettings::paper(kind)).unwrap();
+            let (xs, _) = nominal(&model, &track, 8.0);
+            let x = State::new(xs[0], xs[1] + 0.004, xs[2] + 0.02, xs[3] + 0.003);
+            for sched in ["00000000", "10000000", "20000000", "11111111"] {
+                let s = Schedule::parse(sched).unwrap();
+                mpc.set_command_limit(None);
+                let free = mpc.step(8.0, &x, &s).unwrap().command;
+                let v_prev = [0.8 * free[0], 0.8 * free[1]];
+                mpc.set_command_limit(Some((v_prev, 0.004)));
+                let r = mpc.step(8.0, &x, &s).unwrap();
+                let (c, ok) = (r.command, r.status.is_ok());
+                if ok {
+                    let dx = (c[0] - v_prev[0]).abs();
+                    let dy = (c[1] - v_prev[1]).abs();
+                    assert!(
+                        dx < 0.0045 && dy < 0.0045,
+                        "{kind:?} {sched}: free {free:?} limited {c:?} prev {v_prev:?}"
+                    );
+                }
+            }
+        }
+    }
+}
