@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +14,7 @@ import pytest
 from mcap.reader import make_reader
 
 import pushpy
-from pushpy import cli, laps
+from pushpy import laps
 from pushpy import mujoco_plant as mp
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -227,10 +229,13 @@ def test_pushes_on_mujoco_move_the_slider_not_the_pusher():
 
 
 def test_video_of_a_mujoco_run(tmp_path):
+    # In a child process: Mesa's EGL (llvmpipe) loaded into this one makes a later torch
+    # training segfault (both bring their own LLVM).
     video = tmp_path / "run.mp4"
-    rc = cli.main(["laps", "--plant", "mujoco", "--controller", "fom", "--duration", "0.5", "--rate", "50",
-                   "--video", str(video), "--out", str(tmp_path / "out"), "--quiet", "--no-mcap"])  # fmt: skip
-    assert rc == 0
+    argv = ["laps", "--plant", "mujoco", "--controller", "fom", "--duration", "0.5", "--rate", "50",
+            "--video", str(video), "--out", str(tmp_path / "out"), "--quiet", "--no-mcap"]  # fmt: skip
+    done = subprocess.run([sys.executable, "-m", "pushpy.cli", *argv], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
     assert video.is_file() and video.stat().st_size > 1000
     assert video.read_bytes()[4:8] == b"ftyp"
     assert not list(tmp_path.glob(".run.mp4.*")), "no temporary left behind"

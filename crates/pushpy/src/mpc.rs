@@ -45,8 +45,10 @@ pub fn schedule_arg(obj: &Bound<'_, PyAny>) -> PyResult<Schedule> {
     Schedule::from_label_slice(&b).map_err(|e| input_err(e.to_string()))
 }
 
-/// The controller's settings: the paper's for `model`'s pusher, overridden by `kwargs`
-/// (unknown keys and non-finite values are errors).
+/// The controller's settings: the project's default for `model`'s pusher (the paper's,
+/// SPEC §5, with offset-free tracking on: `MpcSettings::default_for`), overridden by
+/// `kwargs` (unknown keys and non-finite values are errors). `{"paper": true}` starts from
+/// the paper's settings instead (offset-free off).
 pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<MpcSettings> {
     let mut obj = match kwargs {
         Some(k) => to_json(k.as_any())?,
@@ -55,6 +57,15 @@ pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) ->
     let map = obj.as_object_mut().ok_or_else(|| settings_err("settings must be keyword arguments"))?;
     if map.contains_key("pusher") {
         return Err(settings_err("pusher is given as the first argument"));
+    }
+    let paper = match map.remove("paper") {
+        None => false,
+        Some(serde_json::Value::Bool(b)) => b,
+        Some(v) => return Err(settings_err(format!("paper must be true or false, got {v}"))),
+    };
+    if !paper && !map.contains_key("offset_free") {
+        let d = MpcSettings::default_for(model.kind()).offset_free;
+        map.insert("offset_free".into(), serde_json::to_value(d).map_err(|e| settings_err(e.to_string()))?);
     }
     map.insert("pusher".into(), serde_json::Value::String(model.kind().name().into()));
     MpcSettings::from_json(&obj.to_string()).map_err(|e| settings_err(e.to_string()))
