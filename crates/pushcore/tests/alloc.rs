@@ -16,17 +16,25 @@ use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, Supporte
 use pushcore::mpc::{Mpc, Schedule};
 use pushcore::{nominal, PusherKind, Track};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 
-static ON: AtomicBool = AtomicBool::new(false);
+// Per thread: the test harness's other threads allocate at will (spawning the next test,
+// collecting output) and must not count.
+thread_local! {
+    static ON: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn on() -> bool {
+    ON.try_with(|c| c.get()).unwrap_or(false)
+}
 static COUNT: AtomicUsize = AtomicUsize::new(0);
 static BYTES: AtomicUsize = AtomicUsize::new(0);
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if ON.load(Ordering::Relaxed) {
+        if on() {
             COUNT.fetch_add(1, Ordering::Relaxed);
             BYTES.fetch_add(l.size(), Ordering::Relaxed);
         }
@@ -38,7 +46,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
-        if ON.load(Ordering::Relaxed) {
+        if on() {
             COUNT.fetch_add(1, Ordering::Relaxed);
             BYTES.fetch_add(l.size(), Ordering::Relaxed);
         }
@@ -46,7 +54,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.alloc_zeroed(l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, new: usize) -> *mut u8 {
-        if ON.load(Ordering::Relaxed) {
+        if on() {
             COUNT.fetch_add(1, Ordering::Relaxed);
             BYTES.fetch_add(new, Ordering::Relaxed);
         }
@@ -60,12 +68,15 @@ static GLOBAL: Counting = Counting;
 
 /// Allocations and bytes while running `f`. Only this thread allocates during the tests
 /// below (they run in one test function, so the harness is idle).
+/// The counter is global: tests that count run one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn counted<R>(f: impl FnOnce() -> R) -> (R, usize, usize) {
     COUNT.store(0, Ordering::SeqCst);
     BYTES.store(0, Ordering::SeqCst);
-    ON.store(true, Ordering::SeqCst);
+    ON.with(|c| c.set(true));
     let r = f();
-    ON.store(false, Ordering::SeqCst);
+    ON.with(|c| c.set(false));
     (r, COUNT.load(Ordering::SeqCst), BYTES.load(Ordering::SeqCst))
 }
 
@@ -89,6 +100,7 @@ fn clarabel_per_solve() -> (usize, usize) {
 
 #[test]
 fn control_steps_do_not_allocate() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let (per_solve, per_solve_bytes) = clarabel_per_solve();
     println!("clarabel: {per_solve} allocation(s), {per_solve_bytes} bytes per solve()");
     assert!(per_solve <= 1, "Clarabel allocates more than expected");
@@ -151,6 +163,7 @@ fn control_steps_do_not_allocate() {
 /// through contact, approach (off the face, separated) and bad measurements.
 #[test]
 fn robot_steps_do_not_allocate() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     use pushcore::nalgebra::Vector3;
     use pushcore::robot::{Phase, Robot, RobotSettings};
     use pushcore::sim::Controller;
@@ -175,7 +188,8 @@ fn robot_steps_do_not_allocate() {
                     let t = k as f64 * 0.004;
                     let pusher = if k % 37 == 5 { nan } else { poses[(k / 20) % poses.len()] };
                     let out = robot.step(t, &slider, &pusher);
-                    solves += out.control.map_or(0, |c| c.qp_solves as usize);
+                    let q = out.control.map_or(0, |c| c.qp_solves as usize);
+                    solves += q;
                     phases[out.phase.code() as usize] += 1;
                 }
                 (solves, phases)
