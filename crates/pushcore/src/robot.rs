@@ -403,6 +403,11 @@ impl Robot {
                 && on_face
                 && aligned;
             self.in_contact = keep;
+            if !keep {
+                // Contact lost (a push, a slip off the face): what the observer learnt about
+                // the model in contact is stale.
+                self.controller.reset_observer();
+            }
         }
         let theta = wrap_angle(slider[2]);
         if self.in_contact {

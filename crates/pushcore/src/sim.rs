@@ -174,6 +174,11 @@ impl Controller {
         self.mpc().forget_step();
     }
 
+    /// Zeroes the offset-free MPC's disturbance estimate.
+    pub fn reset_observer(&mut self) {
+        self.mpc().reset_observer();
+    }
+
     fn step_inner(&mut self, t: f64, x: &State, start: Instant) -> Result<ControlOutput, InputError> {
         match self {
             Controller::Learned { mpc, classifier } => {

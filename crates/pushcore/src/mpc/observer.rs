@@ -15,15 +15,19 @@
 //! horizon gets `h D(θ*_i) d` on the right-hand side of its dynamics rows, so the structure
 //! of the QP and the number of solves are unchanged.
 //!
-//! The observer is a first-order filter on the one-period prediction error. After a control
-//! period `Δ` with applied input `u` from measured `x⁻`, the prediction is
-//! `x̂ = x⁻ + Δ (f(x⁻, u) + D(θ⁻) d)`; with the measurement `x` the innovation
-//! `e = x - x̂` updates `d ← d + D(θ⁻)ᵀ e / τ` (so `d` approaches the true offset with time
-//! constant `τ`), then each component is clamped to its bound. A position innovation above
-//! `jump` (a push, a measurement glitch) is not a model error: the update is skipped, and
-//! above `reset_jump` the estimate is reset to zero. An update is also skipped when the
-//! previous command was not the MPC's own (approach, limited, held), when the period is
-//! not in `(0, 0.1]` s, or when no previous step is known.
+//! The observer is a first-order filter on the prediction error over a window of
+//! `window` seconds (one period would let pose noise through: 1 mm over 4 ms reads as
+//! 0.25 m/s). From an anchor measurement `x_a`, each control period `Δ` with applied input
+//! `u` from measured `x⁻` adds `Δ (f(x⁻, u) + D(θ⁻) d)` to the predicted displacement `δ`;
+//! once the window has passed, the measurement `x` gives the innovation `e = x - (x_a + δ)`
+//! and `d ← d + D(θ_a)ᵀ e / τ` (so `d` approaches the true offset with time constant `τ`),
+//! each component clamped to its bound, and `x` becomes the next anchor. A position
+//! innovation above `jump` (a push, a glitch) is not a model error: the window is dropped,
+//! and above `reset_jump` the estimate is reset to zero; so it is when two consecutive
+//! measurements are further apart than `reset_jump` plus 0.2 m/s times their interval
+//! (a push, even inside a dropped window). A window is also dropped when a
+//! command in it was not the MPC's own (approach, limited, held), when a period is not in
+//! `(0, 0.1]` s, or when a measurement is not finite.
 
 use crate::error::SettingsError;
 use crate::model::{wrap_angle, Input, Model, State, NX};
@@ -45,11 +49,21 @@ pub struct OffsetFree {
     pub jump: f64,
     /// Position innovation above which the estimate is reset [m].
     pub reset_jump: f64,
+    /// Length of the prediction window [s].
+    pub window: f64,
 }
 
 impl Default for OffsetFree {
     fn default() -> Self {
-        Self { enabled: true, time_constant: 1.0, max_velocity: 0.02, max_rate: 0.2, jump: 0.003, reset_jump: 0.01 }
+        Self {
+            enabled: true,
+            time_constant: 1.0,
+            max_velocity: 0.02,
+            max_rate: 0.2,
+            jump: 0.004,
+            reset_jump: 0.01,
+            window: 0.2,
+        }
     }
 }
 
@@ -67,6 +81,7 @@ impl OffsetFree {
             ("mpc.offset_free.max_rate", self.max_rate),
             ("mpc.offset_free.jump", self.jump),
             ("mpc.offset_free.reset_jump", self.reset_jump),
+            ("mpc.offset_free.window", self.window),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(SettingsError::Invalid { name, value: v, reason: "must be finite and > 0" });
@@ -77,6 +92,13 @@ impl OffsetFree {
                 name: "mpc.offset_free.time_constant",
                 value: self.time_constant,
                 reason: "must be >= 0.01 s (faster makes the estimate follow noise)",
+            });
+        }
+        if self.window > self.time_constant || self.window > 2.0 {
+            return Err(SettingsError::Invalid {
+                name: "mpc.offset_free.window",
+                value: self.window,
+                reason: "must be at most time_constant and 2 s",
             });
         }
         if self.reset_jump < self.jump {
@@ -106,6 +128,11 @@ pub struct Observer {
     settings: OffsetFree,
     d: [f64; NX],
     prev: Option<(f64, State, Input)>,
+    /// Anchor measurement of the window and the displacement predicted since.
+    anchor: Option<(f64, State)>,
+    delta: [f64; NX],
+    /// The last measurement, for the jump test (kept across dropped windows).
+    last: Option<(f64, State)>,
     event: ObserverEvent,
 }
 
@@ -118,7 +145,15 @@ pub fn to_world(theta: f64, d: &[f64; NX]) -> [f64; NX] {
 impl Observer {
     /// A zero estimate.
     pub fn new(settings: OffsetFree) -> Self {
-        Self { settings, d: [0.0; NX], prev: None, event: ObserverEvent::Idle }
+        Self {
+            settings,
+            d: [0.0; NX],
+            prev: None,
+            anchor: None,
+            delta: [0.0; NX],
+            last: None,
+            event: ObserverEvent::Idle,
+        }
     }
 
     /// The settings.
@@ -147,13 +182,15 @@ impl Observer {
     /// Zeroes the estimate and forgets the previous step.
     pub fn reset(&mut self) {
         self.d = [0.0; NX];
-        self.prev = None;
+        self.forget();
+        self.last = None;
     }
 
     /// Forgets the previous step: the next observation is skipped (the command in between
     /// was not the one remembered).
     pub fn forget(&mut self) {
         self.prev = None;
+        self.anchor = None;
     }
 
     /// Records the step just taken: time, measured state and applied input.
@@ -175,29 +212,64 @@ impl Observer {
             self.d = [0.0; NX];
             return ObserverEvent::Idle;
         }
-        let Some((tp, xp, up)) = self.prev.take() else {
-            return ObserverEvent::Idle;
-        };
-        let dt = t - tp;
-        if !(dt > 0.0 && dt <= 0.1) || x.iter().any(|v| !v.is_finite()) {
+        if x.iter().any(|v| !v.is_finite()) {
+            self.forget();
             return ObserverEvent::Skipped;
         }
-        let f = model.f(&xp, &up);
-        let dw = to_world(xp[2], &self.d);
+        // A jump between two measurements (a push) resets the estimate, whatever the
+        // window: the slider cannot move that far in one period (0.2 m/s allowed).
+        let last = self.last.replace((t, *x));
+        if let Some((tl, xl)) = last {
+            let dt = (t - tl).abs();
+            if (x[0] - xl[0]).hypot(x[1] - xl[1]) > s.reset_jump + 0.2 * dt {
+                self.d = [0.0; NX];
+                self.forget();
+                return ObserverEvent::Reset;
+            }
+        }
+        // Extend the window's prediction by the period just past.
+        match self.prev.take() {
+            Some((tp, xp, up)) if self.anchor.is_some() => {
+                let dt = t - tp;
+                if !(dt > 0.0 && dt <= 0.1) {
+                    self.anchor = Some((t, *x));
+                    self.delta = [0.0; NX];
+                    return ObserverEvent::Skipped;
+                }
+                let f = model.f(&xp, &up);
+                let dw = to_world(xp[2], &self.d);
+                for j in 0..NX {
+                    self.delta[j] += dt * (f[j] + dw[j]);
+                }
+            }
+            _ => {
+                self.anchor = Some((t, *x));
+                self.delta = [0.0; NX];
+                return ObserverEvent::Idle;
+            }
+        }
+        let Some((ta, xa)) = self.anchor else {
+            return ObserverEvent::Idle;
+        };
+        if t - ta < s.window - 1e-9 {
+            return ObserverEvent::Idle;
+        }
         let mut e = [0.0; NX];
         for j in 0..NX {
-            e[j] = x[j] - (xp[j] + dt * (f[j] + dw[j]));
+            e[j] = x[j] - (xa[j] + self.delta[j]);
         }
         e[2] = wrap_angle(e[2]);
+        self.anchor = Some((t, *x));
+        self.delta = [0.0; NX];
         let exy = e[0].hypot(e[1]);
         if exy > s.reset_jump {
             self.d = [0.0; NX];
             return ObserverEvent::Reset;
         }
-        if exy > s.jump || e[2].abs() > 0.05 || e[3].abs() > s.jump {
+        if exy > s.jump || e[2].abs() > 0.1 || e[3].abs() > s.jump {
             return ObserverEvent::Skipped;
         }
-        let (sn, cs) = xp[2].sin_cos();
+        let (sn, cs) = xa[2].sin_cos();
         let eb = [cs * e[0] + sn * e[1], -sn * e[0] + cs * e[1], e[2], e[3]];
         let bounds = [s.max_velocity, s.max_velocity, s.max_rate, s.max_velocity];
         for j in 0..NX {
@@ -236,7 +308,18 @@ mod tests {
         }
         // A push resets or skips, never blows up.
         x[1] += 0.05;
-        assert_eq!(obs.observe(&model, 12.0, &x), ObserverEvent::Reset);
+        obs.observe(&model, 12.0, &x);
+        obs.remember(12.0, &x, &u);
+        let mut ev = ObserverEvent::Idle;
+        for k in 1..=60 {
+            let t = 12.0 + k as f64 * dt;
+            ev = obs.observe(&model, t, &x);
+            obs.remember(t, &x, &u);
+            if ev != ObserverEvent::Idle {
+                break;
+            }
+        }
+        assert_eq!(ev, ObserverEvent::Reset);
         assert_eq!(obs.estimate(), [0.0; NX]);
     }
 
