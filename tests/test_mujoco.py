@@ -71,7 +71,7 @@ def test_p_and_gap_from_mujoco_state_match_the_geometry(pusher):
         slider, pusher_pose = plant.measure()
         out = robot.step(0.0, slider, pusher_pose)
         assert out["p"] == pytest.approx(p_true, abs=1e-9)
-        assert out["gap"] == pytest.approx(max(plant.gaps()), abs=1e-9)
+        assert out["gap"] == pytest.approx(min(plant.gaps()), abs=1e-9)
         robot.reset()
 
 

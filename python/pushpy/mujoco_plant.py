@@ -379,8 +379,7 @@ class MujocoPlant:
 
     def geometry(self) -> tuple[float, float]:
         """``(p, gap)`` from the true poses: the reference point's body y and the smallest
-        tip gap (as the built-in plant's ``gap``; the controller's contact test uses the
-        largest, SPEC §12)."""
+        tip gap (as the built-in plant's ``gap`` and the controller's contact test, SPEC §12)."""
         sx, sy, th = self.slider_pose()
         c, s = math.cos(th), math.sin(th)
         px, py, _ = self.pusher_pose()

@@ -8,7 +8,8 @@
 //! centre for the line pusher). In the slider's body frame the contacts sit at
 //! `q_c = R(θ)ᵀ (P + R(θ_p)(0, o_c) - s)` (`o = 0` point, `o = ∓d_w/2` line), with gap
 //! `g_c = -a/2 - r_tip - q_c.x`. The pusher coordinate is `p = q.y` of the reference point
-//! and the gap `g = max_c g_c` (the line pusher is in contact when both ends are). It is in
+//! and the gap `g = min_c g_c` (the line pusher is in contact when one end touches and the
+//! bar is nearly flush: the MPC's bar-alignment term then closes the other end). It is in
 //! contact when `-release_gap <= g <= contact_gap` (1 mm; a deeper "penetration" is a
 //! pusher inside or behind the slider), `|p| <= p_max + face_tolerance` and, for the
 //! line pusher, the bar is within `max_misalignment` of the face; `p` is then clamped to
@@ -226,7 +227,7 @@ pub struct ContactEstimate {
     pub q: [f64; 2],
     /// Pusher coordinate `p = q.y` (unclamped) [m].
     pub p: f64,
-    /// Gap `max_c g_c` [m] (negative: penetrating).
+    /// Gap `min_c g_c` [m] (negative: penetrating).
     pub gap: f64,
     /// Bar angle relative to the face `wrap(θ_p - θ)` (0 for the point pusher).
     pub misalignment: f64,
@@ -248,11 +249,11 @@ pub fn contact_estimate(
         PusherKind::Line => {
             let rel = wrap_angle(pusher[2] - slider[2]);
             let (sr, _) = rel.sin_cos();
-            let mut g = f64::NEG_INFINITY;
+            let mut g = f64::INFINITY;
             for k in 0..model.n_contacts() {
                 // In body axes the end point sits at q + R(rel)(0, o).
                 let ex = q[0] - sr * model.contact_offset(k);
-                g = g.max(-ha - tip_radius - ex);
+                g = g.min(-ha - tip_radius - ex);
             }
             (rel, g)
         }
