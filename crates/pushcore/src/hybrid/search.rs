@@ -13,10 +13,36 @@
 //! popped and not yet pruned. A node is pruned when its bound exceeds the incumbent by more
 //! than the tie tolerance plus a solver margin, so no schedule that could tie with the optimum
 //! is ever discarded and the tie rule is honoured exactly.
+//!
+//! Three refinements cut the number of QPs without weakening any of this:
+//!
+//! * **Inherited bounds** ([`SearchSettings::inherit`]). When a node's relaxed optimum already
+//!   satisfies mode `m` on the next segment ([`Oracle::satisfied`]), the child fixing `m` is
+//!   not solved: it keeps its parent's bound (valid, since its feasible set is a subset) and
+//!   the parent's solution, and is expanded directly. The search thus dives to the leaf that
+//!   the relaxation points at in one QP per leaf. Only the *bound* is inherited; every leaf's
+//!   value is always its own QP.
+//! * **Tie pruning** ([`SearchSettings::lex_prune`]). Popped bounds never decrease (children
+//!   never have a smaller bound than their parent), so once a node with bound `>= J_best` is
+//!   popped the incumbent value is final and all that is left is finding the lexicographically
+//!   smallest tie. A subtree whose prefix sorts after the current smallest tie `L` holds only
+//!   schedules that sort after `L` and cost at least `J_best`, so it can neither change the
+//!   optimum nor the label and is skipped. ("At least `J_best`" is read to the QPs' accuracy,
+//!   [`SearchSettings::accuracy_rel`]: a dual bound that is tight at the incumbent falls
+//!   short of the leaf's primal value by the duality gap.)
+//! * **Cutoffs** ([`SearchSettings::cutoff`]). Every QP is told the value above which it no
+//!   longer matters (the prune threshold); an oracle may stop as soon as it *proves* its value
+//!   exceeds it (e.g. by a dual bound, weak duality) and return [`QpValue::Above`].
+//!
+//! A compute budget ([`SearchSettings::budget`]) turns the search into an anytime algorithm:
+//! when it runs out, the result is the best schedule found so far, not certified, with a
+//! lower bound (the smallest bound of any unexplored subtree) that bounds the optimality gap.
 
+use crate::error::SettingsError;
 use crate::model::Mode;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
+use std::time::{Duration, Instant};
 
 /// Most segments a schedule can have.
 pub const MAX_SEGMENTS: usize = 16;
@@ -24,15 +50,52 @@ pub const MAX_SEGMENTS: usize = 16;
 /// The outcome of one QP for a (partial) schedule.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum QpValue {
-    /// Solved; the QP optimum without mode cost.
+    /// Solved; the QP optimum without mode cost (for a schedule with relaxed segments, any
+    /// valid lower bound on it that is tight at the optimum, e.g. a dual bound).
     Optimal(f64),
+    /// Stopped early: a proven lower bound on the QP optimum (without mode cost) that
+    /// exceeds the cutoff the oracle was given.
+    Above(f64),
     /// Primal infeasible: so is every schedule below this node.
     Infeasible,
-    /// The solver failed (numerical trouble, iteration limit).
+    /// The solver failed (numerical trouble, iteration or time limit).
     Failed,
 }
 
-/// Search settings.
+/// What the search asks of one QP.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ask {
+    /// Values above this (without mode cost) no longer matter: the oracle may stop once it
+    /// proves the optimum exceeds it. `+∞` = solve to optimality.
+    pub cutoff: f64,
+    /// The search's deadline, if it has a budget: a QP still running then may give up
+    /// ([`QpValue::Failed`]).
+    pub deadline: Option<Instant>,
+}
+
+/// The QPs the search runs on: one per (partial) schedule, `None` marking a relaxed segment.
+///
+/// Any `FnMut(&[Option<Mode>]) -> QpValue` is an oracle that always solves to optimality and
+/// reports no satisfied modes.
+pub trait Oracle {
+    /// Solves the QP of `schedule` (`None` = relaxed segment).
+    fn qp(&mut self, schedule: &[Option<Mode>], ask: Ask) -> QpValue;
+
+    /// After [`Oracle::qp`] returned [`QpValue::Optimal`]: the modes whose constraints the
+    /// optimum satisfies on (relaxed) segment `k`, as a bit mask (`1 << mode`). A wrong answer
+    /// costs QPs, never exactness; `0` (the default) means none.
+    fn satisfied(&self, _segment: usize) -> u8 {
+        0
+    }
+}
+
+impl<F: FnMut(&[Option<Mode>]) -> QpValue> Oracle for F {
+    fn qp(&mut self, schedule: &[Option<Mode>], _ask: Ask) -> QpValue {
+        self(schedule)
+    }
+}
+
+/// Search settings. `Default` is the exact search used for labels (no budget).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SearchSettings {
     /// Relative tie tolerance (SPEC §6: `1e-6`).
@@ -43,11 +106,69 @@ pub struct SearchSettings {
     pub prune_margin_rel: f64,
     /// Node (QP) limit; the result is not certified if it is reached.
     pub max_nodes: usize,
+    /// Relative accuracy of QP values and bounds (the solver's gap tolerance, 1e-10, with a
+    /// margin). Tie pruning treats a bound this close to the incumbent as not below it: a
+    /// relaxation that is tight at the incumbent proves a bound short of the leaf's value
+    /// by about the duality gap, and a schedule better by less than this is not resolved by
+    /// the QPs anyway.
+    pub accuracy_rel: f64,
+    /// Compute budget per search [s]; `None` = run to the certificate. When it runs out the
+    /// best schedule so far is returned, not certified, with its gap bound.
+    pub budget: Option<f64>,
+    /// Inherit bounds where the parent's relaxed optimum satisfies the child's mode (module
+    /// docs). Exact either way; on by default because it saves QPs.
+    pub inherit: bool,
+    /// Skip subtrees that can only hold ties sorting after the current label (module docs).
+    /// Exact either way; on by default.
+    pub lex_prune: bool,
+    /// Tell every QP the value above which it no longer matters (module docs). Exact either
+    /// way.
+    pub cutoff: bool,
+    /// Bound relaxations by their dual iterate (weak duality) rather than by the primal
+    /// objective of an approximately feasible point (used by `HybridMpc`).
+    pub dual_bound: bool,
+    /// With `dual_bound`: relaxations stop once Clarabel's relative gap and residuals are
+    /// below this (`0` = full tolerances); the dual bound is then about this much short of
+    /// the relaxation's optimum, never above it. Leaves are always solved in full.
+    pub bound_tol: f64,
+    /// Which warm incumbents `HybridMpc` tries before the search.
+    pub warm: WarmStart,
+}
+
+/// Warm incumbents tried before the search (each one QP). They change the work, never the
+/// result.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WarmStart {
+    /// The previous label shifted by the time since it was computed.
+    pub previous: bool,
+    /// The classifier's prediction, when one is loaded.
+    pub classifier: bool,
+    /// The family of modes.
+    pub family: bool,
+}
+
+impl Default for WarmStart {
+    fn default() -> Self {
+        Self { previous: true, classifier: true, family: false }
+    }
 }
 
 impl Default for SearchSettings {
     fn default() -> Self {
-        Self { tie_rel: 1e-6, tie_abs: 1e-9, prune_margin_rel: 2e-7, max_nodes: 20_000 }
+        Self {
+            tie_rel: 1e-6,
+            tie_abs: 1e-9,
+            prune_margin_rel: 2e-7,
+            max_nodes: 20_000,
+            accuracy_rel: 1e-9,
+            budget: None,
+            inherit: true,
+            lex_prune: true,
+            cutoff: true,
+            dual_bound: true,
+            bound_tol: 1e-8,
+            warm: WarmStart::default(),
+        }
     }
 }
 
@@ -55,31 +176,89 @@ impl SearchSettings {
     fn tie(&self, v: f64) -> f64 {
         self.tie_rel * v.abs() + self.tie_abs
     }
+
+    fn accuracy(&self, v: f64) -> f64 {
+        self.accuracy_rel * v.abs() + self.tie_abs
+    }
+
+    /// The search as it was before the refinements of the module docs (for benchmarks).
+    pub fn plain() -> Self {
+        Self {
+            inherit: false,
+            lex_prune: false,
+            cutoff: false,
+            dual_bound: false,
+            bound_tol: 0.0,
+            warm: WarmStart { previous: true, classifier: false, family: true },
+            ..Self::default()
+        }
+    }
+
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        for (name, v) in
+            [
+                ("search.tie_rel", self.tie_rel),
+                ("search.tie_abs", self.tie_abs),
+                ("search.prune_margin_rel", self.prune_margin_rel),
+                ("search.accuracy_rel", self.accuracy_rel),
+                ("search.bound_tol", self.bound_tol),
+            ]
+        {
+            if !(v.is_finite() && (0.0..1.0).contains(&v)) {
+                return Err(SettingsError::Invalid { name, value: v, reason: "must lie in [0, 1)" });
+            }
+        }
+        if self.max_nodes == 0 {
+            return Err(SettingsError::Invalid { name: "search.max_nodes", value: 0.0, reason: "must be >= 1" });
+        }
+        if let Some(b) = self.budget {
+            if !(b.is_finite() && b > 0.0 && b <= 3600.0) {
+                return Err(SettingsError::Invalid {
+                    name: "search.budget",
+                    value: b,
+                    reason: "must be in (0, 3600] s (or absent for no budget)",
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Result of an exact search.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SearchResult {
     /// The label (the lexicographically smallest optimal schedule); valid when `feasible`.
+    /// Without a certificate: the lexicographically smallest of the best schedules found.
     pub schedule: [Mode; MAX_SEGMENTS],
     /// Number of segments.
     pub segments: usize,
-    /// Its objective (QP optimum + mode cost).
+    /// Its objective (QP optimum + mode cost): the best found.
     pub objective: f64,
     /// Lower bound on the optimum proven by the search (equals `objective` within the
     /// tolerance when `certified`).
     pub lower_bound: f64,
-    /// Whether the search completed (no node limit hit, no solver failure left unresolved).
+    /// Whether the search completed (no node limit or budget hit, no solver failure left
+    /// unresolved).
     pub certified: bool,
-    /// Whether any schedule is feasible.
+    /// Whether any schedule was found feasible.
     pub feasible: bool,
-    /// QPs solved.
+    /// Whether the budget ran out.
+    pub out_of_time: bool,
+    /// QPs solved (warm starts included).
     pub nodes: usize,
+    /// Of those, warm-start QPs.
+    pub warm_nodes: usize,
+    /// Nodes expanded on an inherited bound, without a QP.
+    pub inherited: usize,
+    /// QPs stopped early by their cutoff.
+    pub cut_off: usize,
     /// Nodes whose QP failed (treated as not prunable: their subtree was expanded).
     pub failures: usize,
     /// Best schedule strictly worse than the optimum by more than the tie tolerance, if the
-    /// search saw one (`f64::INFINITY` otherwise); tests use it to know whether a label is
-    /// well-defined against an independent solver.
+    /// search saw one (`f64::INFINITY` otherwise; a lower bound on it where a QP was cut
+    /// off); tests use it to know whether a label is well-defined against an independent
+    /// solver.
     pub runner_up: f64,
 }
 
@@ -88,6 +267,18 @@ impl SearchResult {
     pub fn label(&self) -> &[Mode] {
         &self.schedule[..self.segments]
     }
+
+    /// The proven optimality gap `objective - lower_bound` (`0` when certified up to the
+    /// tolerance, `+∞` when nothing feasible was found in an uncertified search).
+    pub fn gap(&self) -> f64 {
+        if self.objective.is_finite() {
+            (self.objective - self.lower_bound).max(0.0)
+        } else if self.certified {
+            0.0
+        } else {
+            f64::INFINITY
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -95,6 +286,10 @@ struct Node {
     bound: f64,
     depth: usize,
     prefix: [Mode; MAX_SEGMENTS],
+    /// The bound is inherited together with the parent's relaxed optimum, whose satisfied
+    /// modes per segment are `satisfied`; the node needs no QP unless it is a leaf.
+    inherited: bool,
+    satisfied: [u8; MAX_SEGMENTS],
 }
 
 impl PartialEq for Node {
@@ -153,7 +348,9 @@ impl Incumbent<'_> {
             self.runner_up = runner_up;
         }
         if j <= self.best + s.tie(self.best) {
-            self.ties.push((j, *sched));
+            if !self.ties.iter().any(|(_, t)| t == sched) {
+                self.ties.push((j, *sched));
+            }
         } else {
             self.runner_up = self.runner_up.min(j);
         }
@@ -180,77 +377,144 @@ impl Search {
         &self.settings
     }
 
+    /// Replaces the settings.
+    ///
+    /// # Errors
+    /// As [`SearchSettings::validate`].
+    pub fn set_settings(&mut self, settings: SearchSettings) -> Result<(), SettingsError> {
+        settings.validate()?;
+        self.settings = settings;
+        Ok(())
+    }
+
     /// Finds the exact optimum over all `3^M` schedules, `M = mode_cost.len()`.
     ///
-    /// `qp(schedule)` returns the QP optimum (without mode cost) for a schedule in which
-    /// `None` marks a relaxed segment. `warm` are complete schedules tried first as
-    /// incumbents (e.g. the family of modes, the previous step's shifted label).
-    pub fn solve<F>(&mut self, mode_cost: &[f64], warm: &[&[Mode]], mut qp: F) -> SearchResult
-    where
-        F: FnMut(&[Option<Mode>]) -> QpValue,
-    {
+    /// `oracle` solves the QP of a schedule in which `None` marks a relaxed segment. `warm`
+    /// are complete schedules tried first as incumbents (e.g. the previous step's shifted
+    /// label, the classifier's prediction); they change how much work the search does,
+    /// never its result.
+    pub fn solve<O: Oracle + ?Sized>(&mut self, mode_cost: &[f64], warm: &[&[Mode]], oracle: &mut O) -> SearchResult {
+        let start = Instant::now();
         let m = mode_cost.len().min(MAX_SEGMENTS);
         let s = self.settings;
+        let deadline = s.budget.map(|b| start + Duration::from_secs_f64(b));
+        let out_of_time = |now: Instant| deadline.is_some_and(|d| now >= d);
         let cost_of = |sched: &[Mode]| -> f64 {
             sched.iter().zip(mode_cost).map(|(md, w)| if *md == Mode::Stick { 0.0 } else { *w }).sum()
         };
+        let prune_level = |best: f64| best + s.tie(best) + s.prune_margin_rel * best.abs();
         self.ties.clear();
         let mut inc = Incumbent { best: f64::INFINITY, ties: &mut self.ties, runner_up: f64::INFINITY };
-        let mut nodes = 0usize;
-        let mut failures = 0usize;
+        let (mut nodes, mut warm_nodes, mut inherited, mut cut_off, mut failures) = (0usize, 0usize, 0usize, 0, 0);
         let mut unresolved = false;
+        let mut timed_out = false;
+        let ask = |best: f64, fixed_cost: f64| Ask {
+            cutoff: if s.cutoff { prune_level(best) - fixed_cost } else { f64::INFINITY },
+            deadline,
+        };
 
-        for w in warm.iter().filter(|w| w.len() == m) {
+        for (i, w) in warm.iter().enumerate().filter(|(_, w)| w.len() == m) {
+            if warm[..i].contains(w) {
+                continue;
+            }
+            if out_of_time(Instant::now()) || nodes >= s.max_nodes {
+                break;
+            }
             for (p, md) in self.partial.iter_mut().zip(w.iter()) {
                 *p = Some(*md);
             }
             nodes += 1;
-            if let QpValue::Optimal(v) = qp(&self.partial[..m]) {
-                let mut full = [Mode::Stick; MAX_SEGMENTS];
-                full[..m].copy_from_slice(w);
-                inc.offer(&s, &full, v + cost_of(w));
+            warm_nodes += 1;
+            let fixed_cost = cost_of(w);
+            let mut full = [Mode::Stick; MAX_SEGMENTS];
+            full[..m].copy_from_slice(w);
+            match oracle.qp(&self.partial[..m], ask(inc.best, fixed_cost)) {
+                QpValue::Optimal(v) => inc.offer(&s, &full, v + fixed_cost),
+                QpValue::Above(v) => inc.runner_up = inc.runner_up.min(v + fixed_cost),
+                _ => {}
             }
         }
 
         self.heap.clear();
-        self.heap.push(Node { bound: f64::NEG_INFINITY, depth: 0, prefix: [Mode::Stick; MAX_SEGMENTS] });
+        self.heap.push(Node {
+            bound: f64::NEG_INFINITY,
+            depth: 0,
+            prefix: [Mode::Stick; MAX_SEGMENTS],
+            inherited: false,
+            satisfied: [0; MAX_SEGMENTS],
+        });
         let mut lower_bound = f64::INFINITY;
         while let Some(node) = self.heap.pop() {
-            let margin = s.tie(inc.best) + s.prune_margin_rel * inc.best.abs();
-            if node.bound > inc.best + margin {
+            if node.bound > prune_level(inc.best) {
                 lower_bound = lower_bound.min(node.bound);
                 continue;
             }
-            if nodes >= s.max_nodes {
+            if s.lex_prune && node.bound >= inc.best - s.accuracy(inc.best) {
+                if let Some(label) = inc.label(m) {
+                    if node.prefix[..node.depth] > label[..node.depth] {
+                        continue;
+                    }
+                }
+            }
+            let solve = !node.inherited || node.depth == m;
+            if solve && (nodes >= s.max_nodes || out_of_time(Instant::now())) {
                 unresolved = true;
-                lower_bound = lower_bound.min(node.bound);
+                timed_out = nodes < s.max_nodes;
                 self.heap.push(node);
                 break;
             }
-            for k in 0..m {
-                self.partial[k] = if k < node.depth { Some(node.prefix[k]) } else { None };
-            }
-            nodes += 1;
             let fixed_cost = cost_of(&node.prefix[..node.depth]);
-            let bound = match qp(&self.partial[..m]) {
-                QpValue::Optimal(v) => (v + fixed_cost).max(node.bound),
-                QpValue::Infeasible => continue,
-                QpValue::Failed => {
-                    // No valid bound: keep the parent's and expand, so nothing is lost.
-                    failures += 1;
-                    if node.depth == m {
-                        unresolved = true;
+            let (bound, satisfied) = if solve {
+                for k in 0..m {
+                    self.partial[k] = if k < node.depth { Some(node.prefix[k]) } else { None };
+                }
+                nodes += 1;
+                match oracle.qp(&self.partial[..m], ask(inc.best, fixed_cost)) {
+                    QpValue::Optimal(v) => {
+                        let mut sat = [0u8; MAX_SEGMENTS];
+                        if s.inherit && node.depth < m {
+                            sat[node.depth] = oracle.satisfied(node.depth);
+                            // Only the next segment is needed now; deeper ones are read
+                            // only if the child inherits this solution.
+                            if sat[node.depth] != 0 {
+                                for (k, v) in sat.iter_mut().enumerate().take(m).skip(node.depth + 1) {
+                                    *v = oracle.satisfied(k);
+                                }
+                            }
+                        }
+                        ((v + fixed_cost).max(node.bound), sat)
+                    }
+                    QpValue::Above(v) => {
+                        cut_off += 1;
+                        let b = (v + fixed_cost).max(node.bound);
+                        if node.depth == m {
+                            inc.runner_up = inc.runner_up.min(b);
+                        } else {
+                            lower_bound = lower_bound.min(b);
+                        }
                         continue;
                     }
-                    node.bound
+                    QpValue::Infeasible => continue,
+                    QpValue::Failed => {
+                        // No valid bound: keep the parent's and expand, so nothing is lost.
+                        failures += 1;
+                        if node.depth == m {
+                            unresolved = true;
+                            lower_bound = lower_bound.min(node.bound);
+                            continue;
+                        }
+                        (node.bound, [0; MAX_SEGMENTS])
+                    }
                 }
+            } else {
+                inherited += 1;
+                (node.bound, node.satisfied)
             };
             if node.depth == m {
                 inc.offer(&s, &node.prefix, bound);
                 continue;
             }
-            let margin = s.tie(inc.best) + s.prune_margin_rel * inc.best.abs();
-            if bound > inc.best + margin {
+            if bound > prune_level(inc.best) {
                 lower_bound = lower_bound.min(bound);
                 continue;
             }
@@ -259,6 +523,8 @@ impl Search {
                 child.prefix[node.depth] = md;
                 child.depth = node.depth + 1;
                 child.bound = bound + if md == Mode::Stick { 0.0 } else { mode_cost[node.depth] };
+                child.inherited = satisfied[node.depth] & (1 << md as u8) != 0;
+                child.satisfied = satisfied;
                 self.heap.push(child);
             }
         }
@@ -267,16 +533,18 @@ impl Search {
         }
         let label = inc.label(m);
         let (best, runner_up) = (inc.best, inc.runner_up);
-        let feasible = label.is_some();
-        let certified = !unresolved;
         SearchResult {
             schedule: label.unwrap_or([Mode::Stick; MAX_SEGMENTS]),
             segments: m,
             objective: best,
             lower_bound: best.min(lower_bound),
-            certified,
-            feasible,
+            certified: !unresolved,
+            feasible: label.is_some(),
+            out_of_time: timed_out,
             nodes,
+            warm_nodes,
+            inherited,
+            cut_off,
             failures,
             runner_up,
         }
@@ -359,7 +627,7 @@ mod tests {
             let mode_cost: Vec<f64> = w.iter().map(|x| *x as f64 * 0.5).collect();
             let settings = SearchSettings::default();
             let mut search = Search::new(settings);
-            let res = search.solve(&mode_cost, &[], synthetic(&costs, None));
+            let res = search.solve(&mode_cost, &[], &mut synthetic(&costs, None));
             let (label, best, _) = enumerate(&mode_cost, &settings, synthetic(&costs, None)).unwrap();
             prop_assert!(res.certified && res.feasible);
             prop_assert!((res.objective - best).abs() <= 1e-9);
@@ -373,7 +641,7 @@ mod tests {
         let mode_cost = vec![0.0, 0.3, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0];
         let mut search = Search::new(SearchSettings::default());
         let warm = [Mode::Stick; 8];
-        let res = search.solve(&mode_cost, &[&warm], synthetic(&costs, Some((0, Mode::SlideLeft))));
+        let res = search.solve(&mode_cost, &[&warm], &mut synthetic(&costs, Some((0, Mode::SlideLeft))));
         let (label, best, _) =
             enumerate(&mode_cost, &SearchSettings::default(), synthetic(&costs, Some((0, Mode::SlideLeft)))).unwrap();
         assert_eq!(res.label(), &label[..]);
@@ -384,7 +652,7 @@ mod tests {
     #[test]
     fn nothing_feasible_is_reported() {
         let mut search = Search::new(SearchSettings::default());
-        let res = search.solve(&[0.0; 8], &[], |_| QpValue::Infeasible);
+        let res = search.solve(&[0.0; 8], &[], &mut |_: &[Option<Mode>]| QpValue::Infeasible);
         assert!(!res.feasible);
         assert!(res.objective.is_infinite());
     }

@@ -226,6 +226,14 @@ impl Mpc {
         Ok(())
     }
 
+    /// Checks a time and state as every solve does: finite, pusher on the face.
+    ///
+    /// # Errors
+    /// NaN/inf time or state, a pusher off the face.
+    pub fn check_input(&self, t: f64, x: &State) -> Result<(), InputError> {
+        self.check(t, x)
+    }
+
     fn check(&self, t: f64, x: &State) -> Result<(), InputError> {
         crate::error::check_finite("time", t)?;
         crate::error::check_vec("state", x.as_slice(), NX)?;
@@ -251,6 +259,53 @@ impl Mpc {
         self.check(t, x)?;
         self.prepare(t, x);
         Ok(self.session.solve(schedule))
+    }
+
+    /// As [`Mpc::solve_qp`], but the solver may stop early (status
+    /// [`SolveStatus::TimeLimit`]) once its dual cost exceeds `cutoff` (`+∞` = never), or at
+    /// `deadline`; after a stop on the cutoff, [`Mpc::dual_bound`] proves it. The exact
+    /// search's node solve.
+    pub fn solve_qp_limited(
+        &mut self,
+        t: f64,
+        x: &State,
+        schedule: &Schedule,
+        cutoff: f64,
+        deadline: Option<Instant>,
+    ) -> Result<QpOutcome, InputError> {
+        self.solve_qp_bounded(t, x, schedule, cutoff, deadline, 0.0)
+    }
+
+    /// As [`Mpc::solve_qp_limited`]; with `bound_tol > 0` the solver also stops (status
+    /// [`SolveStatus::TimeLimit`]) once its relative gap and residuals are below
+    /// `bound_tol`, which is all a relaxation needs for a bound by [`Mpc::dual_bound`].
+    pub fn solve_qp_bounded(
+        &mut self,
+        t: f64,
+        x: &State,
+        schedule: &Schedule,
+        cutoff: f64,
+        deadline: Option<Instant>,
+        bound_tol: f64,
+    ) -> Result<QpOutcome, InputError> {
+        self.check(t, x)?;
+        self.prepare(t, x);
+        Ok(self.session.solve_bounded(schedule, cutoff, deadline, bound_tol))
+    }
+
+    /// A proven lower bound (weak duality) on the optimum of the last QP solved in place,
+    /// without mode cost, valid whatever its status; `None` if none is finite. See
+    /// `qp::Session::dual_bound`.
+    pub fn dual_bound(&self) -> Option<f64> {
+        self.session.dual_bound()
+    }
+
+    /// The modes (bit mask `1 << mode`) whose constraints the last in-place solution
+    /// satisfies on every step of `segment`, to `tol`.
+    ///
+    /// An out-of-range segment has no steps and gives all modes.
+    pub fn satisfied_modes(&self, segment: usize, tol: f64) -> u8 {
+        self.session.satisfied_modes(segment, tol)
     }
 
     /// As [`Mpc::solve_qp`], but with a freshly constructed (and freshly equilibrated)

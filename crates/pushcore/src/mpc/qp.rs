@@ -42,6 +42,12 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
+/// Early stop on a cutoff: largest relative dual residual, and the relative margin by which
+/// Clarabel's dual cost must exceed the cutoff (the stop is then proven by
+/// [`Session::dual_bound`], or the QP is solved again without cutoff).
+const CUTOFF_RES_DUAL: f64 = 1e-7;
+const CUTOFF_SLACK: f64 = 1e-6;
+
 /// Structural nonzeros of `∂f/∂x` besides the diagonal (model docs: `ẋ, ẏ` depend on `θ`,
 /// `ω` on `p`). The assembly keeps the diagonal too, so `I + h A` fits.
 const A_OFFDIAG: [(usize, usize); 3] = [(0, 2), (1, 2), (2, 3)];
@@ -362,6 +368,12 @@ pub(crate) struct Session {
     clarabel: DefaultSettings<f64>,
     time_limit_ns: Option<u64>,
     deadline: Arc<AtomicU64>,
+    /// Bits of the cutoff of the running solve (`+∞` = none), read by the termination
+    /// callback.
+    cutoff: Arc<AtomicU64>,
+    /// Bits of the accuracy at which the running solve may stop with a usable dual bound
+    /// (`0` = solve to the full tolerances), read by the termination callback.
+    bound_tol: Arc<AtomicU64>,
     epoch: Instant,
 }
 
@@ -458,10 +470,24 @@ impl Session {
             return Err(Error::Solver("clarabel modified the problem structure; data updates unavailable".into()));
         }
         let deadline = Arc::new(AtomicU64::new(u64::MAX));
+        let cutoff = Arc::new(AtomicU64::new(f64::INFINITY.to_bits()));
+        let bound_tol = Arc::new(AtomicU64::new(0f64.to_bits()));
         let epoch = Instant::now();
         {
             let deadline = Arc::clone(&deadline);
-            solver.set_termination_callback(move |_| {
+            let cutoff = Arc::clone(&cutoff);
+            let bound_tol = Arc::clone(&bound_tol);
+            solver.set_termination_callback(move |info| {
+                let bt = f64::from_bits(bound_tol.load(Ordering::Relaxed));
+                if bt > 0.0 && info.res_dual < bt && info.gap_rel < bt && info.res_primal < bt {
+                    return true;
+                }
+                // Clarabel's dual cost is only a bound once the dual residual is negligible;
+                // the caller proves it with `dual_bound` before using it.
+                let c = f64::from_bits(cutoff.load(Ordering::Relaxed));
+                if c.is_finite() && info.res_dual < CUTOFF_RES_DUAL && info.cost_dual > c + CUTOFF_SLACK * (1.0 + c.abs()) {
+                    return true;
+                }
                 let d = deadline.load(Ordering::Relaxed);
                 d != u64::MAX && epoch.elapsed().as_nanos() as u64 > d
             });
@@ -481,6 +507,8 @@ impl Session {
             clarabel,
             time_limit_ns: s.time_limit.map(|t| (t * 1e9) as u64),
             deadline,
+            cutoff,
+            bound_tol,
             epoch,
         })
     }
@@ -519,15 +547,41 @@ impl Session {
 
     /// Solves the prepared problem for `schedule` with the in-place update path.
     pub fn solve(&mut self, schedule: &Schedule) -> QpOutcome {
+        self.solve_limited(schedule, f64::INFINITY, None)
+    }
+
+    /// As [`Session::solve`], but the solver may stop (status [`SolveStatus::TimeLimit`])
+    /// once its dual cost exceeds `cutoff` with a negligible dual residual, or at
+    /// `deadline`. After a stop, [`Session::dual_bound`] proves (or not) the cutoff.
+    pub fn solve_limited(&mut self, schedule: &Schedule, cutoff: f64, deadline: Option<Instant>) -> QpOutcome {
+        self.solve_bounded(schedule, cutoff, deadline, 0.0)
+    }
+
+    /// As [`Session::solve_limited`]; with `bound_tol > 0` the solver also stops (status
+    /// [`SolveStatus::TimeLimit`]) once its relative gap and residuals are below
+    /// `bound_tol`, for a bound by [`Session::dual_bound`] at that accuracy.
+    pub fn solve_bounded(
+        &mut self,
+        schedule: &Schedule,
+        cutoff: f64,
+        deadline: Option<Instant>,
+        bound_tol: f64,
+    ) -> QpOutcome {
+        self.bound_tol.store(if bound_tol > 0.0 { bound_tol } else { 0.0 }.to_bits(), Ordering::Relaxed);
         self.write_data(schedule);
         if self.solver.update_A(&self.a_nz).is_err() || self.solver.update_b(&self.b).is_err() {
             return failed(SolveStatus::NumericalError, 0);
         }
-        let d = match self.time_limit_ns {
-            Some(lim) => (self.epoch.elapsed().as_nanos() as u64).saturating_add(lim),
+        let now = self.epoch.elapsed().as_nanos() as u64;
+        let mut d = match self.time_limit_ns {
+            Some(lim) => now.saturating_add(lim),
             None => u64::MAX,
         };
+        if let Some(dl) = deadline {
+            d = d.min(dl.saturating_duration_since(self.epoch).as_nanos() as u64);
+        }
         self.deadline.store(d, Ordering::Relaxed);
+        self.cutoff.store(if cutoff.is_nan() { f64::INFINITY } else { cutoff }.to_bits(), Ordering::Relaxed);
         self.solver.solve();
         let status = SolveStatus::from_clarabel(self.solver.solution.status);
         let iters = self.solver.solution.iterations;
@@ -586,6 +640,88 @@ impl Session {
     /// The primal solution of the last in-place solve.
     pub fn solution(&self) -> &[f64] {
         &self.solver.solution.x
+    }
+
+    /// A lower bound on the optimum of the last in-place QP (without mode cost) from its
+    /// dual iterate `y`, whatever the solver's status, by weak duality: for `y` in the dual
+    /// cone (`y_eq` free, `y_in >= 0`, negative entries clipped) and any box `D` containing
+    /// the feasible set,
+    ///
+    /// ```text
+    /// QP* >= g(y) = -bᵀy + Σ_j min_{z_j ∈ D_j} ( w_j z_j² + (Aᵀy)_j z_j ).
+    /// ```
+    ///
+    /// `D_j = R` where `w_j > 0` (the minimum is `-(Aᵀy)_j² / 4 w_j`); a zero-weight `p`
+    /// error uses its face bounds `|x̄_{i,p} + p*_i| <= p_max`. `None` if a zero-weight
+    /// variable has no such box and a nonzero reduced cost (no finite bound), or if the
+    /// iterate is not finite.
+    pub fn dual_bound(&self) -> Option<f64> {
+        let lay = &self.asm.lay;
+        let y = &self.solver.solution.z;
+        let yv = |r: usize| if r >= lay.n_eq { y[r].max(0.0) } else { y[r] };
+        let mut g = 0.0;
+        for (r, bv) in self.b.iter().enumerate() {
+            g -= bv * yv(r);
+        }
+        let pmax = self.asm.model.p_max();
+        for j in 0..lay.n {
+            let mut c = 0.0;
+            for k in self.a_colptr[j]..self.a_colptr[j + 1] {
+                c += self.a_nz[k] * yv(self.a_rowval[k]);
+            }
+            let w = self.weights[j];
+            if w > 0.0 {
+                g -= c * c / (4.0 * w);
+            } else if c != 0.0 {
+                // Zero weight: only the p errors have a box (p_max around the nominal).
+                if j >= lay.n_steps * NX || j % NX != 3 {
+                    return None;
+                }
+                let p_star = self.asm.xs[j / NX + 1][3];
+                g += (c * (-pmax - p_star)).min(c * (pmax - p_star));
+            }
+        }
+        g.is_finite().then_some(g)
+    }
+
+    /// Which modes the last in-place solution satisfies on every step of `segment`, as a
+    /// bit mask `1 << mode`: stick `|ṗ| <= tol`, slide left `f_tc - μ f_nc = 0` on every
+    /// contact and `ṗ >= 0`, slide right `f_tc + μ f_nc = 0` and `ṗ <= 0` (each equality to
+    /// `tol (1 + |f_nc|)`). A hint for the search only (see `hybrid::search`).
+    pub fn satisfied_modes(&self, segment: usize, tol: f64) -> u8 {
+        let lay = &self.asm.lay;
+        let m = &self.asm.model;
+        let mu = m.pusher().mu_p;
+        let pd = m.pdot_index();
+        let z = &self.solver.solution.x;
+        let mut mask = 0b111u8;
+        for (i, _) in self.asm.seg_of_step.iter().enumerate().filter(|(_, &k)| k == segment) {
+            let u = |j: usize| self.asm.us[i][j] + z[lay.ucol(i, j)];
+            let pdot = u(pd);
+            if pdot.abs() > tol {
+                mask &= !1;
+            }
+            if pdot < -tol {
+                mask &= !2;
+            }
+            if pdot > tol {
+                mask &= !4;
+            }
+            for c in 0..lay.nc {
+                let (fnc, ftc) = (u(m.fn_index(c)), u(m.ft_index(c)));
+                let lim = tol * (1.0 + fnc.abs());
+                if (ftc - mu * fnc).abs() > lim {
+                    mask &= !2;
+                }
+                if (ftc + mu * fnc).abs() > lim {
+                    mask &= !4;
+                }
+            }
+            if mask == 0 {
+                break;
+            }
+        }
+        mask
     }
 }
 
