@@ -1,16 +1,27 @@
 //! Times the exact mode search on instances drawn as in SPEC §7 and prints tables.
 //!
-//! `cargo run --release -p pushcore --example hybrid_bench -- [instances] [brute] [ablation]`
+//! `cargo run --release -p pushcore --example hybrid_bench -- [instances] [brute] [ablation]
+//! [laps=L] [noloop]`
 //!
 //! * cold: every configuration solves the same instances, interleaved instance by instance
 //!   (so machine noise hits them alike), without any previous label;
 //! * `ablation`: the search refinements switched on one by one;
-//! * `brute` also enumerates all 6561 schedules on the first few instances and compares.
+//! * `brute` also enumerates all 6561 schedules on the first few instances and compares;
+//! * closed loop (unless `noloop`): the MIQP controller at 100 Hz on the built-in plant for
+//!   `L` laps (default 1), exact and with a 10 ms budget, next to learned modes at 250 Hz;
+//!   compute is charged as one control period of latency (the command computed from the
+//!   measurement at `t` acts from `t + T`; a step slower than `T` is an overrun). The same
+//!   loop then re-solves the run's states cold and warm, interleaved.
 
+use pushcore::classifier::Classifier;
 use pushcore::hybrid::{HybridMpc, SearchSettings, WarmStart};
+use pushcore::mlp::{Expect, Mlp};
 use pushcore::model::{wrap_angle, Model, PusherKind};
-use pushcore::mpc::MpcSettings;
+use pushcore::mpc::{Mpc, MpcSettings, Schedule};
+use pushcore::plant::{Plant, PlantSettings};
+use pushcore::sim::{Controller, SimSettings};
 use pushcore::{nominal, State, Track};
+use std::time::Instant;
 
 struct Rng(u64);
 impl Rng {
@@ -128,6 +139,170 @@ fn compare(kind: PusherKind, configs: &[(&str, SearchSettings)], instances: &[(f
     }
 }
 
+fn classifier(kind: PusherKind) -> Option<Classifier> {
+    let path = format!("{}/../../models/{}.safetensors", env!("CARGO_MANIFEST_DIR"), kind.name());
+    let seg = MpcSettings::paper(kind).segments;
+    Mlp::load(path, &Expect { pusher: kind, segments: &seg }).ok().map(Classifier::new)
+}
+
+/// What one control step reports to the loop.
+struct StepOut {
+    command: pushcore::nalgebra::Vector3<f64>,
+    /// Certified, proven gap (relative), QPs.
+    search: Option<(bool, f64, usize)>,
+}
+
+#[derive(Default)]
+struct LoopStats {
+    step_ms: Vec<f64>,
+    nodes: Vec<f64>,
+    certified: usize,
+    searches: usize,
+    max_gap_rel: f64,
+    overruns: usize,
+    last_lap_mean_mm: f64,
+    states: Vec<(f64, State)>,
+}
+
+/// The loop of `pushcore::sim::Sim::advance` (measure, clamp p onto the face, control, hold
+/// the command for one period) without pushes, with the search's certificate at hand.
+fn run_loop(kind: PusherKind, rate: f64, laps: f64, mut ctrl: impl FnMut(f64, &State) -> StepOut) -> LoopStats {
+    let model = Model::paper(kind);
+    let track = Track::paper();
+    let period = 1.0 / rate;
+    let sim = SimSettings::default();
+    let mut ps = PlantSettings { latency: period, ..sim.plant };
+    ps.pusher.kind = kind;
+    let (xs0, _) = nominal(&model, &track, 0.0);
+    let o = sim.start_offset;
+    let mut plant = Plant::new(ps, &State::new(xs0[0] + o[0], xs0[1] + o[1], xs0[2] + o[2], xs0[3] + o[3])).unwrap();
+    let lap = track.period().unwrap();
+    let steps = (laps * lap * rate).round() as usize;
+    let mut st = LoopStats::default();
+    let (mut err_sum, mut err_n) = (0.0, 0usize);
+    for k in 0..steps {
+        let t = k as f64 * period;
+        let x_true = plant.state();
+        let mut x = plant.measure();
+        x[3] = x[3].clamp(-model.p_max(), model.p_max());
+        let start = Instant::now();
+        let out = ctrl(t, &x);
+        let sec = start.elapsed().as_secs_f64();
+        plant.step(&out.command, period).unwrap();
+        st.step_ms.push(sec * 1e3);
+        st.overruns += (sec > period) as usize;
+        if let Some((cert, gap, nodes)) = out.search {
+            st.searches += 1;
+            st.certified += cert as usize;
+            st.max_gap_rel = st.max_gap_rel.max(gap);
+            st.nodes.push(nodes as f64);
+        }
+        st.states.push((t, x));
+        let (xs, _) = nominal(&model, &track, t);
+        if t >= (laps - 1.0).max(0.0) * lap - 1e-9 {
+            err_sum += (x_true[0] - xs[0]).hypot(x_true[1] - xs[1]);
+            err_n += 1;
+        }
+    }
+    st.last_lap_mean_mm = 1e3 * err_sum / err_n.max(1) as f64;
+    st
+}
+
+fn loop_row(kind: PusherKind, name: &str, s: &LoopStats) {
+    let nodes = if s.nodes.is_empty() {
+        "-".to_string()
+    } else {
+        format!("{:.0} / {:.0}", pct(&s.nodes, 0.5), pct(&s.nodes, 0.99))
+    };
+    let cert = if s.searches == 0 {
+        "-".to_string()
+    } else {
+        format!("{:.2} %", 100.0 * s.certified as f64 / s.searches as f64)
+    };
+    println!(
+        "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {:.2e} | {:.2} |",
+        kind.name(),
+        name,
+        s.step_ms.len(),
+        pct(&s.step_ms, 0.5),
+        pct(&s.step_ms, 0.99),
+        pct(&s.step_ms, 1.0),
+        s.overruns,
+        nodes,
+        cert,
+        s.max_gap_rel,
+        s.last_lap_mean_mm
+    );
+}
+
+fn miqp(kind: PusherKind, search: SearchSettings, cls: bool) -> HybridMpc {
+    let mut h = HybridMpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind), search).unwrap();
+    if cls {
+        h.set_classifier(classifier(kind)).unwrap();
+    }
+    h
+}
+
+fn miqp_step(h: &mut HybridMpc) -> impl FnMut(f64, &State) -> StepOut + '_ {
+    move |t, x| {
+        let (r, sol) = h.step(t, x).unwrap();
+        let gap = sol.search.gap() / sol.search.objective.abs().max(1e-12);
+        StepOut { command: r.command, search: Some((sol.search.certified, gap, sol.search.nodes)) }
+    }
+}
+
+fn closed_loop(kind: PusherKind, laps: f64) {
+    let budget = SearchSettings { budget: Some(0.010), ..SearchSettings::default() };
+    let has_cls = classifier(kind).is_some();
+    let exact = run_loop(kind, 100.0, laps, miqp_step(&mut miqp(kind, SearchSettings::default(), has_cls)));
+    loop_row(kind, "MIQP 100 Hz, exact, warm (previous + classifier)", &exact);
+    let b = run_loop(kind, 100.0, laps, miqp_step(&mut miqp(kind, budget, has_cls)));
+    loop_row(kind, "MIQP 100 Hz, 10 ms budget, warm", &b);
+    let b5 = SearchSettings { budget: Some(0.005), ..SearchSettings::default() };
+    let b5 = run_loop(kind, 100.0, laps, miqp_step(&mut miqp(kind, b5, has_cls)));
+    loop_row(kind, "MIQP 100 Hz, 5 ms budget, warm", &b5);
+    let plain = SearchSettings { budget: Some(0.010), ..SearchSettings::plain() };
+    let p = run_loop(kind, 100.0, laps, miqp_step(&mut miqp(kind, plain, false)));
+    loop_row(kind, "MIQP 100 Hz, 10 ms budget, plain search (before)", &p);
+    if let Some(c) = classifier(kind) {
+        let mpc = Mpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind)).unwrap();
+        let mut ctl = Controller::Learned { mpc, classifier: c };
+        let l = run_loop(kind, 250.0, laps, |t, x| StepOut { command: ctl.step(t, x).unwrap().command, search: None });
+        loop_row(kind, "learned modes 250 Hz", &l);
+    }
+    // Cold and warm on the states of the exact run, interleaved state by state.
+    let d = SearchSettings::default();
+    let no_prior = SearchSettings { prior: false, ..d };
+    let mut configs: Vec<(&str, HybridMpc, bool)> = vec![
+        ("closed-loop states: plain, cold (before)", miqp(kind, SearchSettings::plain(), false), true),
+        ("closed-loop states: cold", miqp(kind, d, false), true),
+        ("closed-loop states: warm, previous shifted", miqp(kind, no_prior, false), false),
+        ("closed-loop states: warm, previous shifted + classifier", miqp(kind, no_prior, has_cls), false),
+        ("closed-loop states: warm, + prior dual bounds (default)", miqp(kind, d, has_cls), false),
+    ];
+    let mut stats: Vec<Stats> = configs.iter().map(|_| Stats::default()).collect();
+    for (t, x) in &exact.states {
+        let mut first = None;
+        for ((_, h, forget), st) in configs.iter_mut().zip(stats.iter_mut()) {
+            if *forget {
+                h.forget();
+            }
+            let sol = h.solve(*t, x).unwrap();
+            st.ms.push(sol.seconds * 1e3);
+            st.nodes.push(sol.search.nodes as f64);
+            st.certified += sol.search.certified as usize;
+            let (s0, j0) = *first.get_or_insert((sol.schedule, sol.search.objective));
+            if sol.schedule != s0 || (sol.search.objective - j0).abs() > 1e-9 * (1.0 + j0.abs()) {
+                st.mismatches += 1;
+            }
+        }
+    }
+    for ((name, _, _), st) in configs.iter().zip(&stats) {
+        row(kind, name, st);
+    }
+    let _ = Schedule::STICK;
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let n: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(200);
@@ -137,10 +312,11 @@ fn main() {
     let cold = SearchSettings::default();
     let configs: Vec<(&str, SearchSettings)> = if ablation {
         let a = SearchSettings { inherit: true, ..plain };
+        let plain = SearchSettings { prior: false, ..plain };
         let b = SearchSettings { lex_prune: true, ..a };
         let c = SearchSettings { dual_bound: true, bound_tol: 0.0, ..b };
         let d = SearchSettings { warm: WarmStart { family: false, ..c.warm }, ..c };
-        let e = SearchSettings { cutoff: true, bound_tol: 0.0, ..d };
+        let e = SearchSettings { cutoff: true, bound_tol: 0.0, prior: false, ..d };
         vec![
             ("plain (before)", plain),
             ("+ inherited bounds", a),
@@ -160,5 +336,17 @@ fn main() {
         let mut rng = Rng(7);
         let inst: Vec<(f64, State)> = (0..n).map(|_| sample(&model, &track, &mut rng)).collect();
         compare(kind, &configs, &inst, brute);
+    }
+    if args.iter().any(|a| a == "noloop") {
+        return;
+    }
+    let laps: f64 = args.iter().find_map(|a| a.strip_prefix("laps=")).and_then(|s| s.parse().ok()).unwrap_or(1.0);
+    println!("\nClosed loop, built-in plant, {laps} lap(s), compute charged as one period of latency\n");
+    println!(
+        "| pusher | controller | steps | step median ms | p99 ms | max ms | overruns | QPs median / p99 | certified | max gap (rel) | last-lap mean error mm |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    for kind in [PusherKind::Point, PusherKind::Line] {
+        closed_loop(kind, laps);
     }
 }

@@ -94,3 +94,141 @@ fn bad_states_are_errors_not_labels() {
     assert!(h.solve(1.0, &State::new(0.0, 0.0, 0.0, 0.06)).is_err());
     assert!(h.solve(f64::INFINITY, &State::zeros()).is_err());
 }
+
+/// States of a closed-loop run of the family-of-modes controller at 100 Hz on the built-in
+/// plant (default start offset), with their times.
+fn closed_loop_states(kind: PusherKind, seconds: f64) -> Vec<(f64, State)> {
+    use pushcore::mpc::Mpc;
+    use pushcore::sim::{Controller, Sim, SimSettings};
+    let mut s = SimSettings { duration: seconds, rate: 100.0, ..Default::default() };
+    s.plant.pusher.kind = kind;
+    let ctl = Controller::Fom(Mpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind)).unwrap());
+    let trace = Sim::new(ctl, Track::paper(), s).unwrap().run().unwrap();
+    let p_max = Model::paper(kind).p_max();
+    (0..trace.len())
+        .map(|k| {
+            let x = &trace.x_meas[4 * k..4 * k + 4];
+            (trace.t[k], State::new(x[0], x[1], x[2], x[3].clamp(-p_max, p_max)))
+        })
+        .collect()
+}
+
+fn classifier(kind: PusherKind) -> Option<pushcore::classifier::Classifier> {
+    use pushcore::mlp::{Expect, Mlp};
+    let path = format!("{}/../../models/{}.safetensors", env!("CARGO_MANIFEST_DIR"), kind.name());
+    let seg = MpcSettings::paper(kind).segments;
+    Mlp::load(path, &Expect { pusher: kind, segments: &seg }).ok().map(pushcore::classifier::Classifier::new)
+}
+
+/// Warm (previous label shifted, classifier) and cold search agree on a real run's states,
+/// and so does the search as it was before the refinements.
+fn warm_matches_cold(kind: PusherKind) {
+    let states = closed_loop_states(kind, 2.5);
+    assert!(states.len() >= 200);
+    let new =
+        |s: SearchSettings| HybridMpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind), s).unwrap();
+    let mut warm = new(SearchSettings::default());
+    warm.set_classifier(classifier(kind)).unwrap();
+    let mut cold = new(SearchSettings::default());
+    let mut plain = new(SearchSettings::plain());
+    let (mut warm_nodes, mut cold_nodes) = (0, 0);
+    for (t, x) in &states {
+        let w = warm.solve(*t, x).unwrap();
+        cold.forget();
+        let c = cold.solve(*t, x).unwrap();
+        plain.forget();
+        let p = plain.solve(*t, x).unwrap();
+        assert!(w.search.certified && c.search.certified && p.search.certified);
+        for (name, s) in [("warm", &w), ("plain", &p)] {
+            assert_eq!(s.schedule, c.schedule, "{kind:?} t={t}: {name} label differs from cold");
+            let (a, b) = (s.search.objective, c.search.objective);
+            assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{kind:?} t={t}: {name} objective {a} vs cold {b}");
+        }
+        warm_nodes += w.search.nodes;
+        cold_nodes += c.search.nodes;
+    }
+    // Work, not time: printed for the record, not asserted.
+    println!("{kind:?}: {} states, QPs warm {warm_nodes}, cold {cold_nodes}", states.len());
+}
+
+#[test]
+fn point_warm_search_matches_cold_on_closed_loop_states() {
+    warm_matches_cold(PusherKind::Point);
+}
+
+#[test]
+fn line_warm_search_matches_cold_on_closed_loop_states() {
+    warm_matches_cold(PusherKind::Line);
+}
+
+/// With a budget (and with node limits, which stop the search the same way but
+/// deterministically), the reported lower bound never exceeds the exact optimum, so the
+/// reported gap bounds the true one.
+#[test]
+fn a_budget_reports_a_gap_that_bounds_the_true_gap() {
+    for kind in [PusherKind::Point, PusherKind::Line] {
+        let model = Model::paper(kind);
+        let track = Track::paper();
+        let new = |s: SearchSettings| HybridMpc::new(model, track.clone(), MpcSettings::paper(kind), s).unwrap();
+        let mut exact = new(SearchSettings::default());
+        let limits = [
+            SearchSettings { budget: Some(1e-4), ..SearchSettings::default() },
+            SearchSettings { budget: Some(2e-3), ..SearchSettings::default() },
+            SearchSettings { max_nodes: 2, ..SearchSettings::default() },
+            SearchSettings { max_nodes: 6, ..SearchSettings::default() },
+            SearchSettings { max_nodes: 12, ..SearchSettings::default() },
+        ];
+        let mut limited: Vec<HybridMpc> = limits.iter().map(|s| new(*s)).collect();
+        let mut rng = Rng(11);
+        let mut stopped = 0;
+        for _ in 0..15 {
+            let (t, x) = sample(&model, &track, &mut rng);
+            let opt = exact.solve(t, &x).unwrap().search;
+            assert!(opt.certified && opt.feasible);
+            for h in &mut limited {
+                let r = h.solve(t, &x).unwrap().search;
+                let tol = 1e-9 * (1.0 + opt.objective.abs());
+                assert!(
+                    r.lower_bound <= opt.objective + tol,
+                    "{kind:?}: bound {} > optimum {}",
+                    r.lower_bound,
+                    opt.objective
+                );
+                if r.feasible {
+                    let true_gap = r.objective - opt.objective;
+                    assert!(true_gap >= -tol, "{kind:?}: found {} below the optimum {}", r.objective, opt.objective);
+                    assert!(true_gap <= r.gap() + tol, "{kind:?}: gap {} < true gap {true_gap}", r.gap());
+                } else {
+                    assert!(!r.certified && r.gap().is_infinite());
+                }
+                if r.certified {
+                    assert_eq!(r.label(), opt.label());
+                } else {
+                    stopped += 1;
+                }
+            }
+        }
+        assert!(stopped > 0, "no search was stopped; the test checks nothing");
+    }
+}
+
+#[test]
+fn the_budgeted_controller_applies_a_schedule_and_reports_its_gap() {
+    let kind = PusherKind::Point;
+    let s = SearchSettings { max_nodes: 3, ..SearchSettings::default() };
+    let mut h = HybridMpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind), s).unwrap();
+    let mut rng = Rng(5);
+    let (t, x) = sample(&Model::paper(kind), &Track::paper(), &mut rng);
+    let (r, sol) = h.step(t, &x).unwrap();
+    assert!(!sol.search.certified);
+    assert!(r.objective.is_finite() && r.command.iter().all(|v| v.is_finite()));
+    assert!(sol.search.gap() >= 0.0);
+    assert!(h.set_search_settings(SearchSettings { budget: Some(-1.0), ..SearchSettings::default() }).is_err());
+    assert!(HybridMpc::new(
+        Model::paper(kind),
+        Track::paper(),
+        MpcSettings::paper(kind),
+        SearchSettings { budget: Some(f64::NAN), ..SearchSettings::default() }
+    )
+    .is_err());
+}

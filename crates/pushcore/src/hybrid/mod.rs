@@ -8,13 +8,13 @@
 pub mod search;
 
 pub use search::{
-    enumerate, Ask, Oracle, QpValue, Search, SearchResult, SearchSettings, WarmStart, MAX_SEGMENTS,
+    enumerate, Ask, Oracle, Prior, QpValue, Search, SearchResult, SearchSettings, WarmStart, MAX_SEGMENTS,
 };
 
 use crate::classifier::Classifier;
 use crate::error::{Error, InputError, SettingsError};
 use crate::model::{Mode, Model, State};
-use crate::mpc::{Mpc, MpcSettings, Schedule, SolveStatus, StepResult, N_SEGMENTS};
+use crate::mpc::{Mpc, MpcSettings, QpOutcome, Schedule, SolveStatus, StepResult, N_SEGMENTS};
 use crate::trajectory::Track;
 use std::time::Instant;
 
@@ -37,15 +37,72 @@ pub struct HybridSolution {
 pub struct HybridMpc {
     mpc: Mpc,
     search: Search,
+    classifier: Option<Box<Classifier>>,
+    /// What one search leaves the next (boxed: the controller enum stays small).
+    memory: Box<Memory>,
+}
+
+/// What a search keeps for the next one.
+#[derive(Debug, Default)]
+struct Memory {
     /// Time and label of the last solve with a schedule.
     previous: Option<(f64, Schedule)>,
-    classifier: Option<Classifier>,
+    /// The best leaf of the last search (schedule, outcome) and its solution, so the step
+    /// can apply the label without solving its QP again.
+    leaf: Option<(Schedule, QpOutcome)>,
+    leaf_z: Vec<f64>,
+    /// Dual vectors of the last search's QPs (for prior bounds) and of the running one.
+    duals: Duals,
+    duals_next: Duals,
+}
+
+/// Dual vectors by schedule, in a pool of buffers reused from search to search.
+#[derive(Debug, Default)]
+struct Duals {
+    /// Buffer index and QP value (without mode cost) per schedule.
+    index: std::collections::HashMap<Schedule, (usize, f64)>,
+    pool: Vec<Vec<f64>>,
+    used: usize,
+    /// The objective the search that filled this ended with.
+    best: f64,
+}
+
+impl Duals {
+    fn clear(&mut self) {
+        self.index.clear();
+        self.used = 0;
+        self.best = f64::INFINITY;
+    }
+
+    fn insert(&mut self, s: Schedule, value: f64, y: &[f64]) {
+        let k = match self.index.get(&s) {
+            Some(&(k, _)) => k,
+            None => {
+                if self.used == self.pool.len() {
+                    self.pool.push(Vec::with_capacity(y.len()));
+                }
+                self.used += 1;
+                self.used - 1
+            }
+        };
+        self.index.insert(s, (k, value));
+        self.pool[k].clear();
+        self.pool[k].extend_from_slice(y);
+    }
+
+    fn get(&self, s: &Schedule) -> Option<(&[f64], f64)> {
+        self.index.get(s).map(|&(k, v)| (self.pool[k].as_slice(), v))
+    }
 }
 
 /// Tolerance of [`Mpc::satisfied_modes`] for inherited bounds: loose enough that a
 /// relaxed optimum on a mode's boundary counts (interior-point solutions sit about the
 /// solver tolerance inside), tight enough that the child's own QP would not raise the bound.
 const SATISFIED_TOL: f64 = 1e-6;
+
+/// A node whose relaxation was this much (relative) below the optimum at the previous step
+/// is expanded without its QP (a work heuristic; see [`Prior::expand`]).
+const EXPAND_MARGIN: f64 = 0.02;
 
 fn to_qp_value(status: SolveStatus, qp_objective: f64) -> QpValue {
     match status {
@@ -63,9 +120,31 @@ struct NodeQps<'a> {
     dual_bound: bool,
     bound_tol: f64,
     resolves: usize,
+    tie: (f64, f64),
+    leaf: &'a mut Option<(Schedule, QpOutcome)>,
+    leaf_z: &'a mut Vec<f64>,
+    prior: &'a Duals,
+    next: Option<&'a mut Duals>,
 }
 
 impl NodeQps<'_> {
+    /// Keeps the leaf the label will most likely be: the best value, the lexicographically
+    /// smallest among ties (the search decides; this only saves a QP when it agrees).
+    fn keep_leaf(&mut self, sched: Schedule, o: &QpOutcome) {
+        let better = match self.leaf {
+            None => true,
+            Some((s0, o0)) => {
+                let tol = self.tie.0 * o0.objective.abs() + self.tie.1;
+                o.objective < o0.objective - tol || (o.objective <= o0.objective + tol && sched < *s0)
+            }
+        };
+        if better {
+            *self.leaf = Some((sched, *o));
+            self.leaf_z.clear();
+            self.leaf_z.extend_from_slice(self.mpc.last_solution());
+        }
+    }
+
     fn value(&self, relaxed: bool, status: SolveStatus, qp_objective: f64) -> QpValue {
         let v = to_qp_value(status, qp_objective);
         if relaxed && self.dual_bound && matches!(v, QpValue::Optimal(_)) {
@@ -88,14 +167,24 @@ impl Oracle for NodeQps<'_> {
         let Ok(o) = self.mpc.solve_qp_bounded(self.t, &self.x, &sched, ask.cutoff, ask.deadline, bound_tol) else {
             return QpValue::Failed;
         };
+        if let Some(next) = self.next.as_deref_mut() {
+            if o.status.is_ok() || o.status == SolveStatus::TimeLimit {
+                // A cut-off solve's value is only known to exceed the cutoff.
+                let v = if o.status.is_ok() { o.qp_objective } else { f64::INFINITY };
+                next.insert(sched, v, self.mpc.dual_solution());
+            }
+        }
         if o.status != SolveStatus::TimeLimit {
+            if !relaxed && o.status.is_ok() && o.qp_objective.is_finite() {
+                self.keep_leaf(sched, &o);
+            }
             return self.value(relaxed, o.status, o.qp_objective);
         }
         if let Some(lb) = self.mpc.dual_bound() {
             if lb > ask.cutoff {
                 return QpValue::Above(lb);
             }
-            if bound_tol > 0.0 && !ask.deadline.is_some_and(|d| Instant::now() >= d) {
+            if bound_tol > 0.0 && ask.deadline.is_none_or(|d| Instant::now() < d) {
                 // Stopped at the bound accuracy (or on a cutoff it could not prove).
                 return QpValue::Optimal(lb);
             }
@@ -106,13 +195,33 @@ impl Oracle for NodeQps<'_> {
         // The solver stopped on its own dual cost but the proof fell short: solve it out.
         self.resolves += 1;
         match self.mpc.solve_qp_limited(self.t, &self.x, &sched, f64::INFINITY, ask.deadline) {
-            Ok(o) => self.value(relaxed, o.status, o.qp_objective),
+            Ok(o) => {
+                if !relaxed && o.status.is_ok() && o.qp_objective.is_finite() {
+                    self.keep_leaf(sched, &o);
+                }
+                self.value(relaxed, o.status, o.qp_objective)
+            }
             Err(_) => QpValue::Failed,
         }
     }
 
     fn satisfied(&self, segment: usize) -> u8 {
         self.mpc.satisfied_modes(segment, SATISFIED_TOL)
+    }
+
+    fn prior(&mut self, partial: &[Option<Mode>]) -> Option<Prior> {
+        let mut modes = [None; N_SEGMENTS];
+        modes.copy_from_slice(&partial[..N_SEGMENTS]);
+        let sched = Schedule::new(modes);
+        let (y, value) = self.prior.get(&sched)?;
+        let bound = self.mpc.dual_bound_for(self.t, &self.x, &sched, y)?;
+        // Kept for the next step too unless this search solves the node again.
+        if let Some(next) = self.next.as_deref_mut() {
+            next.insert(sched, value, y);
+        }
+        let fixed = sched.mode_cost(&self.mpc.settings().mode_cost);
+        let expand = value + fixed < self.prior.best - EXPAND_MARGIN * self.prior.best.abs();
+        Some(Prior { bound, expand })
     }
 }
 
@@ -131,7 +240,14 @@ impl HybridMpc {
     /// Invalid MPC or search settings.
     pub fn new(model: Model, track: Track, settings: MpcSettings, search: SearchSettings) -> Result<Self, Error> {
         search.validate()?;
-        Ok(Self { mpc: Mpc::new(model, track, settings)?, search: Search::new(search), previous: None, classifier: None })
+        let mpc = Mpc::new(model, track, settings)?;
+        let leaf_z = Vec::with_capacity(mpc.last_solution().len());
+        Ok(Self {
+            mpc,
+            search: Search::new(search),
+            classifier: None,
+            memory: Box::new(Memory { leaf_z, ..Memory::default() }),
+        })
     }
 
     /// The underlying convex MPC.
@@ -167,7 +283,7 @@ impl HybridMpc {
                 });
             }
         }
-        self.classifier = classifier;
+        self.classifier = classifier.map(Box::new);
         Ok(())
     }
 
@@ -175,7 +291,8 @@ impl HybridMpc {
     /// The label itself never depends on it; dataset generation calls this so that every
     /// column of a shard is a pure function of its samples.
     pub fn forget(&mut self) {
-        self.previous = None;
+        self.memory.previous = None;
+        self.memory.duals.clear();
     }
 
     /// The previous label shifted to time `t`: segment `k` of the new horizon takes the mode
@@ -183,7 +300,7 @@ impl HybridMpc {
     /// mode past the old horizon). `None` if there is no previous label or `t` lies before it
     /// or beyond its horizon.
     pub fn shifted_previous(&self, t: f64) -> Option<Schedule> {
-        let (t0, prev) = self.previous?;
+        let (t0, prev) = self.memory.previous?;
         let s = self.mpc.settings();
         let dt = t - t0;
         let steps = (dt / s.step + 1e-9).floor();
@@ -247,16 +364,37 @@ impl HybridMpc {
         let weights = self.mpc.settings().mode_cost;
         let dual_bound = self.search.settings().dual_bound;
         let bound_tol = self.search.settings().bound_tol;
-        let mut oracle = NodeQps { mpc: &mut self.mpc, t, x: *x, dual_bound, bound_tol, resolves: 0 };
+        let tie = (self.search.settings().tie_rel, self.search.settings().tie_abs);
+        let mem = &mut *self.memory;
+        mem.leaf = None;
+        let reuse = self.search.settings().prior;
+        mem.duals_next.clear();
+        let mut oracle = NodeQps {
+            mpc: &mut self.mpc,
+            t,
+            x: *x,
+            dual_bound,
+            bound_tol,
+            resolves: 0,
+            tie,
+            leaf: &mut mem.leaf,
+            leaf_z: &mut mem.leaf_z,
+            prior: &mem.duals,
+            next: reuse.then_some(&mut mem.duals_next),
+        };
         let result = self.search.solve(&weights, &warm[..n_warm], &mut oracle);
         let resolves = oracle.resolves;
+        if reuse {
+            mem.duals_next.best = result.objective;
+            std::mem::swap(&mut mem.duals, &mut mem.duals_next);
+        }
         let schedule = result.feasible.then(|| {
             let mut m = [Mode::Stick; N_SEGMENTS];
             m.copy_from_slice(&result.schedule[..N_SEGMENTS]);
             Schedule::from_modes(m)
         });
         if let Some(s) = schedule {
-            self.previous = Some((t, s));
+            mem.previous = Some((t, s));
         }
         Ok(HybridSolution { schedule, search: result, resolves, seconds: start.elapsed().as_secs_f64() })
     }
@@ -290,10 +428,18 @@ impl HybridMpc {
     ///
     /// # Errors
     /// As [`HybridMpc::solve`].
+    ///
+    /// With a budget ([`SearchSettings::budget`]) the search stops when it runs out and the
+    /// best schedule found so far is applied; [`SearchResult::certified`] and
+    /// [`SearchResult::gap`] say whether it is optimal and by how much it may not be.
+    /// The label's QP is not solved again when the search's last solve of it is at hand.
     pub fn step(&mut self, t: f64, x: &State) -> Result<(&StepResult, HybridSolution), InputError> {
         let sol = self.solve(t, x)?;
         let sched = sol.schedule.unwrap_or(Schedule::STICK);
-        let res = self.mpc.step(t, x, &sched)?;
+        let res = match self.memory.leaf {
+            Some((s, o)) if s == sched => self.mpc.step_solved(t, x, &sched, &o, &self.memory.leaf_z)?,
+            _ => self.mpc.step(t, x, &sched)?,
+        };
         Ok((res, sol))
     }
 }

@@ -14,7 +14,7 @@
 //! than the tie tolerance plus a solver margin, so no schedule that could tie with the optimum
 //! is ever discarded and the tie rule is honoured exactly.
 //!
-//! Three refinements cut the number of QPs without weakening any of this:
+//! Four refinements cut the number of QPs without weakening any of this:
 //!
 //! * **Inherited bounds** ([`SearchSettings::inherit`]). When a node's relaxed optimum already
 //!   satisfies mode `m` on the next segment ([`Oracle::satisfied`]), the child fixing `m` is
@@ -33,6 +33,10 @@
 //! * **Cutoffs** ([`SearchSettings::cutoff`]). Every QP is told the value above which it no
 //!   longer matters (the prune threshold); an oracle may stop as soon as it *proves* its value
 //!   exceeds it (e.g. by a dual bound, weak duality) and return [`QpValue::Above`].
+//!
+//! * **Prior bounds** ([`SearchSettings::prior`]). Weak duality holds for *any* dual vector,
+//!   so a node's dual solution from the previous control step, evaluated on the new data,
+//!   is a proven bound that often prunes the node again without a QP.
 //!
 //! A compute budget ([`SearchSettings::budget`]) turns the search into an anytime algorithm:
 //! when it runs out, the result is the best schedule found so far, not certified, with a
@@ -73,6 +77,17 @@ pub struct Ask {
     pub deadline: Option<Instant>,
 }
 
+/// Prior knowledge of a node's QP ([`Oracle::prior`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Prior {
+    /// A proven lower bound on the QP optimum (without mode cost).
+    pub bound: f64,
+    /// The oracle expects the node to lie well below the optimum (it did at the previous
+    /// step), so its QP would only be spent on a bound its children improve on anyway: the
+    /// search may expand it on `bound` without solving it. A hint for the work only.
+    pub expand: bool,
+}
+
 /// The QPs the search runs on: one per (partial) schedule, `None` marking a relaxed segment.
 ///
 /// Any `FnMut(&[Option<Mode>]) -> QpValue` is an oracle that always solves to optimality and
@@ -86,6 +101,13 @@ pub trait Oracle {
     /// costs QPs, never exactness; `0` (the default) means none.
     fn satisfied(&self, _segment: usize) -> u8 {
         0
+    }
+
+    /// What is known of the QP of `schedule` without solving it, e.g. from a dual vector
+    /// kept from the previous control step (weak duality holds for any dual vector).
+    /// `None` (the default): nothing.
+    fn prior(&mut self, _schedule: &[Option<Mode>]) -> Option<Prior> {
+        None
     }
 }
 
@@ -124,6 +146,10 @@ pub struct SearchSettings {
     /// Tell every QP the value above which it no longer matters (module docs). Exact either
     /// way.
     pub cutoff: bool,
+    /// Before solving a node, ask [`Oracle::prior`] whether it is already proven above
+    /// the prune threshold (`HybridMpc`: the node's dual vector of the previous control
+    /// step, evaluated on the new data). Exact either way.
+    pub prior: bool,
     /// Bound relaxations by their dual iterate (weak duality) rather than by the primal
     /// objective of an approximately feasible point (used by `HybridMpc`).
     pub dual_bound: bool,
@@ -165,6 +191,7 @@ impl Default for SearchSettings {
             inherit: true,
             lex_prune: true,
             cutoff: true,
+            prior: true,
             dual_bound: true,
             bound_tol: 1e-8,
             warm: WarmStart::default(),
@@ -187,6 +214,7 @@ impl SearchSettings {
             inherit: false,
             lex_prune: false,
             cutoff: false,
+            prior: false,
             dual_bound: false,
             bound_tol: 0.0,
             warm: WarmStart { previous: true, classifier: false, family: true },
@@ -196,15 +224,13 @@ impl SearchSettings {
 
     /// Checks every field.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        for (name, v) in
-            [
-                ("search.tie_rel", self.tie_rel),
-                ("search.tie_abs", self.tie_abs),
-                ("search.prune_margin_rel", self.prune_margin_rel),
-                ("search.accuracy_rel", self.accuracy_rel),
-                ("search.bound_tol", self.bound_tol),
-            ]
-        {
+        for (name, v) in [
+            ("search.tie_rel", self.tie_rel),
+            ("search.tie_abs", self.tie_abs),
+            ("search.prune_margin_rel", self.prune_margin_rel),
+            ("search.accuracy_rel", self.accuracy_rel),
+            ("search.bound_tol", self.bound_tol),
+        ] {
             if !(v.is_finite() && (0.0..1.0).contains(&v)) {
                 return Err(SettingsError::Invalid { name, value: v, reason: "must lie in [0, 1)" });
             }
@@ -251,6 +277,10 @@ pub struct SearchResult {
     pub warm_nodes: usize,
     /// Nodes expanded on an inherited bound, without a QP.
     pub inherited: usize,
+    /// Nodes pruned by a prior bound ([`Oracle::prior`]), without a QP.
+    pub prior_pruned: usize,
+    /// Nodes expanded on a prior bound, without a QP.
+    pub prior_expanded: usize,
     /// QPs stopped early by their cutoff.
     pub cut_off: usize,
     /// Nodes whose QP failed (treated as not prunable: their subtree was expanded).
@@ -406,6 +436,18 @@ impl Search {
         self.ties.clear();
         let mut inc = Incumbent { best: f64::INFINITY, ties: &mut self.ties, runner_up: f64::INFINITY };
         let (mut nodes, mut warm_nodes, mut inherited, mut cut_off, mut failures) = (0usize, 0usize, 0usize, 0, 0);
+        let (mut prior_pruned, mut prior_expanded) = (0usize, 0usize);
+        let expand = |heap: &mut BinaryHeap<Node>, node: &Node, bound: f64, satisfied: &[u8; MAX_SEGMENTS]| {
+            for md in Mode::ALL {
+                let mut child = *node;
+                child.prefix[node.depth] = md;
+                child.depth = node.depth + 1;
+                child.bound = bound + if md == Mode::Stick { 0.0 } else { mode_cost[node.depth] };
+                child.inherited = satisfied[node.depth] & (1 << md as u8) != 0;
+                child.satisfied = *satisfied;
+                heap.push(child);
+            }
+        };
         let mut unresolved = false;
         let mut timed_out = false;
         let ask = |best: f64, fixed_cost: f64| Ask {
@@ -468,6 +510,29 @@ impl Search {
                 for k in 0..m {
                     self.partial[k] = if k < node.depth { Some(node.prefix[k]) } else { None };
                 }
+                let level = prune_level(inc.best);
+                let prior = if s.prior { oracle.prior(&self.partial[..m]) } else { None };
+                let mut skip = None;
+                if let Some(p) = prior {
+                    let b = (p.bound + fixed_cost).max(node.bound);
+                    if b > level {
+                        prior_pruned += 1;
+                        if node.depth == m {
+                            inc.runner_up = inc.runner_up.min(b);
+                        } else {
+                            lower_bound = lower_bound.min(b);
+                        }
+                        continue;
+                    }
+                    if p.expand && node.depth < m {
+                        skip = Some(b);
+                    }
+                }
+                if let Some(b) = skip {
+                    prior_expanded += 1;
+                    expand(&mut self.heap, &node, b, &[0; MAX_SEGMENTS]);
+                    continue;
+                }
                 nodes += 1;
                 match oracle.qp(&self.partial[..m], ask(inc.best, fixed_cost)) {
                     QpValue::Optimal(v) => {
@@ -518,15 +583,7 @@ impl Search {
                 lower_bound = lower_bound.min(bound);
                 continue;
             }
-            for md in Mode::ALL {
-                let mut child = node;
-                child.prefix[node.depth] = md;
-                child.depth = node.depth + 1;
-                child.bound = bound + if md == Mode::Stick { 0.0 } else { mode_cost[node.depth] };
-                child.inherited = satisfied[node.depth] & (1 << md as u8) != 0;
-                child.satisfied = satisfied;
-                self.heap.push(child);
-            }
+            expand(&mut self.heap, &node, bound, &satisfied);
         }
         for n in self.heap.drain() {
             lower_bound = lower_bound.min(n.bound);
@@ -544,6 +601,8 @@ impl Search {
             nodes,
             warm_nodes,
             inherited,
+            prior_pruned,
+            prior_expanded,
             cut_off,
             failures,
             runner_up,
@@ -616,7 +675,96 @@ mod tests {
         }
     }
 
+    /// The synthetic oracle with the [`Oracle`] extras: it reports the modes attaining each
+    /// relaxed segment's minimum as satisfied (or, `lie`, arbitrary masks), and proves values
+    /// above the cutoff with a bound that is `slack` short of the value.
+    struct Rich<'a> {
+        costs: &'a [[f64; 3]],
+        lie: Option<u64>,
+        slack: f64,
+        last: [u8; MAX_SEGMENTS],
+        calls: usize,
+    }
+
+    impl Oracle for Rich<'_> {
+        fn qp(&mut self, s: &[Option<Mode>], ask: Ask) -> QpValue {
+            self.calls += 1;
+            let mut v = 0.0;
+            for (k, m) in s.iter().enumerate() {
+                let c = &self.costs[k];
+                let min = c.iter().copied().fold(f64::INFINITY, f64::min);
+                self.last[k] = match (m, self.lie) {
+                    (Some(_), _) => 0,
+                    (None, Some(seed)) => ((seed >> (3 * k + self.calls % 5)) & 7) as u8,
+                    (None, None) => (0..3).filter(|&i| c[i] == min).fold(0, |a, i| a | 1 << i),
+                };
+                v += match m {
+                    Some(md) => c[*md as usize],
+                    None => min,
+                };
+            }
+            if v - self.slack > ask.cutoff {
+                QpValue::Above(v - self.slack)
+            } else {
+                QpValue::Optimal(v)
+            }
+        }
+
+        fn satisfied(&self, k: usize) -> u8 {
+            self.last[k]
+        }
+    }
+
     proptest! {
+        #[test]
+        fn refinements_keep_the_result_exact(
+            raw in prop::collection::vec(prop::array::uniform3(0u8..4), 8),
+            w in prop::collection::vec(0u8..3, 8),
+            lie in prop::option::of(any::<u64>()),
+            warm in prop::collection::vec(0u8..3, 8),
+            flags in 0u8..8,
+        ) {
+            let costs: Vec<[f64; 3]> = raw.iter().map(|r| [r[0] as f64, r[1] as f64, r[2] as f64]).collect();
+            let mode_cost: Vec<f64> = w.iter().map(|x| *x as f64 * 0.5).collect();
+            let settings = SearchSettings {
+                inherit: flags & 1 != 0,
+                lex_prune: flags & 2 != 0,
+                cutoff: flags & 4 != 0,
+                ..SearchSettings::default()
+            };
+            let warm: Vec<Mode> = warm.iter().map(|&i| Mode::from_index(i).unwrap()).collect();
+            let mut search = Search::new(settings);
+            let mut oracle = Rich { costs: &costs, lie, slack: 0.25, last: [0; MAX_SEGMENTS], calls: 0 };
+            let res = search.solve(&mode_cost, &[&warm], &mut oracle);
+            let (label, best, _) = enumerate(&mode_cost, &settings, synthetic(&costs, None)).unwrap();
+            prop_assert!(res.certified && res.feasible);
+            prop_assert!((res.objective - best).abs() <= 1e-9);
+            prop_assert_eq!(res.label(), &label[..]);
+        }
+
+        #[test]
+        fn a_node_limit_reports_a_valid_gap(
+            raw in prop::collection::vec(prop::array::uniform3(0u8..20), 8),
+            limit in 1usize..40,
+            warm in prop::collection::vec(0u8..3, 8),
+        ) {
+            let costs: Vec<[f64; 3]> = raw.iter().map(|r| [r[0] as f64, r[1] as f64 * 0.7, r[2] as f64 * 1.3]).collect();
+            let mode_cost = [0.0, 0.3, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0];
+            let settings = SearchSettings { max_nodes: limit, ..SearchSettings::default() };
+            let warm: Vec<Mode> = warm.iter().map(|&i| Mode::from_index(i).unwrap()).collect();
+            let mut oracle = Rich { costs: &costs, lie: None, slack: 0.0, last: [0; MAX_SEGMENTS], calls: 0 };
+            let res = Search::new(settings).solve(&mode_cost, &[&warm], &mut oracle);
+            let (_, best, _) = enumerate(&mode_cost, &settings, synthetic(&costs, None)).unwrap();
+            prop_assert!(res.lower_bound <= best + 1e-9, "lower bound {} above the optimum {}", res.lower_bound, best);
+            if res.feasible {
+                prop_assert!(res.objective >= best - 1e-9);
+                prop_assert!(res.objective - best <= res.gap() + 1e-9, "gap {} < true gap {}", res.gap(), res.objective - best);
+            }
+            if res.certified {
+                prop_assert!((res.objective - best).abs() <= 1e-9);
+            }
+        }
+
         #[test]
         fn search_matches_enumeration(
             raw in prop::collection::vec(prop::array::uniform3(0u8..4), 8),
@@ -647,6 +795,16 @@ mod tests {
         assert_eq!(res.label(), &label[..]);
         assert!((res.objective - best).abs() < 1e-12);
         assert_ne!(res.label()[0], Mode::SlideLeft);
+    }
+
+    #[test]
+    fn settings_are_validated() {
+        assert!(SearchSettings::default().validate().is_ok());
+        assert!(SearchSettings { budget: Some(0.0), ..SearchSettings::default() }.validate().is_err());
+        assert!(SearchSettings { budget: Some(f64::NAN), ..SearchSettings::default() }.validate().is_err());
+        assert!(SearchSettings { max_nodes: 0, ..SearchSettings::default() }.validate().is_err());
+        assert!(SearchSettings { tie_rel: -1.0, ..SearchSettings::default() }.validate().is_err());
+        assert!(SearchSettings { bound_tol: f64::INFINITY, ..SearchSettings::default() }.validate().is_err());
     }
 
     #[test]

@@ -300,6 +300,20 @@ impl Mpc {
         self.session.dual_bound()
     }
 
+    /// A proven lower bound on the QP of `schedule` at `(t, x)` (without mode cost) from a
+    /// dual vector `y` of any earlier solve ([`Mpc::dual_solution`]), without solving it:
+    /// weak duality holds for every dual vector. `None` on bad input or no finite bound.
+    pub fn dual_bound_for(&mut self, t: f64, x: &State, schedule: &Schedule, y: &[f64]) -> Option<f64> {
+        self.check(t, x).ok()?;
+        self.prepare(t, x);
+        self.session.dual_bound_for(schedule, y)
+    }
+
+    /// The dual iterate of the last QP solved in place (one entry per constraint row).
+    pub fn dual_solution(&self) -> &[f64] {
+        self.session.dual_solution()
+    }
+
     /// The modes (bit mask `1 << mode`) whose constraints the last in-place solution
     /// satisfies on every step of `segment`, to `tol`.
     ///
@@ -320,6 +334,40 @@ impl Mpc {
     /// One control step with the given schedule (and the fallbacks of the module docs).
     pub fn step(&mut self, t: f64, x: &State, schedule: &Schedule) -> Result<&StepResult, InputError> {
         self.run(t, x, Primary::Given(*schedule))
+    }
+
+    /// One control step with `schedule` whose QP was already solved at `(t, x)` (outcome `o`,
+    /// primal solution `z` of [`Mpc::last_solution`]): no QP, no fallback unless `o` is not
+    /// usable (then as [`Mpc::step`]). The exact search uses it to apply its label without
+    /// solving the label's QP a second time.
+    ///
+    /// # Errors
+    /// As [`Mpc::step`].
+    pub fn step_solved(
+        &mut self,
+        t: f64,
+        x: &State,
+        schedule: &Schedule,
+        o: &QpOutcome,
+        z: &[f64],
+    ) -> Result<&StepResult, InputError> {
+        if !o.status.is_ok() || z.len() != self.best_z.len() {
+            return self.step(t, x, schedule);
+        }
+        let start = Instant::now();
+        self.check(t, x)?;
+        self.prepare(t, x);
+        self.result.iterations = o.iterations;
+        self.result.qp_solves = 0;
+        self.best_z.copy_from_slice(z);
+        self.finish(x, o.status, Some((*schedule, *o, Fallback::None)));
+        self.result.solve_time = start.elapsed().as_secs_f64();
+        Ok(&self.result)
+    }
+
+    /// The primal solution of the last QP solved in place (layout of `qp`).
+    pub fn last_solution(&self) -> &[f64] {
+        self.session.solution()
     }
 
     /// One control step of the sticking-only controller.

@@ -375,6 +375,8 @@ pub(crate) struct Session {
     /// (`0` = solve to the full tolerances), read by the termination callback.
     bound_tol: Arc<AtomicU64>,
     epoch: Instant,
+    scratch_a: Vec<f64>,
+    scratch_b: Vec<f64>,
 }
 
 fn clarabel_settings(s: &MpcSettings) -> Result<DefaultSettings<f64>, Error> {
@@ -485,7 +487,10 @@ impl Session {
                 // Clarabel's dual cost is only a bound once the dual residual is negligible;
                 // the caller proves it with `dual_bound` before using it.
                 let c = f64::from_bits(cutoff.load(Ordering::Relaxed));
-                if c.is_finite() && info.res_dual < CUTOFF_RES_DUAL && info.cost_dual > c + CUTOFF_SLACK * (1.0 + c.abs()) {
+                if c.is_finite()
+                    && info.res_dual < CUTOFF_RES_DUAL
+                    && info.cost_dual > c + CUTOFF_SLACK * (1.0 + c.abs())
+                {
                     return true;
                 }
                 let d = deadline.load(Ordering::Relaxed);
@@ -510,6 +515,8 @@ impl Session {
             cutoff,
             bound_tol,
             epoch,
+            scratch_a: vec![0.0; nnz],
+            scratch_b: vec![0.0; lay.m()],
         })
     }
 
@@ -656,18 +663,53 @@ impl Session {
     /// variable has no such box and a nonzero reduced cost (no finite bound), or if the
     /// iterate is not finite.
     pub fn dual_bound(&self) -> Option<f64> {
+        self.lagrangian_bound(&self.a_nz, &self.b, &self.solver.solution.z)
+    }
+
+    /// The bound of [`Session::dual_bound`] for `schedule` on the prepared data, from any
+    /// dual vector `y` (e.g. one stored from an earlier solve at another state: weak duality
+    /// holds for every `y` in the dual cone). No QP is solved; the solver is untouched.
+    pub fn dual_bound_for(&mut self, schedule: &Schedule, y: &[f64]) -> Option<f64> {
+        if y.len() != self.b.len() {
+            return None;
+        }
+        self.asm.set_schedule(schedule);
+        let mut a = std::mem::take(&mut self.scratch_a);
+        let mut b = std::mem::take(&mut self.scratch_b);
+        a.resize(self.a_nz.len(), 0.0);
+        b.resize(self.b.len(), 0.0);
+        {
+            let perm = &self.perm;
+            let mut k = 0;
+            self.asm.emit_a(|_, _, v| {
+                a[perm[k]] = v;
+                k += 1;
+            });
+        }
+        self.asm.fill_b(&mut b);
+        let out = self.lagrangian_bound(&a, &b, y);
+        self.scratch_a = a;
+        self.scratch_b = b;
+        out
+    }
+
+    /// The dual iterate of the last in-place solve.
+    pub fn dual_solution(&self) -> &[f64] {
+        &self.solver.solution.z
+    }
+
+    fn lagrangian_bound(&self, a_nz: &[f64], b: &[f64], y: &[f64]) -> Option<f64> {
         let lay = &self.asm.lay;
-        let y = &self.solver.solution.z;
         let yv = |r: usize| if r >= lay.n_eq { y[r].max(0.0) } else { y[r] };
         let mut g = 0.0;
-        for (r, bv) in self.b.iter().enumerate() {
+        for (r, bv) in b.iter().enumerate() {
             g -= bv * yv(r);
         }
         let pmax = self.asm.model.p_max();
         for j in 0..lay.n {
             let mut c = 0.0;
             for k in self.a_colptr[j]..self.a_colptr[j + 1] {
-                c += self.a_nz[k] * yv(self.a_rowval[k]);
+                c += a_nz[k] * yv(self.a_rowval[k]);
             }
             let w = self.weights[j];
             if w > 0.0 {
