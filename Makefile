@@ -59,6 +59,7 @@ fmt: $(VENV)/.test-deps
 
 bench: $(VENV)/.test-deps $(VENV)/.native
 	cargo bench -p pushcore
+	cargo run --release -q -p pushcore --example hybrid_bench -- 200
 	$(PY) python/pushpy/bench.py
 
 clean:

@@ -156,10 +156,29 @@ class Mpc:
     def settings(self) -> dict[str, Any]: ...
 
 class HybridMpc:
-    """Exact hybrid MPC (SPEC §6)."""
+    """Exact hybrid MPC (SPEC §6).
 
-    def __init__(self, pusher: PusherLike | None = None, track: Track | None = None, **settings: Any) -> None: ...
-    def solve(self, t: float, x: ArrayLike) -> tuple[str | None, float, dict[str, Any]]: ...
+    ``budget`` [s] makes each search anytime (best schedule so far, not certified, with its
+    ``gap``); ``search="plain"`` is the search before its refinements (for comparisons);
+    ``model_path`` loads a classifier whose prediction is tried as a warm incumbent. In a
+    sequence of ``solve``/``step`` calls the previous label and dual vectors warm-start the
+    next search; ``forget()`` drops them (labels never depend on them, only the work)."""
+
+    def __init__(
+        self,
+        pusher: PusherLike | None = None,
+        track: Track | None = None,
+        budget: float | None = None,
+        search: str | None = None,
+        model_path: str | PathLike[str] | None = None,
+        **settings: Any,
+    ) -> None: ...
+    budget: float | None
+    def forget(self) -> None: ...
+    def solve(self, t: float, x: ArrayLike) -> tuple[str | None, float, dict[str, Any]]:
+        """``(label or None, objective, stats)``; stats: lower_bound, certified, feasible,
+        nodes, failures, runner_up, gap, out_of_time, warm_nodes, inherited, prior_pruned,
+        prior_expanded, cut_off, resolves, seconds."""
     def enumerate(self, t: float, x: ArrayLike) -> tuple[str, float, float] | None: ...
     def label_batch(self, times_: ArrayLike, states: ArrayLike) -> dict[str, Any]: ...
     def features(

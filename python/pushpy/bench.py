@@ -8,10 +8,17 @@ Measured side by side in one run, single-threaded, and printed as markdown table
    (problem data assembled once with scipy.sparse; only ``solve()`` is timed). All solvers
    use the Rust core's tolerances (1e-8).
 2. The exact schedule search (``HybridMpc.solve``) on random states (SPEC §7 error
-   distribution), next to the big-M MIQP of ``tests/reference.py`` in cvxpy + SCIP on a
-   small subset.
+   distribution), cold, as it was before its refinements (``search="plain"``) and now,
+   interleaved instance by instance, next to the big-M MIQP of ``tests/reference.py`` in
+   cvxpy + SCIP on a small subset.
+3. Labelling throughput of ``pushpy dataset`` (``trainer.dataset.label_shard``) in a pool of
+   2 worker processes, plain search and now, alternating shard batches in one run.
 
-Usage: ``python python/pushpy/bench.py [--quick] [--steps N] [--search N] [--scip N]``.
+Warm-started and budgeted search in closed loop: ``cargo run --release -p pushcore --example
+hybrid_bench`` (also run by ``make bench``).
+
+Usage: ``python python/pushpy/bench.py [--quick] [--steps N] [--search N] [--scip N]
+[--labels N]``.
 Needs the ``ref`` extra (cvxpy, clarabel, scipy, pyscipopt) and a source checkout (the
 reference formulations live in ``tests/reference.py``).
 """
@@ -164,21 +171,38 @@ def search_table(ref, kinds, n_search, n_scip, seed=7):
         rng = np.random.default_rng(seed)
         track = pushpy.Track.eight()
         hyb = pushpy.HybridMpc(pusher=kind, track=track)
+        plain = pushpy.HybridMpc(pusher=kind, track=track, search="plain")
         inst = []
         for _ in range(n_search):
             t = float(rng.uniform(0.0, track.period))
             inst.append((t, ref.sample_state(rng, kind, t, track)))
         secs, nodes, walls, objs = [], [], [], []
+        p_secs, p_nodes, mismatches = [], [], 0
         for t, x in inst:
+            plain.forget()
+            p_label, p_obj, p_st = plain.solve(t, x)
+            p_secs.append(p_st["seconds"])
+            p_nodes.append(p_st["nodes"])
+            hyb.forget()
             t0 = time.perf_counter()
-            _, obj, st = hyb.solve(t, x)
+            label, obj, st = hyb.solve(t, x)
             walls.append(time.perf_counter() - t0)
             secs.append(st["seconds"])
             nodes.append(st["nodes"])
             objs.append(obj)
+            mismatches += label != p_label or abs(obj - p_obj) > 1e-9 * (1 + abs(p_obj))
         rows.append(
-            f"| {kind} | Rust exact search (`HybridMpc.solve`) | {len(secs)} | {ms(pct(secs, 50))} | "
+            f'| {kind} | Rust exact search, before (`search="plain"`), cold | {len(p_secs)} | '
+            f"{ms(pct(p_secs, 50))} | {ms(pct(p_secs, 95))} | {ms(max(p_secs))} | {int(pct(p_nodes, 50))} | "
+            f"{int(pct(p_nodes, 95))} |"
+        )
+        rows.append(
+            f"| {kind} | Rust exact search (`HybridMpc.solve`), cold | {len(secs)} | {ms(pct(secs, 50))} | "
             f"{ms(pct(secs, 95))} | {ms(max(secs))} | {int(pct(nodes, 50))} | {int(pct(nodes, 95))} |"
+        )
+        notes.append(
+            f"{kind}: before/now median time {pct(p_secs, 50) / pct(secs, 50):.2f}x, "
+            f"{mismatches} label or objective mismatches in {len(inst)}"
         )
         s_secs, s_wall, s_nodes, diffs, pdiffs = [], [], [], [], []
         with warnings.catch_warnings():
@@ -215,6 +239,48 @@ def search_table(ref, kinds, n_search, n_scip, seed=7):
     return head + rows + [""] + [f"* {n}" for n in notes]
 
 
+def _label(cfg, index: int, search: str) -> int:
+    from trainer.dataset import label_shard
+
+    return len(label_shard(cfg, "train", index, search).columns["t"])
+
+
+def dataset_table(kinds, n_labels: int, workers: int = 2, shard: int = 100):
+    """Labels per second of the dataset pipeline's workers, plain search against now, on the
+    same shards, in rounds that alternate the two (machine noise hits both alike)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from trainer.dataset import DatasetConfig
+
+    rows = []
+    for kind in kinds:
+        cfg = DatasetConfig(pusher=kind, n_train=n_labels, n_val=0, shard_size=shard)
+        shards = list(range(cfg.shards("train")))
+        spent = {"plain": 0.0, "default": 0.0}
+        count = {"plain": 0, "default": 0}
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+            for search in spent:  # warm up both workers' solvers (construction, imports)
+                list(ex.map(_label, [cfg] * workers, [0] * workers, [search] * workers))
+            for r in range(0, len(shards), 2 * workers):
+                batch = shards[r : r + 2 * workers]
+                for search in ("plain", "default") if (r // (2 * workers)) % 2 == 0 else ("default", "plain"):
+                    t0 = time.perf_counter()
+                    count[search] += sum(ex.map(_label, [cfg] * len(batch), batch, [search] * len(batch)))
+                    spent[search] += time.perf_counter() - t0
+        for search, name in (("plain", 'before (`search="plain"`)'), ("default", "now")):
+            rows.append(f"| {kind} | {name} | {count[search]} | {count[search] / spent[search]:.0f} |")
+        rows.append(f"| {kind} | ratio now / before | | {spent['plain'] / spent['default']:.2f}x |")
+    head = [
+        f"### Labelling throughput (`pushpy dataset` workers, {workers} processes)",
+        "",
+        "| pusher | search | labels | labels/s |",
+        "|---|---|---|---|",
+    ]
+    return head + rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer instances (< 5 min)")
@@ -224,22 +290,28 @@ def main(argv=None) -> int:
     ap.add_argument("--scip", type=int, default=None, help="SCIP instances (5; quick 3)")
     ap.add_argument("--schedule", default="00000000", help="fixed schedule of the latency run")
     ap.add_argument("--pusher", choices=["point", "line", "both"], default="both")
+    ap.add_argument("--labels", type=int, default=None, help="labels per search in the throughput run (2000)")
+    ap.add_argument("--only", choices=["all", "dataset"], default="all", help="run only the throughput table")
     a = ap.parse_args(argv)
     steps = a.steps or 2000
     n_ref = a.ref or (30 if a.quick else 50)
     n_search = a.search or (50 if a.quick else 200)
     n_scip = a.scip if a.scip is not None else (3 if a.quick else 5)
     kinds = ["point", "line"] if a.pusher == "both" else [a.pusher]
-    ref = _reference()
+    n_labels = a.labels or (400 if a.quick else 2000)
     t0 = time.perf_counter()
     out = [
         f"## pushpy bench ({'quick' if a.quick else 'full'}; pushpy {pushpy.__version__}, "
         f"numpy {np.__version__}, single thread)",
         "",
     ]
-    out += latency_table(ref, kinds, a.schedule, steps, n_ref)
-    out += [""]
-    out += search_table(ref, kinds, n_search, n_scip)
+    if a.only == "all":
+        ref = _reference()
+        out += latency_table(ref, kinds, a.schedule, steps, n_ref)
+        out += [""]
+        out += search_table(ref, kinds, n_search, n_scip)
+        out += [""]
+    out += dataset_table(kinds, n_labels)
     out += ["", f"_total bench time {time.perf_counter() - t0:.0f} s_"]
     print("\n".join(out))
     return 0

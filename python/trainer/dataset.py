@@ -98,17 +98,21 @@ def sample_states(cfg: DatasetConfig, split: str, index: int) -> tuple[np.ndarra
     return ts, xs
 
 
-_HYBRID: dict[tuple[str, float, float], Any] = {}
+_HYBRID: dict[tuple[str, float, float, str], Any] = {}
 
 
-def label_shard(cfg: DatasetConfig, split: str, index: int) -> ShardResult:
-    """Labels one shard with the exact search (runs in a worker process or a Ray task)."""
+def label_shard(cfg: DatasetConfig, split: str, index: int, search: str = "default") -> ShardResult:
+    """Labels one shard with the exact search (runs in a worker process or a Ray task).
+
+    ``search="plain"`` labels with the search as it was before its refinements: the same
+    labels, more QPs (for throughput comparisons; ``pushpy.bench``)."""
     import pushpy
 
     start = time.perf_counter()
-    key = (cfg.pusher, cfg.radius, cfg.speed)
+    key = (cfg.pusher, cfg.radius, cfg.speed, search)
     if key not in _HYBRID:
-        _HYBRID[key] = pushpy.HybridMpc(pusher=cfg.pusher, track=pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed))
+        track = pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed)
+        _HYBRID[key] = pushpy.HybridMpc(pusher=cfg.pusher, track=track, search=search)
     hybrid = _HYBRID[key]
     ts, xs = sample_states(cfg, split, index)
     out = hybrid.label_batch(ts, xs)

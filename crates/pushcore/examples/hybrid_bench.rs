@@ -1,7 +1,7 @@
 //! Times the exact mode search on instances drawn as in SPEC §7 and prints tables.
 //!
 //! `cargo run --release -p pushcore --example hybrid_bench -- [instances] [brute] [ablation]
-//! [laps=L] [noloop]`
+//! [laps=L] [states=S] [noloop]`
 //!
 //! * cold: every configuration solves the same instances, interleaved instance by instance
 //!   (so machine noise hits them alike), without any previous label;
@@ -11,7 +11,8 @@
 //!   `L` laps (default 1), exact and with a 10 ms budget, next to learned modes at 250 Hz;
 //!   compute is charged as one control period of latency (the command computed from the
 //!   measurement at `t` acts from `t + T`; a step slower than `T` is an overrun). The same
-//!   loop then re-solves the run's states cold and warm, interleaved.
+//!   loop then re-solves the first `S` (default 1500) of the exact run's states cold and
+//!   warm, interleaved.
 
 use pushcore::classifier::Classifier;
 use pushcore::hybrid::{HybridMpc, SearchSettings, WarmStart};
@@ -251,7 +252,7 @@ fn miqp_step(h: &mut HybridMpc) -> impl FnMut(f64, &State) -> StepOut + '_ {
     }
 }
 
-fn closed_loop(kind: PusherKind, laps: f64) {
+fn closed_loop(kind: PusherKind, laps: f64, max_states: usize) {
     let budget = SearchSettings { budget: Some(0.010), ..SearchSettings::default() };
     let has_cls = classifier(kind).is_some();
     let exact = run_loop(kind, 100.0, laps, miqp_step(&mut miqp(kind, SearchSettings::default(), has_cls)));
@@ -281,7 +282,7 @@ fn closed_loop(kind: PusherKind, laps: f64) {
         ("closed-loop states: warm, + prior dual bounds (default)", miqp(kind, d, has_cls), false),
     ];
     let mut stats: Vec<Stats> = configs.iter().map(|_| Stats::default()).collect();
-    for (t, x) in &exact.states {
+    for (t, x) in exact.states.iter().take(max_states) {
         let mut first = None;
         for ((_, h, forget), st) in configs.iter_mut().zip(stats.iter_mut()) {
             if *forget {
@@ -346,7 +347,9 @@ fn main() {
         "| pusher | controller | steps | step median ms | p99 ms | max ms | overruns | QPs median / p99 | certified | max gap (rel) | last-lap mean error mm |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let states: usize =
+        args.iter().find_map(|a| a.strip_prefix("states=")).and_then(|s| s.parse().ok()).unwrap_or(1500);
     for kind in [PusherKind::Point, PusherKind::Line] {
-        closed_loop(kind, laps);
+        closed_loop(kind, laps, states);
     }
 }

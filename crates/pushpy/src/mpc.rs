@@ -235,11 +235,33 @@ fn solution_stats<'py>(py: Python<'py>, s: &HybridSolution) -> PyResult<Bound<'p
     d.set_item("nodes", s.search.nodes)?;
     d.set_item("failures", s.search.failures)?;
     d.set_item("runner_up", s.search.runner_up)?;
+    d.set_item("gap", s.search.gap())?;
+    d.set_item("out_of_time", s.search.out_of_time)?;
+    d.set_item("warm_nodes", s.search.warm_nodes)?;
+    d.set_item("inherited", s.search.inherited)?;
+    d.set_item("prior_pruned", s.search.prior_pruned)?;
+    d.set_item("prior_expanded", s.search.prior_expanded)?;
+    d.set_item("cut_off", s.search.cut_off)?;
+    d.set_item("resolves", s.resolves)?;
     d.set_item("seconds", s.seconds)?;
     Ok(d)
 }
 
-/// The exact hybrid MPC (SPEC §6): `HybridMpc(pusher="point", track=Track.eight(), **settings)`.
+/// `"default"` (every exact refinement) or `"plain"` (the search before them, for
+/// comparisons), with an optional budget [s].
+fn search_arg(search: Option<&str>, budget: Option<f64>) -> PyResult<SearchSettings> {
+    let base = match search.unwrap_or("default") {
+        "default" => SearchSettings::default(),
+        "plain" => SearchSettings::plain(),
+        _ => return Err(settings_err("search must be \"default\" or \"plain\"")),
+    };
+    let s = SearchSettings { budget, ..base };
+    s.validate().map_err(|e| PushErr(e.into()))?;
+    Ok(s)
+}
+
+/// The exact hybrid MPC (SPEC §6): `HybridMpc(pusher="point", track=Track.eight(),
+/// budget=None, search="default", model_path=None, **settings)`.
 #[pyclass(name = "HybridMpc", module = "pushpy")]
 pub struct PyHybridMpc {
     inner: HybridMpc,
@@ -250,17 +272,45 @@ pub struct PyHybridMpc {
 #[pymethods]
 impl PyHybridMpc {
     #[new]
-    #[pyo3(signature = (pusher = None, track = None, **kwargs))]
+    #[pyo3(signature = (pusher = None, track = None, budget = None, search = None, model_path = None, **kwargs))]
     fn new(
         pusher: Option<&Bound<'_, PyAny>>,
         track: Option<PyRef<'_, PyTrack>>,
+        budget: Option<f64>,
+        search: Option<&str>,
+        model_path: Option<std::path::PathBuf>,
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let model = crate::model::model_or_point(pusher)?;
         let settings = settings_arg(&model, kwargs)?;
         let track = track_arg(track);
-        let inner = HybridMpc::new(model, track.clone(), settings, SearchSettings::default()).map_err(PushErr)?;
+        let search = search_arg(search, budget)?;
+        let classifier = match model_path {
+            Some(p) => Some(Classifier::new(
+                Mlp::load(&p, &Expect { pusher: model.kind(), segments: &settings.segments }).map_err(PushErr)?,
+            )),
+            None => None,
+        };
+        let mut inner = HybridMpc::new(model, track.clone(), settings, search).map_err(PushErr)?;
+        inner.set_classifier(classifier).map_err(|e| PushErr(e.into()))?;
         Ok(Self { inner, model, track })
+    }
+
+    /// Compute budget per search [s], or None (exact: run to the certificate).
+    #[getter]
+    fn budget(&self) -> Option<f64> {
+        self.inner.search_settings().budget
+    }
+
+    #[setter]
+    fn set_budget(&mut self, budget: Option<f64>) -> PyResult<()> {
+        let s = SearchSettings { budget, ..*self.inner.search_settings() };
+        self.inner.set_search_settings(s).map_err(|e| PushErr(e.into()).into())
+    }
+
+    /// Forgets the previous label and the dual vectors kept for warm starts.
+    fn forget(&mut self) {
+        self.inner.forget();
     }
 
     /// Exact optimal schedule at `(t, x)`: `(schedule or None if nothing is feasible,
