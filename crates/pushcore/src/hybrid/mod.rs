@@ -101,8 +101,10 @@ impl Duals {
 const SATISFIED_TOL: f64 = 1e-6;
 
 /// A node whose relaxation was this much (relative) below the optimum at the previous step
-/// is expanded without its QP (a work heuristic; see [`Prior::expand`]).
-const EXPAND_MARGIN: f64 = 0.02;
+/// is expanded without its QP (a work heuristic; see [`Prior::expand`]). Zero measured best
+/// (closed loop, 600 states: 4.3 QPs a search at 0, 5.6 at 0.02): a node expanded by
+/// mistake costs little, as its children have prior bounds of their own.
+const EXPAND_MARGIN: f64 = 0.0;
 
 fn to_qp_value(status: SolveStatus, qp_objective: f64) -> QpValue {
     match status {
@@ -128,6 +130,43 @@ struct NodeQps<'a> {
 }
 
 impl NodeQps<'_> {
+    fn solve_node(&mut self, sched: Schedule, ask: Ask) -> QpValue {
+        let relaxed = sched.has_relaxed();
+        let bound_tol = if relaxed && self.dual_bound { self.bound_tol } else { 0.0 };
+        let Ok(o) = self.mpc.solve_qp_bounded(self.t, &self.x, &sched, ask.cutoff, ask.deadline, bound_tol) else {
+            return QpValue::Failed;
+        };
+        if o.status != SolveStatus::TimeLimit {
+            if !relaxed && o.status.is_ok() && o.qp_objective.is_finite() {
+                self.keep_leaf(sched, &o);
+            }
+            return self.value(relaxed, o.status, o.qp_objective);
+        }
+        if let Some(lb) = self.mpc.dual_bound() {
+            if lb > ask.cutoff {
+                return QpValue::Above(lb);
+            }
+            if bound_tol > 0.0 && ask.deadline.is_none_or(|d| Instant::now() < d) {
+                // Stopped at the bound accuracy (or on a cutoff it could not prove).
+                return QpValue::Optimal(lb);
+            }
+        }
+        if ask.deadline.is_some_and(|d| Instant::now() >= d) {
+            return QpValue::Failed;
+        }
+        // The solver stopped on its own dual cost but the proof fell short: solve it out.
+        self.resolves += 1;
+        match self.mpc.solve_qp_limited(self.t, &self.x, &sched, f64::INFINITY, ask.deadline) {
+            Ok(o) => {
+                if !relaxed && o.status.is_ok() && o.qp_objective.is_finite() {
+                    self.keep_leaf(sched, &o);
+                }
+                self.value(relaxed, o.status, o.qp_objective)
+            }
+            Err(_) => QpValue::Failed,
+        }
+    }
+
     /// Keeps the leaf the label will most likely be: the best value, the lexicographically
     /// smallest among ties (the search decides; this only saves a QP when it agrees).
     fn keep_leaf(&mut self, sched: Schedule, o: &QpOutcome) {
@@ -162,47 +201,17 @@ impl Oracle for NodeQps<'_> {
         let mut modes = [None; N_SEGMENTS];
         modes.copy_from_slice(&partial[..N_SEGMENTS]);
         let sched = Schedule::new(modes);
-        let relaxed = sched.has_relaxed();
-        let bound_tol = if relaxed && self.dual_bound { self.bound_tol } else { 0.0 };
-        let Ok(o) = self.mpc.solve_qp_bounded(self.t, &self.x, &sched, ask.cutoff, ask.deadline, bound_tol) else {
-            return QpValue::Failed;
-        };
+        let value = self.solve_node(sched, ask);
         if let Some(next) = self.next.as_deref_mut() {
-            if o.status.is_ok() || o.status == SolveStatus::TimeLimit {
-                // A cut-off solve's value is only known to exceed the cutoff.
-                let v = if o.status.is_ok() { o.qp_objective } else { f64::INFINITY };
-                next.insert(sched, v, self.mpc.dual_solution());
+            // Every dual vector gives a bound; the value says whether the node was far below
+            // the optimum (an `Above` is only known to exceed the cutoff).
+            match value {
+                QpValue::Optimal(v) => next.insert(sched, v, self.mpc.dual_solution()),
+                QpValue::Above(_) => next.insert(sched, f64::INFINITY, self.mpc.dual_solution()),
+                QpValue::Infeasible | QpValue::Failed => {}
             }
         }
-        if o.status != SolveStatus::TimeLimit {
-            if !relaxed && o.status.is_ok() && o.qp_objective.is_finite() {
-                self.keep_leaf(sched, &o);
-            }
-            return self.value(relaxed, o.status, o.qp_objective);
-        }
-        if let Some(lb) = self.mpc.dual_bound() {
-            if lb > ask.cutoff {
-                return QpValue::Above(lb);
-            }
-            if bound_tol > 0.0 && ask.deadline.is_none_or(|d| Instant::now() < d) {
-                // Stopped at the bound accuracy (or on a cutoff it could not prove).
-                return QpValue::Optimal(lb);
-            }
-        }
-        if ask.deadline.is_some_and(|d| Instant::now() >= d) {
-            return QpValue::Failed;
-        }
-        // The solver stopped on its own dual cost but the proof fell short: solve it out.
-        self.resolves += 1;
-        match self.mpc.solve_qp_limited(self.t, &self.x, &sched, f64::INFINITY, ask.deadline) {
-            Ok(o) => {
-                if !relaxed && o.status.is_ok() && o.qp_objective.is_finite() {
-                    self.keep_leaf(sched, &o);
-                }
-                self.value(relaxed, o.status, o.qp_objective)
-            }
-            Err(_) => QpValue::Failed,
-        }
+        value
     }
 
     fn satisfied(&self, segment: usize) -> u8 {

@@ -455,6 +455,9 @@ impl Search {
             deadline,
         };
 
+        // Warm leaves solved above, reused when the tree reaches them (no second QP).
+        let mut warm_values: [([Mode; MAX_SEGMENTS], QpValue); 8] = [([Mode::Stick; MAX_SEGMENTS], QpValue::Failed); 8];
+        let mut n_warm_values = 0usize;
         for (i, w) in warm.iter().enumerate().filter(|(_, w)| w.len() == m) {
             if warm[..i].contains(w) {
                 continue;
@@ -470,7 +473,12 @@ impl Search {
             let fixed_cost = cost_of(w);
             let mut full = [Mode::Stick; MAX_SEGMENTS];
             full[..m].copy_from_slice(w);
-            match oracle.qp(&self.partial[..m], ask(inc.best, fixed_cost)) {
+            let value = oracle.qp(&self.partial[..m], ask(inc.best, fixed_cost));
+            if n_warm_values < warm_values.len() {
+                warm_values[n_warm_values] = (full, value);
+                n_warm_values += 1;
+            }
+            match value {
                 QpValue::Optimal(v) => inc.offer(&s, &full, v + fixed_cost),
                 QpValue::Above(v) => inc.runner_up = inc.runner_up.min(v + fixed_cost),
                 _ => {}
@@ -533,8 +541,21 @@ impl Search {
                     expand(&mut self.heap, &node, b, &[0; MAX_SEGMENTS]);
                     continue;
                 }
-                nodes += 1;
-                match oracle.qp(&self.partial[..m], ask(inc.best, fixed_cost)) {
+                let known = if node.depth == m {
+                    warm_values[..n_warm_values].iter().find(|(w, _)| w[..m] == node.prefix[..m]).map(|(_, v)| *v)
+                } else {
+                    None
+                };
+                // A warm leaf's value was proven for an incumbent at least as large as now,
+                // so an `Above` stays valid; a failure is retried.
+                let value = match known {
+                    Some(v @ (QpValue::Optimal(_) | QpValue::Above(_) | QpValue::Infeasible)) => v,
+                    _ => {
+                        nodes += 1;
+                        oracle.qp(&self.partial[..m], ask(inc.best, fixed_cost))
+                    }
+                };
+                match value {
                     QpValue::Optimal(v) => {
                         let mut sat = [0u8; MAX_SEGMENTS];
                         if s.inherit && node.depth < m {
