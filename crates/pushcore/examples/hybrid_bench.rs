@@ -1,17 +1,19 @@
 //! Times the exact mode search on instances drawn as in SPEC §7 and prints tables.
 //!
 //! `cargo run --release -p pushcore --example hybrid_bench -- [instances] [brute] [ablation]
-//! [laps=L] [states=S] [noloop]`
+//! [laps=L] [states=S] [charge=period] [noplain] [noloop | loops]`
 //!
 //! * cold: every configuration solves the same instances, interleaved instance by instance
 //!   (so machine noise hits them alike), without any previous label;
 //! * `ablation`: the search refinements switched on one by one;
 //! * `brute` also enumerates all 6561 schedules on the first few instances and compares;
 //! * closed loop (unless `noloop`): the MIQP controller at 100 Hz on the built-in plant for
-//!   `L` laps (default 1), exact and with a 10 ms budget, next to learned modes at 250 Hz;
-//!   compute is charged as one control period of latency (the command computed from the
-//!   measurement at `t` acts from `t + T`; a step slower than `T` is an overrun). The same
-//!   loop then re-solves the first `S` (default 1500) of the exact run's states cold and
+//!   `L` laps (default 1), exact and with budgets, next to learned modes at 250 Hz. Compute
+//!   is charged as measured: the previous command holds until the new one is ready (a step
+//!   slower than the period `T` is an overrun, applied from the next period); with
+//!   `charge=period` as one full period of latency instead. `noplain` skips the run of the
+//!   search before its refinements, `loops` the cold tables. The same loop then re-solves
+//!   the first `S` (default 1500) of the exact run's states cold and
 //!   warm, interleaved.
 
 use pushcore::classifier::Classifier;
@@ -153,6 +155,16 @@ struct StepOut {
     search: Option<(bool, f64, usize)>,
 }
 
+/// How compute time is charged in closed loop.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Charge {
+    /// One control period of latency, whatever the step took (conservative).
+    Period,
+    /// The measured compute time of each step: the previous command holds until the new
+    /// one is ready (at the latest one period later).
+    Measured,
+}
+
 #[derive(Default)]
 struct LoopStats {
     step_ms: Vec<f64>,
@@ -167,12 +179,19 @@ struct LoopStats {
 
 /// The loop of `pushcore::sim::Sim::advance` (measure, clamp p onto the face, control, hold
 /// the command for one period) without pushes, with the search's certificate at hand.
-fn run_loop(kind: PusherKind, rate: f64, laps: f64, mut ctrl: impl FnMut(f64, &State) -> StepOut) -> LoopStats {
+fn run_loop(
+    kind: PusherKind,
+    rate: f64,
+    laps: f64,
+    charge: Charge,
+    mut ctrl: impl FnMut(f64, &State) -> StepOut,
+) -> LoopStats {
     let model = Model::paper(kind);
     let track = Track::paper();
     let period = 1.0 / rate;
     let sim = SimSettings::default();
-    let mut ps = PlantSettings { latency: period, ..sim.plant };
+    let latency = if charge == Charge::Period { period } else { 0.0 };
+    let mut ps = PlantSettings { latency, ..sim.plant };
     ps.pusher.kind = kind;
     let (xs0, _) = nominal(&model, &track, 0.0);
     let o = sim.start_offset;
@@ -181,6 +200,7 @@ fn run_loop(kind: PusherKind, rate: f64, laps: f64, mut ctrl: impl FnMut(f64, &S
     let steps = (laps * lap * rate).round() as usize;
     let mut st = LoopStats::default();
     let (mut err_sum, mut err_n) = (0.0, 0usize);
+    let mut prev = pushcore::nalgebra::Vector3::zeros();
     for k in 0..steps {
         let t = k as f64 * period;
         let x_true = plant.state();
@@ -189,7 +209,19 @@ fn run_loop(kind: PusherKind, rate: f64, laps: f64, mut ctrl: impl FnMut(f64, &S
         let start = Instant::now();
         let out = ctrl(t, &x);
         let sec = start.elapsed().as_secs_f64();
-        plant.step(&out.command, period).unwrap();
+        match charge {
+            Charge::Period => {
+                plant.step(&out.command, period).unwrap();
+            }
+            Charge::Measured => {
+                // The previous command holds while this one is computed; a step slower than
+                // the period is applied from the next one.
+                let d = sec.min(period);
+                plant.step(&prev, d).unwrap();
+                plant.step(&out.command, period - d).unwrap();
+            }
+        }
+        prev = out.command;
         st.step_ms.push(sec * 1e3);
         st.overruns += (sec > period) as usize;
         if let Some((cert, gap, nodes)) = out.search {
@@ -252,24 +284,32 @@ fn miqp_step(h: &mut HybridMpc) -> impl FnMut(f64, &State) -> StepOut + '_ {
     }
 }
 
-fn closed_loop(kind: PusherKind, laps: f64, max_states: usize) {
+fn closed_loop(kind: PusherKind, laps: f64, max_states: usize, charge: Charge, plain_loop: bool) {
     let budget = SearchSettings { budget: Some(0.010), ..SearchSettings::default() };
     let has_cls = classifier(kind).is_some();
-    let exact = run_loop(kind, 100.0, laps, miqp_step(&mut miqp(kind, SearchSettings::default(), has_cls)));
+    let exact = run_loop(kind, 100.0, laps, charge, miqp_step(&mut miqp(kind, SearchSettings::default(), has_cls)));
     loop_row(kind, "MIQP 100 Hz, exact, warm (previous + classifier)", &exact);
-    let b = run_loop(kind, 100.0, laps, miqp_step(&mut miqp(kind, budget, has_cls)));
+    let b = run_loop(kind, 100.0, laps, charge, miqp_step(&mut miqp(kind, budget, has_cls)));
     loop_row(kind, "MIQP 100 Hz, 10 ms budget, warm", &b);
     let b5 = SearchSettings { budget: Some(0.005), ..SearchSettings::default() };
-    let b5 = run_loop(kind, 100.0, laps, miqp_step(&mut miqp(kind, b5, has_cls)));
+    let b5 = run_loop(kind, 100.0, laps, charge, miqp_step(&mut miqp(kind, b5, has_cls)));
     loop_row(kind, "MIQP 100 Hz, 5 ms budget, warm", &b5);
-    let plain = SearchSettings { budget: Some(0.010), ..SearchSettings::plain() };
-    let p = run_loop(kind, 100.0, laps, miqp_step(&mut miqp(kind, plain, false)));
-    loop_row(kind, "MIQP 100 Hz, 10 ms budget, plain search (before)", &p);
+    if plain_loop {
+        let plain = SearchSettings { budget: Some(0.010), ..SearchSettings::plain() };
+        let p = run_loop(kind, 100.0, laps, charge, miqp_step(&mut miqp(kind, plain, false)));
+        loop_row(kind, "MIQP 100 Hz, 10 ms budget, plain search (before)", &p);
+    }
     if let Some(c) = classifier(kind) {
         let mpc = Mpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind)).unwrap();
         let mut ctl = Controller::Learned { mpc, classifier: c };
-        let l = run_loop(kind, 250.0, laps, |t, x| StepOut { command: ctl.step(t, x).unwrap().command, search: None });
+        let l = run_loop(kind, 250.0, laps, charge, |t, x| StepOut {
+            command: ctl.step(t, x).unwrap().command,
+            search: None,
+        });
         loop_row(kind, "learned modes 250 Hz", &l);
+    }
+    if max_states == 0 {
+        return;
     }
     // Cold and warm on the states of the exact run, interleaved state by state.
     let d = SearchSettings::default();
@@ -330,8 +370,9 @@ fn main() {
     } else {
         vec![("plain (before)", plain), ("default (cold)", cold)]
     };
+    let cold_n = if args.iter().any(|a| a == "loops") { 0 } else { n };
     header("Cold search, SPEC §7 random states (no previous label)");
-    for kind in [PusherKind::Point, PusherKind::Line] {
+    for kind in [PusherKind::Point, PusherKind::Line].into_iter().filter(|_| cold_n > 0) {
         let model = Model::paper(kind);
         let track = Track::paper();
         let mut rng = Rng(7);
@@ -342,14 +383,20 @@ fn main() {
         return;
     }
     let laps: f64 = args.iter().find_map(|a| a.strip_prefix("laps=")).and_then(|s| s.parse().ok()).unwrap_or(1.0);
-    println!("\nClosed loop, built-in plant, {laps} lap(s), compute charged as one period of latency\n");
+    let charge = if args.iter().any(|a| a == "charge=period") { Charge::Period } else { Charge::Measured };
+    let how = match charge {
+        Charge::Period => "compute charged as one period of latency",
+        Charge::Measured => "compute charged as measured (the previous command holds until the new one is ready)",
+    };
+    println!("\nClosed loop, built-in plant, {laps} lap(s), {how}\n");
     println!(
         "| pusher | controller | steps | step median ms | p99 ms | max ms | overruns | QPs median / p99 | certified | max gap (rel) | last-lap mean error mm |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     let states: usize =
         args.iter().find_map(|a| a.strip_prefix("states=")).and_then(|s| s.parse().ok()).unwrap_or(1500);
+    let plain_loop = !args.iter().any(|a| a == "noplain");
     for kind in [PusherKind::Point, PusherKind::Line] {
-        closed_loop(kind, laps, states);
+        closed_loop(kind, laps, states, charge, plain_loop);
     }
 }

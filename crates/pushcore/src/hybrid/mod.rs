@@ -4,6 +4,13 @@
 //! [`search`] holds the branch and bound; [`HybridMpc`] runs it on the convex MPC of
 //! [`crate::mpc`]: each node is one QP with the node's prefix fixed and the other segments
 //! relaxed to the friction cone, on the same Clarabel workspace (only data updates).
+//!
+//! A relaxation is bounded by weak duality from its dual iterate ([`Mpc::dual_bound`]),
+//! which also proves early stops. In a sequence of solves (closed loop) [`HybridMpc`] warm
+//! starts the next search from what the last one left: the label shifted by the elapsed
+//! time and the classifier's prediction as incumbents, and every node's dual vector, which
+//! on the new data is still a proven bound ([`Oracle::prior`]) and prunes most nodes again
+//! without a QP. None of it changes a label; [`HybridMpc::forget`] drops it all.
 
 pub mod search;
 
@@ -54,6 +61,9 @@ struct Memory {
     /// Dual vectors of the last search's QPs (for prior bounds) and of the running one.
     duals: Duals,
     duals_next: Duals,
+    /// Running mean of the wall time of one QP [s] (0 = none measured yet), which the
+    /// budgeted step reserves for the QP that may follow the search.
+    qp_seconds: f64,
 }
 
 /// Dual vectors by schedule, in a pool of buffers reused from search to search.
@@ -443,7 +453,23 @@ impl HybridMpc {
     /// [`SearchResult::gap`] say whether it is optimal and by how much it may not be.
     /// The label's QP is not solved again when the search's last solve of it is at hand.
     pub fn step(&mut self, t: f64, x: &State) -> Result<(&StepResult, HybridSolution), InputError> {
-        let sol = self.solve(t, x)?;
+        let settings = *self.search.settings();
+        let sol = match settings.budget {
+            None => self.solve(t, x)?,
+            Some(b) => {
+                // The label's QP may have to be solved after the search: keep room for it.
+                let reserve = (1.5 * self.memory.qp_seconds).clamp(0.0, 0.5 * b);
+                self.search.set_budget(Some(b - reserve));
+                let sol = self.solve(t, x);
+                self.search.set_budget(settings.budget);
+                sol?
+            }
+        };
+        if sol.search.nodes > 0 {
+            let per_qp = sol.seconds / sol.search.nodes as f64;
+            let m = &mut self.memory.qp_seconds;
+            *m = if *m == 0.0 { per_qp } else { 0.9 * *m + 0.1 * per_qp };
+        }
         let sched = sol.schedule.unwrap_or(Schedule::STICK);
         let res = match self.memory.leaf {
             Some((s, o)) if s == sched => self.mpc.step_solved(t, x, &sched, &o, &self.memory.leaf_z)?,
