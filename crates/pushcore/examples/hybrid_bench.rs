@@ -1,11 +1,13 @@
 //! Times the exact mode search on instances drawn as in SPEC §7 and prints tables.
 //!
 //! `cargo run --release -p pushcore --example hybrid_bench -- [instances] [brute] [ablation]
-//! [laps=L] [states=S] [charge=period] [noplain] [noloop | loops]`
+//! [laps=L] [states=S] [charge=period] [noplain] [noloop | loops] [sequential]`
 //!
 //! * cold: every configuration solves the same instances, interleaved instance by instance
 //!   (so machine noise hits them alike), without any previous label;
 //! * `ablation`: the search refinements switched on one by one;
+//! * `sequential`: the random states in sequence without forgetting in between, i.e. warm
+//!   starts from unrelated states (what a push or a jump in time does to the warm start);
 //! * `brute` also enumerates all 6561 schedules on the first few instances and compares;
 //! * closed loop (unless `noloop`): the MIQP controller at 100 Hz on the built-in plant for
 //!   `L` laps (default 1), exact and with budgets, next to learned modes at 250 Hz. Compute
@@ -106,7 +108,13 @@ fn header(title: &str) {
 
 /// Solves every instance with every configuration, interleaved, and compares labels and
 /// objectives with the first configuration.
-fn compare(kind: PusherKind, configs: &[(&str, SearchSettings)], instances: &[(f64, State)], brute: bool) {
+fn compare(
+    kind: PusherKind,
+    configs: &[(&str, SearchSettings)],
+    instances: &[(f64, State)],
+    brute: bool,
+    sequential: bool,
+) {
     let model = Model::paper(kind);
     let track = Track::paper();
     let mut hs: Vec<HybridMpc> = configs
@@ -117,7 +125,9 @@ fn compare(kind: PusherKind, configs: &[(&str, SearchSettings)], instances: &[(f
     for (k, (t, x)) in instances.iter().enumerate() {
         let mut first = None;
         for (h, st) in hs.iter_mut().zip(stats.iter_mut()) {
-            h.forget();
+            if !sequential {
+                h.forget();
+            }
             let sol = h.solve(*t, x).unwrap();
             st.ms.push(sol.seconds * 1e3);
             st.nodes.push(sol.search.nodes as f64);
@@ -371,13 +381,18 @@ fn main() {
         vec![("plain (before)", plain), ("default (cold)", cold)]
     };
     let cold_n = if args.iter().any(|a| a == "loops") { 0 } else { n };
-    header("Cold search, SPEC §7 random states (no previous label)");
+    let sequential = args.iter().any(|a| a == "sequential");
+    header(if sequential {
+        "Random states in sequence, each search warm-started from the last (unrelated) one"
+    } else {
+        "Cold search, SPEC §7 random states (no previous label)"
+    });
     for kind in [PusherKind::Point, PusherKind::Line].into_iter().filter(|_| cold_n > 0) {
         let model = Model::paper(kind);
         let track = Track::paper();
         let mut rng = Rng(7);
         let inst: Vec<(f64, State)> = (0..n).map(|_| sample(&model, &track, &mut rng)).collect();
-        compare(kind, &configs, &inst, brute);
+        compare(kind, &configs, &inst, brute, sequential);
     }
     if args.iter().any(|a| a == "noloop") {
         return;
