@@ -4,14 +4,24 @@
 //! [`search`] holds the branch and bound; [`HybridMpc`] runs it on the convex MPC of
 //! [`crate::mpc`]: each node is one QP with the node's prefix fixed and the other segments
 //! relaxed to the friction cone, on the same Clarabel workspace (only data updates).
+//!
+//! A relaxation is bounded by weak duality from its dual iterate ([`Mpc::dual_bound`]),
+//! which also proves early stops. In a sequence of solves (closed loop) [`HybridMpc`] warm
+//! starts the next search from what the last one left: the label shifted by the elapsed
+//! time and the classifier's prediction as incumbents, and every node's dual vector, which
+//! on the new data is still a proven bound ([`Oracle::prior`]) and prunes most nodes again
+//! without a QP. None of it changes a label; [`HybridMpc::forget`] drops it all.
 
 pub mod search;
 
-pub use search::{enumerate, QpValue, Search, SearchResult, SearchSettings, MAX_SEGMENTS};
+pub use search::{
+    enumerate, Ask, Oracle, Prior, QpValue, Search, SearchResult, SearchSettings, WarmStart, MAX_SEGMENTS,
+};
 
-use crate::error::{Error, InputError};
+use crate::classifier::Classifier;
+use crate::error::{Error, InputError, SettingsError};
 use crate::model::{Mode, Model, State};
-use crate::mpc::{Mpc, MpcSettings, Schedule, SolveStatus, StepResult, N_SEGMENTS};
+use crate::mpc::{Mpc, MpcSettings, QpOutcome, Schedule, SolveStatus, StepResult, N_SEGMENTS};
 use crate::trajectory::Track;
 use std::time::Instant;
 
@@ -19,10 +29,12 @@ use std::time::Instant;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HybridSolution {
     /// The optimal schedule (lexicographically smallest among ties); `None` if no schedule
-    /// is feasible.
+    /// is feasible. Without a certificate (budget, node limit): the best schedule found.
     pub schedule: Option<Schedule>,
-    /// The search's details (objective, certificate, nodes).
+    /// The search's details (objective, certificate, gap, nodes).
     pub search: SearchResult,
+    /// QPs solved a second time because a cutoff stop could not be proven.
+    pub resolves: usize,
     /// Wall time of the search [s].
     pub seconds: f64,
 }
@@ -32,8 +44,83 @@ pub struct HybridSolution {
 pub struct HybridMpc {
     mpc: Mpc,
     search: Search,
-    previous: Option<Schedule>,
+    classifier: Option<Box<Classifier>>,
+    /// What one search leaves the next (boxed: the controller enum stays small).
+    memory: Box<Memory>,
 }
+
+/// What a search keeps for the next one.
+#[derive(Debug, Default)]
+struct Memory {
+    /// Time and label of the last solve with a schedule.
+    previous: Option<(f64, Schedule)>,
+    /// The best leaf of the last search (schedule, outcome) and its solution, so the step
+    /// can apply the label without solving its QP again.
+    leaf: Option<(Schedule, QpOutcome)>,
+    leaf_z: Vec<f64>,
+    /// Dual vectors of the last search's QPs (for prior bounds) and of the running one.
+    duals: Duals,
+    duals_next: Duals,
+    /// Running mean of the wall time of one QP [s] (0 = none measured yet), which the
+    /// budgeted step reserves for the QP that may follow the search.
+    qp_seconds: f64,
+}
+
+/// Dual vectors by schedule, in a pool of buffers reused from search to search.
+#[derive(Debug, Default)]
+struct Duals {
+    /// Buffer index and QP value (without mode cost) per schedule.
+    index: std::collections::HashMap<Schedule, (usize, f64)>,
+    pool: Vec<Vec<f64>>,
+    used: usize,
+    /// The objective the search that filled this ended with.
+    best: f64,
+}
+
+impl Duals {
+    fn clear(&mut self) {
+        self.index.clear();
+        self.used = 0;
+        self.best = f64::INFINITY;
+    }
+
+    fn insert(&mut self, s: Schedule, value: f64, y: &[f64]) {
+        let k = match self.index.get(&s) {
+            Some(&(k, _)) => k,
+            None => {
+                if self.used == self.pool.len() {
+                    self.pool.push(Vec::with_capacity(y.len()));
+                }
+                self.used += 1;
+                self.used - 1
+            }
+        };
+        self.index.insert(s, (k, value));
+        self.pool[k].clear();
+        self.pool[k].extend_from_slice(y);
+    }
+
+    fn get(&self, s: &Schedule) -> Option<(&[f64], f64)> {
+        self.index.get(s).map(|&(k, v)| (self.pool[k].as_slice(), v))
+    }
+}
+
+/// Tolerance of [`Mpc::satisfied_modes`] for inherited bounds: loose enough that a
+/// relaxed optimum on a mode's boundary counts (interior-point solutions sit about the
+/// solver tolerance inside), tight enough that the child's own QP would not raise the bound.
+const SATISFIED_TOL: f64 = 1e-6;
+
+/// A node whose relaxation was this much (relative) below the optimum at the previous step
+/// is expanded without its QP (a work heuristic; see [`Prior::expand`]). Zero measured best
+/// (closed loop, 600 states: 4.3 QPs a search at 0, 5.6 at 0.02): a node expanded by
+/// mistake costs little, as its children have prior bounds of their own.
+const EXPAND_MARGIN: f64 = 0.0;
+
+/// How much (relative) of its old value a node's old dual may lose on the new data and the
+/// node still be expanded without its QP. Measured: without this guard a search after an
+/// unrelated state (a push, a jump in time) needed 39 QPs instead of 25 (point, random
+/// states in sequence); with 0.25 it needs 26, and closed loop keeps its 1 QP median.
+const PRIOR_DRIFT: f64 = 0.25;
 
 fn to_qp_value(status: SolveStatus, qp_objective: f64) -> QpValue {
     match status {
@@ -43,10 +130,152 @@ fn to_qp_value(status: SolveStatus, qp_objective: f64) -> QpValue {
     }
 }
 
+/// The search's oracle: one in-place QP on the convex MPC per node.
+struct NodeQps<'a> {
+    mpc: &'a mut Mpc,
+    t: f64,
+    x: State,
+    dual_bound: bool,
+    bound_tol: f64,
+    resolves: usize,
+    tie: (f64, f64),
+    leaf: &'a mut Option<(Schedule, QpOutcome)>,
+    leaf_z: &'a mut Vec<f64>,
+    prior: &'a Duals,
+    next: Option<&'a mut Duals>,
+}
+
+impl NodeQps<'_> {
+    fn solve_node(&mut self, sched: Schedule, ask: Ask) -> QpValue {
+        let relaxed = sched.has_relaxed();
+        let bound_tol = if relaxed && self.dual_bound { self.bound_tol } else { 0.0 };
+        let Ok(o) = self.mpc.solve_qp_bounded(self.t, &self.x, &sched, ask.cutoff, ask.deadline, bound_tol) else {
+            return QpValue::Failed;
+        };
+        if o.status != SolveStatus::TimeLimit {
+            if !relaxed && o.status.is_ok() && o.qp_objective.is_finite() {
+                self.keep_leaf(sched, &o);
+            }
+            return self.value(relaxed, o.status, o.qp_objective);
+        }
+        if let Some(lb) = self.mpc.dual_bound() {
+            if lb > ask.cutoff {
+                return QpValue::Above(lb);
+            }
+            if bound_tol > 0.0 && ask.deadline.is_none_or(|d| Instant::now() < d) {
+                // Stopped at the bound accuracy (or on a cutoff it could not prove).
+                return QpValue::Optimal(lb);
+            }
+        }
+        if ask.deadline.is_some_and(|d| Instant::now() >= d) {
+            return QpValue::Failed;
+        }
+        // The solver stopped on its own dual cost but the proof fell short: solve it out.
+        self.resolves += 1;
+        match self.mpc.solve_qp_limited(self.t, &self.x, &sched, f64::INFINITY, ask.deadline) {
+            Ok(o) => {
+                if !relaxed && o.status.is_ok() && o.qp_objective.is_finite() {
+                    self.keep_leaf(sched, &o);
+                }
+                self.value(relaxed, o.status, o.qp_objective)
+            }
+            Err(_) => QpValue::Failed,
+        }
+    }
+
+    /// Keeps the leaf the label will most likely be: the best value, the lexicographically
+    /// smallest among ties (the search decides; this only saves a QP when it agrees).
+    fn keep_leaf(&mut self, sched: Schedule, o: &QpOutcome) {
+        let better = match self.leaf {
+            None => true,
+            Some((s0, o0)) => {
+                let tol = self.tie.0 * o0.objective.abs() + self.tie.1;
+                o.objective < o0.objective - tol || (o.objective <= o0.objective + tol && sched < *s0)
+            }
+        };
+        if better {
+            *self.leaf = Some((sched, *o));
+            self.leaf_z.clear();
+            self.leaf_z.extend_from_slice(self.mpc.last_solution());
+        }
+    }
+
+    fn value(&self, relaxed: bool, status: SolveStatus, qp_objective: f64) -> QpValue {
+        let v = to_qp_value(status, qp_objective);
+        if relaxed && self.dual_bound && matches!(v, QpValue::Optimal(_)) {
+            // A bound, not a value, is what a relaxation is for: use the proven one.
+            if let Some(lb) = self.mpc.dual_bound() {
+                return QpValue::Optimal(lb);
+            }
+        }
+        v
+    }
+}
+
+impl Oracle for NodeQps<'_> {
+    fn qp(&mut self, partial: &[Option<Mode>], ask: Ask) -> QpValue {
+        let mut modes = [None; N_SEGMENTS];
+        modes.copy_from_slice(&partial[..N_SEGMENTS]);
+        let sched = Schedule::new(modes);
+        let value = self.solve_node(sched, ask);
+        if let Some(next) = self.next.as_deref_mut() {
+            // Every dual vector gives a bound; the value says whether the node was far below
+            // the optimum (an `Above` is only known to exceed the cutoff).
+            match value {
+                QpValue::Optimal(v) => next.insert(sched, v, self.mpc.dual_solution()),
+                QpValue::Above(_) => next.insert(sched, f64::INFINITY, self.mpc.dual_solution()),
+                QpValue::Infeasible | QpValue::Failed => {}
+            }
+        }
+        value
+    }
+
+    fn satisfied(&self, segment: usize) -> u8 {
+        self.mpc.satisfied_modes(segment, SATISFIED_TOL)
+    }
+
+    fn prior(&mut self, partial: &[Option<Mode>]) -> Option<Prior> {
+        let mut modes = [None; N_SEGMENTS];
+        modes.copy_from_slice(&partial[..N_SEGMENTS]);
+        let sched = Schedule::new(modes);
+        let (y, value) = self.prior.get(&sched)?;
+        let bound = self.mpc.dual_bound_for(self.t, &self.x, &sched, y)?;
+        // Kept for the next step too unless this search solves the node again.
+        if let Some(next) = self.next.as_deref_mut() {
+            next.insert(sched, value, y);
+        }
+        let fixed = sched.mode_cost(&self.mpc.settings().mode_cost);
+        // Expanded blind only where the old dual still proves most of the old value, i.e.
+        // where the data has barely changed for this node (a push, a jump in time: solve).
+        let expand = value + fixed < self.prior.best - EXPAND_MARGIN * self.prior.best.abs()
+            && bound >= value - PRIOR_DRIFT * value.abs();
+        Some(Prior { bound, expand })
+    }
+}
+
+fn to_modes(s: &Schedule) -> Option<[Mode; N_SEGMENTS]> {
+    let mut out = [Mode::Stick; N_SEGMENTS];
+    for (o, m) in out.iter_mut().zip(s.modes()) {
+        *o = (*m)?;
+    }
+    Some(out)
+}
+
 impl HybridMpc {
     /// Builds the MPC and the search.
+    ///
+    /// # Errors
+    /// Invalid MPC or search settings.
     pub fn new(model: Model, track: Track, settings: MpcSettings, search: SearchSettings) -> Result<Self, Error> {
-        Ok(Self { mpc: Mpc::new(model, track, settings)?, search: Search::new(search), previous: None })
+        search.validate()?;
+        let mpc = Mpc::new(model, track, settings)?;
+        let leaf_z = Vec::with_capacity(mpc.last_solution().len());
+        Ok(Self {
+            mpc,
+            search: Search::new(search),
+            classifier: None,
+            memory: Box::new(Memory { leaf_z, ..Memory::default() }),
+        })
     }
 
     /// The underlying convex MPC.
@@ -54,60 +283,148 @@ impl HybridMpc {
         &mut self.mpc
     }
 
+    /// The search settings.
+    pub fn search_settings(&self) -> &SearchSettings {
+        self.search.settings()
+    }
+
+    /// Replaces the search settings (e.g. a compute budget for closed loop).
+    ///
+    /// # Errors
+    /// As [`SearchSettings::validate`].
+    pub fn set_search_settings(&mut self, settings: SearchSettings) -> Result<(), SettingsError> {
+        self.search.set_settings(settings)
+    }
+
+    /// Loads (or removes) a schedule classifier whose prediction is tried as a warm
+    /// incumbent ([`WarmStart::classifier`]). It must be for this MPC's pusher and segments.
+    ///
+    /// # Errors
+    /// A classifier for another pusher or other segment lengths.
+    pub fn set_classifier(&mut self, classifier: Option<Classifier>) -> Result<(), SettingsError> {
+        if let Some(c) = &classifier {
+            let meta = c.mlp().meta();
+            if meta.pusher != self.mpc.model().kind() || meta.segments[..] != self.mpc.settings().segments[..] {
+                return Err(SettingsError::Other {
+                    name: "hybrid.classifier",
+                    reason: "was trained for another pusher or other segment lengths",
+                });
+            }
+        }
+        self.classifier = classifier.map(Box::new);
+        Ok(())
+    }
+
     /// Forgets the previous label, so the next solve's work (nodes) depends on `(t, x)` only.
     /// The label itself never depends on it; dataset generation calls this so that every
     /// column of a shard is a pure function of its samples.
     pub fn forget(&mut self) {
-        self.previous = None;
+        self.memory.previous = None;
+        self.memory.duals.clear();
     }
 
-    /// Exact optimal schedule at `(t, x)` (the previous label is tried as a warm incumbent).
+    /// The previous label shifted to time `t`: segment `k` of the new horizon takes the mode
+    /// the previous schedule had at the time its first step now falls on (the last segment's
+    /// mode past the old horizon). `None` if there is no previous label or `t` lies before it
+    /// or beyond its horizon.
+    pub fn shifted_previous(&self, t: f64) -> Option<Schedule> {
+        let (t0, prev) = self.memory.previous?;
+        let s = self.mpc.settings();
+        let dt = t - t0;
+        let steps = (dt / s.step + 1e-9).floor();
+        if !(steps >= 0.0 && steps < s.horizon as f64) {
+            return None;
+        }
+        let shift = steps as usize;
+        let mut seg_start = [0usize; N_SEGMENTS];
+        let mut acc = 0;
+        for (st, len) in seg_start.iter_mut().zip(&s.segments) {
+            *st = acc;
+            acc += len;
+        }
+        let seg_of = |step: usize| seg_start.iter().rposition(|&st| st <= step).unwrap_or(0);
+        let mut out = [None; N_SEGMENTS];
+        for (k, o) in out.iter_mut().enumerate() {
+            let old = seg_start[k] + shift;
+            *o = prev.segment(if old < s.horizon { seg_of(old) } else { N_SEGMENTS - 1 });
+        }
+        Some(Schedule::new(out))
+    }
+
+    /// Exact optimal schedule at `(t, x)`. Warm incumbents, as [`SearchSettings::warm`]
+    /// says: the previous label shifted to `t`, the classifier's prediction, the family of
+    /// modes. They change the work, never the label.
     ///
     /// # Errors
     /// NaN/inf state or time, a pusher off the face.
     pub fn solve(&mut self, t: f64, x: &State) -> Result<HybridSolution, InputError> {
         let start = Instant::now();
-        // Validates once; the closure below cannot fail on input any more.
-        self.mpc.solve_qp(t, x, &Schedule::RELAXED)?;
-        let weights = self.mpc.settings().mode_cost;
-        let family: [Option<Schedule>; 6] = {
-            let f = &self.mpc.settings().family;
-            let mut out = [None; 6];
-            out[0] = self.previous;
-            for (o, s) in out[1..].iter_mut().zip(f.iter()) {
-                *o = Some(*s);
-            }
-            out
-        };
-        let mut warm_buf = [[Mode::Stick; N_SEGMENTS]; 6];
+        // Validates once; the oracle below cannot fail on input any more.
+        self.mpc.check_input(t, x)?;
+        let warm_cfg = self.search.settings().warm;
+        let mut warm_buf = [[Mode::Stick; N_SEGMENTS]; 8];
         let mut n_warm = 0;
-        for s in family.iter().flatten() {
-            if let Some(l) = s.labels() {
-                for (d, v) in warm_buf[n_warm].iter_mut().zip(l) {
-                    *d = Mode::from_index(v).unwrap_or(Mode::Stick);
+        let mut add = |s: Option<Schedule>| {
+            if let Some(m) = s.as_ref().and_then(to_modes) {
+                if n_warm < warm_buf.len() && !warm_buf[..n_warm].contains(&m) {
+                    warm_buf[n_warm] = m;
+                    n_warm += 1;
                 }
-                n_warm += 1;
+            }
+        };
+        if warm_cfg.previous {
+            add(self.shifted_previous(t));
+        }
+        if warm_cfg.classifier {
+            if let Some(c) = &self.classifier {
+                add(Some(Schedule::from_modes(c.predict(self.mpc.model(), self.mpc.track(), t, x))));
             }
         }
-        let warm: [&[Mode]; 6] = [&warm_buf[0], &warm_buf[1], &warm_buf[2], &warm_buf[3], &warm_buf[4], &warm_buf[5]];
-        let mpc = &mut self.mpc;
-        let result = self.search.solve(&weights, &warm[..n_warm], |partial| {
-            let mut modes = [None; N_SEGMENTS];
-            modes.copy_from_slice(&partial[..N_SEGMENTS]);
-            match mpc.solve_qp(t, x, &Schedule::new(modes)) {
-                Ok(o) => to_qp_value(o.status, o.qp_objective),
-                Err(_) => QpValue::Failed,
+        if warm_cfg.family {
+            for s in self.mpc.settings().family.clone() {
+                add(Some(s));
             }
-        });
+        }
+        let mut warm: [&[Mode]; 8] = [&[]; 8];
+        for (w, b) in warm.iter_mut().zip(&warm_buf[..n_warm]) {
+            *w = b;
+        }
+        let weights = self.mpc.settings().mode_cost;
+        let dual_bound = self.search.settings().dual_bound;
+        let bound_tol = self.search.settings().bound_tol;
+        let tie = (self.search.settings().tie_rel, self.search.settings().tie_abs);
+        let mem = &mut *self.memory;
+        mem.leaf = None;
+        let reuse = self.search.settings().prior;
+        mem.duals_next.clear();
+        let mut oracle = NodeQps {
+            mpc: &mut self.mpc,
+            t,
+            x: *x,
+            dual_bound,
+            bound_tol,
+            resolves: 0,
+            tie,
+            leaf: &mut mem.leaf,
+            leaf_z: &mut mem.leaf_z,
+            prior: &mem.duals,
+            next: reuse.then_some(&mut mem.duals_next),
+        };
+        let result = self.search.solve(&weights, &warm[..n_warm], &mut oracle);
+        let resolves = oracle.resolves;
+        if reuse {
+            mem.duals_next.best = result.objective;
+            std::mem::swap(&mut mem.duals, &mut mem.duals_next);
+        }
         let schedule = result.feasible.then(|| {
             let mut m = [Mode::Stick; N_SEGMENTS];
             m.copy_from_slice(&result.schedule[..N_SEGMENTS]);
             Schedule::from_modes(m)
         });
-        if schedule.is_some() {
-            self.previous = schedule;
+        if let Some(s) = schedule {
+            mem.previous = Some((t, s));
         }
-        Ok(HybridSolution { schedule, search: result, seconds: start.elapsed().as_secs_f64() })
+        Ok(HybridSolution { schedule, search: result, resolves, seconds: start.elapsed().as_secs_f64() })
     }
 
     /// Brute-force enumeration of all schedules (the reference for tests).
@@ -139,10 +456,34 @@ impl HybridMpc {
     ///
     /// # Errors
     /// As [`HybridMpc::solve`].
+    ///
+    /// With a budget ([`SearchSettings::budget`]) the search stops when it runs out and the
+    /// best schedule found so far is applied; [`SearchResult::certified`] and
+    /// [`SearchResult::gap`] say whether it is optimal and by how much it may not be.
+    /// The label's QP is not solved again when the search's last solve of it is at hand.
     pub fn step(&mut self, t: f64, x: &State) -> Result<(&StepResult, HybridSolution), InputError> {
-        let sol = self.solve(t, x)?;
+        let settings = *self.search.settings();
+        let sol = match settings.budget {
+            None => self.solve(t, x)?,
+            Some(b) => {
+                // The label's QP may have to be solved after the search: keep room for it.
+                let reserve = (1.5 * self.memory.qp_seconds).clamp(0.0, 0.5 * b);
+                self.search.set_budget(Some(b - reserve));
+                let sol = self.solve(t, x);
+                self.search.set_budget(settings.budget);
+                sol?
+            }
+        };
+        if sol.search.nodes > 0 {
+            let per_qp = sol.seconds / sol.search.nodes as f64;
+            let m = &mut self.memory.qp_seconds;
+            *m = if *m == 0.0 { per_qp } else { 0.9 * *m + 0.1 * per_qp };
+        }
         let sched = sol.schedule.unwrap_or(Schedule::STICK);
-        let res = self.mpc.step(t, x, &sched)?;
+        let res = match self.memory.leaf {
+            Some((s, o)) if s == sched => self.mpc.step_solved(t, x, &sched, &o, &self.memory.leaf_z)?,
+            _ => self.mpc.step(t, x, &sched)?,
+        };
         Ok((res, sol))
     }
 }

@@ -277,6 +277,14 @@ impl Mpc {
         self.session.command_limit()
     }
 
+    /// Checks a time and state as every solve does: finite, pusher on the face.
+    ///
+    /// # Errors
+    /// NaN/inf time or state, a pusher off the face.
+    pub fn check_input(&self, t: f64, x: &State) -> Result<(), InputError> {
+        self.check(t, x)
+    }
+
     fn check(&self, t: f64, x: &State) -> Result<(), InputError> {
         crate::error::check_finite("time", t)?;
         crate::error::check_vec("state", x.as_slice(), NX)?;
@@ -304,6 +312,67 @@ impl Mpc {
         Ok(self.session.solve(schedule))
     }
 
+    /// As [`Mpc::solve_qp`], but the solver may stop early (status
+    /// [`SolveStatus::TimeLimit`]) once its dual cost exceeds `cutoff` (`+∞` = never), or at
+    /// `deadline`; after a stop on the cutoff, [`Mpc::dual_bound`] proves it. The exact
+    /// search's node solve.
+    pub fn solve_qp_limited(
+        &mut self,
+        t: f64,
+        x: &State,
+        schedule: &Schedule,
+        cutoff: f64,
+        deadline: Option<Instant>,
+    ) -> Result<QpOutcome, InputError> {
+        self.solve_qp_bounded(t, x, schedule, cutoff, deadline, 0.0)
+    }
+
+    /// As [`Mpc::solve_qp_limited`]; with `bound_tol > 0` the solver also stops (status
+    /// [`SolveStatus::TimeLimit`]) once its relative gap and residuals are below
+    /// `bound_tol`, which is all a relaxation needs for a bound by [`Mpc::dual_bound`].
+    pub fn solve_qp_bounded(
+        &mut self,
+        t: f64,
+        x: &State,
+        schedule: &Schedule,
+        cutoff: f64,
+        deadline: Option<Instant>,
+        bound_tol: f64,
+    ) -> Result<QpOutcome, InputError> {
+        self.check(t, x)?;
+        self.prepare(t, x);
+        Ok(self.session.solve_bounded(schedule, cutoff, deadline, bound_tol))
+    }
+
+    /// A proven lower bound (weak duality) on the optimum of the last QP solved in place,
+    /// without mode cost, valid whatever its status; `None` if none is finite. See
+    /// `qp::Session::dual_bound`.
+    pub fn dual_bound(&self) -> Option<f64> {
+        self.session.dual_bound()
+    }
+
+    /// A proven lower bound on the QP of `schedule` at `(t, x)` (without mode cost) from a
+    /// dual vector `y` of any earlier solve ([`Mpc::dual_solution`]), without solving it:
+    /// weak duality holds for every dual vector. `None` on bad input or no finite bound.
+    pub fn dual_bound_for(&mut self, t: f64, x: &State, schedule: &Schedule, y: &[f64]) -> Option<f64> {
+        self.check(t, x).ok()?;
+        self.prepare(t, x);
+        self.session.dual_bound_for(schedule, y)
+    }
+
+    /// The dual iterate of the last QP solved in place (one entry per constraint row).
+    pub fn dual_solution(&self) -> &[f64] {
+        self.session.dual_solution()
+    }
+
+    /// The modes (bit mask `1 << mode`) whose constraints the last in-place solution
+    /// satisfies on every step of `segment`, to `tol`.
+    ///
+    /// An out-of-range segment has no steps and gives all modes.
+    pub fn satisfied_modes(&self, segment: usize, tol: f64) -> u8 {
+        self.session.satisfied_modes(segment, tol)
+    }
+
     /// As [`Mpc::solve_qp`], but with a freshly constructed (and freshly equilibrated)
     /// Clarabel solver: the reference the in-place path is tested and benchmarked against.
     /// Allocates.
@@ -316,6 +385,40 @@ impl Mpc {
     /// One control step with the given schedule (and the fallbacks of the module docs).
     pub fn step(&mut self, t: f64, x: &State, schedule: &Schedule) -> Result<&StepResult, InputError> {
         self.run(t, x, Primary::Given(*schedule))
+    }
+
+    /// One control step with `schedule` whose QP was already solved at `(t, x)` (outcome `o`,
+    /// primal solution `z` of [`Mpc::last_solution`]): no QP, no fallback unless `o` is not
+    /// usable (then as [`Mpc::step`]). The exact search uses it to apply its label without
+    /// solving the label's QP a second time.
+    ///
+    /// # Errors
+    /// As [`Mpc::step`].
+    pub fn step_solved(
+        &mut self,
+        t: f64,
+        x: &State,
+        schedule: &Schedule,
+        o: &QpOutcome,
+        z: &[f64],
+    ) -> Result<&StepResult, InputError> {
+        if !o.status.is_ok() || z.len() != self.best_z.len() {
+            return self.step(t, x, schedule);
+        }
+        let start = Instant::now();
+        self.check(t, x)?;
+        self.prepare(t, x);
+        self.result.iterations = o.iterations;
+        self.result.qp_solves = 0;
+        self.best_z.copy_from_slice(z);
+        self.finish(x, o.status, Some((*schedule, *o, Fallback::None)));
+        self.result.solve_time = start.elapsed().as_secs_f64();
+        Ok(&self.result)
+    }
+
+    /// The primal solution of the last QP solved in place (layout of `qp`).
+    pub fn last_solution(&self) -> &[f64] {
+        self.session.solution()
     }
 
     /// One control step of the sticking-only controller.
