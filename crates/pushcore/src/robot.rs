@@ -175,13 +175,6 @@ impl RobotSettings {
         }
         Ok(())
     }
-
-    /// Parses a JSON object of settings (unknown keys are errors).
-    pub fn from_json(text: &str) -> Result<Self, SettingsError> {
-        let s: Self = serde_json::from_str(text).map_err(|e| SettingsError::Parse(e.to_string()))?;
-        s.validate()?;
-        Ok(s)
-    }
 }
 
 /// What the robot layer did in a step.
@@ -654,8 +647,9 @@ mod tests {
     fn settings_are_checked() {
         let bad = RobotSettings { speed_limit: -1.0, ..Default::default() };
         assert!(bad.validate().is_err());
-        assert!(RobotSettings::from_json(r#"{"speed_lmit": 0.1}"#).is_err());
-        assert!(RobotSettings::from_json(r#"{"speed_limit": 0.3}"#).is_ok());
+        assert!(serde_json::from_str::<RobotSettings>(r#"{"speed_lmit": 0.1}"#).is_err());
+        let ok: RobotSettings = serde_json::from_str(r#"{"speed_limit": 0.3}"#).unwrap();
+        assert!(ok.validate().is_ok());
     }
 }
 
