@@ -55,11 +55,16 @@ WEIGHTS = {
     ),
 }
 
-# Input layout (task brief / SPEC §2): point u = [fn, ft, pdot]; line u = [fn1, fn2, ft1, ft2, pdot].
-LAYOUT = {"point": ((0,), (1,), 2), "line": ((0, 1), (2, 3), 4)}
+# SPEC §11: the disk takes the point pusher's weights.
+WEIGHTS["disk"] = WEIGHTS["point"]
 
-# SPEC §7 sampling of errors in the nominal body frame.
+# Input layout (task brief / SPEC §2): point u = [fn, ft, pdot]; line u = [fn1, fn2, ft1, ft2, pdot];
+# the disk's point pusher u = [fn, ft, phidot].
+LAYOUT = {"point": ((0,), (1,), 2), "line": ((0, 1), (2, 3), 4), "disk": ((0,), (1,), 2)}
+
+# SPEC §7 sampling of errors in the nominal body frame (§11: the disk's e_phi in rad).
 ERROR_STD = np.array([0.03, 0.03, 0.4, 0.025])
+ERROR_STD_OF = {"point": ERROR_STD, "line": ERROR_STD, "disk": np.array([0.03, 0.03, 0.4, 0.55])}
 
 # Tight Clarabel tolerances for the reference (the Rust core uses 1e-10).
 # u0 is weakly determined by the cost (an error du in u0 changes it only by ~R du^2), so a
@@ -82,6 +87,9 @@ def wrap(a):
 
 
 def make_pusher(kind: str):
+    """``"point"``, ``"line"`` (square) or ``"disk"`` (the point pusher on SPEC §11's disk)."""
+    if kind == "disk":
+        return pushpy.PointPusher(slider=pushpy.Slider.disk())
     return pushpy.PointPusher() if kind == "point" else pushpy.LinePusher()
 
 
@@ -177,7 +185,7 @@ def sample_state(rng: np.random.Generator, kind: str, t: float, track=None) -> n
     xn, _ = track.nominal(t, pusher)
     xn = np.asarray(xn)
     while True:
-        e = rng.normal(0.0, ERROR_STD)
+        e = rng.normal(0.0, ERROR_STD_OF[kind])
         c, s = math.cos(xn[2]), math.sin(xn[2])
         x = xn + np.array([c * e[0] - s * e[1], s * e[0] + c * e[1], e[2], e[3]])
         if abs(x[3]) <= pusher.p_max:

@@ -31,6 +31,7 @@ import reference as ref
 
 N_SCIP = 10  # instances per pusher compared with SCIP
 N_ENUM = 2  # instances per pusher compared with brute force
+N_ENUM_OF = {"disk": 20}  # the disk is new (SPEC §11): brute force on 20 instances
 SCIP_REL = 1e-5
 SCIP_RAW_REL = 1e-4  # accuracy of SCIP's own incumbent (outer-approximated cones), see above
 SCIP_TIME_LIMIT = 60.0
@@ -57,11 +58,11 @@ def tie(v: float) -> float:
     return 1e-6 * abs(v) + 1e-9
 
 
-@pytest.mark.parametrize("kind", ["point", "line"])
+@pytest.mark.parametrize("kind", ["point", "line", "disk"])
 def test_exact_search_matches_scip(kind):
-    hyb = pushpy.HybridMpc(pusher=kind, track=pushpy.Track.eight())
+    hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
     rows, problems = [], []
-    for t, x in instances(kind, {"point": 11, "line": 22}[kind], N_SCIP):
+    for t, x in instances(kind, {"point": 11, "line": 22, "disk": 55}[kind], N_SCIP):
         t0 = time.perf_counter()
         label, obj, stats = hyb.solve(t, x)
         t_rust = time.perf_counter() - t0
@@ -110,10 +111,10 @@ def test_exact_search_matches_scip(kind):
     assert not problems, "\n".join(map(str, problems))
 
 
-@pytest.mark.parametrize("kind", ["point", "line"])
+@pytest.mark.parametrize("kind", ["point", "line", "disk"])
 def test_exact_search_matches_enumeration(kind):
-    hyb = pushpy.HybridMpc(pusher=kind, track=pushpy.Track.eight())
-    for t, x in instances(kind, {"point": 33, "line": 44}[kind], N_ENUM):
+    hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
+    for t, x in instances(kind, {"point": 33, "line": 44, "disk": 66}[kind], N_ENUM_OF.get(kind, N_ENUM)):
         label, obj, stats = hyb.solve(t, x)
         t0 = time.perf_counter()
         e_label, e_obj, runner_up = hyb.enumerate(t, x)
@@ -134,7 +135,7 @@ def test_exact_search_matches_enumeration(kind):
 def test_bounds_are_valid_on_a_known_optimum():
     """The derived big-M bounds contain the optimal trajectory of the exact search's label."""
     kind = "point"
-    hyb = pushpy.HybridMpc(pusher=kind, track=pushpy.Track.eight())
+    hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
     for t, x in instances(kind, 55, 4):
         label, obj, _ = hyb.solve(t, x)
         hz = ref.horizon(kind, t, x)

@@ -19,7 +19,7 @@ import pytest
 import pushpy
 import reference as ref
 
-KINDS = ("point", "line")
+KINDS = ("point", "line", "disk")
 N_RANDOM = 50  # uniform t along the track
 N_SWITCH = 12  # t within one horizon before a lobe switch (p* jumps: infeasible schedules)
 OBJ_REL = 1e-6
@@ -64,12 +64,12 @@ def kind(request) -> str:
 
 @pytest.fixture(scope="module")
 def mpc(kind):
-    return pushpy.Mpc(pusher=kind, track=pushpy.Track.eight())
+    return pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
 
 
 @pytest.fixture(scope="module")
 def cases(kind):
-    return make_cases(kind, seed={"point": 1001, "line": 2002}[kind])
+    return make_cases(kind, seed={"point": 1001, "line": 2002, "disk": 5005}[kind])
 
 
 def compare(mpc, kind, cases):
@@ -124,8 +124,8 @@ TIGHT = dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
 def test_solve_qp_matches_cvxpy_at_tight_tolerances(kind, cases):
     """The same comparison with the Rust solver's tolerances at 1e-10 instead of the default
     1e-8: separates formulation differences (there are none) from solver accuracy."""
-    mpc = pushpy.Mpc(pusher=kind, track=pushpy.Track.eight(), **TIGHT)
-    relaxed = make_cases(kind, seed={"point": 3003, "line": 4004}[kind], n_random=20, n_switch=4, relaxed=0.3)
+    mpc = pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), **TIGHT)
+    relaxed = make_cases(kind, seed={"point": 3003, "line": 4004, "disk": 6006}[kind], n_random=20, n_switch=4, relaxed=0.3)
     rows, failures = compare(mpc, kind, cases + relaxed)
     print(f"\n[{kind}] solve_qp (tol 1e-10) vs cvxpy: {summary(rows)}")
     assert not failures, f"{len(failures)} of {len(rows)} disagree:\n" + "\n".join(map(str, failures[:10]))
@@ -140,7 +140,7 @@ def test_schedule_as_int_sequence_is_the_same(kind, mpc, cases):
 
 
 def test_relaxed_segments_match_cvxpy(kind, mpc):
-    cases = make_cases(kind, seed={"point": 3003, "line": 4004}[kind], n_random=20, n_switch=4, relaxed=0.3)
+    cases = make_cases(kind, seed={"point": 3003, "line": 4004, "disk": 6006}[kind], n_random=20, n_switch=4, relaxed=0.3)
     assert any("*" in s for _, _, s in cases)
     rows, failures = compare(mpc, kind, cases)
     print(f"\n[{kind}] relaxed solve_qp vs cvxpy: {summary(rows)}")
@@ -263,7 +263,7 @@ def test_error_hierarchy():
         [0.0, float("inf"), 0.0, 0.0],
         [0.0, 0.0, 0.0],
         [0.0, 0.0, 0.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 0.2],  # pusher off the face
+        [0.0, 0.0, 0.0, 1.2],  # pusher off the face (also off the disk's 1 rad)
     ],
     ids=["nan", "inf", "short", "long", "off-face"],
 )
@@ -272,7 +272,7 @@ def test_bad_state(kind, mpc, x):
         mpc.solve_qp(1.0, x, "00000000")
     with pytest.raises(pushpy.InputError):
         mpc.step(1.0, x, "00000000")
-    hyb = pushpy.HybridMpc(pusher=kind, track=pushpy.Track.eight())
+    hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
     with pytest.raises(pushpy.InputError):
         hyb.solve(1.0, x)
 
@@ -299,8 +299,8 @@ def test_bad_schedule(mpc, schedule):
 @pytest.mark.parametrize("cls", [pushpy.Mpc, pushpy.HybridMpc])
 def test_unknown_setting(kind, cls):
     with pytest.raises(pushpy.SettingsError):
-        cls(pusher=kind, track=pushpy.Track.eight(), max_itr=3)
+        cls(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), max_itr=3)
     with pytest.raises(pushpy.SettingsError):
-        cls(pusher=kind, horizon=30)  # segments no longer sum to the horizon
+        cls(pusher=ref.make_pusher(kind), horizon=30)  # segments no longer sum to the horizon
     with pytest.raises(pushpy.SettingsError):
-        cls(pusher=kind, r=[1.0, 1.0])
+        cls(pusher=ref.make_pusher(kind), r=[1.0, 1.0])

@@ -28,6 +28,8 @@ from pushpy._native import (
     write_mcap,
 )
 
+from pushpy.sliders import make_pusher, make_slider
+
 __version__: str = _native.__version__
 
 __all__ = [
@@ -48,6 +50,8 @@ __all__ = [
     "Track",
     "WeightsError",
     "__version__",
+    "make_pusher",
+    "make_slider",
     "resolve_velocity",
     "write_mcap",
 ]

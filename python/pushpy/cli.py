@@ -116,10 +116,10 @@ def _sweep(args: argparse.Namespace) -> int:
 def _dataset(args: argparse.Namespace) -> int:
     from trainer import dataset as ds
 
-    defaults = ds.DatasetConfig(pusher=args.pusher)
+    defaults = ds.DatasetConfig(pusher=args.pusher, slider=args.slider)
     n_train = args.n_train if args.n_train is not None else (117_630 if args.pusher == "point" else 79_410)
     n_val = args.n_val if args.n_val is not None else (58_815 if args.pusher == "point" else n_train // 2)
-    cfg = ds.DatasetConfig(pusher=args.pusher, n_train=n_train, n_val=n_val, seed=args.seed,
+    cfg = ds.DatasetConfig(pusher=args.pusher, slider=args.slider, n_train=n_train, n_val=n_val, seed=args.seed,
                            shard_size=args.shard_size, symmetry=not args.no_symmetry,
                            radius=defaults.radius, speed=defaults.speed)  # fmt: skip
     executor = "ray" if (args.ray or args.ray_address) else "pool"
@@ -238,6 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     g = sub.add_parser("dataset", help="label states with the exact hybrid MPC (SPEC §7)")
     g.add_argument("--pusher", choices=["point", "line"], default="point")
+    g.add_argument("--slider", choices=["square", "disk"], default="square", help="SPEC §1 / §11")
     g.add_argument("--n-train", type=int, default=None, help="default: the paper's size")
     g.add_argument("--n-val", type=int, default=None, help="default: the paper's size (line: half of n-train)")
     g.add_argument("--seed", type=int, default=0)

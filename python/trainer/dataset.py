@@ -31,6 +31,8 @@ from typing import Any
 import numpy as np
 
 ERROR_STD = (0.03, 0.03, 0.4, 0.025)
+# SPEC §11: the disk's contact angle error, the square's 0.025 m as arc length.
+DISK_ERROR_STD = (0.03, 0.03, 0.4, 0.55)
 FORMAT_VERSION = 1
 COLUMNS = (
     "t",
@@ -45,6 +47,7 @@ class DatasetConfig:
     """What a dataset is a function of."""
 
     pusher: str = "point"
+    slider: str = "square"
     n_train: int = 117_630
     n_val: int = 58_815
     seed: int = 0
@@ -52,8 +55,22 @@ class DatasetConfig:
     symmetry: bool = True
     radius: float = 0.15
     speed: float = 0.05
-    error_std: tuple[float, float, float, float] = ERROR_STD
+    error_std: tuple[float, float, float, float] | None = None
     format_version: int = FORMAT_VERSION
+
+    def __post_init__(self) -> None:
+        if self.slider not in ("square", "disk"):
+            raise ValueError(f"unknown slider {self.slider!r}: use 'square' or 'disk'")
+        if self.slider == "disk" and self.pusher != "point":
+            raise ValueError("the disk takes the point pusher only")
+        if self.error_std is None:
+            # The slider's own sampling (SPEC §7, §11), recorded resolved in the manifest.
+            object.__setattr__(self, "error_std", DISK_ERROR_STD if self.slider == "disk" else ERROR_STD)
+
+    def make_pusher(self) -> Any:
+        import pushpy
+
+        return pushpy.make_pusher(self.pusher, self.slider)
 
     def shards(self, split: str) -> int:
         n = self.n_train if split == "train" else self.n_val
@@ -76,7 +93,7 @@ def sample_states(cfg: DatasetConfig, split: str, index: int) -> tuple[np.ndarra
     """Times and world states of one shard (deterministic in ``(seed, split, index)``)."""
     import pushpy
 
-    pusher = pushpy.PointPusher() if cfg.pusher == "point" else pushpy.LinePusher()
+    pusher = cfg.make_pusher()
     track = pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed)
     n = cfg.shard_count(split, index)
     rng = np.random.default_rng([cfg.seed, 0 if split == "train" else 1, index])
@@ -109,15 +126,15 @@ def label_shard(cfg: DatasetConfig, split: str, index: int, search: str = "defau
     import pushpy
 
     start = time.perf_counter()
-    key = (cfg.pusher, cfg.radius, cfg.speed, search)
+    key = (cfg.pusher, cfg.slider, cfg.radius, cfg.speed, search)
     if key not in _HYBRID:
         track = pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed)
-        _HYBRID[key] = pushpy.HybridMpc(pusher=cfg.pusher, track=track, search=search)
+        _HYBRID[key] = pushpy.HybridMpc(pusher=cfg.make_pusher(), track=track, search=search)
     hybrid = _HYBRID[key]
     ts, xs = sample_states(cfg, split, index)
     out = hybrid.label_batch(ts, xs)
     feats, mirrored = hybrid.features(ts, xs, symmetry=cfg.symmetry)
-    xs_star, _ = pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed).nominal(ts, cfg.pusher)
+    xs_star, _ = pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed).nominal(ts, cfg.make_pusher())
     ew = xs - xs_star
     ew[:, 2] = np.angle(np.exp(1j * ew[:, 2]))
     cols = {

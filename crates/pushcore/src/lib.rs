@@ -24,7 +24,7 @@ pub mod sim;
 pub mod trajectory;
 
 pub use error::{Error, InputError, Result, SettingsError};
-pub use geometry::{LimitSurface, Slider, SliderParams};
+pub use geometry::{Frame, LimitSurface, Located, Shape, Slider, SliderParams};
 pub use model::{Mode, Model, PusherKind, PusherParams, State};
 pub use mpc::{Fallback, Mpc, MpcSettings, QpOutcome, Schedule, SolveStatus, StepResult};
 pub use nalgebra;

@@ -22,6 +22,7 @@
 //! sees a half-written `.mcap`; on any error the temporary file is removed.
 
 use crate::error::{Error, InputError};
+use crate::geometry::Shape;
 use crate::model::{wrap_angle, Model};
 use crate::sim::Trace;
 use crate::trajectory::Track;
@@ -188,8 +189,10 @@ fn write_to<W: Write + Seek>(
         rate: Num(meta.rate),
         plant: &meta.plant,
         pusher: model.kind().name(),
+        shape: p.shape.name(),
         a: Num(p.a),
         b: Num(p.b),
+        radius: Num(p.radius),
         line_width: Num(model.pusher().line_width),
         rows: n,
         push_rows: &tr.push_rows,
@@ -299,17 +302,31 @@ fn path_update(tr: &Trace, track: &Track, t0: f64) -> SceneUpdate {
     SceneUpdate { deletions: Empty, entities: vec![e] }
 }
 
-/// The slider box and a small sphere per pusher contact (at its offset along the face,
-/// the pusher frame's `y`), frame-locked and without expiry.
+/// The slider (a box, or a disk's outline as a closed line) and a small sphere per pusher
+/// contact (at its offset along the face, the pusher frame's `y`), frame-locked and without
+/// expiry.
 fn body_update(model: &Model, t: f64) -> SceneUpdate {
     let p = model.slider().params();
     let h = 0.02;
     let mut slider = Entity::new(t, "slider", "slider");
-    slider.cubes.push(Solid {
-        pose: Pose { position: Vec3::new(0.0, 0.0, 0.5 * h), orientation: Quat::IDENTITY },
-        size: Vec3::new(p.a, p.b, h),
-        color: Color { r: 0.2, g: 0.5, b: 0.9, a: 0.6 },
-    });
+    let color = Color { r: 0.2, g: 0.5, b: 0.9, a: 0.6 };
+    match p.shape {
+        Shape::Rectangle => slider.cubes.push(Solid {
+            pose: Pose { position: Vec3::new(0.0, 0.0, 0.5 * h), orientation: Quat::IDENTITY },
+            size: Vec3::new(p.a, p.b, h),
+            color,
+        }),
+        Shape::Disk => slider.lines.push(Line {
+            kind: 1, // LINE_LOOP
+            pose: Pose::IDENTITY,
+            thickness: 0.003,
+            scale_invariant: false,
+            points: model.slider().outline(64).into_iter().map(|q| Vec3::new(q[0], q[1], h)).collect(),
+            color,
+            colors: Empty,
+            indices: Empty,
+        }),
+    }
     let mut pusher = Entity::new(t, "pusher", "pusher");
     let d = 0.01;
     for c in 0..model.n_contacts() {
@@ -541,8 +558,10 @@ struct RunInfo<'a> {
     rate: Num,
     plant: &'a str,
     pusher: &'static str,
+    shape: &'static str,
     a: Num,
     b: Num,
+    radius: Num,
     line_width: Num,
     rows: usize,
     push_rows: &'a [usize],
@@ -559,8 +578,10 @@ impl RunInfo<'_> {
             ("rate", self.rate.0.to_string()),
             ("plant", self.plant.to_string()),
             ("pusher", self.pusher.to_string()),
+            ("shape", self.shape.to_string()),
             ("a", self.a.0.to_string()),
             ("b", self.b.0.to_string()),
+            ("radius", self.radius.0.to_string()),
             ("line_width", self.line_width.0.to_string()),
             ("rows", self.rows.to_string()),
             ("push_rows", rows.join(",")),
@@ -744,7 +765,9 @@ pub const STEP_METRICS_SCHEMA: &str = concat!(
 pub const RUN_INFO_SCHEMA: &str = concat!(
     r#"{"title":"pushpy.RunInfo","type":"object","properties":{"version":{"type":"string"},"controller":{"type":"string"},"#,
     r#""scenario":{"type":"string"},"rate":{"type":"number","description":"[Hz]"},"plant":{"type":"string"},"pusher":{"type":"string"},"#,
+    r#""shape":{"type":"string","enum":["rectangle","disk"]},"#,
     r#""a":{"type":"number","description":"[m]"},"b":{"type":"number","description":"[m]"},"#,
+    r#""radius":{"type":"number","description":"[m]"},"#,
     r#""line_width":{"type":"number","description":"[m]"},"rows":{"type":"integer","minimum":0},"#,
     r#""push_rows":{"type":"array","items":{"type":"integer","minimum":0}}}}"#
 );

@@ -51,6 +51,7 @@
 //! (ramped the same way). Nothing here allocates after construction.
 
 use crate::error::{Error, SettingsError};
+use crate::geometry::Shape;
 use crate::model::{wrap_angle, Model, PusherKind, State};
 use crate::sim::{ControlOutput, Controller};
 use crate::trajectory::{nominal, Track};
@@ -233,13 +234,15 @@ pub fn contact_estimate(
     slider: &Vector3<f64>,
     pusher: &Vector3<f64>,
 ) -> ContactEstimate {
-    let ha = 0.5 * model.slider().params().a;
     let (s, c) = slider[2].sin_cos();
     let (dx, dy) = (pusher[0] - slider[0], pusher[1] - slider[1]);
     let q = [c * dx + s * dy, -s * dx + c * dy];
+    let loc = model.slider().locate_inflated(q, tip_radius);
     let (misalignment, mut gap) = match model.kind() {
-        PusherKind::Point => (0.0, -ha - tip_radius - q[0]),
+        PusherKind::Point => (0.0, loc.gap),
         PusherKind::Line => {
+            // Flat faces only (the model refuses a line pusher on a curved slider).
+            let ha = 0.5 * model.slider().params().a;
             let rel = wrap_angle(pusher[2] - slider[2]);
             let (sr, _) = rel.sin_cos();
             let mut g = f64::INFINITY;
@@ -254,7 +257,7 @@ pub fn contact_estimate(
     if !gap.is_finite() {
         gap = f64::INFINITY;
     }
-    ContactEstimate { q, p: q[1], gap, misalignment }
+    ContactEstimate { q, p: loc.s, gap, misalignment }
 }
 
 /// One step's result.
@@ -360,11 +363,13 @@ impl Robot {
     /// One step from a state `x = [x, y, θ, p]`: the pusher is taken to touch the face at
     /// `p` (gap 0, bar flush). An off-face `p` gives an approach, a non-finite one a hold.
     pub fn step_state(&mut self, t: f64, x: &State) -> RobotOutput {
-        let ha = 0.5 * self.model.slider().params().a;
         let slider = Vector3::new(x[0], x[1], x[2]);
         let (s, c) = x[2].sin_cos();
-        let bx = -ha - self.settings.tip_radius;
-        let pusher = Vector3::new(x[0] + c * bx - s * x[3], x[1] + s * bx + c * x[3], x[2]);
+        // The tip's centre: the boundary point moved out along -n by the tip radius.
+        let fr = self.model.slider().frame(x[3]);
+        let tip = self.settings.tip_radius;
+        let b = [fr.r[0] - fr.n[0] * tip, fr.r[1] - fr.n[1] * tip];
+        let pusher = Vector3::new(x[0] + c * b[0] - s * b[1], x[1] + s * b[0] + c * b[1], x[2]);
         self.step(t, &slider, &pusher)
     }
 
@@ -381,7 +386,7 @@ impl Robot {
         self.bad_count = 0;
         let est = contact_estimate(&self.model, self.settings.tip_radius, slider, pusher);
         let pm = self.model.p_max();
-        let on_face = est.p.abs() <= pm + self.settings.face_tolerance;
+        let on_face = est.p.abs() <= pm + self.face_tolerance_s();
         let aligned = est.misalignment.abs() <= self.settings.max_misalignment;
         // A gap below -release_gap is no contact but a pusher inside or behind the slider.
         let near = est.gap <= self.settings.contact_gap && est.gap >= -self.settings.release_gap;
@@ -434,8 +439,17 @@ impl Robot {
         self.finish(target, Phase::Approach, x, Some(est), None, false, start)
     }
 
+    /// `face_tolerance` in units of the contact coordinate (an arc length on the disk).
+    fn face_tolerance_s(&self) -> f64 {
+        let dr = self.model.slider().frame(0.0).dr;
+        self.settings.face_tolerance / dr[0].hypot(dr[1])
+    }
+
     /// The approach command (module docs), world frame.
     fn approach(&self, t: f64, slider: &Vector3<f64>, est: &ContactEstimate) -> Vector3<f64> {
+        if self.model.slider().shape() == Shape::Disk {
+            return self.approach_disk(t, slider, est);
+        }
         let st = &self.settings;
         let prm = self.slider_dims();
         let (ha, hb) = (0.5 * prm.0, 0.5 * prm.1);
@@ -488,6 +502,48 @@ impl Robot {
             PusherKind::Line => -st.approach_gain * est.misalignment,
         };
         Vector3::new(c * vb[0] - s * vb[1], s * vb[0] + c * vb[1], omega)
+    }
+
+    /// The disk's approach (module docs): out to the stand-off circle, around it to the
+    /// target angle the short way, then straight in along the normal.
+    fn approach_disk(&self, t: f64, slider: &Vector3<f64>, est: &ContactEstimate) -> Vector3<f64> {
+        let st = &self.settings;
+        let (xs, _) = nominal(&self.model, &self.track, t);
+        let pm = self.model.p_max();
+        let phi_t = xs[3].clamp(-0.8 * pm, 0.8 * pm);
+        let q = est.q;
+        let rho = q[0].hypot(q[1]);
+        let phi = est.p;
+        let rho_c = self.model.slider().params().radius + st.tip_radius;
+        let rho_pre = rho_c + st.standoff;
+        let dphi = wrap_angle(phi_t - phi);
+        let (sn, cs) = phi.sin_cos();
+        let (n, d) = ([cs, -sn], [sn, cs]);
+        let cap = |v: [f64; 2], vmax: f64| {
+            let m = v[0].hypot(v[1]);
+            if m > vmax {
+                [v[0] * vmax / m, v[1] * vmax / m]
+            } else {
+                v
+            }
+        };
+        let lateral = rho * dphi;
+        let vb = if lateral.abs() <= 2e-3 && rho <= rho_pre + 2e-3 {
+            // Final approach: in along n, the angle corrected along d.
+            let vt = (st.approach_gain * lateral).clamp(-st.approach_speed_final, st.approach_speed_final);
+            [st.approach_speed_final * n[0] + vt * d[0], st.approach_speed_final * n[1] + vt * d[1]]
+        } else {
+            // Radially to the stand-off circle (outward, -n) and around it (along d).
+            let out = rho_pre - rho;
+            let around = if out > 1e-3 && lateral.abs() > 2e-3 { 0.0 } else { lateral };
+            let v = [
+                st.approach_gain * (-out * n[0] + around * d[0]),
+                st.approach_gain * (-out * n[1] + around * d[1]),
+            ];
+            cap(v, st.approach_speed)
+        };
+        let (s, c) = slider[2].sin_cos();
+        Vector3::new(c * vb[0] - s * vb[1], s * vb[0] + c * vb[1], 0.0)
     }
 
     fn slider_dims(&self) -> (f64, f64) {

@@ -489,10 +489,13 @@ pub fn start_poses(model: &Model, track: &Track, settings: &SimSettings) -> (Vec
     let (xs, _) = nominal(model, track, 0.0);
     let o = settings.start_offset;
     let x0 = State::new(xs[0] + o[0], xs[1] + o[1], xs[2] + o[2], xs[3] + o[3]);
-    let bx = -0.5 * model.slider().params().a - settings.pusher_start_gap;
+    // The boundary point at s, moved out along -n by the gap.
+    let fr = model.slider().frame(x0[3]);
+    let gap = settings.pusher_start_gap;
+    let b = [fr.r[0] - fr.n[0] * gap, fr.r[1] - fr.n[1] * gap];
     let (s, c) = x0[2].sin_cos();
     let slider = Vector3::new(x0[0], x0[1], x0[2]);
-    let pusher = Vector3::new(x0[0] + c * bx - s * x0[3], x0[1] + s * bx + c * x0[3], x0[2]);
+    let pusher = Vector3::new(x0[0] + c * b[0] - s * b[1], x0[1] + s * b[0] + c * b[1], x0[2]);
     (slider, pusher)
 }
 
@@ -524,6 +527,13 @@ impl Sim {
             return Err(SettingsError::Other {
                 name: "sim.plant.pusher.kind",
                 reason: "must match the controller's pusher",
+            }
+            .into());
+        }
+        if settings.plant.slider.shape != model.slider().shape() {
+            return Err(SettingsError::Other {
+                name: "sim.plant.slider.shape",
+                reason: "must match the controller's slider shape (its contact coordinate differs)",
             }
             .into());
         }

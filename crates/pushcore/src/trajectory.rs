@@ -395,7 +395,12 @@ fn circle_point(radius: f64, speed: f64, phi: f64, ccw: bool) -> TrackPoint {
 pub fn nominal(model: &Model, track: &Track, t: f64) -> (State, Input) {
     let tp = track.point(t);
     let (p, u) = model.nominal_input(tp.speed, tp.curvature, tp.curvature_rate);
-    (State::new(tp.pose[0], tp.pose[1], tp.pose[2], p), u)
+    let mut theta = tp.pose[2];
+    if model.slider().curved() {
+        // The disk's nominal slides sideways at β from its body x (SPEC §11).
+        theta = wrap_angle(theta + model.nominal_heading_offset(tp.speed, tp.curvature));
+    }
+    (State::new(tp.pose[0], tp.pose[1], theta, p), u)
 }
 
 #[cfg(test)]
@@ -420,8 +425,7 @@ mod tests {
         let track = Track::paper();
         let period = track.period().unwrap();
         assert_relative_eq!(period, 37.699_111_843, epsilon = 1e-8);
-        for kind in [PusherKind::Point, PusherKind::Line] {
-            let m = Model::paper(kind);
+        for m in [Model::paper(PusherKind::Point), Model::paper(PusherKind::Line), Model::disk()] {
             for k in 1..40 {
                 let t = period * k as f64 / 40.0 + 1e-3;
                 check_derivative(&m, &track, t);

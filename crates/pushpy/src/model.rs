@@ -8,7 +8,8 @@ use pushcore::{Model, PusherKind, PusherParams, Slider, SliderParams};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-/// A rectangular slider and its limit surface.
+/// A slider (a rectangle, by default the paper's 0.09 m square, or a disk) and its limit
+/// surface.
 #[pyclass(name = "Slider", module = "pushpy", frozen)]
 #[derive(Clone)]
 pub struct PySlider {
@@ -22,6 +23,66 @@ impl PySlider {
     fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let params: SliderParams = settings_from_kwargs(kwargs)?;
         Ok(Self { inner: Slider::new(params).map_err(|e| settings_err(e.to_string()))? })
+    }
+
+    /// The paper's disk of experiment A (SPEC §11): `radius` 0.045 m; other keywords as for
+    /// `Slider(...)` (mass, gravity, mu_g, pressure_scale).
+    #[staticmethod]
+    #[pyo3(signature = (radius = 0.045, **kwargs))]
+    fn disk(radius: f64, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let mut params: SliderParams = settings_from_kwargs(kwargs)?;
+        if kwargs.is_some_and(|k| k.contains("shape").unwrap_or(false)) {
+            return Err(settings_err("Slider.disk() sets the shape itself"));
+        }
+        params.shape = pushcore::Shape::Disk;
+        params.radius = radius;
+        Ok(Self { inner: Slider::new(params).map_err(|e| settings_err(e.to_string()))? })
+    }
+
+    /// The paper's square (SPEC §1), `side` 0.09 m.
+    #[staticmethod]
+    #[pyo3(signature = (side = 0.09, **kwargs))]
+    fn square(side: f64, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let mut params: SliderParams = settings_from_kwargs(kwargs)?;
+        params.shape = pushcore::Shape::Rectangle;
+        params.a = side;
+        params.b = side;
+        Ok(Self { inner: Slider::new(params).map_err(|e| settings_err(e.to_string()))? })
+    }
+
+    /// `"rectangle"` or `"disk"`.
+    #[getter]
+    fn shape(&self) -> &'static str {
+        self.inner.shape().name()
+    }
+
+    /// Largest `|s|` of the contact coordinate (`b/2` in m, or the disk's 1.0 rad).
+    #[getter]
+    fn s_max(&self) -> f64 {
+        self.inner.s_max()
+    }
+
+    /// Sampling standard deviation of the contact coordinate's error (SPEC §7, §11).
+    #[getter]
+    fn contact_error_std(&self) -> f64 {
+        self.inner.contact_error_std()
+    }
+
+    /// The contact frame at contact coordinate `s`: a dict of `r`, `n`, `d` (body frame).
+    fn frame<'py>(&self, py: Python<'py>, s: f64) -> PyResult<Bound<'py, PyDict>> {
+        let f = self.inner.frame(s);
+        let d = PyDict::new(py);
+        d.set_item("r", f.r.to_vec())?;
+        d.set_item("n", f.n.to_vec())?;
+        d.set_item("d", f.d.to_vec())?;
+        Ok(d)
+    }
+
+    /// The outline as an `(n, 2)` array of body-frame points (a rectangle's 4 corners).
+    #[pyo3(signature = (n = 64))]
+    fn outline<'py>(&self, py: Python<'py>, n: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let pts: Vec<Vec<f64>> = self.inner.outline(n).iter().map(|p| p.to_vec()).collect();
+        PyArray2::from_vec2(py, &pts).map_err(|e| input_err(e.to_string()))
     }
 
     #[getter]
@@ -47,7 +108,10 @@ impl PySlider {
     }
     fn __repr__(&self) -> String {
         let p = self.inner.params();
-        format!("Slider(a={}, b={}, mass={}, mu_g={})", p.a, p.b, p.mass, p.mu_g)
+        match p.shape {
+            pushcore::Shape::Rectangle => format!("Slider(a={}, b={}, mass={}, mu_g={})", p.a, p.b, p.mass, p.mu_g),
+            pushcore::Shape::Disk => format!("Slider.disk(radius={}, mass={}, mu_g={})", p.radius, p.mass, p.mu_g),
+        }
     }
 }
 

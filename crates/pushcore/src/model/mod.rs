@@ -1,19 +1,22 @@
 //! Quasi-static pusher-slider model (SPEC §2-3).
 //!
-//! Body frame: origin at the slider's centre, x from the pushed face (`x = -a/2`) towards
-//! the centre; face normal `n = (1, 0)`, tangent `d = (0, 1)`.
+//! Body frame: origin at the slider's centre. The slider's outline is seen only through the
+//! contact frames of `geometry.rs`: at contact coordinate `s` the boundary point `r(s)`, the
+//! inward normal `n(s)` and the tangent `d(s)` (rectangle: `r = (-a/2, p)`, `n = (1, 0)`,
+//! `d = (0, 1)`, `s = p`; disk: `s = φ`, SPEC §11).
 //!
-//! State `x = [x, y, θ, p]` (slider pose in the world, pusher coordinate `p` along the face).
-//! Contacts `c` sit at `r_c = (-a/2, p + o_c)`: `o = [0]` for the point pusher and
-//! `o = [-d_w/2, +d_w/2]` for the line pusher. Input
-//! `u = [f_n1 .. f_nC, f_t1 .. f_tC, ṗ]` (point: `[f_n, f_t, ṗ]`; line:
+//! State `x = [x, y, θ, s]` (slider pose in the world, the contact coordinate; `p` on the
+//! rectangle). Contacts `c` sit at `r_c = r(s + o_c)`: `o = [0]` for the point pusher and
+//! `o = [-d_w/2, +d_w/2]` for the line pusher (flat faces only). Input
+//! `u = [f_n1 .. f_nC, f_t1 .. f_tC, ṡ]` (point: `[f_n, f_t, ṗ]`; line:
 //! `[f_n1, f_n2, f_t1, f_t2, ṗ]`).
 //!
 //! ```text
-//! w = Σ_c J_cᵀ (n f_nc + d f_tc) = Σ_c [f_nc, f_tc, -(p + o_c) f_nc - (a/2) f_tc]
+//! F_c = n_c f_nc + d_c f_tc,    w = Σ_c [F_c ; r_c × F_c]
+//!     (rectangle: Σ_c [f_nc, f_tc, -(p + o_c) f_nc - (a/2) f_tc]; disk: [F ; -r f_t])
 //! t = A w                      (ellipsoidal limit surface, geometry.rs)
-//! ẋ = f(x, u) = [R(θ) t_xy ; t_ω ; ṗ]
-//! v_pusher = R(θ) [t_xy + t_ω (-r_y, r_x) + ṗ d]   at r = (-a/2, p), turning at t_ω
+//! ẋ = f(x, u) = [R(θ) t_xy ; t_ω ; ṡ]
+//! v_pusher = R(θ) [t_xy + t_ω (-r_y, r_x) + ṡ dr/ds]   at r = r(s), turning at t_ω
 //! ```
 //!
 //! Contact modes (SPEC §3), on top of `f_nc >= 0`, `|f_tc| <= mu_p f_nc`:
@@ -21,7 +24,7 @@
 //! `ṗ <= 0, f_tc = -mu_p f_nc`. Both contacts of the line pusher share one mode.
 
 use crate::error::{InputError, SettingsError};
-use crate::geometry::{friction, positive, LimitSurface, Slider, SliderParams};
+use crate::geometry::{friction, positive, Frame, LimitSurface, Slider, SliderParams};
 use nalgebra::{Matrix4, SMatrix, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
@@ -147,6 +150,12 @@ impl Model {
         friction("pusher.mu_p", pusher.mu_p)?;
         let offsets = match pusher.kind {
             PusherKind::Point => [0.0, 0.0],
+            PusherKind::Line if !slider.has_flat_face() => {
+                return Err(SettingsError::Other {
+                    name: "pusher.kind",
+                    reason: "the line pusher needs a flat face; a disk takes the point pusher",
+                });
+            }
             PusherKind::Line => {
                 positive("pusher.line_width", pusher.line_width)?;
                 if pusher.line_width >= slider.params().b {
@@ -166,6 +175,11 @@ impl Model {
     pub fn paper(kind: PusherKind) -> Self {
         Self::new(SliderParams::default(), PusherParams { kind, ..Default::default() })
             .expect("paper parameters are valid")
+    }
+
+    /// The paper's disk with the point pusher (SPEC §11).
+    pub fn disk() -> Self {
+        Self::new(SliderParams::disk(), PusherParams::default()).expect("the paper's disk is valid")
     }
 
     /// The slider.
@@ -213,13 +227,18 @@ impl Model {
         self.offsets[c]
     }
 
-    /// Largest `|p|` that keeps every contact on the face: `b/2` (point), `(b - d_w)/2` (line).
+    /// Largest `|s|` that keeps every contact on the pushable boundary: `b/2` (point on a
+    /// rectangle), `(b - d_w)/2` (line), 1 rad (disk).
     pub fn p_max(&self) -> f64 {
-        let b = self.slider.params().b;
         match self.kind() {
-            PusherKind::Point => 0.5 * b,
-            PusherKind::Line => 0.5 * (b - self.pusher.line_width),
+            PusherKind::Point => self.slider.s_max(),
+            PusherKind::Line => 0.5 * (self.slider.params().b - self.pusher.line_width),
         }
+    }
+
+    /// The contact frame of contact `c` at contact coordinate `s`.
+    pub fn contact_frame(&self, s: f64, c: usize) -> Frame {
+        self.slider.frame(s + self.offsets[c])
     }
 
     /// The limit surface.
@@ -227,19 +246,16 @@ impl Model {
         self.slider.limit_surface()
     }
 
-    fn half_a(&self) -> f64 {
-        0.5 * self.slider.params().a
-    }
-
     /// The wrench `w` applied to the slider, in the body frame.
     pub fn wrench(&self, p: f64, u: &[f64]) -> Vector3<f64> {
-        let ha = self.half_a();
         let mut w = Vector3::zeros();
         for c in 0..self.n_contacts() {
             let (fnc, ftc) = (u[self.fn_index(c)], u[self.ft_index(c)]);
-            w[0] += fnc;
-            w[1] += ftc;
-            w[2] += -(p + self.offsets[c]) * fnc - ha * ftc;
+            let fr = self.contact_frame(p, c);
+            let f = [fr.n[0] * fnc + fr.d[0] * ftc, fr.n[1] * fnc + fr.d[1] * ftc];
+            w[0] += f[0];
+            w[1] += f[1];
+            w[2] += fr.r[0] * f[1] - fr.r[1] * f[0];
         }
         w
     }
@@ -266,49 +282,75 @@ impl Model {
         let mut ja = JacX::zeros();
         ja[(0, 2)] = -s * t[0] - c * t[1];
         ja[(1, 2)] = c * t[0] - s * t[1];
-        let sum_fn: f64 = (0..self.n_contacts()).map(|k| u[self.fn_index(k)]).sum();
-        ja[(2, 3)] = -ls.a33 * sum_fn;
+        // ∂w/∂s = Σ_c [F'_c ; r'_c × F_c + r_c × F'_c], F' = n' f_n + d' f_t.
+        let mut dw = [0.0; 3];
         let mut jb = JacU::zeros();
-        let ha = self.half_a();
         for k in 0..self.n_contacts() {
             let (i_n, i_t) = (self.fn_index(k), self.ft_index(k));
-            // ∂t/∂f_n = A [1, 0, -(p + o)], ∂t/∂f_t = A [0, 1, -a/2]
-            jb[(0, i_n)] = c * ls.a11;
-            jb[(1, i_n)] = s * ls.a11;
-            jb[(2, i_n)] = -ls.a33 * (x[3] + self.offsets[k]);
-            jb[(0, i_t)] = -s * ls.a11;
-            jb[(1, i_t)] = c * ls.a11;
-            jb[(2, i_t)] = -ls.a33 * ha;
+            let (fnc, ftc) = (u[i_n], u[i_t]);
+            let fr = self.contact_frame(x[3], k);
+            let f = [fr.n[0] * fnc + fr.d[0] * ftc, fr.n[1] * fnc + fr.d[1] * ftc];
+            let df = [fr.dn[0] * fnc + fr.dd[0] * ftc, fr.dn[1] * fnc + fr.dd[1] * ftc];
+            dw[0] += df[0];
+            dw[1] += df[1];
+            dw[2] += (fr.dr[0] * f[1] - fr.dr[1] * f[0]) + (fr.r[0] * df[1] - fr.r[1] * df[0]);
+            // ∂t/∂f_n = A [n ; r × n], ∂t/∂f_t = A [d ; r × d]
+            for (col, v) in [(i_n, fr.n), (i_t, fr.d)] {
+                let b = [ls.a11 * v[0], ls.a11 * v[1]];
+                jb[(0, col)] = c * b[0] - s * b[1];
+                jb[(1, col)] = s * b[0] + c * b[1];
+                jb[(2, col)] = ls.a33 * (fr.r[0] * v[1] - fr.r[1] * v[0]);
+            }
         }
+        if self.slider.curved() {
+            let b = [ls.a11 * dw[0], ls.a11 * dw[1]];
+            ja[(0, 3)] = c * b[0] - s * b[1];
+            ja[(1, 3)] = s * b[0] + c * b[1];
+        }
+        ja[(2, 3)] = ls.a33 * dw[2];
         jb[(3, self.pdot_index())] = 1.0;
         (ja, jb)
     }
 
     /// The pusher velocity `[v_x, v_y, ω]` in the world frame implied by `(x, u)`, at the
-    /// pusher's reference point `r = (-a/2, p)`; `ω = t_ω` is the rate at which a line
-    /// pusher's bar turns (a point pusher ignores it).
+    /// pusher's reference point `r(s)`; `ω = t_ω` is the rate at which a line pusher's bar
+    /// turns (a point pusher ignores it).
     pub fn pusher_velocity(&self, x: &State, u: &[f64]) -> Vector3<f64> {
         let t = self.twist(x[3], u);
-        let (rx, ry) = (-self.half_a(), x[3]);
-        let vb = (t[0] - t[2] * ry, t[1] + t[2] * rx + u[self.pdot_index()]);
+        let fr = self.slider.frame(x[3]);
+        let (rx, ry) = (fr.r[0], fr.r[1]);
+        let sd = u[self.pdot_index()];
+        let vb = (t[0] - t[2] * ry + sd * fr.dr[0], t[1] + t[2] * rx + sd * fr.dr[1]);
         let (s, c) = x[2].sin_cos();
         Vector3::new(c * vb.0 - s * vb.1, s * vb.0 + c * vb.1, t[2])
     }
 
-    /// The nominal sticking input (SPEC §4) for forward speed `vx` along a path of curvature
-    /// `kappa` changing at `dkappa_dt`: `f_t = 0`, body twist `(vx, 0, vx kappa)`.
-    /// Returns `(p*, u*)`. Point pusher: `p* = -(A_11/A_33) kappa` (`= -c²/R` on a circle) and
-    /// `u*[ṗ] = dp*/dt`, which is zero on constant-curvature tracks; line pusher: `p* = 0`.
+    /// The slider's heading relative to the path tangent on the nominal (SPEC §11: `-β` on
+    /// the disk, 0 on the rectangle).
+    pub fn nominal_heading_offset(&self, vx: f64, kappa: f64) -> f64 {
+        match self.kind() {
+            PusherKind::Point => self.slider.point_nominal(vx, kappa, 0.0).4,
+            PusherKind::Line => 0.0,
+        }
+    }
+
+    /// The nominal sticking input (SPEC §4, §11) for forward speed `vx` along a path of
+    /// curvature `kappa` changing at `dkappa_dt`. Returns `(s*, u*)`. Point pusher on a
+    /// rectangle: `f_t = 0`, body twist `(vx, 0, vx kappa)`, `p* = -(A_11/A_33) kappa`
+    /// (`= -c²/R` on a circle) and `u*[ṗ] = dp*/dt`, zero on constant-curvature tracks; on a
+    /// disk `φ* = 0` and the moment comes from `f_t*` ([`Slider::point_nominal`]). Line pusher:
+    /// `p* = 0`.
     pub fn nominal_input(&self, vx: f64, kappa: f64, dkappa_dt: f64) -> (f64, Input) {
         let ls = self.ls();
         let mut u = [0.0; MAX_NU];
         let fn_total = vx / ls.a11;
-        let ratio = ls.a11 / ls.a33;
         let p = match self.kind() {
             PusherKind::Point => {
-                u[0] = fn_total;
-                u[self.pdot_index()] = -ratio * dkappa_dt;
-                -ratio * kappa
+                let (p, fnn, ft, pd, _) = self.slider.point_nominal(vx, kappa, dkappa_dt);
+                u[0] = fnn;
+                u[1] = ft;
+                u[self.pdot_index()] = pd;
+                p
             }
             PusherKind::Line => {
                 let diff = 2.0 * vx * kappa / (ls.a33 * self.pusher.line_width);
@@ -409,6 +451,65 @@ mod tests {
             let (fa, fb) = fd_jacobians(&m, &x, &u);
             prop_assert!((ja - fa).amax() < 1e-6 * (1.0 + fa.amax()), "A: {ja} vs {fa}");
             prop_assert!((jb - fb).amax() < 1e-6 * (1.0 + fb.amax()), "B: {jb} vs {fb}");
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn disk_jacobians_match_central_differences(
+            x in prop::array::uniform4(-1.0f64..1.0),
+            u in prop::array::uniform5(-1.0f64..1.0),
+        ) {
+            let m = Model::disk();
+            let x = State::from(x);
+            let (ja, jb) = m.jacobians(&x, &u);
+            let (fa, fb) = fd_jacobians(&m, &x, &u);
+            prop_assert!((ja - fa).amax() < 1e-6 * (1.0 + fa.amax()), "A: {ja} vs {fa}");
+            prop_assert!((jb - fb).amax() < 1e-6 * (1.0 + fb.amax()), "B: {jb} vs {fb}");
+        }
+
+        #[test]
+        fn disk_motion_depends_on_theta_minus_phi_only(
+            x in prop::array::uniform4(-1.0f64..1.0),
+            u in prop::array::uniform3(-1.0f64..1.0),
+            delta in -1.0f64..1.0,
+        ) {
+            // SPEC §11: (θ + δ, φ + δ) is the same physical configuration.
+            let m = Model::disk();
+            let x = State::from(x);
+            let xd = x + Vector4::new(0.0, 0.0, delta, delta);
+            let (f, fd) = (m.f(&x, &u), m.f(&xd, &u));
+            prop_assert!((f - fd).rows(0, 3).amax() < 1e-12, "{f} vs {fd}");
+            let (v, vd) = (m.pusher_velocity(&x, &u), m.pusher_velocity(&xd, &u));
+            prop_assert!((v - vd).amax() < 1e-12, "{v} vs {vd}");
+        }
+    }
+
+    #[test]
+    fn disk_wrench_matches_spec() {
+        let m = Model::disk();
+        let (phi, fnn, ft) = (0.3f64, 0.7, -0.2);
+        let w = m.wrench(phi, &[fnn, ft, 0.0]);
+        let (n, d) = ([phi.cos(), -phi.sin()], [phi.sin(), phi.cos()]);
+        assert_relative_eq!(w, Vector3::new(n[0] * fnn + d[0] * ft, n[1] * fnn + d[1] * ft, -0.045 * ft), epsilon = 1e-15);
+        assert!(Model::new(SliderParams::disk(), PusherParams { kind: PusherKind::Line, ..Default::default() }).is_err());
+        assert_eq!(m.p_max(), 1.0);
+    }
+
+    #[test]
+    fn disk_nominal_produces_the_twist() {
+        let m = Model::disk();
+        for w in [0.05 / 0.15, -0.05 / 0.15, 0.0] {
+            let (p, u) = m.nominal_input(0.05, w / 0.05, 0.0);
+            assert_eq!(p, 0.0);
+            let t = m.twist(p, &u);
+            let beta = -m.nominal_heading_offset(0.05, w / 0.05);
+            assert_relative_eq!(t, Vector3::new(0.05 * beta.cos(), 0.05 * beta.sin(), w), epsilon = 1e-12);
+            assert!(m.mode_violation(&u, Some(Mode::Stick)) <= 0.0);
+            if w != 0.0 {
+                assert_relative_eq!((u[1] / u[0].hypot(u[1])).abs(), 0.133, epsilon = 5e-4);
+                assert!((u[1] / u[0]).abs() < m.pusher().mu_p);
+            }
         }
     }
 

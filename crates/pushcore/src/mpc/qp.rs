@@ -65,6 +65,17 @@ const CUTOFF_SLACK: f64 = 1e-6;
 /// Structural nonzeros of `∂f/∂x` besides the diagonal (model docs: `ẋ, ẏ` depend on `θ`,
 /// `ω` on `p`). The assembly keeps the diagonal too, so `I + h A` fits.
 const A_OFFDIAG: [(usize, usize); 3] = [(0, 2), (1, 2), (2, 3)];
+/// The same on a curved slider (the disk), whose force direction turns with `s`: `ẋ, ẏ`
+/// depend on `s` too.
+const A_OFFDIAG_CURVED: [(usize, usize); 5] = [(0, 2), (1, 2), (2, 3), (0, 3), (1, 3)];
+
+fn a_offdiag(m: &Model) -> &'static [(usize, usize)] {
+    if m.slider().curved() {
+        &A_OFFDIAG_CURVED
+    } else {
+        &A_OFFDIAG
+    }
+}
 
 /// Weight of the command-rate slack `s` in the cost (per (m/s)²): 1 mm/s over the limit
 /// costs as much as ~13 mm of terminal position error.
@@ -268,19 +279,24 @@ impl Assembly {
     fn command_gain(&self) -> [[f64; MAX_NU]; 2] {
         let m = &self.model;
         let ls = m.ls();
-        let ha = 0.5 * m.slider().params().a;
         let x = self.xs[0] + self.xbar0;
         let p = x[3];
         let (sn, cs) = x[2].sin_cos();
+        // v_b = A_11 F + t_ω perp(r) + ṡ dr/ds at the reference point r = r(s), with
+        // t_ω = A_33 Σ_c r_c × F_c and perp(r) = (-r_y, r_x).
+        let rf = m.slider().frame(p);
+        let perp = [-rf.r[1], rf.r[0]];
         let mut gb = [[0.0; MAX_NU]; 2];
         for c in 0..m.n_contacts() {
-            let pc = p + m.contact_offset(c);
-            gb[0][m.fn_index(c)] = ls.a11 + ls.a33 * pc * p;
-            gb[0][m.ft_index(c)] = ls.a33 * ha * p;
-            gb[1][m.fn_index(c)] = ls.a33 * pc * ha;
-            gb[1][m.ft_index(c)] = ls.a11 + ls.a33 * ha * ha;
+            let fr = m.contact_frame(p, c);
+            for (col, v) in [(m.fn_index(c), fr.n), (m.ft_index(c), fr.d)] {
+                let tw = ls.a33 * (fr.r[0] * v[1] - fr.r[1] * v[0]);
+                gb[0][col] = ls.a11 * v[0] + tw * perp[0];
+                gb[1][col] = ls.a11 * v[1] + tw * perp[1];
+            }
         }
-        gb[1][m.pdot_index()] = 1.0;
+        gb[0][m.pdot_index()] = rf.dr[0];
+        gb[1][m.pdot_index()] = rf.dr[1];
         let mut g = [[0.0; MAX_NU]; 2];
         for j in 0..MAX_NU {
             g[0][j] = cs * gb[0][j] - sn * gb[1][j];
@@ -314,7 +330,7 @@ impl Assembly {
                 for j in 0..NX {
                     f(l.dyn_row(i, j), l.xcol(i, j), -(1.0 + h * ja[(j, j)]));
                 }
-                for &(r, c) in &A_OFFDIAG {
+                for &(r, c) in a_offdiag(m) {
                     f(l.dyn_row(i, r), l.xcol(i, c), -h * ja[(r, c)]);
                 }
             }
@@ -440,7 +456,7 @@ impl Assembly {
 }
 
 fn pattern_holds(ja: &JacX, jb: &JacU, m: &Model) -> bool {
-    let in_a = |r: usize, c: usize| r == c || A_OFFDIAG.contains(&(r, c));
+    let in_a = |r: usize, c: usize| r == c || a_offdiag(m).contains(&(r, c));
     let pd = m.pdot_index();
     let in_b = |r: usize, c: usize| if c == pd { r == 3 } else { r < 3 };
     (0..NX).all(|r| (0..NX).all(|c| in_a(r, c) || ja[(r, c)] == 0.0))

@@ -320,14 +320,17 @@ pub fn resolve_velocity(model: &Model, x: &State, v_pusher: &Vector3<f64>) -> Re
     if p.abs() > model.p_max() * (1.0 + 1e-12) {
         return Err(InputError::OffFace { p, limit: model.p_max() });
     }
-    let ha = 0.5 * model.slider().params().a;
     let (s, c) = x[2].sin_cos();
     let vb = [c * v_pusher[0] + s * v_pusher[1], -s * v_pusher[0] + c * v_pusher[1]];
     let omega = if model.kind() == PusherKind::Line { v_pusher[2] } else { 0.0 };
+    let rf = model.slider().frame(p);
     let mut geom = [ContactGeom::default(); MAX_NC];
     for (k, g) in geom.iter_mut().enumerate().take(model.n_contacts()) {
-        let o = model.contact_offset(k);
-        *g = ContactGeom { q: [-ha, p + o], gap: 0.0, v: [vb[0] - omega * o, vb[1]], on_face: true };
+        let fr = model.contact_frame(p, k);
+        // The end point's velocity: the reference point's plus the bar turning about it.
+        let rel = [fr.r[0] - rf.r[0], fr.r[1] - rf.r[1]];
+        let ve = [vb[0] - omega * rel[1], vb[1] + omega * rel[0]];
+        *g = ContactGeom { q: fr.r, n: fr.n, d: fr.d, gap: 0.0, v: in_contact_axes(&fr.n, &fr.d, ve), on_face: true };
     }
     let sol = solve_contacts(model, &geom, 1.0);
     let mut input = [0.0; crate::model::MAX_NU];
@@ -335,10 +338,18 @@ pub fn resolve_velocity(model: &Model, x: &State, v_pusher: &Vector3<f64>) -> Re
         input[model.fn_index(k)] = sol.f_n[k];
         input[model.ft_index(k)] = sol.f_t[k];
     }
-    // ṗ: the reference point (-a/2, p) relative to the slider's material point, along d.
-    let pdot = vb[1] - (sol.twist[1] - sol.twist[2] * ha);
+    // ṡ: the reference point r(s) relative to the slider's material point, along d, per unit
+    // of boundary length |dr/ds|.
+    let vm = [sol.twist[0] - sol.twist[2] * rf.r[1], sol.twist[1] + sol.twist[2] * rf.r[0]];
+    let slip = rf.d[0] * (vb[0] - vm[0]) + rf.d[1] * (vb[1] - vm[1]);
+    let pdot = slip / rf.dr[0].hypot(rf.dr[1]);
     input[model.pdot_index()] = pdot;
     Ok(Resolution { twist: sol.twist, pdot, input, modes: sol.modes, status: sol.status })
+}
+
+/// A body-axes vector in contact axes `(n, d)`.
+fn in_contact_axes(n: &[f64; 2], d: &[f64; 2], v: [f64; 2]) -> [f64; 2] {
+    [n[0] * v[0] + n[1] * v[1], d[0] * v[0] + d[1] * v[1]]
 }
 
 /// Geometry of one contact for the LCP.
@@ -346,9 +357,13 @@ pub fn resolve_velocity(model: &Model, x: &State, v_pusher: &Vector3<f64>) -> Re
 struct ContactGeom {
     /// Contact point in the body frame.
     q: [f64; 2],
+    /// Inward normal at the contact (body frame).
+    n: [f64; 2],
+    /// Tangent at the contact (body frame).
+    d: [f64; 2],
     /// Gap.
     gap: f64,
-    /// Pusher end point velocity, body axes.
+    /// Pusher end point velocity in contact axes `(n, d)`.
     v: [f64; 2],
     /// Whether the contact can carry force.
     on_face: bool,
@@ -392,9 +407,11 @@ fn solve_contacts(model: &Model, geom: &[ContactGeom; MAX_NC], h: f64) -> Contac
             na += 1;
         }
     }
+    // Rows: the material point's velocity at q along n and along d, per unit twist.
     let jac = |c: usize| {
-        let q = geom[c].q;
-        [[1.0, 0.0, -q[1]], [0.0, 1.0, q[0]]]
+        let g = &geom[c];
+        let (q, n, d) = (g.q, g.n, g.d);
+        [[n[0], n[1], n[0] * -q[1] + n[1] * q[0]], [d[0], d[1], d[0] * -q[1] + d[1] * q[0]]]
     };
     if na > 0 {
         // W_kl = J_k A J_lᵀ.
@@ -516,7 +533,10 @@ fn solve_contacts(model: &Model, geom: &[ContactGeom; MAX_NC], h: f64) -> Contac
     for c in 0..nc {
         let jc = jac(c);
         let t = &sol.twist;
-        let vm = [jc[0][0] * t[0] + jc[0][2] * t[2], jc[1][1] * t[1] + jc[1][2] * t[2]];
+        let vm = [
+            jc[0][0] * t[0] + jc[0][1] * t[1] + jc[0][2] * t[2],
+            jc[1][0] * t[0] + jc[1][1] * t[1] + jc[1][2] * t[2],
+        ];
         sol.v_rel[c] = [geom[c].v[0] - vm[0], geom[c].v[1] - vm[1]];
         sol.modes[c] = if sol.f_n[c] <= FORCE_TOL {
             ContactMode::Separated
@@ -793,9 +813,9 @@ impl Plant {
             return Err(InputError::OffFace { p: x0[3], limit: model.p_max() }.into());
         }
         let slider = Vector3::new(x0[0], x0[1], x0[2]);
-        let ha = 0.5 * settings.slider.a;
+        let r = model.slider().frame(x0[3]).r;
         let (s, c) = x0[2].sin_cos();
-        let pusher = Vector3::new(x0[0] - c * ha - s * x0[3], x0[1] - s * ha + c * x0[3], x0[2]);
+        let pusher = Vector3::new(x0[0] + c * r[0] - s * r[1], x0[1] + s * r[0] + c * r[1], x0[2]);
         Ok(Self::build(settings, model, slider, pusher))
     }
 
@@ -891,7 +911,8 @@ impl Plant {
     fn state_from(&self, pose: &Vector3<f64>) -> State {
         let (s, c) = pose[2].sin_cos();
         let (dx, dy) = (self.pusher[0] - pose[0], self.pusher[1] - pose[1]);
-        State::new(pose[0], pose[1], wrap_angle(pose[2]), -s * dx + c * dy)
+        let loc = self.model.slider().locate([c * dx + s * dy, -s * dx + c * dy]);
+        State::new(pose[0], pose[1], wrap_angle(pose[2]), loc.s)
     }
 
     /// The smallest gap between the pusher's contacts and the face's line \[m\] (negative:
@@ -918,11 +939,12 @@ impl Plant {
         check_finite("push", dy)?;
         check_finite("push", dtheta)?;
         self.slider += Vector3::new(dx, dy, dtheta);
-        let pen = self.penetration();
+        let (pen, n) = self.deepest_penetration();
         if pen > 0.0 {
+            // Along the contact's inward normal: away from the pusher.
             let (s, c) = self.slider[2].sin_cos();
-            self.slider[0] += c * pen;
-            self.slider[1] += s * pen;
+            self.slider[0] += (c * n[0] - s * n[1]) * pen;
+            self.slider[1] += (s * n[0] + c * n[1]) * pen;
         }
         self.refresh_geometry();
         Ok(())
@@ -979,8 +1001,6 @@ impl Plant {
 
     /// Contact geometry for slider pose `slider`, pusher pose `pusher` and command `cmd`.
     fn geometry(&self, slider: &Vector3<f64>, pusher: &Vector3<f64>, cmd: &Vector3<f64>) -> [ContactGeom; MAX_NC] {
-        let ha = 0.5 * self.settings.slider.a;
-        let hb = 0.5 * self.settings.slider.b;
         let omega = if self.model.kind() == PusherKind::Line { cmd[2] } else { 0.0 };
         let (s, c) = slider[2].sin_cos();
         let (sp, cp) = pusher[2].sin_cos();
@@ -992,11 +1012,15 @@ impl Plant {
             let ve = [cmd[0] - omega * off[1], cmd[1] + omega * off[0]];
             let (dx, dy) = (e[0] - slider[0], e[1] - slider[1]);
             let q = [c * dx + s * dy, -s * dx + c * dy];
+            let loc = self.model.slider().locate(q);
+            let (n, d) = (loc.frame.n, loc.frame.d);
             *g = ContactGeom {
                 q,
-                gap: -ha - q[0],
-                v: [c * ve[0] + s * ve[1], -s * ve[0] + c * ve[1]],
-                on_face: q[1].abs() <= hb && q[0] <= 0.0,
+                n,
+                d,
+                gap: loc.gap,
+                v: in_contact_axes(&n, &d, [c * ve[0] + s * ve[1], -s * ve[0] + c * ve[1]]),
+                on_face: loc.on_face,
             };
         }
         geom
@@ -1010,8 +1034,16 @@ impl Plant {
 
     /// Deepest penetration of an on-face contact (0 if none).
     fn penetration(&self) -> f64 {
+        self.deepest_penetration().0
+    }
+
+    /// Deepest penetration of an on-face contact (0 if none) and that contact's normal.
+    fn deepest_penetration(&self) -> (f64, [f64; 2]) {
         let geom = self.geometry(&self.slider, &self.pusher, &Vector3::zeros());
-        geom[..self.model.n_contacts()].iter().filter(|g| g.on_face).fold(0.0f64, |p, g| p.max(-g.gap))
+        geom[..self.model.n_contacts()]
+            .iter()
+            .filter(|g| g.on_face)
+            .fold((0.0f64, [1.0, 0.0]), |(p, n), g| if -g.gap > p { (-g.gap, g.n) } else { (p, n) })
     }
 
     fn refresh_geometry(&mut self) {
