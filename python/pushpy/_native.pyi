@@ -30,10 +30,30 @@ class SolverError(PushError):
     """The QP solver could not be set up or failed."""
 
 class Slider:
-    """A rectangular slider (SPEC §1): ``Slider(a=0.09, b=0.09, mass=0.827, gravity=9.81, mu_g=0.35,
-    pressure_scale=1.0)``."""
+    """A slider (SPEC §1, §11): ``Slider(shape="rectangle", a=0.09, b=0.09, radius=0.045,
+    mass=0.827, gravity=9.81, mu_g=0.35, pressure_scale=1.0)``; ``Slider.disk()`` and
+    ``Slider.square()`` for the paper's two objects."""
 
-    def __init__(self, **params: float) -> None: ...
+    def __init__(self, **params: float | str) -> None: ...
+    @staticmethod
+    def disk(radius: float = 0.045, **params: float) -> Slider:
+        """The disk of SPEC §11 (the point pusher's experiment A object)."""
+    @staticmethod
+    def square(side: float = 0.09, **params: float) -> Slider:
+        """The square of SPEC §1."""
+    @property
+    def shape(self) -> str:
+        """``"rectangle"`` or ``"disk"``."""
+    @property
+    def s_max(self) -> float:
+        """Largest ``|s|`` of the contact coordinate (``b/2`` [m], or the disk's 1.0 rad)."""
+    @property
+    def contact_error_std(self) -> float:
+        """Sampling std of the contact coordinate's error (0.025 m; disk 0.55 rad)."""
+    def frame(self, s: float) -> dict[str, list[float]]:
+        """Contact frame at ``s``: boundary point ``r``, inward normal ``n``, tangent ``d``."""
+    def outline(self, n: int = 64) -> FloatArray:
+        """``(k, 2)`` body-frame outline (a rectangle's 4 corners)."""
     @property
     def f_max(self) -> float:
         """``mu_g m g`` [N]."""
@@ -47,7 +67,7 @@ class Slider:
     def limit_surface(self) -> FloatArray:
         """Diagonal of ``A`` in ``t = A w``."""
     @property
-    def params(self) -> dict[str, float]: ...
+    def params(self) -> dict[str, Any]: ...
 
 class _Pusher:
     kind: str

@@ -29,24 +29,25 @@ def _openloop(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    """The nominal 7-lap run of both pushers with the learned controller (fom if no model yet),
-    on the built-in plant (``OUT/point``, ``OUT/line``) and on MuJoCo (``OUT/point-mujoco``,
-    ``OUT/line-mujoco``)."""
+    """The nominal 7-lap run of both pushers on the square and of the point pusher on the disk
+    (SPEC §11) with the learned controller (fom if no model yet), on the built-in plant
+    (``OUT/point``, ``OUT/line``, ``OUT/point-disk``) and on MuJoCo (``OUT/point-mujoco``, ...)."""
     from pushpy import laps
 
     out = Path(args.out)
     tables = []
     plants = ["builtin"] if args.no_mujoco else ["builtin", "mujoco"]
     for plant in plants:
-        for kind in ("point", "line"):
-            model = Path(args.models) / f"{kind}.safetensors"
+        for kind, slider in (("point", "square"), ("line", "square"), ("point", "disk")):
+            stem = kind if slider == "square" else f"{kind}-{slider}"
+            model = Path(args.models) / f"{stem}.safetensors"
             controller = "learned"
             if not model.is_file():
                 print(f"note: {model} not found (not trained yet?); running the family-of-modes baseline (fom) for the "
-                      f"{kind} pusher instead", file=sys.stderr)  # fmt: skip
+                      f"{stem} pusher instead", file=sys.stderr)  # fmt: skip
                 controller = "fom"
-            name = kind if plant == "builtin" else f"{kind}-{plant}"
-            cfg = laps.LapsConfig(pusher=kind, controller=controller, model=str(model), laps=args.laps,
+            name = stem if plant == "builtin" else f"{stem}-{plant}"
+            cfg = laps.LapsConfig(pusher=kind, slider=slider, controller=controller, model=str(model), laps=args.laps,
                                   scenario="nominal", plant=plant, out=str(out / name), progress=not args.quiet)  # fmt: skip
             r = laps.resolve(cfg)
             _, m, paths = laps.run(r)
@@ -96,7 +97,8 @@ def _compare(args: argparse.Namespace) -> int:
         raise ValueError("rates must be > 0")
     doc, paths = laps.compare(args.pusher, args.scenario, laps=args.laps, out=args.out, model=args.model,
                               miqp_rate=args.miqp_rate, rate=args.rate, progress=not args.quiet, mpc=args.mpc,
-                              plant=args.plant or "builtin", mujoco=args.mujoco, robot=args.robot)  # fmt: skip
+                              plant=args.plant or "builtin", mujoco=args.mujoco, robot=args.robot,
+                              slider=args.slider)  # fmt: skip
     print(laps.compare_table(doc))
     print(f"wrote {paths['md']} and {paths['json']}")
     return 0
@@ -107,7 +109,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     doc, paths = laps.sweep(args.pusher, args.controller, laps=args.laps, rate=args.rate, model=args.model,
                             out=args.out, progress=not args.quiet, mpc=args.mpc, plant=args.plant or "builtin",
-                            mujoco=args.mujoco, robot=args.robot)  # fmt: skip
+                            mujoco=args.mujoco, robot=args.robot, slider=args.slider)  # fmt: skip
     print(laps.sweep_table(doc))
     print(f"wrote {paths['md']} and {paths['json']}")
     return 0 if all(row["tracking"] for row in doc["rows"]) else 1
@@ -132,6 +134,11 @@ def _dataset(args: argparse.Namespace) -> int:
 def _train(args: argparse.Namespace) -> int:
     from trainer.train import TrainConfig, train
 
+    if args.slider is not None:
+        manifest = Path(args.data) / "manifest.json"
+        got = json.loads(manifest.read_text())["config"].get("slider", "square") if manifest.exists() else None
+        if got is not None and got != args.slider:
+            raise ValueError(f"--slider {args.slider}: the dataset in {args.data} is labelled for the {got}")
     cfg = TrainConfig(architecture=args.architecture, epochs=args.epochs, seed=args.seed,
                       regret_samples=args.regret_samples)  # fmt: skip
     report = train(args.data, args.out, cfg)
@@ -140,17 +147,23 @@ def _train(args: argparse.Namespace) -> int:
     print(f"schedule accuracy: {report['schedule_accuracy']:.3f}")
     r = report["regret"]
     print(f"cost regret: median {100 * r['median']:.3f} %, p95 {100 * r['p95']:.3f} %, infeasible {r['infeasible']}")
-    print(f"wrote {args.out}/{report['dataset']['config']['pusher']}.safetensors, .report.json, .accuracy.png")
+    dc = report["dataset"]["config"]
+    stem = dc["pusher"] if dc.get("slider", "square") == "square" else f"{dc['pusher']}-{dc['slider']}"
+    print(f"wrote {args.out}/{stem}.safetensors, .report.json, .accuracy.png")
     return 0
 
 
 def _modemap(args: argparse.Namespace) -> int:
     from pushpy import modemap
 
-    model = args.model if args.model is not None else f"models/{args.pusher}.safetensors"
+    from pushpy.laps import default_model
+
+    if args.slider == "disk" and args.pusher != "point":
+        raise ValueError("the disk takes the point pusher only")
+    model = args.model if args.model is not None else default_model(args.pusher, args.slider)
     if not Path(model).exists():
         print(f"note: {model} not found: drawing the exact search's map only", file=sys.stderr)
-    res = modemap.modemap(args.pusher, model, args.out, t=args.t, extent=args.extent, n=args.grid)
+    res = modemap.modemap(args.pusher, model, args.out, t=args.t, extent=args.extent, n=args.grid, slider=args.slider)
     print(json.dumps(res))
     return 0
 
@@ -158,6 +171,7 @@ def _modemap(args: argparse.Namespace) -> int:
 def _batch_flags(p: argparse.ArgumentParser) -> None:
     """The flags that compare and sweep pass on to each of their runs."""
     p.add_argument("--model", default=None, help="learned weights (default: models/{pusher}.safetensors)")
+    p.add_argument("--slider", choices=["square", "disk"], default="square", help="SPEC §1 square or §11 disk")
     p.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings over SPEC §5, as for laps")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     _plant_flags(p)
@@ -190,6 +204,8 @@ def build_parser() -> argparse.ArgumentParser:
     lp = sub.add_parser("laps", help="closed-loop laps of the 8-track: metrics, plots, MCAP log (SPEC §9)")
     lp.add_argument("--pusher", choices=["point", "line"], default=None, help="default: point")
     lp.add_argument("--controller", choices=["learned", "miqp", "fom", "stick"], default=None, help="default: learned")
+    lp.add_argument("--slider", choices=["square", "disk"], default=None,
+                    help="square (SPEC §1, default) or disk (SPEC §11, point pusher)")  # fmt: skip
     lp.add_argument("--model", default=None, help="weights of the learned controller (default: models/{pusher}.safetensors)")
     lp.add_argument("--scenario", default=None, help="nominal (default), perturbed or mismatch")
     lp.add_argument("--scenario-file", default=None, help="JSON object with any of these options (e.g. plant_mu_p); "
@@ -253,7 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     mm = sub.add_parser("modemap", help="first-segment mode over an error grid: exact search vs classifier")
     mm.add_argument("--pusher", choices=["point", "line"], default="point")
-    mm.add_argument("--model", default=None, help="default: models/{pusher}.safetensors")
+    mm.add_argument("--slider", choices=["square", "disk"], default="square")
+    mm.add_argument("--model", default=None, help="default: models/{pusher}.safetensors (disk: point-disk)")
     mm.add_argument("--t", type=float, default=None, help="time on the track (default: 3/4 of a lap)")
     mm.add_argument("--extent", type=float, default=0.03, help="half-width of the error grid [m]")
     mm.add_argument("--grid", type=int, default=25)
@@ -263,6 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("train", help="train the mode classifier on a dataset")
     t.add_argument("--data", required=True)
     t.add_argument("--out", required=True)
+    t.add_argument("--slider", choices=["square", "disk"], default=None,
+                   help="check that the dataset is labelled for this slider (it records its own)")  # fmt: skip
     t.add_argument("--architecture", choices=["shared", "per_segment"], default="shared")
     t.add_argument("--epochs", type=int, default=300)
     t.add_argument("--seed", type=int, default=0)

@@ -45,6 +45,7 @@ import numpy as np
 from pushpy import LinePusher, Mpc, PointPusher, Robot, SettingsError, Sim, Slider, Track, write_mcap
 
 PUSHERS = ("point", "line")
+SLIDERS = ("square", "disk")
 PLANTS = ("builtin", "mujoco")
 #: Default gap between pusher and face at the start [m], per plant.
 START_GAP = {"builtin": 0.0, "mujoco": 0.02}
@@ -75,7 +76,8 @@ class LapsConfig:
 
     pusher: str = "point"
     controller: str = "learned"
-    model: str | None = None  # weights file; default models/{pusher}.safetensors
+    slider: str = "square"  # square (SPEC §1) or disk (SPEC §11, point pusher only)
+    model: str | None = None  # weights file; default models/{pusher}.safetensors (disk: point-disk)
     laps: float | None = None  # default 7 (nominal, mismatch) or 1 (perturbed)
     duration: float | None = None  # [s], overrides laps
     rate: float | None = None  # [Hz], default 250 (miqp: 20)
@@ -109,6 +111,7 @@ class Resolved:
 
     pusher: str
     controller: str
+    slider: str
     model: str | None
     scenario: str
     duration: float
@@ -211,6 +214,10 @@ def resolve(cfg: LapsConfig) -> Resolved:
     pusher = _choice("pusher", cfg.pusher, PUSHERS)
     controller = _choice("controller", cfg.controller, CONTROLLERS)
     scenario = _choice("scenario", cfg.scenario, SCENARIOS)
+    slider = _choice("slider", cfg.slider, SLIDERS)
+    if slider == "disk" and pusher != "point":
+        raise ValueError("the disk takes the point pusher only (--pusher point)")
+    model_obj = _pusher_model(pusher, slider)
     track = Track.eight()
     period = float(track.period or track.duration)
     if cfg.duration is not None:
@@ -247,7 +254,7 @@ def resolve(cfg: LapsConfig) -> Resolved:
     offset = (0.0, 0.0, 0.0, 0.0) if scenario == "perturbed" else NOMINAL_OFFSET
     model = None
     if controller == "learned":
-        model = cfg.model if cfg.model is not None else f"models/{pusher}.safetensors"
+        model = cfg.model if cfg.model is not None else default_model(pusher, slider)
         if not Path(model).is_file():
             raise FileNotFoundError(
                 f"model file {model} not found (train one with `pushpy train`, pass --model, or pick another controller)"
@@ -261,7 +268,7 @@ def resolve(cfg: LapsConfig) -> Resolved:
         mpc = dict(cfg.mpc)
         # Checked here, against the pusher's own weights, so a misspelt key fails before the run.
         try:
-            Mpc(pusher, track, **mpc)
+            Mpc(model_obj, track, **mpc)
         except SettingsError as e:
             raise SettingsError(f"mpc settings {json.dumps(mpc)}: {e}") from None
     plant = _choice("plant", cfg.plant, PLANTS)
@@ -271,7 +278,7 @@ def resolve(cfg: LapsConfig) -> Resolved:
     robot = _settings_dict("robot", cfg.robot)
     if robot is not None:
         try:
-            Robot("fom", pusher, track, robot_settings=robot)
+            Robot("fom", model_obj, track, robot_settings=robot)
         except SettingsError as e:
             raise SettingsError(f"robot settings {json.dumps(robot)}: {e}") from None
     mujoco = _settings_dict("mujoco", cfg.mujoco)
@@ -281,10 +288,11 @@ def resolve(cfg: LapsConfig) -> Resolved:
         from pushpy.mujoco_plant import MujocoSettings
 
         ms = MujocoSettings.from_mapping(_mujoco_overrides(mujoco, mu_p, c, (noise, noise, noise_theta), latency, cfg.seed))
-        ms.validate(Slider().c, 0.09, 0.09)
-    out = Path(cfg.out) if cfg.out is not None else Path("out") / _run_name(pusher, controller, scenario, plant)
+        sl = model_obj.slider
+        ms.validate(sl.c, 0.09, 0.09, radius=float(sl.params["radius"]) if slider == "disk" else None)
+    out = Path(cfg.out) if cfg.out is not None else Path("out") / _run_name(pusher, controller, scenario, plant, slider)
     return Resolved(
-        pusher=pusher, controller=controller, model=model, scenario=scenario, duration=duration, laps=laps,
+        pusher=pusher, controller=controller, slider=slider, model=model, scenario=scenario, duration=duration, laps=laps,
         rate=rate, start_offset=offset, pushes=pushes, plant_mu_p=mu_p, plant_c=c,
         pose_noise_std=(noise, noise, noise_theta), latency=latency, seed=cfg.seed, mpc=mpc, plant=plant,
         mujoco=mujoco, robot=robot, pusher_start_gap=gap, video=cfg.video, out=out, mcap=bool(cfg.mcap),
@@ -292,8 +300,13 @@ def resolve(cfg: LapsConfig) -> Resolved:
     )  # fmt: skip
 
 
-def _run_name(pusher: str, controller: str, scenario: str, plant: str) -> str:
-    base = f"{pusher}-{controller}-{scenario}"
+def default_model(pusher: str, slider: str = "square") -> str:
+    """The shipped weights of a pusher and slider."""
+    return f"models/{pusher}.safetensors" if slider == "square" else f"models/{pusher}-{slider}.safetensors"
+
+
+def _run_name(pusher: str, controller: str, scenario: str, plant: str, slider: str = "square") -> str:
+    base = f"{pusher}-{controller}-{scenario}" if slider == "square" else f"{pusher}-{slider}-{controller}-{scenario}"
     return base if plant == "builtin" else f"{base}-{plant}"
 
 
@@ -485,10 +498,13 @@ def metrics_table(m: Mapping[str, Any], *, title: str | None = None) -> str:
 # Running
 
 
-def _pusher_model(kind: str, mu_p: float | None = None, c_scale: float | None = None) -> PointPusher | LinePusher:
-    slider = Slider(pressure_scale=c_scale) if c_scale is not None else Slider()
+def _pusher_model(
+    kind: str, slider: str = "square", mu_p: float | None = None, c_scale: float | None = None
+) -> PointPusher | LinePusher:
+    base = Slider.disk if slider == "disk" else Slider.square
+    sl = base(pressure_scale=c_scale) if c_scale is not None else base()
     params = {"mu_p": mu_p} if mu_p is not None else {}
-    return PointPusher(slider, **params) if kind == "point" else LinePusher(slider, **params)
+    return PointPusher(sl, **params) if kind == "point" else LinePusher(sl, **params)
 
 
 def make_mujoco_plant(r: Resolved) -> Any:
@@ -499,21 +515,24 @@ def make_mujoco_plant(r: Resolved) -> Any:
     ms = MujocoSettings.from_mapping(
         _mujoco_overrides(r.mujoco, r.plant_mu_p, r.plant_c, r.pose_noise_std, r.latency, r.seed)
     )
-    model = _pusher_model(r.pusher)
+    model = _pusher_model(r.pusher, r.slider)
     xs, _ = track.nominal(0.0, model)
     x0 = np.asarray(xs, dtype=float) + np.asarray(r.start_offset)
-    slider_pose, pusher_pose = start_poses(r.pusher, x0, a=0.09, gap=r.pusher_start_gap, tip_radius=ms.tip_radius)
+    slider_pose, pusher_pose = start_poses(
+        r.pusher, x0, a=0.09, gap=r.pusher_start_gap, tip_radius=ms.tip_radius, slider=model.slider
+    )
     period = float(track.period or r.duration)
     ts = np.linspace(0.0, period, 400)
     path = np.array([track.pose(float(t))[:2] for t in ts]) if r.video else None
-    return MujocoPlant(r.pusher, slider_pose, pusher_pose, settings=ms, track_points=path)
+    return MujocoPlant(r.pusher, slider_pose, pusher_pose, slider=model.slider, settings=ms, track_points=path)
 
 
 def make_sim(r: Resolved) -> tuple[Sim, Any]:
     """The :class:`pushpy.Sim` of a resolved config and its external plant (``None`` for
     the built-in one)."""
     common: dict[str, Any] = dict(
-        controller=r.controller, pusher=r.pusher, track=Track.eight(), model_path=r.model, duration=r.duration,
+        controller=r.controller, pusher=_pusher_model(r.pusher, r.slider), track=Track.eight(), model_path=r.model,
+        duration=r.duration,
         rate=r.rate, start_offset=r.start_offset, pushes=list(r.pushes), mpc_settings=r.mpc,
         pusher_start_gap=r.pusher_start_gap,
     )  # fmt: skip
@@ -525,7 +544,7 @@ def make_sim(r: Resolved) -> tuple[Sim, Any]:
         return Sim(**common, robot_settings=robot, engine=engine), engine
     plant = None
     if r.plant_mu_p is not None or r.plant_c is not None:
-        plant = _pusher_model(r.pusher, r.plant_mu_p, r.plant_c)
+        plant = _pusher_model(r.pusher, r.slider, r.plant_mu_p, r.plant_c)
     sim = Sim(**common, plant=plant, pose_noise_std=r.pose_noise_std, latency=r.latency, seed=r.seed,
               robot_settings=r.robot)  # fmt: skip
     return sim, None
@@ -595,7 +614,8 @@ def _mpc_note(doc: Mapping[str, Any]) -> str:
 
 def _title(r: Resolved) -> str:
     plant = "" if r.plant == "builtin" else f" on {r.plant}"
-    return f"{r.pusher} pusher, {r.controller} @ {r.rate:g} Hz, {r.scenario}{plant}{_mpc_note({'mpc': r.mpc})}"
+    shape = "" if r.slider == "square" else f" ({r.slider})"
+    return f"{r.pusher} pusher{shape}, {r.controller} @ {r.rate:g} Hz, {r.scenario}{plant}{_mpc_note({'mpc': r.mpc})}"
 
 
 def write_outputs(r: Resolved, sim: Sim, trace: Mapping[str, Any], m: Mapping[str, Any]) -> dict[str, Path]:
@@ -618,6 +638,7 @@ def write_outputs(r: Resolved, sim: Sim, trace: Mapping[str, Any], m: Mapping[st
             plots.track_overlay(
                 stage / "track.png", np.asarray(trace["x_star"]), np.asarray(trace["x"]),
                 pusher=np.asarray(trace["pusher"]), title=f"{title}: {m['steps']} steps, {r.laps:.3g} lap{plural}",
+                outline=None if r.slider == "square" else np.asarray(_pusher_model(r.pusher, r.slider).slider.outline(64)),
             ).name
         )  # fmt: skip
         names.append(plots.error_vs_time(stage / "error.png", t, pos, ang, title=title, pushes=m["push_times_s"]).name)
@@ -666,7 +687,7 @@ def compare(
     pusher: str, scenario: str, *, laps: float | None = None, out: str | os.PathLike[str] | None = None,
     model: str | None = None, miqp_rate: float = 20.0, rate: float = 250.0, progress: bool = True,
     mpc: Mapping[str, Any] | None = None, plant: str = "builtin", mujoco: Mapping[str, Any] | None = None,
-    robot: Mapping[str, Any] | None = None,
+    robot: Mapping[str, Any] | None = None, slider: str = "square",
 ) -> tuple[dict[str, Any], dict[str, Path]]:  # fmt: skip
     """Runs every controller on one scenario; writes ``compare.json``, ``compare.md`` and a
     subdirectory of outputs per controller (without MCAP). Learned is skipped, with a note,
@@ -674,14 +695,17 @@ def compare(
     pusher = _choice("pusher", pusher, PUSHERS)
     scenario = _choice("scenario", scenario, SCENARIOS)
     plant = _choice("plant", plant, PLANTS)
+    slider = _choice("slider", slider, SLIDERS)
     suffix = "" if plant == "builtin" else f"-{plant}"
-    out_dir = Path(out) if out is not None else Path("out") / f"compare-{pusher}-{scenario}{suffix}"
+    shape = "" if slider == "square" else f"-{slider}"
+    out_dir = Path(out) if out is not None else Path("out") / f"compare-{pusher}{shape}-{scenario}{suffix}"
     results: dict[str, Any] = {}
     notes: list[str] = []
     for ctrl in CONTROLLERS:
         cfg = LapsConfig(pusher=pusher, controller=ctrl, model=model, laps=laps, scenario=scenario,
                          rate=miqp_rate if ctrl == "miqp" else rate, out=str(out_dir / ctrl), mcap=False,
-                         progress=progress, mpc=mpc, plant=plant, mujoco=mujoco, robot=robot)  # fmt: skip
+                         progress=progress, mpc=mpc, plant=plant, mujoco=mujoco, robot=robot,
+                         slider=slider)  # fmt: skip
         try:
             r = resolve(cfg)
         except FileNotFoundError as e:
@@ -696,7 +720,8 @@ def compare(
                 f"miqp: p99 compute {m['compute_time_p99_ms']:.1f} ms exceeds its {1e3 / r.rate:.1f} ms period, "
                 "so this rate would not be real time on this machine"
             )
-    doc = {"pusher": pusher, "scenario": scenario, "plant": plant, "paper_bandwidth_hz": PAPER_BANDWIDTH[pusher],
+    doc = {"pusher": pusher, "slider": slider, "scenario": scenario, "plant": plant,
+           "paper_bandwidth_hz": PAPER_BANDWIDTH[pusher],
            "notes": notes, "mpc": dict(mpc) if mpc else None, "mujoco": dict(mujoco) if mujoco else None,
            "robot": dict(robot) if robot else None, "controllers": results}  # fmt: skip
     return doc, _write_report(out_dir, "compare", doc, compare_table(doc))
@@ -754,7 +779,7 @@ def sweep(
     pusher: str, controller: str = "learned", *, laps: float = 2.0, rate: float | None = None,
     model: str | None = None, out: str | os.PathLike[str] | None = None, progress: bool = True,
     mpc: Mapping[str, Any] | None = None, plant: str = "builtin", mujoco: Mapping[str, Any] | None = None,
-    robot: Mapping[str, Any] | None = None,
+    robot: Mapping[str, Any] | None = None, slider: str = "square",
 ) -> tuple[dict[str, Any], dict[str, Path]]:  # fmt: skip
     """Runs the mismatch sweep (:data:`SWEEP_CASES`) for one pusher and controller; writes
     ``sweep.json``, ``sweep.md`` and a subdirectory of outputs per case (without MCAP). On
@@ -763,20 +788,23 @@ def sweep(
     controller = _choice("controller", controller, CONTROLLERS)
     plant = _choice("plant", plant, PLANTS)
     laps = _number("laps", laps, positive=True)
+    slider = _choice("slider", slider, SLIDERS)
     suffix = "" if plant == "builtin" else f"-{plant}"
-    out_dir = Path(out) if out is not None else Path("out") / f"sweep-{pusher}-{controller}{suffix}"
+    shape = "" if slider == "square" else f"-{slider}"
+    out_dir = Path(out) if out is not None else Path("out") / f"sweep-{pusher}{shape}-{controller}{suffix}"
     rows: list[dict[str, Any]] = []
     for i, (label, overrides) in enumerate(SWEEP_CASES):
         if plant == "mujoco":
             label = label.replace("plant c x", "support ring x")
         cfg = LapsConfig(pusher=pusher, controller=controller, model=model, laps=laps, rate=rate, scenario="nominal",
                          out=str(out_dir / f"case{i}"), mcap=False, progress=progress, mpc=mpc, plant=plant,
-                         mujoco=mujoco, robot=robot, **overrides)  # fmt: skip
+                         mujoco=mujoco, robot=robot, slider=slider, **overrides)  # fmt: skip
         r = resolve(cfg)
         _, m, _ = run(r)
         tracking = m["position_error_mean_m"] <= SWEEP_TRACKING_LIMIT and m["fallback_safe_stop"] == 0
         rows.append({"case": label, "overrides": overrides, "rate_hz": r.rate, "tracking": tracking, "metrics": m})
-    doc = {"pusher": pusher, "controller": controller, "plant": plant, "laps": laps, "limit_m": SWEEP_TRACKING_LIMIT,
+    doc = {"pusher": pusher, "slider": slider, "controller": controller, "plant": plant, "laps": laps,
+           "limit_m": SWEEP_TRACKING_LIMIT,
            "mpc": dict(mpc) if mpc else None, "mujoco": dict(mujoco) if mujoco else None,
            "robot": dict(robot) if robot else None, "rows": rows}  # fmt: skip
     return doc, _write_report(out_dir, "sweep", doc, sweep_table(doc))

@@ -8,7 +8,8 @@ runner, trace, metrics, plots and MCAP log serve both plants.
 
 Scene (SPEC §10):
 
-* **Slider.** A free box of sides ``a x b x height`` and mass ``m`` that touches the table
+* **Slider.** A free box of sides ``a x b x height`` (or, for the disk of SPEC §11, a cylinder
+  of radius ``r``) and mass ``m`` that touches the table
   only through ``n_support`` small spheres (radius ``support_radius``) on a ring of radius
   ``r_eq = ring_scale * c`` (``c = m_max / f_max`` of the uniform pressure), each carrying
   ``m g / n``: pure force breaks away at ``mu_g m g`` and pure torque at
@@ -96,8 +97,9 @@ class MujocoSettings:
             values["pose_noise_std"] = tuple(float(v) for v in values["pose_noise_std"])
         return cls(**values)
 
-    def validate(self, c: float, a: float, b: float) -> None:
-        """Raises :class:`pushpy.SettingsError` for any out-of-range value."""
+    def validate(self, c: float, a: float, b: float, *, radius: float | None = None) -> None:
+        """Raises :class:`pushpy.SettingsError` for any out-of-range value (``radius``: a
+        disk slider, whose support ring must lie inside it)."""
 
         def need(name: str, v: Any, ok: bool, why: str) -> None:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not ok:
@@ -106,7 +108,8 @@ class MujocoSettings:
         need("ring_scale", self.ring_scale, self.ring_scale > 0, "must be > 0")
         r = self.ring(c)
         need("ring_radius", r, r > 0, "must be > 0")
-        if r + self.support_radius > 0.5 * min(a, b):
+        inner = radius if radius is not None else 0.5 * min(a, b)
+        if r + self.support_radius > inner:
             raise SettingsError(
                 f"invalid mujoco setting ring_radius = {r:.4g} m: the support ring must lie inside the slider"
             )
@@ -187,12 +190,20 @@ class MujocoPlant:
         self.settings = settings if isinstance(settings, MujocoSettings) else MujocoSettings.from_mapping(settings)
         slider = slider or Slider()
         params = slider.params
+        self.shape = str(params["shape"])
+        if self.shape == "disk" and pusher != "point":
+            raise SettingsError("the disk takes the point pusher only")
         self.a, self.b = float(params["a"]), float(params["b"])
+        self.radius = float(params["radius"])
         self.mass, self.gravity = float(params["mass"]), float(params["gravity"])
-        uniform = Slider(a=self.a, b=self.b, mass=self.mass, gravity=self.gravity, mu_g=params["mu_g"])
+        uniform = Slider(
+            shape=self.shape, a=self.a, b=self.b, radius=self.radius, mass=self.mass, gravity=self.gravity,
+            mu_g=params["mu_g"],
+        )
+        self.slider = uniform
         self.c = float(uniform.c)
         self.f_max, self.m_max = float(uniform.f_max), float(uniform.m_max)
-        self.settings.validate(self.c, self.a, self.b)
+        self.settings.validate(self.c, self.a, self.b, radius=self.radius if self.shape == "disk" else None)
         if not 0 < line_width < self.b:
             raise SettingsError(f"invalid line_width = {line_width!r}: must be in (0, b)")
         self.pusher_kind = pusher
@@ -247,7 +258,15 @@ class MujocoPlant:
         r_ring = s.ring(self.c)
         z0 = h / 2 + s.support_radius  # slider body height: spheres' centres at its bottom face
         m = self.mass
-        ixx, iyy, izz = m * (self.b**2 + h**2) / 12, m * (self.a**2 + h**2) / 12, m * (self.a**2 + self.b**2) / 12
+        if self.shape == "disk":
+            r = self.radius
+            ixx = iyy = m * (3 * r**2 + h**2) / 12
+            izz = m * r**2 / 2
+            body = f'type="cylinder" size="{r} {h / 2}"'
+        else:
+            ixx, iyy, izz = m * (self.b**2 + h**2) / 12, m * (self.a**2 + h**2) / 12, m * (self.a**2 + self.b**2) / 12
+            body = f'type="box" size="{self.a / 2} {self.b / 2} {h / 2}"'
+
         supports = "\n".join(
             f'      <geom name="support{k}" type="sphere" size="{s.support_radius}" mass="0" rgba="0.2 0.2 0.2 1" '
             f'pos="{r_ring * math.cos(2 * math.pi * k / s.n_support):.9g} '
@@ -311,7 +330,7 @@ class MujocoPlant:
     <body name="slider" pos="0 0 {z0:.9g}">
       <freejoint name="slider"/>
       <inertial pos="0 0 0" mass="{m}" diaginertia="{ixx:.9g} {iyy:.9g} {izz:.9g}"/>
-      <geom name="slider_box" type="box" size="{self.a / 2} {self.b / 2} {h / 2}" mass="0" rgba="0.95 0.75 0.2 1"/>
+      <geom name="slider_box" {body} mass="0" rgba="0.95 0.75 0.2 1"/>
 {supports}
     </body>
     <body name="pusher" pos="0 0 {tip_z:.9g}">
@@ -371,19 +390,30 @@ class MujocoPlant:
         offs = [0.0] if self.pusher_kind == "point" else [-self.line_width / 2, self.line_width / 2]
         return [np.array([px - math.sin(th) * o, py + math.cos(th) * o]) for o in offs]
 
-    def gaps(self) -> list[float]:
-        """Each tip's gap to the face's line, ``-a/2 - r_tip - q.x`` (negative: penetrating)."""
+    def _body(self, e: Sequence[float]) -> tuple[float, float]:
         sx, sy, th = self.slider_pose()
         c, s = math.cos(th), math.sin(th)
-        return [-self.a / 2 - self.tip_radius - (c * (e[0] - sx) + s * (e[1] - sy)) for e in self.tips()]
+        return c * (e[0] - sx) + s * (e[1] - sy), -s * (e[0] - sx) + c * (e[1] - sy)
+
+    def gaps(self) -> list[float]:
+        """Each tip's gap (negative: penetrating): to the face's line, ``-a/2 - r_tip - q.x``,
+        or to the disk, ``|q| - r - r_tip``."""
+        out = []
+        for e in self.tips():
+            qx, qy = self._body(e)
+            if self.shape == "disk":
+                out.append(math.hypot(qx, qy) - self.radius - self.tip_radius)
+            else:
+                out.append(-self.a / 2 - self.tip_radius - qx)
+        return out
 
     def geometry(self) -> tuple[float, float]:
-        """``(p, gap)`` from the true poses: the reference point's body y and the smallest
-        tip gap (as the built-in plant's ``gap`` and the controller's contact test, SPEC §12)."""
-        sx, sy, th = self.slider_pose()
-        c, s = math.cos(th), math.sin(th)
-        px, py, _ = self.pusher_pose()
-        return -s * (px - sx) + c * (py - sy), min(self.gaps())
+        """``(p, gap)`` from the true poses: the reference point's contact coordinate (body y,
+        or the disk's angle ``atan2(q.y, -q.x)``) and the smallest tip gap (as the built-in
+        plant's ``gap`` and the controller's contact test, SPEC §12)."""
+        qx, qy = self._body(self.pusher_pose()[:2])
+        p = math.atan2(qy, -qx) if self.shape == "disk" else qy
+        return p, min(self.gaps())
 
     def truth(self) -> tuple[np.ndarray, np.ndarray, float]:
         """True slider pose, pusher pose and gap."""
@@ -476,10 +506,13 @@ class MujocoPlant:
         d.qpos[qa : qa + 2] = (x, y)
         d.qpos[qa + 3 : qa + 7] = (math.cos(th / 2), 0.0, 0.0, math.sin(th / 2))
         d.qvel[da : da + 6] = 0.0
-        _, gap = self.geometry()
+        p, gap = self.geometry()
         if gap < 0:
-            d.qpos[qa] += math.cos(th) * -gap
-            d.qpos[qa + 1] += math.sin(th) * -gap
+            # Along the contact's inward normal (body x on the square's face).
+            n = (math.cos(p), -math.sin(p)) if self.shape == "disk" else (1.0, 0.0)
+            c, s = math.cos(th), math.sin(th)
+            d.qpos[qa] += (c * n[0] - s * n[1]) * -gap
+            d.qpos[qa + 1] += (s * n[0] + c * n[1]) * -gap
         self._mj.mj_forward(self.model, d)
 
     # ---- video ----
@@ -578,14 +611,21 @@ class _VideoRecorder:
 
 
 def start_poses(
-    pusher: str, x0: Sequence[float], *, a: float = 0.09, gap: float = 0.02, tip_radius: float = 0.005
+    pusher: str, x0: Sequence[float], *, a: float = 0.09, gap: float = 0.02, tip_radius: float = 0.005,
+    slider: Slider | None = None,
 ) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-    """Slider pose ``x0[:3]`` and the pusher's reference point ``gap`` behind the face at
-    ``p = x0[3]`` (bar flush)."""
+    """Slider pose ``x0[:3]`` and the pusher's reference point ``gap`` outside the boundary
+    point at contact coordinate ``x0[3]`` (bar flush): behind the face at ``p`` (a square of
+    side ``a``), or along the disk's normal at ``phi`` (``slider`` a disk)."""
     x, y, th, p = (float(v) for v in x0)
-    bx = -a / 2 - tip_radius - gap
+    if slider is not None and slider.shape == "disk":
+        fr = slider.frame(p)
+        off = tip_radius + gap
+        bx, by = fr["r"][0] - fr["n"][0] * off, fr["r"][1] - fr["n"][1] * off
+    else:
+        bx, by = -a / 2 - tip_radius - gap, p
     c, s = math.cos(th), math.sin(th)
-    return (x, y, th), (x + c * bx - s * p, y + s * bx + c * p, th)
+    return (x, y, th), (x + c * bx - s * by, y + s * bx + c * by, th)
 
 
 # ---------------------------------------------------------------------------------------

@@ -43,8 +43,11 @@ def track_overlay(
     slider_size: tuple[float, float] = (0.09, 0.09),
     pusher: np.ndarray | None = None,
     snapshots: int = 12,
+    outline: np.ndarray | None = None,
 ) -> Path:
-    """Desired vs actual slider path (rows ``[x, y, theta, ...]``), with slider outlines."""
+    """Desired vs actual slider path (rows ``[x, y, theta, ...]``), with slider outlines: the
+    rectangle ``slider_size``, or ``outline`` (``(k, 2)`` body-frame points, e.g.
+    ``Slider.outline()`` of a disk)."""
     fig, ax = plt.subplots(figsize=(6.5, 6))
     ax.plot(desired[:, 0], desired[:, 1], "k--", lw=1.2, label="desired")
     ax.plot(actual[:, 0], actual[:, 1], "C0", lw=1.0, label="actual")
@@ -52,7 +55,15 @@ def track_overlay(
         ax.plot(pusher[:, 0], pusher[:, 1], "C3", lw=0.6, alpha=0.6, label="pusher")
     idx = np.linspace(0, len(actual) - 1, snapshots).astype(int)
     for i in idx:
-        o = slider_outline(actual[i, :3], *slider_size)
+        if outline is None:
+            o = slider_outline(actual[i, :3], *slider_size)
+        else:
+            x, y, th = actual[i, :3]
+            c, s = np.cos(th), np.sin(th)
+            pts = np.vstack([outline, outline[:1]])
+            o = pts @ np.array([[c, s], [-s, c]]) + [x, y]
+            # A mark from the centre to the nominal contact point shows the disk's turn.
+            ax.plot([x, x - c * outline[:, 0].max()], [y, y - s * outline[:, 0].max()], "C0", lw=0.6, alpha=0.5)
         ax.plot(o[:, 0], o[:, 1], "C0", lw=0.6, alpha=0.5)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")

@@ -137,7 +137,9 @@ def train(data_dir: str | os.PathLike[str], out: str | os.PathLike[str], cfg: Tr
         }
     )
     out.mkdir(parents=True, exist_ok=True)
-    pusher = dcfg["pusher"]
+    slider = dcfg.get("slider", "square")
+    # The file stem: models/point, models/line, models/point-disk (SPEC §11).
+    pusher = dcfg["pusher"] if slider == "square" else f"{dcfg['pusher']}-{slider}"
     model_path = out / f"{pusher}.safetensors"
     summary = {k: report[k] for k in ("segment_accuracy", "schedule_accuracy", "regret")}
     export(net, model_path, pusher=dcfg["pusher"], symmetry=symmetry, dataset_digest=manifest["digest"],
@@ -148,7 +150,7 @@ def train(data_dir: str | os.PathLike[str], out: str | os.PathLike[str], cfg: Tr
     from pushpy import plots
 
     plots.bars(out / f"{pusher}.accuracy.png", [str(k + 1) for k in range(8)], report["segment_accuracy"],
-               title=f"{dcfg['pusher']} pusher: validation accuracy per segment", ylabel="accuracy")  # fmt: skip
+               title=f"{pusher} pusher: validation accuracy per segment", ylabel="accuracy")  # fmt: skip
     return report
 
 
@@ -181,10 +183,11 @@ def cost_regret(
     import pushpy
 
     track = pushpy.Track.eight(radius=dcfg["radius"], speed=dcfg["speed"])
-    mpc = pushpy.Mpc(pusher=dcfg["pusher"], track=track)
+    model = pushpy.make_pusher(dcfg["pusher"], dcfg.get("slider", "square"))
+    mpc = pushpy.Mpc(pusher=model, track=track)
     rng = np.random.default_rng(seed)
     idx = rng.choice(len(pred), size=min(n, len(pred)), replace=False)
-    xs_star, _ = track.nominal(val_raw["t"][idx], dcfg["pusher"])
+    xs_star, _ = track.nominal(val_raw["t"][idx], model)
     ew = np.stack([val_raw[k][idx] for k in ("ex_world", "ey_world", "etheta", "ep")], axis=1)
     xs = xs_star + ew
     regrets, infeasible = [], 0

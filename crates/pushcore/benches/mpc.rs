@@ -1,6 +1,8 @@
-//! One control step of the convex MPC (SPEC §5), point and line pusher: the in-place
-//! update path against a freshly constructed solver, plus a closed-loop latency report
-//! (p50 / p99 / max over 2000 steps along the 8-track) printed before the criterion runs.
+//! One control step of the convex MPC (SPEC §5), point and line pusher on the square and the
+//! point pusher on the disk (SPEC §11): the in-place update path against a freshly
+//! constructed solver, plus a closed-loop latency report (p50 / p99 / max over 2000 steps
+//! along the 8-track, and the disk's p99 over the square's measured in the same run) printed
+//! before the criterion runs.
 //!
 //! `cargo bench -p pushcore --bench mpc` (add `-- --quick` for a short run).
 
@@ -43,9 +45,8 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 /// `[p50, p99, max]` [ms].
 type Quantiles = [f64; 3];
 
-fn latency(settings: &MpcSettings) -> ([Quantiles; 3], f64) {
-    let kind = settings.pusher;
-    let mk = || Mpc::new(Model::paper(kind), Track::paper(), settings.clone()).unwrap();
+fn latency(model: Model, settings: &MpcSettings) -> ([Quantiles; 3], f64) {
+    let mk = || Mpc::new(model, Track::paper(), settings.clone()).unwrap();
     let (mut given, mut family, mut fresh) = (mk(), mk(), mk());
     let dt = 0.02;
     let (mut x, _) = nominal(given.model(), given.track(), 0.0);
@@ -90,37 +91,43 @@ fn report() {
             s.tol_feas = 1e-6;
         }),
     ];
-    for kind in KINDS {
-        for (name, tweak) in variants {
-            let mut s = MpcSettings::paper(kind);
+    let models = [("point", Model::paper(PusherKind::Point)), ("line", Model::paper(PusherKind::Line)), ("disk", Model::disk())];
+    let mut p99 = [0.0; 3];
+    for (i, (label, model)) in models.into_iter().enumerate() {
+        for (j, (name, tweak)) in variants.into_iter().enumerate() {
+            let mut s = MpcSettings::paper(model.kind());
             tweak(&mut s);
-            let (st, it) = latency(&s);
+            let (st, it) = latency(model, &s);
+            if j == 0 {
+                p99[i] = st[0][1];
+            }
             let f = |v: [f64; 3]| format!("{:.3} / {:.3} / {:.3}", v[0], v[1], v[2]);
             println!(
-                "  {:5} {name:25}: given schedule {}  ({it:.1} it/QP) | family {} | fresh solver {}",
-                kind.name(),
+                "  {label:5} {name:25}: given schedule {}  ({it:.1} it/QP) | family {} | fresh solver {}",
                 f(st[0]),
                 f(st[1]),
                 f(st[2])
             );
         }
     }
+    println!("  disk / square (point pusher) given-schedule p99: {:.2}x", p99[2] / p99[0]);
 }
 
 fn bench_step(cr: &mut Criterion) {
-    for kind in KINDS {
-        let mut c = Mpc::paper(kind).unwrap();
+    let disk = Mpc::new(Model::disk(), Track::paper(), MpcSettings::paper(PusherKind::Point)).unwrap();
+    let all = KINDS.map(|k| (k.name(), Mpc::paper(k).unwrap()));
+    for (name, mut c) in all.into_iter().chain([("disk", disk)]) {
         let xs = samples(&c, 64);
         let given = Schedule::parse("10000000").unwrap();
         let mut k = 0;
-        cr.bench_function(&format!("{}/step_update", kind.name()), |b| {
+        cr.bench_function(&format!("{name}/step_update"), |b| {
             b.iter(|| {
                 let (t, x) = &xs[k % xs.len()];
                 k += 1;
                 black_box(c.step(*t, x, &given).unwrap().u0)
             })
         });
-        cr.bench_function(&format!("{}/step_fresh_setup", kind.name()), |b| {
+        cr.bench_function(&format!("{name}/step_fresh_setup"), |b| {
             b.iter(|| {
                 let (t, x) = &xs[k % xs.len()];
                 k += 1;
@@ -129,7 +136,7 @@ fn bench_step(cr: &mut Criterion) {
         });
         // The exact search's inner call: same (t, x), another schedule.
         let (t, x) = xs[5];
-        cr.bench_function(&format!("{}/solve_qp_same_state", kind.name()), |b| {
+        cr.bench_function(&format!("{name}/solve_qp_same_state"), |b| {
             b.iter(|| {
                 k += 1;
                 let s = Schedule::from_index(k % pushcore::mpc::N_SCHEDULES).unwrap();

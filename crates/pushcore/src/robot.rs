@@ -7,7 +7,8 @@
 //! of its reference point (the tip's centre for a round tip of radius `r_tip`, the bar's
 //! centre for the line pusher). In the slider's body frame the contacts sit at
 //! `q_c = R(θ)ᵀ (P + R(θ_p)(0, o_c) - s)` (`o = 0` point, `o = ∓d_w/2` line), with gap
-//! `g_c = -a/2 - r_tip - q_c.x`. The pusher coordinate is `p = q.y` of the reference point
+//! `g_c = -a/2 - r_tip - q_c.x` (disk: `|q| - r - r_tip`, and `φ = atan2(q.y, -q.x)` for
+//! `p`; geometry.rs `locate`). The pusher coordinate is `p = q.y` of the reference point
 //! and the gap `g = min_c g_c` (the line pusher is in contact when one end touches and the
 //! bar is nearly flush: the MPC's bar-alignment term then closes the other end). It is in
 //! contact when `-release_gap <= g <= contact_gap` (1 mm; a deeper "penetration" is a
@@ -27,6 +28,9 @@
 //! beside or behind the slider it first moves out sideways to `|q.y| = b/2 + clearance`,
 //! then along the side to the stand-off line `x = x_c - standoff` (`x_c = -a/2 - r_tip`),
 //! then along the face to `p_t`, then straight in at `approach_speed_final` until contact.
+//! On the disk the waypoints are polar: radially out to the stand-off circle
+//! `|q| = r + r_tip + standoff`, around it the short way to `φ_t`, then in along the normal.
+//! `face_tolerance` is an arc length (an angle `face_tolerance / r` on the disk).
 //! Transit moves are proportional (gain `approach_gain`) and capped at `approach_speed`. The
 //! line pusher's bar turns to the face at the same time (gain `approach_gain`).
 //!

@@ -183,7 +183,10 @@ impl Controller {
         match self {
             Controller::Learned { mpc, classifier } => {
                 crate::error::check_finite("t", t)?;
-                let modes = classifier.predict(mpc.model(), mpc.track(), t, x);
+                // The state the QP plans from (the integral action's shift), so the schedule
+                // is predicted for the problem that is solved.
+                let xq = mpc.shifted(t, x);
+                let modes = classifier.predict(mpc.model(), mpc.track(), t, &xq);
                 let r = mpc.step(t, x, &Schedule::from_modes(modes))?;
                 let mut best = output(r, r.qp_solves, 0.0);
                 // Under a command-rate limit the predicted first mode may be out of reach in

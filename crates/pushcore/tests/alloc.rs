@@ -13,8 +13,8 @@ mod common;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
-use pushcore::mpc::{Mpc, Schedule};
-use pushcore::{nominal, PusherKind, Track};
+use pushcore::mpc::{Mpc, MpcSettings, Schedule};
+use pushcore::{nominal, Model, PusherKind, Track};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -113,8 +113,10 @@ fn control_steps_do_not_allocate() {
         Schedule::parse("02200111").unwrap(),
         Schedule::RELAXED,
     ];
-    for kind in [PusherKind::Point, PusherKind::Line] {
-        let mut c = Mpc::paper(kind).unwrap();
+    let models = [Model::paper(PusherKind::Point), Model::paper(PusherKind::Line), Model::disk()];
+    for model in models {
+        let kind = model.slider().shape().name().to_string() + "/" + model.kind().name();
+        let mut c = Mpc::new(model, Track::paper(), MpcSettings::default_for(model.kind())).unwrap();
         let track = Track::paper();
         let dt = 0.004;
         let (mut x, _) = nominal(c.model(), &track, 0.0);
@@ -148,7 +150,7 @@ fn control_steps_do_not_allocate() {
             (solves, fallbacks)
         });
         println!(
-            "{kind:?}: {steps} steps, {solves} QP solves ({fallbacks} fallbacks): \
+            "{kind}: {steps} steps, {solves} QP solves ({fallbacks} fallbacks): \
              {n} allocations, {bytes} bytes"
         );
         assert_eq!(
@@ -168,9 +170,10 @@ fn robot_steps_do_not_allocate() {
     use pushcore::robot::{Phase, Robot, RobotSettings};
     use pushcore::sim::Controller;
     let (per_solve, per_solve_bytes) = clarabel_per_solve();
-    for kind in [PusherKind::Point, PusherKind::Line] {
+    for model in [Model::paper(PusherKind::Point), Model::paper(PusherKind::Line), Model::disk()] {
+        let kind = model.slider().shape().name().to_string() + "/" + model.kind().name();
         for limit_in_mpc in [false, true] {
-            let mpc = Mpc::paper(kind).unwrap();
+            let mpc = Mpc::new(model, Track::paper(), MpcSettings::default_for(model.kind())).unwrap();
             let track = Track::paper();
             let settings = RobotSettings { accel_limit: 2.0, limit_in_mpc, ..Default::default() };
             let mut robot = Robot::new(Controller::Fom(mpc), settings).unwrap();
@@ -178,7 +181,9 @@ fn robot_steps_do_not_allocate() {
             let slider = Vector3::new(x[0], x[1], x[2]);
             let (s, c) = x[2].sin_cos();
             let at = |bx: f64, by: f64| Vector3::new(x[0] + c * bx - s * by, x[1] + s * bx + c * by, x[2]);
-            let poses = [at(-0.045, 0.0), at(-0.045, 0.2), at(-0.07, 0.0), at(0.08, 0.0), at(-0.0451, 0.01)];
+            // Touching at the nominal point, beside (off the face), behind, beyond, nearly touching;
+            // on the disk the first and last are at phi = 0 and 0.22 rad.
+            let poses = [at(-0.045, 0.0), at(-0.045, 0.2), at(-0.07, 0.0), at(0.08, 0.0), at(-0.0441, 0.01)];
             let nan = Vector3::new(f64::NAN, 0.0, 0.0);
             robot.step(0.0, &slider, &poses[0]);
             let steps = 400;
@@ -194,7 +199,7 @@ fn robot_steps_do_not_allocate() {
                 }
                 (solves, phases)
             });
-            println!("{kind:?} (limit in MPC: {limit_in_mpc}): phases {phases:?}, {solves} QPs, {n} allocations");
+            println!("{kind} (limit in MPC: {limit_in_mpc}): phases {phases:?}, {solves} QPs, {n} allocations");
             assert!(phases[Phase::Contact.code() as usize] > 0 && phases[Phase::Approach.code() as usize] > 0);
             assert!(phases[Phase::BadMeasurement.code() as usize] > 0);
             assert_eq!((n, bytes), (solves * per_solve, solves * per_solve_bytes), "the robot layer allocates");

@@ -542,3 +542,94 @@ fn stepping_does_not_allocate() {
         assert!(plant.state().iter().all(|v| v.is_finite()));
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// The disk of SPEC §11.
+
+fn disk_settings() -> PlantSettings {
+    PlantSettings { slider: SliderParams::disk(), pusher: PusherParams::default(), ..Default::default() }
+}
+
+#[test]
+fn a_centred_push_moves_the_disk_straight() {
+    let mut plant = Plant::new(disk_settings(), &State::new(0.1, 0.2, 0.4, 0.0)).unwrap();
+    let (s, c) = 0.4f64.sin_cos();
+    let start = plant.slider_pose();
+    for _ in 0..250 {
+        let info = plant.step(&Vector3::new(0.05 * c, 0.05 * s, 0.0), 0.004).unwrap();
+        assert_eq!(info.contact.mode(), Some(Mode::Stick));
+    }
+    let d = plant.slider_pose() - start;
+    // 1 s at 0.05 m/s along body x: no turn, no sideways drift, phi stays 0.
+    assert_relative_eq!(d[0] * c + d[1] * s, 0.05, epsilon = 1e-9);
+    assert!((-d[0] * s + d[1] * c).abs() < 1e-12 && d[2].abs() < 1e-12, "{d}");
+    assert!(plant.state()[3].abs() < 1e-12 && plant.gap().abs() < 1e-9);
+}
+
+#[test]
+fn an_off_centre_push_turns_the_disk_as_the_model_predicts() {
+    let m = Model::disk();
+    for phi in [0.3, -0.3, 0.6] {
+        let x0 = State::new(0.0, 0.0, 0.0, phi);
+        let mut plant = Plant::new(disk_settings(), &x0).unwrap();
+        // Pushing along world +x at a contact off the line through the centre.
+        let v = Vector3::new(0.05, 0.0, 0.0);
+        let r = resolve_velocity(&m, &x0, &v).unwrap();
+        let before = plant.slider_pose();
+        plant.step(&v, 0.02).unwrap();
+        let dth = plant.slider_pose()[2] - before[2];
+        assert!(r.twist[2].abs() > 1e-3, "the model predicts a turn at phi = {phi}");
+        assert_eq!(dth.signum(), r.twist[2].signum(), "phi {phi}: plant {dth}, model {}", r.twist[2]);
+        assert_relative_eq!(dth, r.twist[2] * 0.02, max_relative = 0.05);
+        // The contact frame the plant uses is the model's.
+        let fr = m.slider().frame(phi);
+        assert_relative_eq!(fr.r[0], -0.045 * phi.cos(), epsilon = 1e-15);
+    }
+}
+
+#[test]
+fn a_pusher_leaving_the_disk_releases_it() {
+    // Pulled back along -n: separated, the disk stays put.
+    let x0 = State::new(0.0, 0.0, 0.0, 0.2);
+    let mut plant = Plant::new(disk_settings(), &x0).unwrap();
+    let before = plant.slider_pose();
+    let info = plant.step(&Vector3::new(-0.05 * 0.2f64.cos(), 0.05 * 0.2f64.sin(), 0.0), 0.1).unwrap();
+    assert!(!info.contact.in_contact());
+    assert_eq!(plant.slider_pose(), before);
+    assert_relative_eq!(plant.gap(), 0.005, epsilon = 1e-9);
+    // Beyond the pushable half (|phi| > pi/2) the contact carries no force.
+    let x0 = State::new(0.0, 0.0, 0.0, 0.2);
+    let mut plant = Plant::new(disk_settings(), &x0).unwrap();
+    plant.push(0.0, 0.0, 1.5).unwrap(); // turns the disk under the pusher: phi = 0.2 + 1.5
+    assert!(plant.state()[3] > 1.6);
+    let before = plant.slider_pose();
+    let info = plant.step(&Vector3::new(0.05, 0.0, 0.0), 0.05).unwrap();
+    assert!(!info.contact.contacts[0].on_face);
+    assert!(!info.contact.in_contact());
+    assert_eq!(plant.slider_pose(), before);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    #[test]
+    fn disk_resolution_reproduces_inputs(
+        pose in (-1.0f64..1.0, -1.0f64..1.0, -3.1f64..3.1),
+        phi in -1.0f64..1.0,
+        f_n in 0.01f64..1.0,
+        alpha in -0.95f64..0.95,
+        slide in prop_oneof![Just(0.0), Just(1.0), Just(-1.0)],
+    ) {
+        let m = Model::disk();
+        let x = State::new(pose.0, pose.1, pose.2, phi);
+        let mu = m.pusher().mu_p;
+        let (ft, pd) = if slide == 0.0 { (alpha * mu * f_n, 0.0) } else { (slide * mu * f_n, slide * 0.3) };
+        let u = [f_n, ft, pd, 0.0, 0.0];
+        let v = m.pusher_velocity(&x, &u);
+        let r = resolve_velocity(&m, &x, &v).unwrap();
+        let t = m.twist(phi, &u);
+        prop_assert!(close(&r.twist, &t, 1e-9), "twist {} vs {}", r.twist, t);
+        prop_assert!((r.pdot - pd).abs() < 1e-9, "phidot {} vs {pd}", r.pdot);
+        prop_assert!((r.input[0] - f_n).abs() < 1e-8 && (r.input[1] - ft).abs() < 1e-8);
+    }
+}

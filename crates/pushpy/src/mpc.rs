@@ -217,17 +217,23 @@ impl PyMpc {
             .map_err(|e| PushErr(e.into()).into())
     }
 
-    /// The QP of a schedule ("*" segments relaxed): objective (incl. mode cost), status, u0.
+    /// The QP of a schedule ("*" segments relaxed): objective (incl. mode cost), status, u0;
+    /// with `disturbance` (body frame `d_x, d_y, d_ω, d_p`), planned with that model error
+    /// instead of the observer's estimate (for this solve only).
+    #[pyo3(signature = (t, x, schedule, disturbance = None))]
     fn solve_qp<'py>(
         &mut self,
         py: Python<'py>,
         t: f64,
         x: &Bound<'py, PyAny>,
         schedule: &Bound<'py, PyAny>,
+        disturbance: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (x, s) = (state_arg(x)?, schedule_arg(schedule)?);
+        let d = disturbance.map(|d| disturbance_arg(d)).transpose()?;
         let inner = &mut self.inner;
-        let o = py.detach(|| inner.solve_qp(t, &x, &s)).map_err(|e| PushErr(e.into()))?;
+        let o = py.detach(|| with_disturbance(inner, d, |m| m.solve_qp(t, &x, &s)));
+        let o = o.map_err(|e| PushErr(e.into()))?;
         outcome_dict(py, &o, self.inner.model().nu())
     }
 
@@ -236,6 +242,25 @@ impl PyMpc {
     fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         crate::convert::to_py(py, self.inner.settings())
     }
+}
+
+/// A 4-vector disturbance argument, finite.
+fn disturbance_arg(d: &Bound<'_, PyAny>) -> PyResult<[f64; 4]> {
+    let v = FloatArray::new(d, "disturbance")?.vector("disturbance", 4)?;
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(input_err("disturbance must be finite"));
+    }
+    Ok([v[0], v[1], v[2], v[3]])
+}
+
+/// Runs `f` with the MPC planning with `d` (if given), then restores the observer's estimate.
+fn with_disturbance<R>(mpc: &mut Mpc, d: Option<[f64; 4]>, f: impl FnOnce(&mut Mpc) -> R) -> R {
+    let Some(d) = d else { return f(mpc) };
+    let keep = mpc.disturbance();
+    mpc.set_disturbance(d).expect("checked finite");
+    let out = f(mpc);
+    mpc.set_disturbance(keep).expect("the observer's estimate is finite");
+    out
 }
 
 fn solution_stats<'py>(py: Python<'py>, s: &HybridSolution) -> PyResult<Bound<'py, PyDict>> {
@@ -348,28 +373,52 @@ impl PyHybridMpc {
 
     /// Labels many states (GIL released): dict of `labels` (n x 8 uint8, 255 where
     /// infeasible), `objective`, `nodes`, `certified`, `status` ("ok" / "infeasible" /
-    /// "uncertified").
+    /// "uncertified"). With `disturbances` (n x 4, body frame), each state is labelled with
+    /// its model-error estimate in the MPC's dynamics (the offset-free model).
+    #[pyo3(signature = (times_, states, disturbances = None))]
     fn label_batch<'py>(
         &mut self,
         py: Python<'py>,
         times_: &Bound<'py, PyAny>,
         states: &Bound<'py, PyAny>,
+        disturbances: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (ts, _) = times(times_)?;
         let (xs, k, _) = FloatArray::new(states, "states")?.rows("states", 4)?;
         if k != ts.len() {
             return Err(input_err(format!("times and states must have the same length, got {} and {k}", ts.len())));
         }
+        let ds = match disturbances {
+            None => None,
+            Some(d) => {
+                let (v, kd, _) = FloatArray::new(d, "disturbances")?.rows("disturbances", 4)?;
+                if kd != k {
+                    return Err(input_err(format!("disturbances must have one row per state, got {kd} for {k}")));
+                }
+                if v.iter().any(|x| !x.is_finite()) {
+                    return Err(input_err("disturbances must be finite"));
+                }
+                Some(v)
+            }
+        };
         let inner = &mut self.inner;
         let sols = py
             .detach(|| {
-                ts.iter()
+                let keep = inner.mpc().disturbance();
+                let out = ts
+                    .iter()
                     .enumerate()
                     .map(|(i, &t)| {
                         inner.forget();
+                        if let Some(ds) = &ds {
+                            let d = [ds[4 * i], ds[4 * i + 1], ds[4 * i + 2], ds[4 * i + 3]];
+                            inner.mpc().set_disturbance(d).expect("checked finite");
+                        }
                         inner.solve(t, &State::from_column_slice(&xs[4 * i..4 * i + 4]))
                     })
-                    .collect::<Result<Vec<_>, _>>()
+                    .collect::<Result<Vec<_>, _>>();
+                inner.mpc().set_disturbance(keep).expect("the observer's estimate is finite");
+                out
             })
             .map_err(|e| PushErr(e.into()))?;
         let mut labels = Vec::with_capacity(8 * k);

@@ -45,7 +45,7 @@ pub use settings::{default_family, MpcSettings};
 
 use crate::error::{Error, InputError, SettingsError};
 use crate::model::{wrap_angle, Input, Model, State, MAX_NU, NX};
-use crate::trajectory::Track;
+use crate::trajectory::{nominal, Track};
 use nalgebra::Vector3;
 use observer::Observer;
 use qp::Session;
@@ -154,6 +154,9 @@ pub struct Mpc {
     best_z: Vec<f64>,
     result: StepResult,
     observer: Observer,
+    /// Integral state `z` (nominal body frame) and the time of its last update.
+    integral: [f64; 2],
+    integral_t: Option<f64>,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -186,6 +189,8 @@ impl Mpc {
             prepared: None,
             result: StepResult::new(n),
             observer: Observer::new(settings_offset_free),
+            integral: [0.0; 2],
+            integral_t: None,
         })
     }
 
@@ -240,7 +245,50 @@ impl Mpc {
     pub fn observe(&mut self, t: f64, x: &State) -> ObserverEvent {
         let ev = self.observer.observe(&self.model, t, x);
         self.session.set_disturbance(self.observer.estimate());
+        self.integrate(t, x);
         ev
+    }
+
+    /// The integral action's update (module `observer`, "Integral action").
+    fn integrate(&mut self, t: f64, x: &State) {
+        let of = &self.settings.offset_free;
+        if !(of.enabled && of.integral_gain > 0.0) || !t.is_finite() || x.iter().any(|v| !v.is_finite()) {
+            return;
+        }
+        let (xs, _) = nominal(&self.model, &self.track, t);
+        let (s, c) = xs[2].sin_cos();
+        let (dx, dy) = (x[0] - xs[0], x[1] - xs[1]);
+        let e = [c * dx + s * dy, -s * dx + c * dy];
+        if let Some(t0) = self.integral_t {
+            let dt = t - t0;
+            if dt > 0.0 && dt <= 0.1 && e[0].hypot(e[1]) <= of.integral_window {
+                for (z, ei) in self.integral.iter_mut().zip(e) {
+                    *z = (*z + of.integral_gain * dt * ei).clamp(-of.integral_limit, of.integral_limit);
+                }
+                self.prepared = None;
+            }
+        }
+        self.integral_t = Some(t);
+    }
+
+    /// The integral action's state `z` (nominal body frame) [m].
+    pub fn integral(&self) -> [f64; 2] {
+        self.integral
+    }
+
+    /// The state the MPC plans from: `x` shifted by the integral action, `x + (R(θ*) z, 0, 0)`
+    /// (module `observer`); `x` itself when `z = 0`.
+    pub fn shifted(&self, t: f64, x: &State) -> State {
+        if self.integral == [0.0; 2] {
+            return *x;
+        }
+        let (xs, _) = nominal(&self.model, &self.track, t);
+        let (s, c) = xs[2].sin_cos();
+        let z = self.integral;
+        let mut out = *x;
+        out[0] += c * z[0] - s * z[1];
+        out[1] += s * z[0] + c * z[1];
+        out
     }
 
     /// Records the step just applied (time, measured state, input) for the next
@@ -252,17 +300,34 @@ impl Mpc {
     /// The next observation is skipped: the command applied was not the MPC's.
     pub fn forget_step(&mut self) {
         self.observer.forget();
+        self.integral_t = None;
     }
 
-    /// Zeroes the disturbance estimate.
+    /// Zeroes the disturbance estimate and the integral action.
     pub fn reset_observer(&mut self) {
         self.observer.reset();
         self.session.set_disturbance(self.observer.estimate());
+        self.integral = [0.0; 2];
+        self.integral_t = None;
+        self.prepared = None;
     }
 
     /// The disturbance estimate `d = (d_x, d_y, d_ω, d_p)` (body frame).
     pub fn disturbance(&self) -> [f64; NX] {
         self.observer.estimate()
+    }
+
+    /// Plans the next solves with the disturbance `d` (body frame) instead of the observer's
+    /// estimate, until the next [`Mpc::observe`] or [`Mpc::reset_observer`]: for labelling
+    /// and evaluating states that the closed loop visited with an estimate. Works whether or
+    /// not `offset_free` is on (the QP's structure has the term either way).
+    ///
+    /// # Errors
+    /// A non-finite entry.
+    pub fn set_disturbance(&mut self, d: [f64; NX]) -> Result<(), InputError> {
+        crate::error::check_vec("disturbance", &d, NX)?;
+        self.session.set_disturbance(d);
+        Ok(())
     }
 
     /// Bounds the change of the first command from `v_prev = (v_x, v_y)` to at most `dv`
@@ -298,7 +363,8 @@ impl Mpc {
     fn prepare(&mut self, t: f64, x: &State) {
         let key = (t.to_bits(), [0, 1, 2, 3].map(|j| x[j].to_bits()));
         if self.prepared != Some(key) {
-            self.session.prepare(&self.track, t, x);
+            let xp = self.shifted(t, x);
+            self.session.prepare(&self.track, t, &xp);
             self.prepared = Some(key);
         }
     }

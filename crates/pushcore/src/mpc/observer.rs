@@ -28,6 +28,18 @@
 //! (a push, even inside a dropped window). A window is also dropped when a
 //! command in it was not the MPC's own (approach, limited, held), when a period is not in
 //! `(0, 0.1]` s, or when a measurement is not finite.
+//!
+//! # Integral action
+//!
+//! A disturbance the model can express is removed by the observer; the MPC's *own* closed-
+//! loop fixed point is not a model error (the plant may follow the model exactly) and leaves
+//! a steady offset of ~0.6 mm with SPEC §5's weights (README, "Why the steady error ..."). With
+//! `integral_gain > 0` the MPC also integrates the position error in the nominal's body frame,
+//! `z ← clamp(z + k Δ e_xy, ±integral_limit)` (only while `|e_xy| <= integral_window`, so a
+//! push does not wind it up), and plans from the shifted state `x + (R(θ*) z, 0, 0)`: its
+//! fixed point moves until the true error is zero. The shift enters the classifier's input
+//! too, so a schedule is always predicted for the state the QP sees; labels (made at `z = 0`)
+//! stay valid. `z` is reset with the estimate.
 
 use crate::error::SettingsError;
 use crate::model::{wrap_angle, Input, Model, State, NX};
@@ -51,6 +63,12 @@ pub struct OffsetFree {
     pub reset_jump: f64,
     /// Length of the prediction window [s].
     pub window: f64,
+    /// Integral action gain `k` on the position error [1/s]; 0 = off (module docs).
+    pub integral_gain: f64,
+    /// Bound on each component of the integral state `z` [m].
+    pub integral_limit: f64,
+    /// The error is integrated only while `|e_xy|` is at most this [m].
+    pub integral_window: f64,
 }
 
 impl Default for OffsetFree {
@@ -63,6 +81,9 @@ impl Default for OffsetFree {
             jump: 0.004,
             reset_jump: 0.01,
             window: 0.2,
+            integral_gain: 0.0,
+            integral_limit: 0.003,
+            integral_window: 0.004,
         }
     }
 }
@@ -103,6 +124,21 @@ impl OffsetFree {
         }
         if self.reset_jump < self.jump {
             return Err(SettingsError::Other { name: "mpc.offset_free.reset_jump", reason: "must be >= jump" });
+        }
+        if !(self.integral_gain.is_finite() && (0.0..=10.0).contains(&self.integral_gain)) {
+            return Err(SettingsError::Invalid {
+                name: "mpc.offset_free.integral_gain",
+                value: self.integral_gain,
+                reason: "must be in [0, 10] 1/s",
+            });
+        }
+        for (name, v) in [
+            ("mpc.offset_free.integral_limit", self.integral_limit),
+            ("mpc.offset_free.integral_window", self.integral_window),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= 0.05) {
+                return Err(SettingsError::Invalid { name, value: v, reason: "must be in (0, 0.05] m" });
+            }
         }
         Ok(())
     }
