@@ -100,7 +100,7 @@ fn check_trace(tr: &Trace, model: &Model) -> Result<(), InputError> {
     if tr.nu != model.nu() {
         return Err(InputError::Length { what: "trace.nu", expected: model.nu(), got: tr.nu });
     }
-    let columns: [(&'static str, usize, usize); 18] = [
+    let columns: [(&'static str, usize, usize); 19] = [
         ("trace.x", tr.x.len(), 4),
         ("trace.x_meas", tr.x_meas.len(), 4),
         ("trace.x_star", tr.x_star.len(), 4),
@@ -119,6 +119,7 @@ fn check_trace(tr: &Trace, model: &Model) -> Result<(), InputError> {
         ("trace.phase", tr.phase.len(), 1),
         ("trace.limited", tr.limited.len(), 1),
         ("trace.disturbance", tr.disturbance.len(), 4),
+        ("trace.integral", tr.integral.len(), 2),
     ];
     for (what, got, per_row) in columns {
         if got != per_row * n {
@@ -237,6 +238,7 @@ fn write_to<W: Write + Seek>(
             phase: tr.phase[k],
             limited: tr.limited[k],
             disturbance: Nums(&tr.disturbance[4 * k..4 * k + 4]),
+            integral: Nums(&tr.integral[2 * k..2 * k + 2]),
         };
         log.message(metrics, t, &m)?;
     }
@@ -548,6 +550,7 @@ struct StepMetrics<'a> {
     phase: u8,
     limited: u8,
     disturbance: Nums<'a>,
+    integral: Nums<'a>,
 }
 
 #[derive(Serialize)]
@@ -757,6 +760,7 @@ pub const STEP_METRICS_SCHEMA: &str = concat!(
     r#""contact":{"title":"pushpy.ContactMode","oneOf":[{"title":"SEPARATED","const":-1},{"title":"STICK","const":0},{"title":"SLIDE_LEFT","const":1},{"title":"SLIDE_RIGHT","const":2}]},"#,
     r#""phase":{"title":"pushpy.Phase","oneOf":[{"title":"CONTACT","const":0},{"title":"APPROACH","const":1},{"title":"BAD_MEASUREMENT","const":2},{"title":"STOP","const":3}]},"#,
     r#""disturbance":{"type":"array","items":{"type":["number","null"]},"description":"offset-free estimate (d_x, d_y [m/s, body], d_omega [rad/s], d_p [m/s])"},"#,
+    r#""integral":{"type":"array","items":{"type":["number","null"]},"description":"integral action state z (along, lateral [m], nominal body frame)"},"#,
     r#""limited":{"type":"integer","minimum":0,"description":"bits: 1 speed, 2 acceleration, 4 turn-rate limit active"}"#,
     "}}"
 );

@@ -168,6 +168,11 @@ impl Controller {
         self.mpc().disturbance()
     }
 
+    /// The integral action state of the offset-free MPC (zero when off).
+    pub fn integral(&mut self) -> [f64; 2] {
+        self.mpc().integral()
+    }
+
     /// The next observation of the offset-free MPC is skipped (the command applied was
     /// not the controller's own).
     pub fn forget_step(&mut self) {
@@ -367,6 +372,9 @@ pub struct Trace {
     pub limited: Vec<u8>,
     /// Disturbance estimate of the offset-free MPC after the step (4 per row; zero when off).
     pub disturbance: Vec<f64>,
+    /// Integral action state `z` of the offset-free MPC after the step (2 per row, nominal
+    /// body frame, lateral mirrored on clockwise stretches; zero when off).
+    pub integral: Vec<f64>,
     /// Index of the first row at or after each push.
     pub push_rows: Vec<usize>,
 }
@@ -394,6 +402,7 @@ impl Trace {
             phase: Vec::with_capacity(n),
             limited: Vec::with_capacity(n),
             disturbance: Vec::with_capacity(4 * n),
+            integral: Vec::with_capacity(2 * n),
             push_rows: Vec::with_capacity(pushes),
         }
     }
@@ -680,6 +689,7 @@ impl Sim {
             tr.phase.push(out.phase.code());
             tr.limited.push(out.limited);
             tr.disturbance.extend_from_slice(&self.robot.controller().disturbance());
+            tr.integral.extend_from_slice(&self.robot.controller().integral());
             self.step += 1;
         }
         Ok(())

@@ -142,6 +142,7 @@ pub fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDic
     d.set_item("phase", PyArray1::from_slice(py, &tr.phase))?;
     d.set_item("limited", PyArray1::from_slice(py, &tr.limited))?;
     d.set_item("disturbance", arr2(py, &tr.disturbance, 4)?)?;
+    d.set_item("integral", arr2(py, &tr.integral, 2)?)?;
     d.set_item("push_rows", tr.push_rows.clone())?;
     Ok(d)
 }

@@ -258,7 +258,8 @@ impl Mpc {
         let (xs, _) = nominal(&self.model, &self.track, t);
         let (s, c) = xs[2].sin_cos();
         let (dx, dy) = (x[0] - xs[0], x[1] - xs[1]);
-        let e = [c * dx + s * dy, -s * dx + c * dy];
+        let sigma = self.integral_sign(t);
+        let e = [c * dx + s * dy, sigma * (-s * dx + c * dy)];
         if let Some(t0) = self.integral_t {
             let dt = t - t0;
             if dt > 0.0 && dt <= 0.1 && e[0].hypot(e[1]) <= of.integral_window {
@@ -271,9 +272,21 @@ impl Mpc {
         self.integral_t = Some(t);
     }
 
-    /// The integral action's state `z` (nominal body frame) [m].
+    /// The integral action's state `z` [m]: nominal body frame, the lateral component
+    /// mirrored on clockwise stretches of the track (with `integral_mirror`).
     pub fn integral(&self) -> [f64; 2] {
         self.integral
+    }
+
+    /// `-1` on clockwise stretches when `integral_mirror` is on, else `+1`: the MPC's fixed
+    /// point is mirrored with the path's turn (the symmetry the classifier uses, SPEC §7), so
+    /// the lateral integral carries over from one lobe of the 8-track to the next.
+    fn integral_sign(&self, t: f64) -> f64 {
+        if self.settings.offset_free.integral_mirror && self.track.point(t).curvature < 0.0 {
+            -1.0
+        } else {
+            1.0
+        }
     }
 
     /// The state the MPC plans from: `x` shifted by the integral action, `x + (R(θ*) z, 0, 0)`
@@ -284,7 +297,7 @@ impl Mpc {
         }
         let (xs, _) = nominal(&self.model, &self.track, t);
         let (s, c) = xs[2].sin_cos();
-        let z = self.integral;
+        let z = [self.integral[0], self.integral_sign(t) * self.integral[1]];
         let mut out = *x;
         out[0] += c * z[0] - s * z[1];
         out[1] += s * z[0] + c * z[1];

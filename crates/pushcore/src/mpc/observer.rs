@@ -39,7 +39,11 @@
 //! push does not wind it up), and plans from the shifted state `x + (R(θ*) z, 0, 0)`: its
 //! fixed point moves until the true error is zero. The shift enters the classifier's input
 //! too, so a schedule is always predicted for the state the QP sees; labels (made at `z = 0`)
-//! stay valid. `z` is reset with the estimate.
+//! stay valid. `z` is reset with the estimate. The fixed point is mirrored with the path's
+//! turn (on the 8-track's clockwise lobe the lateral offset changes sign), so with
+//! `integral_mirror` the lateral component is integrated and applied mirrored on clockwise
+//! stretches, the symmetry the classifier uses (SPEC §7); the integral then carries over from
+//! lobe to lobe instead of unwinding at every switch.
 
 use crate::error::SettingsError;
 use crate::model::{wrap_angle, Input, Model, State, NX};
@@ -63,12 +67,15 @@ pub struct OffsetFree {
     pub reset_jump: f64,
     /// Length of the prediction window [s].
     pub window: f64,
-    /// Integral action gain `k` on the position error [1/s]; 0 = off (module docs).
+    /// Integral action gain `k` on the position error [1/s]; 0 = off (module docs). The
+    /// default 0.5 was measured on both plants (README, "Offset-free tracking").
     pub integral_gain: f64,
     /// Bound on each component of the integral state `z` [m].
     pub integral_limit: f64,
     /// The error is integrated only while `|e_xy|` is at most this [m].
     pub integral_window: f64,
+    /// Mirror the lateral integral on clockwise stretches of the track (module docs).
+    pub integral_mirror: bool,
 }
 
 impl Default for OffsetFree {
@@ -81,9 +88,10 @@ impl Default for OffsetFree {
             jump: 0.004,
             reset_jump: 0.01,
             window: 0.2,
-            integral_gain: 0.0,
+            integral_gain: 0.5,
             integral_limit: 0.003,
             integral_window: 0.004,
+            integral_mirror: true,
         }
     }
 }
