@@ -232,3 +232,66 @@ fn settings_update_and_construction_checks() {
     assert!(c.update_settings(s).is_err());
     assert!(Mpc::new(Model::paper(PusherKind::Line), Track::paper(), MpcSettings::paper(PusherKind::Point)).is_err());
 }
+
+/// The integral action of the offset-free MPC (module `observer`): it integrates the
+/// position error inside its window only, stays within its bound, mirrors with the turn,
+/// shifts the planned-from state, and resets with the observer.
+#[test]
+fn integral_action_is_bounded_windowed_and_reset() {
+    use pushcore::mpc::MpcSettings;
+    let kind = pushcore::PusherKind::Point;
+    let mut mpc = Mpc::new(pushcore::Model::paper(kind), pushcore::Track::paper(), MpcSettings::default_for(kind)).unwrap();
+    let of = mpc.settings().offset_free;
+    assert!(of.enabled && of.integral_gain > 0.0);
+    let lateral = |t: f64, e: f64| {
+        let (mut x, _) = pushcore::nominal(mpc_model(), &pushcore::Track::paper(), t);
+        let (s, c) = x[2].sin_cos();
+        x[0] -= s * e;
+        x[1] += c * e;
+        x
+    };
+    // 2 mm to the left on the first (counter-clockwise) lobe for 1 s at 250 Hz.
+    for k in 0..=250 {
+        let t = 1.0 + k as f64 * 0.004;
+        mpc.observe(t, &lateral(t, 0.002));
+    }
+    let z = mpc.integral();
+    assert!((z[1] - of.integral_gain * 1.0 * 0.002).abs() < 1e-6, "{z:?}");
+    assert!(z[0].abs() < 1e-9);
+    let x = lateral(2.0, 0.002);
+    let xs = mpc.shifted(2.0, &x);
+    assert!(((xs - x).xy().norm() - z[1]).abs() < 1e-12);
+    // Outside the window nothing is integrated; inside, never beyond the bound.
+    let before = mpc.integral();
+    for k in 0..250 {
+        let t = 2.0 + k as f64 * 0.004;
+        mpc.observe(t, &lateral(t, 0.01));
+    }
+    assert_eq!(mpc.integral(), before);
+    for k in 0..5000 {
+        let t = 3.0 + k as f64 * 0.004;
+        mpc.observe(t, &lateral(t, 0.0035));
+    }
+    assert!((mpc.integral()[1] - of.integral_limit).abs() < 1e-15);
+    // On the clockwise lobe the same error to the left integrates the other way.
+    mpc.reset_observer();
+    assert_eq!(mpc.integral(), [0.0; 2]);
+    let t0 = 25.0;
+    for k in 0..=250 {
+        let t = t0 + k as f64 * 0.004;
+        mpc.observe(t, &lateral(t, 0.002));
+    }
+    assert!(mpc.integral()[1] < -1e-4, "{:?}", mpc.integral());
+    // The paper's MPC has none.
+    let mut paper = Mpc::paper(kind).unwrap();
+    for k in 0..=250 {
+        let t = 1.0 + k as f64 * 0.004;
+        paper.observe(t, &lateral(t, 0.002));
+    }
+    assert_eq!(paper.integral(), [0.0; 2]);
+}
+
+fn mpc_model() -> &'static pushcore::Model {
+    static M: std::sync::OnceLock<pushcore::Model> = std::sync::OnceLock::new();
+    M.get_or_init(|| pushcore::Model::paper(pushcore::PusherKind::Point))
+}
