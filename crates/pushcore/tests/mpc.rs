@@ -268,7 +268,8 @@ fn integral_action_is_bounded_windowed_and_reset() {
         mpc.observe(t, &lateral(t, 0.01));
     }
     assert_eq!(mpc.integral(), before);
-    for k in 0..5000 {
+    for k in 0..3000 {
+        // Still on the first lobe (it ends at 18.85 s).
         let t = 3.0 + k as f64 * 0.004;
         mpc.observe(t, &lateral(t, 0.0035));
     }
