@@ -58,8 +58,11 @@ def test_killed_run_resumes_to_the_same_dataset(tmp_path):
     (tmp_path / "run" / "train-00002.parquet.tmp123").write_bytes(b"garbage")
     # A corrupt shard is redone.
     (tmp_path / "run" / "train-00001.parquet").write_bytes(b"not parquet")
-    done = ds.generate(CFG, tmp_path / "run", executor="pool", workers=1, progress=False)
+    redone = []
+    done = ds.generate(CFG, tmp_path / "run", executor="pool", workers=1, progress=False, on_shard=redone.append)
     assert done["complete"] and done["digest"] == ref["digest"]
+    # Only the corrupt shard and the two never written are labelled again.
+    assert sorted((r.split, r.index) for r in redone) == [("train", 1), ("train", 2), ("val", 0)]
     assert not any(p.endswith(".parquet") and "tmp" in p for p in os.listdir(tmp_path / "run") if p.endswith(".parquet"))
 
 

@@ -163,7 +163,8 @@ def shard_digest(cols: dict[str, np.ndarray]) -> str:
     for name in COLUMNS:
         a = np.asarray(cols[name])
         h.update(name.encode())
-        h.update(a.astype("U").tobytes() if a.dtype.kind in "US" else np.ascontiguousarray(a).tobytes())
+        # Strings come back from parquet as object arrays: hash their text, never the pointers.
+        h.update(a.astype("U").tobytes() if a.dtype.kind in "USO" else np.ascontiguousarray(a).tobytes())
     return h.hexdigest()
 
 
