@@ -23,8 +23,10 @@ from trainer.export import (
     numpy_logits,
 )
 from trainer.model import ModeNet
+from trainer.settings import preset
 
 SIGMA = np.array([0.03, 0.03, 0.4, 0.025])
+PAPER = {k: preset(k, "paper") for k in ("point", "line")}
 
 
 def make_net(architecture: str, seed: int = 0) -> ModeNet:
@@ -36,7 +38,8 @@ def make_net(architecture: str, seed: int = 0) -> ModeNet:
 
 def write(tmp_path: Path, net: ModeNet, pusher: str = "point") -> Path:
     path = tmp_path / f"{net.architecture}.safetensors"
-    export(net, path, pusher=pusher, symmetry=True, dataset_digest="ab12", report={"acc": 0.9})
+    export(net, path, pusher=pusher, symmetry=True, dataset_digest="ab12", labelled_with=PAPER[pusher],
+           report={"acc": 0.9})  # fmt: skip
     return path
 
 
@@ -59,6 +62,8 @@ def test_round_trip_is_exact(tmp_path: Path, architecture: str) -> None:
     assert meta.segments == (1, 5, 5, 5, 5, 5, 5, 4)
     assert meta.dataset_digest == "ab12"
     assert meta.train_report == {"acc": 0.9}
+    assert meta.format_version == 2
+    assert meta.labelled_with == PAPER["point"]
 
 
 @pytest.mark.parametrize("architecture", ["shared", "per_segment"])
@@ -153,7 +158,8 @@ def test_files_are_standard_safetensors_and_reproducible(tmp_path: Path) -> None
     for name in ours:
         np.testing.assert_array_equal(theirs[name], ours[name])
     again = tmp_path / "again.safetensors"
-    export(net, again, pusher="point", symmetry=True, dataset_digest="ab12", report={"acc": 0.9})
+    export(net, again, pusher="point", symmetry=True, dataset_digest="ab12", labelled_with=PAPER["point"],
+           report={"acc": 0.9})  # fmt: skip
     assert again.read_bytes() == path.read_bytes()
 
 

@@ -76,6 +76,9 @@ class _Pusher:
     p_max: float
     mu_p: float
     slider: Slider
+    @property
+    def params(self) -> dict[str, Any]:
+        """The pusher parameters: ``kind``, ``mu_p``, ``line_width``."""
     def f(self, x: ArrayLike, u: ArrayLike) -> FloatArray:
         """``f(x, u)``; rows of x (k x 4) and u (k x nu) may be stacked."""
     def twist(self, x: ArrayLike, u: ArrayLike) -> FloatArray: ...
@@ -205,6 +208,9 @@ class HybridMpc:
         self, times_: ArrayLike, states: ArrayLike, symmetry: bool = True
     ) -> tuple[FloatArray, npt.NDArray[np.bool_]]: ...
     def step(self, t: float, x: ArrayLike) -> MpcResult: ...
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The full effective MPC settings the search labels with."""
 
 class LearnedMpc:
     """MPC (learned modes): classifier + convex MPC."""

@@ -123,7 +123,8 @@ def _dataset(args: argparse.Namespace) -> int:
     n_val = args.n_val if args.n_val is not None else (58_815 if args.pusher == "point" else n_train // 2)
     cfg = ds.DatasetConfig(pusher=args.pusher, slider=args.slider, n_train=n_train, n_val=n_val, seed=args.seed,
                            shard_size=args.shard_size, symmetry=not args.no_symmetry,
-                           radius=defaults.radius, speed=defaults.speed)  # fmt: skip
+                           radius=defaults.radius, speed=defaults.speed, mpc=args.mpc,
+                           slider_params=args.slider_params, pusher_params=args.pusher_params)  # fmt: skip
     executor = "ray" if (args.ray or args.ray_address) else "pool"
     m = ds.generate(cfg, args.out, executor=executor, workers=args.workers, ray_address=args.ray_address,
                     progress=not args.quiet)  # fmt: skip
@@ -141,7 +142,7 @@ def _train(args: argparse.Namespace) -> int:
             raise ValueError(f"--slider {args.slider}: the dataset in {args.data} is labelled for the {got}")
     cfg = TrainConfig(architecture=args.architecture, epochs=args.epochs, seed=args.seed,
                       regret_samples=args.regret_samples)  # fmt: skip
-    report = train(args.data, args.out, cfg)
+    report = train(args.data, args.out, cfg, assume_settings=args.assume_settings)
     acc = report["segment_accuracy"]
     print("segment accuracy: " + " ".join(f"{a:.3f}" for a in acc))
     print(f"schedule accuracy: {report['schedule_accuracy']:.3f}")
@@ -260,6 +261,12 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--shard-size", type=int, default=2000)
     g.add_argument("--no-symmetry", action="store_true", help="do not mirror inputs on ccw lobes")
+    g.add_argument("--mpc", type=_json_object, default=None, metavar="JSON",
+                   help="labeller's MPC settings over the defaults, as for laps (recorded in the manifest)")  # fmt: skip
+    g.add_argument("--slider-params", type=_json_object, default=None, metavar="JSON",
+                   help='parameters over the named slider\'s, e.g. \'{"mass": 1.0}\'')  # fmt: skip
+    g.add_argument("--pusher-params", type=_json_object, default=None, metavar="JSON",
+                   help='pusher parameters over the paper\'s, e.g. \'{"mu_p": 0.25}\'')  # fmt: skip
     g.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     g.add_argument("--ray", action="store_true", help="run on a local Ray cluster")
     g.add_argument("--ray-address", default=None, help="connect to this Ray cluster")
@@ -286,6 +293,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--epochs", type=int, default=300)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--regret-samples", type=int, default=2000)
+    t.add_argument("--assume-settings", choices=["paper", "default"], default=None,
+                   help="label settings of a dataset whose manifest records none (format 1)")  # fmt: skip
     t.set_defaults(func=_train)
     return p
 

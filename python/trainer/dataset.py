@@ -4,16 +4,25 @@ Samples: ``t ~ U[0, T)`` along the 8-track, body-frame error
 ``e ~ N(0, diag(0.03, 0.03, 0.4, 0.025)^2)`` (redrawn while the pusher would leave the face),
 world state ``x = x*(t) ⊕ e``; the label is the exact search's schedule.
 
+The labeller is ``HybridMpc`` with the project's default MPC settings, the named slider
+(``square`` or ``disk``) and the paper's pusher, each overridable (``DatasetConfig.mpc``,
+``slider_params``, ``pusher_params``; the ``--mpc``, ``--slider-params``, ``--pusher-params``
+flags of ``pushpy dataset``).
+
 Layout of an output directory::
 
-    manifest.json              seed, settings, counts, per-shard digests, dataset digest
+    manifest.json              config, the full label settings, counts, per-shard digests,
+                               dataset digest
     train-00000.parquet ...    one shard per `shard_size` samples, written atomically
     val-00000.parquet ...
 
-Every shard is a pure function of ``(seed, split, shard index)``, so the process pool and
+Every shard is a pure function of ``(config, split, shard index)``, so the process pool and
 Ray give byte-identical labels, and a killed run resumes by skipping the shards that exist
 and verify (a shard is written to a temporary name and renamed, so none is ever half
-written).
+written). The manifest's ``settings`` are the full effective label settings
+(``trainer.settings``: ``{"mpc": .., "slider": .., "pusher": ..}``, read back through the
+bindings, which parse the overrides exactly as for the labeller); resuming with a config
+or settings that differ in any key is refused, naming each differing key.
 """
 
 from __future__ import annotations
@@ -30,10 +39,13 @@ from typing import Any
 
 import numpy as np
 
+from trainer import settings as label_settings
+
 ERROR_STD = (0.03, 0.03, 0.4, 0.025)
 # SPEC §11: the disk's contact angle error, the square's 0.025 m as arc length.
 DISK_ERROR_STD = (0.03, 0.03, 0.4, 0.55)
-FORMAT_VERSION = 1
+#: 2: the manifest records the label settings (``settings``) and the config the overrides.
+FORMAT_VERSION = 2
 COLUMNS = (
     "t",
     "ex_world", "ey_world", "etheta", "ep",
@@ -56,6 +68,12 @@ class DatasetConfig:
     radius: float = 0.15
     speed: float = 0.05
     error_std: tuple[float, float, float, float] | None = None
+    #: Overrides of the labeller's MPC settings (``MpcSettings`` keys; ``{"paper": true}``
+    #: starts from the paper's), of the named slider's parameters (``SliderParams`` keys)
+    #: and of the pusher's (``PusherParams``).
+    mpc: dict[str, Any] | None = None
+    slider_params: dict[str, Any] | None = None
+    pusher_params: dict[str, Any] | None = None
     format_version: int = FORMAT_VERSION
 
     def __post_init__(self) -> None:
@@ -67,11 +85,6 @@ class DatasetConfig:
             # The slider's own sampling (SPEC §7, §11), recorded resolved in the manifest.
             object.__setattr__(self, "error_std", DISK_ERROR_STD if self.slider == "disk" else ERROR_STD)
 
-    def make_pusher(self) -> Any:
-        import pushpy
-
-        return pushpy.make_pusher(self.pusher, self.slider)
-
     def shards(self, split: str) -> int:
         n = self.n_train if split == "train" else self.n_val
         return (n + self.shard_size - 1) // self.shard_size
@@ -79,6 +92,16 @@ class DatasetConfig:
     def shard_count(self, split: str, index: int) -> int:
         n = self.n_train if split == "train" else self.n_val
         return min(self.shard_size, n - index * self.shard_size)
+
+    def make_pusher(self) -> Any:
+        """The labeller's ``PointPusher`` / ``LinePusher``: the named slider and the paper's
+        pusher, with the overrides."""
+        return label_settings.make_pusher(self.pusher, self.slider_params, self.pusher_params, base_slider=self.slider)
+
+    def label_settings(self) -> dict[str, Any]:
+        """The full label settings of this config (raises ``SettingsError`` if invalid)."""
+        return label_settings.build(self.pusher, self.mpc, self.slider_params, self.pusher_params,
+                                    base_slider=self.slider)  # fmt: skip
 
 
 @dataclass
@@ -97,7 +120,7 @@ def sample_states(cfg: DatasetConfig, split: str, index: int) -> tuple[np.ndarra
     track = pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed)
     n = cfg.shard_count(split, index)
     rng = np.random.default_rng([cfg.seed, 0 if split == "train" else 1, index])
-    ts = rng.uniform(0.0, track.period, n)
+    ts = rng.uniform(0.0, float(track.period or track.duration), n)
     xs_star, _ = track.nominal(ts, pusher)
     std = np.asarray(cfg.error_std)
     e = rng.normal(0.0, std, (n, 4))
@@ -115,7 +138,7 @@ def sample_states(cfg: DatasetConfig, split: str, index: int) -> tuple[np.ndarra
     return ts, xs
 
 
-_HYBRID: dict[tuple[str, float, float, str], Any] = {}
+_HYBRID: dict[tuple[str, str], Any] = {}
 
 
 def label_shard(cfg: DatasetConfig, split: str, index: int, search: str = "default") -> ShardResult:
@@ -126,10 +149,10 @@ def label_shard(cfg: DatasetConfig, split: str, index: int, search: str = "defau
     import pushpy
 
     start = time.perf_counter()
-    key = (cfg.pusher, cfg.slider, cfg.radius, cfg.speed, search)
+    key = (json.dumps(_config_json(cfg), sort_keys=True), search)
     if key not in _HYBRID:
         track = pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed)
-        _HYBRID[key] = pushpy.HybridMpc(pusher=cfg.make_pusher(), track=track, search=search)
+        _HYBRID[key] = pushpy.HybridMpc(pusher=cfg.make_pusher(), track=track, search=search, **(cfg.mpc or {}))
     hybrid = _HYBRID[key]
     ts, xs = sample_states(cfg, split, index)
     out = hybrid.label_batch(ts, xs)
@@ -246,14 +269,25 @@ def generate(
     progress: bool = True,
     on_shard: Callable[[ShardResult], None] | None = None,
 ) -> dict[str, Any]:
-    """Generates (or resumes) a dataset; returns the manifest."""
+    """Generates (or resumes) a dataset; returns the manifest.
+
+    Raises:
+        SettingsError: invalid label settings in ``cfg``.
+        ValueError: ``out`` holds a dataset of another config or other label settings
+            (the message names every differing key).
+    """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    settings = cfg.label_settings()
     manifest_path = out / "manifest.json"
     if manifest_path.exists():
         old = json.loads(manifest_path.read_text())
-        if old.get("config") != _config_json(cfg):
-            raise ValueError(f"{out} holds a dataset with other settings; use another --out")
+        found = {k: old[k] for k in ("config", "settings") if k in old}
+        diffs = label_settings.differences(found, {"config": _config_json(cfg), "settings": settings})
+        if diffs:
+            legacy = old.get("format_version") == 1
+            note = " (a format 1 manifest: made before label settings were recorded)" if legacy else ""
+            raise ValueError(f"{out} holds a dataset with other settings{note}: {'; '.join(diffs)}; use another --out")
+    out.mkdir(parents=True, exist_ok=True)
     workers = workers or os.cpu_count() or 1
     digests: dict[str, str] = {}
     todo: list[tuple[str, int]] = []
@@ -264,7 +298,7 @@ def generate(
                 todo.append((split, i))
             else:
                 digests[f"{split}-{i:05d}"] = d
-    _write_manifest(manifest_path, cfg, digests, complete=False)
+    _write_manifest(manifest_path, cfg, settings, digests, complete=False)
     total = sum(cfg.shard_count(s, i) for s, i in todo)
     bar = None
     if progress and total:
@@ -279,23 +313,24 @@ def generate(
         raise ValueError(f"unknown executor {executor!r}: use 'pool' or 'ray'")
     for res in results:
         digests[f"{res.split}-{res.index:05d}"] = write_shard(out, res)
-        _write_manifest(manifest_path, cfg, digests, complete=False)
+        _write_manifest(manifest_path, cfg, settings, digests, complete=False)
         if bar is not None:
             bar.update(len(res.columns["t"]))
         if on_shard is not None:
             on_shard(res)
     if bar is not None:
         bar.close()
-    return _write_manifest(manifest_path, cfg, digests, complete=True)
+    return _write_manifest(manifest_path, cfg, settings, digests, complete=True)
 
 
 def _config_json(cfg: DatasetConfig) -> dict[str, Any]:
-    d = asdict(cfg)
-    d["error_std"] = list(d["error_std"])
-    return d
+    """The config as the manifest stores it (tuples as lists, as JSON reads them back)."""
+    return json.loads(json.dumps(asdict(cfg)))
 
 
-def _write_manifest(path: Path, cfg: DatasetConfig, digests: dict[str, str], *, complete: bool) -> dict[str, Any]:
+def _write_manifest(
+    path: Path, cfg: DatasetConfig, settings: dict[str, Any], digests: dict[str, str], *, complete: bool
+) -> dict[str, Any]:
     names = sorted(digests)
     h = hashlib.sha256()
     for n in names:
@@ -303,6 +338,7 @@ def _write_manifest(path: Path, cfg: DatasetConfig, digests: dict[str, str], *, 
     manifest = {
         "format_version": FORMAT_VERSION,
         "config": _config_json(cfg),
+        "settings": settings,
         "counts": {"train": cfg.n_train, "val": cfg.n_val},
         "shards": {n: digests[n] for n in names},
         "complete": complete and len(names) == cfg.shards("train") + cfg.shards("val"),

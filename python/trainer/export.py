@@ -8,14 +8,21 @@ The format is defined in ``crates/pushcore/src/mlp.rs`` (module docs) and mirror
   ``"per_segment"`` the same trunk under ``seg{k}.`` (k = 0..7) with ``seg{k}.head.weight``
   [3,50], ``seg{k}.head.bias`` [3]. No other tensors; all values finite; ``norm.std`` > 0.
 * ``__metadata__`` (strings, no other keys): ``format = "pushpy-modes"``,
-  ``format_version = "1"``, ``pusher`` ("point" | "line"), ``architecture``,
+  ``format_version = "2"``, ``pusher`` ("point" | "line"), ``architecture``,
   ``hidden = "32,50,50"``, ``segments`` (8 positive integers, e.g. "1,5,5,5,5,5,5,4"),
   ``mode_order = "stick,slide_left,slide_right"``, ``symmetry`` ("true" | "false"),
-  ``dataset_digest`` (hex), optional ``train_report`` (JSON).
+  ``dataset_digest`` (hex), optional ``train_report`` (JSON), and the label settings
+  (``trainer.settings``) as JSON objects: ``mpc_settings`` (its ``pusher`` and ``segments``
+  must equal the keys above), ``slider_params``, ``pusher_params`` (its ``kind`` must equal
+  ``pusher``). Version ``"1"`` files, from before label settings were recorded, are still
+  read (``WeightsMeta.labelled_with`` is None) and must not hold the three keys.
 
-Reading (:func:`load_numpy`) needs numpy only; :func:`export` imports torch when called.
-The container is written by :func:`serialize` rather than the ``safetensors`` package, whose
-metadata order varies from run to run: the same net always gives the same bytes.
+Reading (:func:`load_numpy`) needs numpy only and checks the label settings' structure; the
+Rust reader also parses them into its types and validates their values, and :func:`export`
+validates them through the bindings before writing, so a file this module writes loads in
+Rust. The container is written by :func:`serialize` rather than the
+``safetensors`` package, whose metadata order varies from run to run: the same net and
+settings always give the same bytes.
 """
 
 from __future__ import annotations
@@ -35,13 +42,17 @@ if TYPE_CHECKING:
     from trainer.model import ModeNet
 
 FORMAT = "pushpy-modes"
-FORMAT_VERSION = "1"
+FORMAT_VERSION = "2"
+#: The version before label settings were recorded; still read.
+LEGACY_FORMAT_VERSION = "1"
 MODE_ORDER = "stick,slide_left,slide_right"
 HIDDEN = (32, 50, 50)
 N_INPUT = 4
 N_SEGMENTS = 8
 N_MODES = 3
 PAPER_SEGMENTS = (1, 5, 5, 5, 5, 5, 5, 4)
+#: Metadata key of each part of the label settings (``trainer.settings``).
+LABEL_METADATA = {"mpc": "mpc_settings", "slider": "slider_params", "pusher": "pusher_params"}
 KNOWN_METADATA = frozenset(
     {
         "format",
@@ -54,6 +65,7 @@ KNOWN_METADATA = frozenset(
         "symmetry",
         "dataset_digest",
         "train_report",
+        *LABEL_METADATA.values(),
     }
 )
 
@@ -90,6 +102,10 @@ class InvalidMetadata(WeightsError):
     """A metadata value outside its allowed set."""
 
 
+class InvalidLabelSettings(WeightsError):
+    """A label-settings key that is not a JSON object or disagrees with the file's other keys."""
+
+
 class MissingTensor(WeightsError):
     """A required tensor is absent."""
 
@@ -124,6 +140,9 @@ class WeightsMeta:
     symmetry: bool
     dataset_digest: str
     train_report: Any | None
+    format_version: int = 2
+    #: ``{"mpc": .., "slider": .., "pusher": ..}``, None for a version 1 file.
+    labelled_with: dict[str, Any] | None = None
 
 
 def expected_shapes(architecture: str) -> dict[str, tuple[int, ...]]:
@@ -144,6 +163,19 @@ def expected_shapes(architecture: str) -> dict[str, tuple[int, ...]]:
 
 def _join(v: Sequence[int]) -> str:
     return ",".join(str(int(x)) for x in v)
+
+
+def _dumps(v: Any) -> str:
+    return json.dumps(v, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def label_metadata(labelled_with: Mapping[str, Any], pusher: str) -> dict[str, str]:
+    """The metadata entries of label settings, validated through the bindings (so that Rust
+    will read them) and in full."""
+    from trainer import settings as label_settings
+
+    full = label_settings.validate(labelled_with, pusher)
+    return {key: _dumps(full[part]) for part, key in LABEL_METADATA.items()}
 
 
 def serialize(tensors: Mapping[str, np.ndarray], metadata: Mapping[str, str]) -> bytes:
@@ -173,14 +205,17 @@ def export(
     pusher: str,
     symmetry: bool,
     dataset_digest: str,
+    labelled_with: Mapping[str, Any],
     report: Mapping[str, Any] | None = None,
     segments: Sequence[int] = PAPER_SEGMENTS,
 ) -> None:
     """Writes ``net`` to ``path`` atomically (temporary file + ``os.replace``).
 
-    Parameters are stored as F32 (a float64 net is rounded). The bytes are validated with
-    :func:`load_bytes` before anything is written, so an invalid net (NaN weights, bad
-    normalisation, wrong widths) raises :class:`WeightsError` and leaves ``path`` untouched.
+    ``labelled_with`` are the label settings of its training set (``trainer.settings``; a
+    dataset manifest's ``settings``). Parameters are stored as F32 (a float64 net is
+    rounded). The bytes are validated with :func:`load_bytes` before anything is written, so
+    an invalid net (NaN weights, bad normalisation, wrong widths) raises
+    :class:`WeightsError`, and invalid settings ``SettingsError``, and ``path`` stays untouched.
     """
     import torch
 
@@ -196,6 +231,7 @@ def export(
         "mode_order": MODE_ORDER,
         "symmetry": "true" if symmetry else "false",
         "dataset_digest": dataset_digest,
+        **label_metadata(labelled_with, pusher),
     }
     if report is not None:
         metadata["train_report"] = json.dumps(report, sort_keys=True, allow_nan=False)
@@ -205,8 +241,10 @@ def export(
         }
     data = serialize(tensors, metadata)
     load_bytes(data, expect_pusher=pusher, expect_segments=segments)
+    _write_atomic(Path(path), data)
 
-    path = Path(path)
+
+def _write_atomic(path: Path, data: bytes) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         os.fchmod(fd, 0o644)  # mkstemp's 0600 would make the shipped weights private
@@ -300,8 +338,9 @@ def load_bytes(
             raise MetadataMismatch(f"{key} is {md[key]!r}, expected {expected!r}")
 
     require("format", FORMAT)
-    if get("format_version") != FORMAT_VERSION:
-        raise UnsupportedVersion(md["format_version"])
+    version = get("format_version")
+    if version not in (FORMAT_VERSION, LEGACY_FORMAT_VERSION):
+        raise UnsupportedVersion(f"{version!r} (this build reads {LEGACY_FORMAT_VERSION!r} and {FORMAT_VERSION!r})")
     pusher = get("pusher")
     if expect_pusher is not None:
         require("pusher", expect_pusher)
@@ -331,6 +370,7 @@ def load_bytes(
             report = json.loads(md["train_report"])
         except json.JSONDecodeError:
             raise InvalidMetadata("train_report must be a JSON document") from None
+    labelled_with = _read_label_settings(md, version, pusher, segments, get)
 
     params: dict[str, np.ndarray] = {}
     for name, shape in expected_shapes(architecture).items():
@@ -359,8 +399,44 @@ def load_bytes(
         symmetry=symmetry_str == "true",
         dataset_digest=digest,
         train_report=report,
+        format_version=int(version),
+        labelled_with=labelled_with,
     )
     return params, meta
+
+
+def _read_label_settings(
+    md: Mapping[str, str], version: str, pusher: str, segments: tuple[int, ...], get: Any
+) -> dict[str, Any] | None:
+    """The label settings of a file, checked for structure and consistency with its other
+    keys (the Rust reader also parses them into its types and validates their values)."""
+    if version == LEGACY_FORMAT_VERSION:
+        if any(k in md for k in LABEL_METADATA.values()):
+            raise InvalidMetadata(
+                "format_version '1' files hold no label settings (mpc_settings, slider_params, pusher_params); "
+                "a file recording them is version 2"
+            )
+        return None
+    out: dict[str, Any] = {}
+    for part, key in LABEL_METADATA.items():
+        try:
+            doc = json.loads(get(key))
+        except json.JSONDecodeError as e:
+            raise InvalidLabelSettings(f"{key} is not JSON ({e})") from None
+        if not isinstance(doc, dict):
+            raise InvalidLabelSettings(f"{key} must be a JSON object, got {type(doc).__name__}")
+        out[part] = doc
+    # Missing fields take the Rust types' serde defaults: pusher "point", the paper's segments.
+    mpc_pusher = out["mpc"].get("pusher", "point")
+    if mpc_pusher != pusher:
+        raise InvalidLabelSettings(f"mpc_settings: its pusher is {mpc_pusher!r}, the file's {pusher!r}")
+    mpc_segments = out["mpc"].get("segments", list(PAPER_SEGMENTS))
+    if not isinstance(mpc_segments, list) or tuple(mpc_segments) != segments:
+        raise InvalidLabelSettings(f"mpc_settings: its segments are {mpc_segments!r}, the file's {list(segments)}")
+    kind = out["pusher"].get("kind", "point")
+    if kind != pusher:
+        raise InvalidLabelSettings(f"pusher_params: its kind is {kind!r}, the file's {pusher!r}")
+    return out
 
 
 def numpy_logits(params: Mapping[str, np.ndarray], meta: WeightsMeta, e: np.ndarray) -> np.ndarray:

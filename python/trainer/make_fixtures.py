@@ -10,6 +10,8 @@ For (point, shared) and (line, per_segment) it writes a seeded, randomly initial
 (segment-major), both F32: the inputs are drawn in float32 so that both sides see the same
 numbers, and float32 is Torch's own output precision, so F64 would add bytes, not
 information. ``crates/pushcore/tests/mlp.rs`` checks that Rust reproduces the logits to 1e-5.
+The weights record the ``paper`` label settings of their pusher (``trainer.settings``), as
+if their random labels had been made with them.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from trainer import settings as label_settings
 from trainer.export import export, serialize
 from trainer.model import ModeNet
 
@@ -46,6 +49,7 @@ def make(name: str, pusher: str, architecture: str, seed: int, out: Path = OUT) 
         pusher=pusher,
         symmetry=pusher == "point",
         dataset_digest=f"{seed:064x}",
+        labelled_with=label_settings.preset(pusher, "paper"),
         report={"fixture": True, "seed": seed},
     )
     # 2 sigma on average: also covers points outside the bulk of the training data.

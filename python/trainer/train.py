@@ -7,7 +7,13 @@ already mirrored on counter-clockwise lobes and the targets are mirrored with th
 
 Reports on the validation set: accuracy per segment (bar chart), whole-schedule accuracy,
 the majority-class baseline, and the cost regret of the predicted schedule (its QP optimum
-plus mode cost from the Rust MPC) against the label's objective.
+plus mode cost from the Rust MPC with the labels' own settings) against the label's
+objective.
+
+The manifest's label settings (``trainer.settings``) go into the model's metadata, where a
+learned controller checks them against its own. A manifest without them (format 1, made
+before they were recorded) is refused unless ``assume_settings`` names the preset that is
+known to have labelled it; the report says which it was.
 """
 
 from __future__ import annotations
@@ -59,10 +65,14 @@ def prepare(split: dict[str, np.ndarray], symmetry: bool) -> tuple[np.ndarray, n
     return x, y
 
 
-def train(data_dir: str | os.PathLike[str], out: str | os.PathLike[str], cfg: TrainConfig) -> dict[str, Any]:
+def train(
+    data_dir: str | os.PathLike[str], out: str | os.PathLike[str], cfg: TrainConfig, *, assume_settings: str | None = None
+) -> dict[str, Any]:
     """Trains and writes `<out>/<pusher>.safetensors`, `<pusher>.report.json` and `<pusher>.accuracy.png`.
 
     `models/` holds the shipped files in exactly this layout (`pushpy train --out models`).
+    `assume_settings` (``"paper"`` / ``"default"``) is used only for a manifest that records
+    no label settings.
     """
     import torch
     from torch import nn
@@ -75,6 +85,7 @@ def train(data_dir: str | os.PathLike[str], out: str | os.PathLike[str], cfg: Tr
     if not manifest.get("complete"):
         raise ValueError(f"dataset {data_dir} is incomplete: run `pushpy dataset` on it again to resume")
     dcfg = manifest["config"]
+    labelled_with, source = manifest_settings(manifest, data_dir, assume_settings)
     symmetry = bool(dcfg["symmetry"])
     train_raw, val_raw = ds.load(data_dir, "train"), ds.load(data_dir, "val")
     xtr, ytr = prepare(train_raw, symmetry)
@@ -125,11 +136,12 @@ def train(data_dir: str | os.PathLike[str], out: str | os.PathLike[str], cfg: Tr
     net.eval()
     with torch.no_grad():
         pred = net(xv).argmax(dim=-1).numpy()
-    report = evaluate(pred, yva, ytr, val_raw, dcfg, cfg)
+    report = evaluate(pred, yva, ytr, val_raw, dcfg, labelled_with, cfg)
     report.update(
         {
             "train_config": asdict(cfg),
-            "dataset": {"dir": str(data_dir), "digest": manifest["digest"], "config": dcfg},
+            "dataset": {"dir": str(data_dir), "digest": manifest["digest"], "config": dcfg, "settings_source": source},
+            "labelled_with": labelled_with,
             "epochs_run": len(history),
             "best_val_loss": best,
             "train_seconds": time.perf_counter() - start,
@@ -143,7 +155,7 @@ def train(data_dir: str | os.PathLike[str], out: str | os.PathLike[str], cfg: Tr
     model_path = out / f"{pusher}.safetensors"
     summary = {k: report[k] for k in ("segment_accuracy", "schedule_accuracy", "regret")}
     export(net, model_path, pusher=dcfg["pusher"], symmetry=symmetry, dataset_digest=manifest["digest"],
-           report=summary)  # fmt: skip
+           labelled_with=labelled_with, report=summary)  # fmt: skip
     tmp = out / f"{pusher}.report.json.tmp"
     tmp.write_text(json.dumps(report, indent=2) + "\n")
     os.replace(tmp, out / f"{pusher}.report.json")
@@ -154,19 +166,38 @@ def train(data_dir: str | os.PathLike[str], out: str | os.PathLike[str], cfg: Tr
     return report
 
 
+def manifest_settings(manifest: dict[str, Any], data_dir: Path, assume: str | None = None) -> tuple[dict[str, Any], str]:
+    """The label settings of a dataset and where they come from (``"manifest"`` or
+    ``"assumed: <preset>"``)."""
+    from trainer import settings as label_settings
+
+    pusher = manifest["config"]["pusher"]
+    recorded = manifest.get("settings")
+    if recorded is not None:
+        return label_settings.validate(recorded, pusher), "manifest"
+    if assume is None:
+        raise ValueError(
+            f"dataset {data_dir} records no label settings (manifest format {manifest.get('format_version')}, made "
+            "before they were recorded): relabel it, or pass --assume-settings paper|default if you know which "
+            "settings labelled it"
+        )
+    return label_settings.preset(pusher, assume, manifest["config"].get("slider", "square")), f"assumed: {assume}"
+
+
 def evaluate(
     pred: np.ndarray,
     target: np.ndarray,
     train_target: np.ndarray,
     val_raw: dict[str, np.ndarray],
     dcfg: dict[str, Any],
+    labelled_with: dict[str, Any],
     cfg: TrainConfig,
 ) -> dict[str, Any]:
     """Accuracies, majority baseline and cost regret of predictions `pred` [n, 8]."""
     seg_acc = (pred == target).mean(axis=0)
     majority = np.array([np.bincount(train_target[:, k], minlength=3).argmax() for k in range(8)])
     base_acc = (target == majority).mean(axis=0)
-    regret = cost_regret(pred, val_raw, dcfg, cfg.regret_samples, cfg.seed)
+    regret = cost_regret(pred, val_raw, dcfg, labelled_with, cfg.regret_samples, cfg.seed)
     return {
         "segment_accuracy": [float(a) for a in seg_acc],
         "majority_baseline_accuracy": [float(a) for a in base_acc],
@@ -177,17 +208,21 @@ def evaluate(
 
 
 def cost_regret(
-    pred: np.ndarray, val_raw: dict[str, np.ndarray], dcfg: dict[str, Any], n: int, seed: int
-) -> dict[str, float]:
-    """Relative cost regret ``(J(pred) - J(label)) / |J(label)|`` on up to `n` samples."""
+    pred: np.ndarray, val_raw: dict[str, np.ndarray], dcfg: dict[str, Any], labelled_with: dict[str, Any], n: int,
+    seed: int,
+) -> dict[str, float]:  # fmt: skip
+    """Relative cost regret ``(J(pred) - J(label)) / |J(label)|`` on up to `n` samples, with
+    the MPC, slider and pusher the labels were made with."""
     import pushpy
+    from trainer import settings as label_settings
 
     track = pushpy.Track.eight(radius=dcfg["radius"], speed=dcfg["speed"])
-    model = pushpy.make_pusher(dcfg["pusher"], dcfg.get("slider", "square"))
-    mpc = pushpy.Mpc(pusher=model, track=track)
+    pusher = label_settings.make_pusher(dcfg["pusher"], labelled_with["slider"], labelled_with["pusher"],
+                                        base_slider=dcfg.get("slider", "square"))  # fmt: skip
+    mpc = pushpy.Mpc(pusher, track, **label_settings.mpc_kwargs(labelled_with["mpc"]))
     rng = np.random.default_rng(seed)
     idx = rng.choice(len(pred), size=min(n, len(pred)), replace=False)
-    xs_star, _ = track.nominal(val_raw["t"][idx], model)
+    xs_star, _ = track.nominal(val_raw["t"][idx], pusher)
     ew = np.stack([val_raw[k][idx] for k in ("ex_world", "ey_world", "etheta", "ep")], axis=1)
     xs = xs_star + ew
     regrets, infeasible = [], 0

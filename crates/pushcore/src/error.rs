@@ -98,6 +98,9 @@ pub enum Error {
     /// A weights file is invalid; see [`crate::mlp::WeightsError`].
     #[error(transparent)]
     Weights(#[from] crate::mlp::WeightsError),
+    /// A learned model does not fit the controller; see [`crate::provenance`].
+    #[error(transparent)]
+    ModelMismatch(#[from] crate::provenance::MismatchError),
     /// A file could not be read or written.
     #[error("i/o error: {0}")]
     Io(String),

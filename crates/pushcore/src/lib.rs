@@ -19,6 +19,7 @@ pub mod mlp;
 pub mod model;
 pub mod mpc;
 pub mod plant;
+pub mod provenance;
 pub mod robot;
 pub mod sim;
 pub mod trajectory;

@@ -42,7 +42,7 @@
 //! | key              | value                                                        |
 //! |------------------|--------------------------------------------------------------|
 //! | `format`         | `pushpy-modes`                                               |
-//! | `format_version` | `1`                                                          |
+//! | `format_version` | `2` (`1`: a file from before label settings were recorded, see below) |
 //! | `pusher`         | `point` or `line`; must equal [`Expect::pusher`]             |
 //! | `architecture`   | `shared` or `per_segment`                                    |
 //! | `hidden`         | `32,50,50`                                                   |
@@ -51,10 +51,23 @@
 //! | `symmetry`       | `true` or `false`: whether the network was trained on mirrored inputs (see [`crate::classifier`]) |
 //! | `dataset_digest` | non-empty lowercase or uppercase hex digest of the training set |
 //! | `train_report`   | optional, a JSON document                                    |
+//! | `mpc_settings`   | the [`MpcSettings`] the labels were made with, as JSON; its `pusher` and `segments` must equal the keys above |
+//! | `slider_params`  | the [`SliderParams`] of the labels, as JSON                  |
+//! | `pusher_params`  | the [`PusherParams`] of the labels, as JSON; its `kind` must equal `pusher` |
+//!
+//! The last three are required in version 2 and not allowed in version 1. Each must parse as
+//! its type (unknown fields are errors, missing ones take the type's serde defaults) and
+//! validate, and slider and pusher must form a valid [`Model`]. They are what
+//! [`crate::provenance::check`] compares with a controller; a version 1 file loads with
+//! [`WeightsMeta::labelled_with`] = `None`, which a learned controller refuses unless
+//! overridden.
 //!
 //! `python/trainer/export.py` writes and validates the same format.
 
-use crate::model::{Mode, PusherKind};
+use crate::geometry::{Slider, SliderParams};
+use crate::model::{Mode, Model, PusherKind, PusherParams};
+use crate::mpc::MpcSettings;
+use crate::provenance::LabelSettings;
 use safetensors::tensor::Metadata;
 use safetensors::{Dtype, SafeTensorError, SafeTensors};
 use std::collections::HashMap;
@@ -73,14 +86,19 @@ pub const N_LOGITS: usize = N_SEGMENTS * N_MODES;
 pub const HIDDEN: [usize; 3] = [32, 50, 50];
 /// Value of the `format` metadata key.
 pub const FORMAT: &str = "pushpy-modes";
-/// Value of the `format_version` metadata key this code reads.
-pub const FORMAT_VERSION: &str = "1";
+/// Value of the `format_version` metadata key this code writes (and reads).
+pub const FORMAT_VERSION: &str = "2";
+/// The older version this code also reads: no label settings.
+pub const LEGACY_FORMAT_VERSION: &str = "1";
+/// The metadata keys holding the label settings (version 2 only).
+pub const LABEL_METADATA: [&str; 3] = ["mpc_settings", "slider_params", "pusher_params"];
 /// Value of the `mode_order` metadata key.
 pub const MODE_ORDER: &str = "stick,slide_left,slide_right";
 
 const MAX_WIDTH: usize = 50;
 const HIDDEN_STR: &str = "32,50,50";
-const KNOWN_METADATA: [&str; 10] = [
+/// Every metadata key a file may hold.
+pub const KNOWN_METADATA: [&str; 13] = [
     "format",
     "format_version",
     "pusher",
@@ -91,6 +109,9 @@ const KNOWN_METADATA: [&str; 10] = [
     "symmetry",
     "dataset_digest",
     "train_report",
+    "mpc_settings",
+    "slider_params",
+    "pusher_params",
 ];
 
 /// Why a weights file was refused.
@@ -108,7 +129,9 @@ pub enum WeightsError {
     #[error("weights file corrupt: {0}")]
     Corrupt(String),
     /// `format_version` names a version this code does not read.
-    #[error("unsupported weights format version {found:?} (this build reads {FORMAT_VERSION:?})")]
+    #[error(
+        "unsupported weights format version {found:?} (this build reads {LEGACY_FORMAT_VERSION:?} and {FORMAT_VERSION:?})"
+    )]
     UnsupportedVersion {
         /// The file's version.
         found: String,
@@ -138,6 +161,14 @@ pub enum WeightsError {
         found: String,
         /// What is allowed.
         reason: &'static str,
+    },
+    /// A label-settings key whose JSON does not parse as, or validate for, its type.
+    #[error("weights metadata {key:?} does not hold valid settings: {reason}")]
+    InvalidLabelSettings {
+        /// The key.
+        key: &'static str,
+        /// The parser's or validator's message.
+        reason: String,
     },
     /// A required tensor is absent.
     #[error("weights tensor {0:?} missing")]
@@ -215,8 +246,10 @@ impl Architecture {
 }
 
 /// The validated metadata of a weights file.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct WeightsMeta {
+    /// `format_version` of the file (1 or 2).
+    pub format_version: u32,
     /// Pusher the network was trained for.
     pub pusher: PusherKind,
     /// Network layout.
@@ -229,6 +262,9 @@ pub struct WeightsMeta {
     pub dataset_digest: String,
     /// Optional training report (JSON).
     pub train_report: Option<String>,
+    /// The settings the labels were made with; `None` for a version 1 file. Boxed: the
+    /// classifier sits in the controller, and only loading reads this.
+    pub labelled_with: Option<Box<LabelSettings>>,
 }
 
 /// A dense layer, `[out, in]` row-major weights.
@@ -423,10 +459,11 @@ fn read_meta(metadata: &Metadata, expect: &Expect<'_>) -> Result<WeightsMeta, We
         }
     };
     require("format", FORMAT)?;
-    let version = get("format_version")?;
-    if version != FORMAT_VERSION {
-        return Err(WeightsError::UnsupportedVersion { found: version.to_string() });
-    }
+    let format_version = match get("format_version")? {
+        FORMAT_VERSION => 2,
+        LEGACY_FORMAT_VERSION => 1,
+        other => return Err(WeightsError::UnsupportedVersion { found: other.to_string() }),
+    };
     require("pusher", expect.pusher.name())?;
     let segments_str = get("segments")?;
     let segments: Vec<usize> = segments_str
@@ -484,14 +521,74 @@ fn read_meta(metadata: &Metadata, expect: &Expect<'_>) -> Result<WeightsMeta, We
             })
         }
     };
+    let labelled_with = match format_version {
+        1 => {
+            if LABEL_METADATA.iter().any(|k| md.contains_key(*k)) {
+                return Err(WeightsError::InvalidMetadata {
+                    key: "format_version",
+                    found: LEGACY_FORMAT_VERSION.to_string(),
+                    reason: "version 1 files hold no label settings (mpc_settings, slider_params, pusher_params); \
+                             a file recording them is version 2",
+                });
+            }
+            None
+        }
+        _ => Some(Box::new(read_label_settings(&get, expect.pusher, &segments)?)),
+    };
     Ok(WeightsMeta {
+        format_version,
         pusher: expect.pusher,
         architecture,
         segments,
         symmetry,
         dataset_digest: digest.to_string(),
         train_report,
+        labelled_with,
     })
+}
+
+fn read_label_settings<'a>(
+    get: &impl Fn(&'static str) -> Result<&'a str, WeightsError>,
+    pusher: PusherKind,
+    segments: &[usize],
+) -> Result<LabelSettings, WeightsError> {
+    let bad = |key: &'static str, reason: String| WeightsError::InvalidLabelSettings { key, reason };
+    // Serde would also read a struct from an array of its fields in order; the format (and
+    // the Python reader) only defines objects.
+    let object = |key: &'static str| -> Result<&'a str, WeightsError> {
+        let text = get(key)?;
+        match serde_json::from_str::<serde_json::Value>(text) {
+            Ok(serde_json::Value::Object(_)) => Ok(text),
+            Ok(_) => Err(bad(key, "must be a JSON object".into())),
+            Err(e) => Err(bad(key, e.to_string())),
+        }
+    };
+    let mpc = MpcSettings::from_json(object("mpc_settings")?).map_err(|e| bad("mpc_settings", e.to_string()))?;
+    let slider: SliderParams =
+        serde_json::from_str(object("slider_params")?).map_err(|e| bad("slider_params", e.to_string()))?;
+    let pusher_params: PusherParams =
+        serde_json::from_str(object("pusher_params")?).map_err(|e| bad("pusher_params", e.to_string()))?;
+    if mpc.pusher != pusher {
+        return Err(bad(
+            "mpc_settings",
+            format!("its pusher is {:?}, the file's is {:?}", mpc.pusher.name(), pusher.name()),
+        ));
+    }
+    if mpc.segments[..] != *segments {
+        return Err(bad(
+            "mpc_settings",
+            format!("its segments are {}, the file's {}", join(&mpc.segments), join(segments)),
+        ));
+    }
+    if pusher_params.kind != pusher {
+        return Err(bad(
+            "pusher_params",
+            format!("its kind is {:?}, the file's pusher {:?}", pusher_params.kind.name(), pusher.name()),
+        ));
+    }
+    Slider::new(slider).map_err(|e| bad("slider_params", e.to_string()))?;
+    Model::new(slider, pusher_params).map_err(|e| bad("pusher_params", e.to_string()))?;
+    Ok(LabelSettings { mpc, slider, pusher: pusher_params })
 }
 
 fn join(v: &[usize]) -> String {

@@ -5,8 +5,9 @@
 
 use proptest::prelude::*;
 use pushcore::classifier::Classifier;
-use pushcore::mlp::{Architecture, Expect, Mlp, WeightsError, N_LOGITS, N_MODES};
-use pushcore::{Error, Mode, Model, PusherKind, State, Track};
+use pushcore::mlp::{Architecture, Expect, Mlp, WeightsError, KNOWN_METADATA, LABEL_METADATA, N_LOGITS, N_MODES};
+use pushcore::provenance::{check, LabelSettings};
+use pushcore::{Error, Mode, Model, MpcSettings, PusherKind, State, Track};
 use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -88,6 +89,20 @@ fn fixture_metadata_is_read() {
     assert!(meta.train_report.as_deref().unwrap().contains("fixture"));
     let line = Mlp::from_bytes(&fixture("line_per_segment.safetensors"), &LINE).unwrap();
     assert!(!line.meta().symmetry);
+}
+
+#[test]
+fn fixtures_record_the_paper_label_settings() {
+    for (name, expect) in [("point_shared.safetensors", POINT), ("line_per_segment.safetensors", LINE)] {
+        let mlp = Mlp::from_bytes(&fixture(name), &expect).unwrap();
+        assert_eq!(mlp.meta().format_version, 2);
+        let rec = mlp.meta().labelled_with.as_deref().unwrap();
+        let paper = LabelSettings::of(&Model::paper(expect.pusher), &MpcSettings::paper(expect.pusher));
+        assert_eq!(*rec, paper, "{name}");
+        // The project's default controller differs only in the observer, which is ignored.
+        let c = check(Some(rec), &Model::paper(expect.pusher), &MpcSettings::default_for(expect.pusher));
+        assert!(c.is_match() && !c.ignored.is_empty(), "{name}: {c:?}");
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -270,10 +285,97 @@ fn refuses_missing_metadata() {
 
 #[test]
 fn refuses_an_unsupported_version() {
-    let bad = rebuild(|_, m| {
-        m.insert("format_version".into(), "2".into());
+    for v in ["3", "0", "2.0", ""] {
+        let bad = rebuild(|_, m| {
+            m.insert("format_version".into(), v.into());
+        });
+        assert_eq!(point_err(&bad), WeightsError::UnsupportedVersion { found: v.into() });
+    }
+}
+
+fn strip_to_version_1(m: &mut HashMap<String, String>) {
+    for k in LABEL_METADATA {
+        m.remove(k);
+    }
+    m.insert("format_version".into(), "1".into());
+}
+
+#[test]
+fn reads_a_version_1_file_without_label_settings() {
+    let old = rebuild(|_, m| strip_to_version_1(m));
+    let mlp = Mlp::from_bytes(&old, &POINT).unwrap();
+    assert_eq!(mlp.meta().format_version, 1);
+    assert!(mlp.meta().labelled_with.is_none());
+    let c = check(None, &Model::paper(PusherKind::Point), &MpcSettings::paper(PusherKind::Point));
+    assert!(c.unrecorded && c.accept(false).is_err());
+    // Version 1 with any label key is not a file either version defines.
+    for key in LABEL_METADATA {
+        let bad = rebuild(|_, m| {
+            let v = m[key].clone();
+            strip_to_version_1(m);
+            m.insert(key.into(), v);
+        });
+        assert!(
+            matches!(point_err(&bad), WeightsError::InvalidMetadata { key: "format_version", .. }),
+            "{key}: {:?}",
+            point_err(&bad)
+        );
+    }
+}
+
+#[test]
+fn version_2_needs_every_label_key() {
+    for key in LABEL_METADATA {
+        let bad = rebuild(|_, m| {
+            m.remove(key);
+        });
+        assert_eq!(point_err(&bad), WeightsError::MissingMetadata(key));
+    }
+}
+
+#[test]
+fn refuses_invalid_label_settings() {
+    let cases: [(&str, &str, &str); 11] = [
+        ("mpc_settings", "{not json", "mpc_settings"),
+        ("mpc_settings", "[1, 2]", "mpc_settings"),
+        // Serde reads a struct from an array of its fields too; the format does not.
+        ("slider_params", "[0.09]", "slider_params"),
+        ("mpc_settings", r#"{"q": [1, 1, 1]}"#, "mpc_settings"),
+        ("mpc_settings", r#"{"max_itr": 3}"#, "mpc_settings"),
+        ("mpc_settings", r#"{"pusher": "line"}"#, "mpc_settings"),
+        ("mpc_settings", r#"{"horizon": 36, "segments": [2, 5, 5, 5, 5, 5, 5, 4]}"#, "mpc_settings"),
+        ("slider_params", r#"{"a": -1}"#, "slider_params"),
+        ("slider_params", r#"{"colour": "red"}"#, "slider_params"),
+        ("pusher_params", r#"{"kind": "line"}"#, "pusher_params"),
+        ("pusher_params", r#"{"mu_p": 2.0}"#, "pusher_params"),
+    ];
+    for (key, value, named) in cases {
+        let bad = rebuild(|_, m| {
+            m.insert(key.into(), value.into());
+        });
+        let e = point_err(&bad);
+        assert!(
+            matches!(&e, WeightsError::InvalidLabelSettings { key: k, .. } if *k == named),
+            "{key} = {value}: {e:?}"
+        );
+        assert!(e.to_string().contains(named), "{e}");
+    }
+    // A partial document fills in from the type's defaults, as every settings document does.
+    let partial = rebuild(|_, m| {
+        m.insert("mpc_settings".into(), "{}".into());
+        m.insert("slider_params".into(), "{}".into());
+        m.insert("pusher_params".into(), "{}".into());
     });
-    assert_eq!(point_err(&bad), WeightsError::UnsupportedVersion { found: "2".into() });
+    let mlp = Mlp::from_bytes(&partial, &POINT).unwrap();
+    assert_eq!(mlp.meta().labelled_with.as_ref().unwrap().mpc, MpcSettings::paper(PusherKind::Point));
+}
+
+#[test]
+fn the_format_documents_every_known_key() {
+    let docs = include_str!("../src/mlp.rs");
+    for key in KNOWN_METADATA {
+        assert!(docs.contains(&format!("//! | `{key}`")), "{key} is not in the module docs' table");
+    }
 }
 
 #[test]

@@ -245,6 +245,11 @@ macro_rules! pusher_class {
             fn slider(&self) -> PySlider {
                 PySlider { inner: *self.inner.slider() }
             }
+            /// The pusher parameters as a dict (`kind`, `mu_p`, `line_width`).
+            #[getter]
+            fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+                to_py(py, self.inner.pusher())
+            }
 
             /// `f(x, u)`; rows of `x` (4) and `u` (nu) may be stacked.
             fn f<'py>(

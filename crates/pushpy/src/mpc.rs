@@ -332,6 +332,12 @@ impl PyHybridMpc {
         Ok(Self { inner, model, track })
     }
 
+    /// The MPC settings as a dict (the full effective settings the search labels with).
+    #[getter]
+    fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        crate::convert::to_py(py, self.inner.settings())
+    }
+
     /// Compute budget per search [s], or None (exact: run to the certificate).
     #[getter]
     fn budget(&self) -> Option<f64> {

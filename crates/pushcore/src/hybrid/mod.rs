@@ -283,6 +283,11 @@ impl HybridMpc {
         &mut self.mpc
     }
 
+    /// The MPC settings (those of every QP of the search).
+    pub fn settings(&self) -> &MpcSettings {
+        self.mpc.settings()
+    }
+
     /// The search settings.
     pub fn search_settings(&self) -> &SearchSettings {
         self.search.settings()
