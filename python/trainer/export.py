@@ -15,14 +15,19 @@ The format is defined in ``crates/pushcore/src/mlp.rs`` (module docs) and mirror
   (``trainer.settings``) as JSON objects: ``mpc_settings`` (its ``pusher`` and ``segments``
   must equal the keys above), ``slider_params``, ``pusher_params`` (its ``kind`` must equal
   ``pusher``). Version ``"1"`` files, from before label settings were recorded, are still
-  read (``WeightsMeta.labelled_with`` is None) and must not hold the three keys.
+  read (``WeightsMeta.labelled_with`` is None) and must not hold the three keys; learned
+  controllers refuse them unless overridden, and :func:`retag` records their settings.
 
 Reading (:func:`load_numpy`) needs numpy only and checks the label settings' structure; the
 Rust reader also parses them into its types and validates their values, and :func:`export`
-validates them through the bindings before writing, so a file this module writes loads in
-Rust. The container is written by :func:`serialize` rather than the
+and :func:`retag` validate them through the bindings before writing, so a file this module
+writes loads in Rust. The container is written by :func:`serialize` rather than the
 ``safetensors`` package, whose metadata order varies from run to run: the same net and
 settings always give the same bytes.
+
+``python -m trainer.export --retag MODEL [MODEL ...] --settings paper|default|MANIFEST
+[--slider square|disk]`` rewrites only the metadata of existing files with the given label
+settings.
 """
 
 from __future__ import annotations
@@ -454,3 +459,73 @@ def numpy_logits(params: Mapping[str, np.ndarray], meta: WeightsMeta, e: np.ndar
     if meta.architecture == "shared":
         return net("")
     return np.concatenate([net(f"seg{k}.") for k in range(N_SEGMENTS)], axis=1)
+
+
+def retag(path: str | os.PathLike[str], labelled_with: Mapping[str, Any], *, note: str | None = None) -> bytes:
+    """Rewrites the metadata of the weights file ``path`` to version 2 with the label settings
+    ``labelled_with``, atomically; returns the new bytes.
+
+    Every tensor keeps its bytes (checked); every other key keeps its value, except that a
+    JSON-object ``train_report`` records ``note`` (e.g. where the settings come from) under
+    ``"retagged_with"``. The result is a pure function of the tensors, the other keys and the
+    settings, so retagging twice, or retagging a file that already records these settings,
+    gives the same bytes.
+    """
+    path = Path(path)
+    data = path.read_bytes()
+    params, meta = load_bytes(data)
+    _, md, body = _parse(data)
+    metadata = {k: v for k, v in md.items() if k not in LABEL_METADATA.values()}
+    metadata["format_version"] = FORMAT_VERSION
+    metadata.update(label_metadata(labelled_with, meta.pusher))
+    if note is not None and isinstance(meta.train_report, dict):
+        metadata["train_report"] = json.dumps({**meta.train_report, "retagged_with": note}, sort_keys=True,
+                                              allow_nan=False)  # fmt: skip
+    new = serialize(params, metadata)
+    _, _, new_body = _parse(new)
+    if new_body != body:
+        raise Corrupt(f"{path}: its tensors are not stored in the canonical order; retag would move them")
+    load_bytes(new, expect_pusher=meta.pusher, expect_segments=meta.segments)
+    if new != data:
+        _write_atomic(path, new)
+    return new
+
+
+def _settings_arg(value: str, pusher: str, slider: str = "square") -> tuple[dict[str, Any], str]:
+    """Label settings named on the command line: a preset (on the named slider), or a
+    dataset's manifest.json."""
+    from trainer import settings as label_settings
+
+    if value in label_settings.PRESETS:
+        return label_settings.preset(pusher, value, slider), value if slider == "square" else f"{value} ({slider})"
+    if not Path(value).is_file():
+        raise ValueError(f"--settings {value!r} is neither a preset ({', '.join(label_settings.PRESETS)}) nor a file")
+    manifest = json.loads(Path(value).read_text())
+    if "settings" not in manifest:
+        raise ValueError(f"{value} records no label settings")
+    if manifest.get("config", {}).get("pusher") != pusher:
+        raise ValueError(f"{value} is a dataset for the {manifest.get('config', {}).get('pusher')!r} pusher, not {pusher!r}")
+    return manifest["settings"], f"manifest {manifest.get('digest', value)}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m trainer.export", description=__doc__.split("\n\n")[0])
+    p.add_argument("--retag", nargs="+", required=True, metavar="MODEL", help="weights files to rewrite in place")
+    p.add_argument("--settings", required=True, metavar="paper|default|MANIFEST",
+                   help="the label settings to record: a preset, or a dataset's manifest.json")  # fmt: skip
+    p.add_argument("--slider", choices=["square", "disk"], default="square",
+                   help="the paper slider of a preset (SPEC §1 / §11)")  # fmt: skip
+    args = p.parse_args(argv)
+    for model in args.retag:
+        pusher = load_numpy(model)[1].pusher
+        settings, source = _settings_arg(args.settings, pusher, args.slider)
+        before = Path(model).read_bytes()
+        after = retag(model, settings, note=source)
+        print(f"{model}: {'unchanged' if after == before else 'retagged'} ({pusher} pusher, settings {source})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
