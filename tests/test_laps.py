@@ -118,6 +118,8 @@ def test_metrics_json_matches_a_recomputation_from_the_trace(written):
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["config"]["controller"] == "fom"
     again = laps.metrics(trace, PERIOD)
+    # Everything but what the run adds beside the trace (no learned model: no mismatch).
+    assert doc["metrics"].pop("model_mismatch") == []
     assert doc["metrics"].keys() == again.keys()
     for k, v in again.items():
         if isinstance(v, float):
@@ -389,8 +391,11 @@ def test_cli_mpc_flag_needs_a_json_object(tmp_path, capsys, text, message):
 
 def test_compare_and_sweep_pass_mpc_settings_on(tmp_path):
     mpc = {"q": [30.0, 30.0, 1.0, 3000.0]}
-    doc, paths = laps.compare("point", "nominal", laps=0.01, out=tmp_path / "c", model=str(RANDOM_WEIGHTS["point"]),
-                              rate=50.0, miqp_rate=20.0, progress=False, mpc=mpc)  # fmt: skip
+    # The weights were labelled with q[3] = 0: the learned run needs the override.
+    with pytest.warns(pushpy.ModelMismatchWarning, match=r"mpc\.q\[3\]"):
+        doc, paths = laps.compare("point", "nominal", laps=0.01, out=tmp_path / "c", model=str(RANDOM_WEIGHTS["point"]),
+                                  rate=50.0, miqp_rate=20.0, progress=False, mpc=mpc,
+                                  allow_model_mismatch=True)  # fmt: skip
     assert doc["mpc"] == mpc and '"q":[30.0,30.0,1.0,3000.0]' in paths["md"].read_text()
     for ctrl in laps.CONTROLLERS:
         run_doc = json.loads((tmp_path / "c" / ctrl / "metrics.json").read_text())

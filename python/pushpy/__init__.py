@@ -12,6 +12,8 @@ from pushpy._native import (
     InputError,
     LearnedMpc,
     LinePusher,
+    ModelMismatchError,
+    ModelMismatchWarning,
     Mpc,
     MpcResult,
     Plant,
@@ -27,7 +29,6 @@ from pushpy._native import (
     resolve_velocity,
     write_mcap,
 )
-
 from pushpy.sliders import make_pusher, make_slider
 
 __version__: str = _native.__version__
@@ -39,6 +40,8 @@ __all__ = [
     "MpcResult",
     "InputError",
     "LinePusher",
+    "ModelMismatchError",
+    "ModelMismatchWarning",
     "Plant",
     "PointPusher",
     "PushError",

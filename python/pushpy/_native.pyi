@@ -29,6 +29,14 @@ class WeightsError(PushError):
 class SolverError(PushError):
     """The QP solver could not be set up or failed."""
 
+class ModelMismatchError(WeightsError):
+    """A learned model was labelled with other settings, slider or pusher than the
+    controller's (or records none); the message names each differing field and both values."""
+
+class ModelMismatchWarning(UserWarning):
+    """A learned model that does not match its controller is used because
+    ``allow_model_mismatch=True`` said so; the message names what was accepted."""
+
 class Slider:
     """A slider (SPEC §1, §11): ``Slider(shape="rectangle", a=0.09, b=0.09, radius=0.045,
     mass=0.827, gravity=9.81, mu_g=0.35, pressure_scale=1.0)``; ``Slider.disk()`` and
@@ -213,17 +221,34 @@ class HybridMpc:
         """The full effective MPC settings the search labels with."""
 
 class LearnedMpc:
-    """MPC (learned modes): classifier + convex MPC."""
+    """MPC (learned modes): classifier + convex MPC.
+
+    The model must have been labelled with this controller's MPC settings, slider and pusher
+    (the label-relevant fields; the observer ``offset_free`` and ``family`` cannot change a
+    label and are not compared). Otherwise, or when the file records no settings, raises
+    :class:`ModelMismatchError` naming each differing field and both values, unless
+    ``allow_model_mismatch=True``: then it warns (:class:`ModelMismatchWarning`) and
+    ``model_mismatch`` lists what was accepted."""
 
     def __init__(
         self,
         model_path: str | PathLike[str],
         pusher: PusherLike | None = None,
         track: Track | None = None,
+        allow_model_mismatch: bool = False,
         **settings: Any,
     ) -> None: ...
     def predict(self, t: float, x: ArrayLike) -> str: ...
     def step(self, t: float, x: ArrayLike) -> MpcResult: ...
+    @property
+    def model_mismatch(self) -> list[str]:
+        """Mismatches accepted by ``allow_model_mismatch=True``, one line each
+        (``field: model labelled with A, controller has B``); empty for a matching model."""
+    @property
+    def labelled_with(self) -> dict[str, Any] | None:
+        """``{"mpc": .., "slider": .., "pusher": ..}`` recorded in the file, or None."""
+    @property
+    def settings(self) -> dict[str, Any]: ...
 
 class Sim:
     """A closed-loop run (SPEC §9), advanced in chunks."""
@@ -246,8 +271,12 @@ class Sim:
         robot_settings: dict[str, Any] | None = None,
         pusher_start_gap: float = 0.0,
         engine: Any | None = None,
+        allow_model_mismatch: bool = False,
     ) -> None: ...
     def advance(self, until: float) -> None: ...
+    @property
+    def model_mismatch(self) -> list[str]:
+        """As :attr:`LearnedMpc.model_mismatch` (learned controller only)."""
     @property
     def done(self) -> bool: ...
     @property
@@ -271,7 +300,11 @@ class Robot:
         rate: float = 250.0,
         mpc_settings: dict[str, Any] | None = None,
         robot_settings: dict[str, Any] | None = None,
+        allow_model_mismatch: bool = False,
     ) -> None: ...
+    @property
+    def model_mismatch(self) -> list[str]:
+        """As :attr:`LearnedMpc.model_mismatch` (learned controller only)."""
     def step(self, t: float, slider_pose: ArrayLike, pusher_pose: ArrayLike) -> dict[str, Any]:
         """command, raw_command, phase (contact / approach / bad_measurement / stop), limited,
         state, p, gap, contact_made, compute_time, schedule, objective, u0, fallback."""

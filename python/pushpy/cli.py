@@ -98,7 +98,7 @@ def _compare(args: argparse.Namespace) -> int:
     doc, paths = laps.compare(args.pusher, args.scenario, laps=args.laps, out=args.out, model=args.model,
                               miqp_rate=args.miqp_rate, rate=args.rate, progress=not args.quiet, mpc=args.mpc,
                               plant=args.plant or "builtin", mujoco=args.mujoco, robot=args.robot,
-                              slider=args.slider)  # fmt: skip
+                              slider=args.slider, allow_model_mismatch=bool(args.allow_model_mismatch))  # fmt: skip
     print(laps.compare_table(doc))
     print(f"wrote {paths['md']} and {paths['json']}")
     return 0
@@ -109,7 +109,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
     doc, paths = laps.sweep(args.pusher, args.controller, laps=args.laps, rate=args.rate, model=args.model,
                             out=args.out, progress=not args.quiet, mpc=args.mpc, plant=args.plant or "builtin",
-                            mujoco=args.mujoco, robot=args.robot, slider=args.slider)  # fmt: skip
+                            mujoco=args.mujoco, robot=args.robot, slider=args.slider,
+                            allow_model_mismatch=bool(args.allow_model_mismatch))  # fmt: skip
     print(laps.sweep_table(doc))
     print(f"wrote {paths['md']} and {paths['json']}")
     return 0 if all(row["tracking"] for row in doc["rows"]) else 1
@@ -175,7 +176,14 @@ def _batch_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--slider", choices=["square", "disk"], default="square", help="SPEC §1 square or §11 disk")
     p.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings over SPEC §5, as for laps")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    _mismatch_flag(p)
     _plant_flags(p)
+
+
+def _mismatch_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--allow-model-mismatch", action="store_true", default=None,
+                   help="run a learned model labelled with other MPC settings, slider or pusher (or recording none); "
+                        "the run warns and its metrics list the mismatch")  # fmt: skip
 
 
 def _plant_flags(p: argparse.ArgumentParser) -> None:
@@ -225,6 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--mpc", type=_json_object, default=None, metavar="JSON",
                     help="MPC settings over SPEC §5 (inline JSON or a file), e.g. '{\"q\": [30, 30, 1, 3000]}'")  # fmt: skip
     _plant_flags(lp)
+    _mismatch_flag(lp)
     lp.add_argument("--pusher-start-gap", type=float, default=None,
                     help="start with the pusher this far behind the face [m] (default: 0 builtin, 0.02 mujoco)")  # fmt: skip
     lp.add_argument("--video", default=None, metavar="PATH", help="MP4 of a MuJoCo run (offscreen, MUJOCO_GL=egl)")

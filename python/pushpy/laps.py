@@ -26,6 +26,12 @@ the support ring's radius (a pressure mismatch), ``plant_mu_p`` sets the pusher-
 friction, and ``mujoco`` holds any other :class:`pushpy.mujoco_plant.MujocoSettings` field.
 Every controller runs behind the robot layer (``robot``: limits, contact detection,
 approach; :class:`pushpy.Robot`).
+
+The learned controller's model must have been labelled with the run's MPC settings, slider
+and pusher (:class:`pushpy.LearnedMpc`); :func:`resolve` refuses a mismatch with
+:class:`pushpy.ModelMismatchError` before anything runs, unless ``allow_model_mismatch``:
+then the run warns (:class:`pushpy.ModelMismatchWarning`) and its metrics list what was
+accepted under ``model_mismatch`` (the metrics table gets a row for it).
 """
 
 from __future__ import annotations
@@ -36,13 +42,26 @@ import math
 import os
 import shutil
 import tempfile
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from pushpy import LinePusher, Mpc, PointPusher, Robot, SettingsError, Sim, Slider, Track, write_mcap
+from pushpy import (
+    LearnedMpc,
+    LinePusher,
+    ModelMismatchWarning,
+    Mpc,
+    PointPusher,
+    Robot,
+    SettingsError,
+    Sim,
+    Slider,
+    Track,
+    write_mcap,
+)
 
 PUSHERS = ("point", "line")
 SLIDERS = ("square", "disk")
@@ -95,6 +114,7 @@ class LapsConfig:
     mujoco: Mapping[str, Any] | None = None  # MujocoSettings overrides
     robot: Mapping[str, Any] | None = None  # RobotSettings overrides (limits, approach)
     pusher_start_gap: float | None = None  # [m], default 0 (builtin) / 0.02 (mujoco)
+    allow_model_mismatch: bool = False  # run a learned model labelled with other settings
     video: str | None = None  # MP4 of a MuJoCo run
     out: str | None = None  # default out/{pusher}-{controller}-{scenario}
     mcap: bool = True
@@ -129,6 +149,7 @@ class Resolved:
     mujoco: dict[str, Any] | None
     robot: dict[str, Any] | None
     pusher_start_gap: float
+    allow_model_mismatch: bool
     video: str | None
     out: Path
     mcap: bool
@@ -271,6 +292,13 @@ def resolve(cfg: LapsConfig) -> Resolved:
             Mpc(model_obj, track, **mpc)
         except SettingsError as e:
             raise SettingsError(f"mpc settings {json.dumps(mpc)}: {e}") from None
+    if not isinstance(cfg.allow_model_mismatch, bool):
+        raise ValueError(f"allow_model_mismatch must be true or false, got {cfg.allow_model_mismatch!r}")
+    if model is not None:
+        # Checked here so that a mismatch fails before the run; the run itself warns.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ModelMismatchWarning)
+            LearnedMpc(model, model_obj, track, allow_model_mismatch=cfg.allow_model_mismatch, **(mpc or {}))
     plant = _choice("plant", cfg.plant, PLANTS)
     gap = (
         START_GAP[plant] if cfg.pusher_start_gap is None else _number("pusher_start_gap", cfg.pusher_start_gap, nonneg=True)
@@ -295,8 +323,8 @@ def resolve(cfg: LapsConfig) -> Resolved:
         pusher=pusher, controller=controller, slider=slider, model=model, scenario=scenario, duration=duration, laps=laps,
         rate=rate, start_offset=offset, pushes=pushes, plant_mu_p=mu_p, plant_c=c,
         pose_noise_std=(noise, noise, noise_theta), latency=latency, seed=cfg.seed, mpc=mpc, plant=plant,
-        mujoco=mujoco, robot=robot, pusher_start_gap=gap, video=cfg.video, out=out, mcap=bool(cfg.mcap),
-        progress=bool(cfg.progress),
+        mujoco=mujoco, robot=robot, pusher_start_gap=gap, allow_model_mismatch=cfg.allow_model_mismatch,
+        video=cfg.video, out=out, mcap=bool(cfg.mcap), progress=bool(cfg.progress),
     )  # fmt: skip
 
 
@@ -489,6 +517,8 @@ def metrics_table(m: Mapping[str, Any], *, title: str | None = None) -> str:
         ("mode switches (first segment)", str(m["mode_switches"])),
         ("steps / simulated time", f"{m['steps']} / {m['duration_s']:.1f} s"),
     ]
+    if m.get("model_mismatch"):
+        rows.append(("model mismatch (allowed)", "; ".join(m["model_mismatch"])))
     lines = [f"### {title}", ""] if title else []
     lines += ["| metric | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows]
     return "\n".join(lines) + "\n"
@@ -534,7 +564,7 @@ def make_sim(r: Resolved) -> tuple[Sim, Any]:
         controller=r.controller, pusher=_pusher_model(r.pusher, r.slider), track=Track.eight(), model_path=r.model,
         duration=r.duration,
         rate=r.rate, start_offset=r.start_offset, pushes=list(r.pushes), mpc_settings=r.mpc,
-        pusher_start_gap=r.pusher_start_gap,
+        pusher_start_gap=r.pusher_start_gap, allow_model_mismatch=r.allow_model_mismatch,
     )  # fmt: skip
     if r.plant == "mujoco":
         engine = make_mujoco_plant(r)
@@ -666,12 +696,16 @@ def write_outputs(r: Resolved, sim: Sim, trace: Mapping[str, Any], m: Mapping[st
 
 
 def run(cfg: LapsConfig | Resolved, *, write: bool = True) -> tuple[dict[str, Any], dict[str, Any], dict[str, Path]]:
-    """Simulates ``cfg`` and writes its outputs; returns ``(trace, metrics, paths)``."""
+    """Simulates ``cfg`` and writes its outputs; returns ``(trace, metrics, paths)``.
+
+    The metrics hold ``model_mismatch``: what ``allow_model_mismatch`` accepted (empty if
+    nothing)."""
     r = cfg if isinstance(cfg, Resolved) else resolve(cfg)
     sim = simulate(r)
     trace = dict(sim.trace())
     period = float(Track.eight().period or r.duration)
     m = metrics(trace, period)
+    m["model_mismatch"] = list(sim.model_mismatch)
     paths = write_outputs(r, sim, trace, m) if write else {}
     return trace, m, paths
 
@@ -687,7 +721,7 @@ def compare(
     pusher: str, scenario: str, *, laps: float | None = None, out: str | os.PathLike[str] | None = None,
     model: str | None = None, miqp_rate: float = 20.0, rate: float = 250.0, progress: bool = True,
     mpc: Mapping[str, Any] | None = None, plant: str = "builtin", mujoco: Mapping[str, Any] | None = None,
-    robot: Mapping[str, Any] | None = None, slider: str = "square",
+    robot: Mapping[str, Any] | None = None, slider: str = "square", allow_model_mismatch: bool = False,
 ) -> tuple[dict[str, Any], dict[str, Path]]:  # fmt: skip
     """Runs every controller on one scenario; writes ``compare.json``, ``compare.md`` and a
     subdirectory of outputs per controller (without MCAP). Learned is skipped, with a note,
@@ -705,7 +739,7 @@ def compare(
         cfg = LapsConfig(pusher=pusher, controller=ctrl, model=model, laps=laps, scenario=scenario,
                          rate=miqp_rate if ctrl == "miqp" else rate, out=str(out_dir / ctrl), mcap=False,
                          progress=progress, mpc=mpc, plant=plant, mujoco=mujoco, robot=robot,
-                         slider=slider)  # fmt: skip
+                         slider=slider, allow_model_mismatch=allow_model_mismatch)  # fmt: skip
         try:
             r = resolve(cfg)
         except FileNotFoundError as e:
@@ -779,7 +813,7 @@ def sweep(
     pusher: str, controller: str = "learned", *, laps: float = 2.0, rate: float | None = None,
     model: str | None = None, out: str | os.PathLike[str] | None = None, progress: bool = True,
     mpc: Mapping[str, Any] | None = None, plant: str = "builtin", mujoco: Mapping[str, Any] | None = None,
-    robot: Mapping[str, Any] | None = None, slider: str = "square",
+    robot: Mapping[str, Any] | None = None, slider: str = "square", allow_model_mismatch: bool = False,
 ) -> tuple[dict[str, Any], dict[str, Path]]:  # fmt: skip
     """Runs the mismatch sweep (:data:`SWEEP_CASES`) for one pusher and controller; writes
     ``sweep.json``, ``sweep.md`` and a subdirectory of outputs per case (without MCAP). On
@@ -798,7 +832,8 @@ def sweep(
             label = label.replace("plant c x", "support ring x")
         cfg = LapsConfig(pusher=pusher, controller=controller, model=model, laps=laps, rate=rate, scenario="nominal",
                          out=str(out_dir / f"case{i}"), mcap=False, progress=progress, mpc=mpc, plant=plant,
-                         mujoco=mujoco, robot=robot, slider=slider, **overrides)  # fmt: skip
+                         mujoco=mujoco, robot=robot, slider=slider, allow_model_mismatch=allow_model_mismatch,
+                         **overrides)  # fmt: skip
         r = resolve(cfg)
         _, m, _ = run(r)
         tracking = m["position_error_mean_m"] <= SWEEP_TRACKING_LIMIT and m["fallback_safe_stop"] == 0

@@ -4,7 +4,7 @@
 //! (as pydantic-core's `ValidationError` does), so generic code catching `ValueError` keeps
 //! working. Every `pushcore` error reaches Python through [`PushErr`], in this one place.
 
-use pyo3::exceptions::{PyException, PyValueError};
+use pyo3::exceptions::{PyException, PyUserWarning, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyTuple, PyType};
@@ -12,6 +12,18 @@ use pyo3::types::{PyDict, PyTuple, PyType};
 pyo3::create_exception!(pushpy, PushError, PyException, "Root of every error raised by pushpy.");
 pyo3::create_exception!(pushpy, WeightsError, PushError, "A model weights file is invalid or does not match.");
 pyo3::create_exception!(pushpy, SolverError, PushError, "The QP solver could not be set up or failed.");
+pyo3::create_exception!(
+    pushpy,
+    ModelMismatchError,
+    WeightsError,
+    "A learned model was labelled with other settings, slider or pusher than the controller's (or records none)."
+);
+pyo3::create_exception!(
+    pushpy,
+    ModelMismatchWarning,
+    PyUserWarning,
+    "A learned model that does not match its controller is used because the mismatch was explicitly allowed."
+);
 
 static SETTINGS_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static INPUT_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
@@ -31,6 +43,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("PushError", py.get_type::<PushError>())?;
     m.add("WeightsError", py.get_type::<WeightsError>())?;
     m.add("SolverError", py.get_type::<SolverError>())?;
+    m.add("ModelMismatchError", py.get_type::<ModelMismatchError>())?;
+    m.add("ModelMismatchWarning", py.get_type::<ModelMismatchWarning>())?;
     let s = SETTINGS_ERROR.get_or_try_init(py, || {
         value_error_subclass(py, "SettingsError", "A setting is unknown, out of range or not changeable.")
     })?;
@@ -63,6 +77,11 @@ pub fn input_err(msg: impl Into<String>) -> PyErr {
     raise(&INPUT_ERROR, msg.into())
 }
 
+/// A `ModelMismatchError` with `msg`.
+pub fn mismatch_err(msg: impl Into<String>) -> PyErr {
+    ModelMismatchError::new_err(msg.into())
+}
+
 /// The bridge from `pushcore::Error` to `PyErr` (a local type, so `?` converts).
 pub struct PushErr(pub pushcore::Error);
 
@@ -93,6 +112,7 @@ impl From<PushErr> for PyErr {
             E::Input(_) => input_err(msg),
             E::Solver(_) => SolverError::new_err(msg),
             E::Io(_) => PushError::new_err(msg),
+            E::ModelMismatch(_) => ModelMismatchError::new_err(msg),
             #[allow(unreachable_patterns)]
             _ => WeightsError::new_err(msg),
         }

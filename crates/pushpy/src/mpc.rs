@@ -9,6 +9,7 @@ use pushcore::classifier::{features, mirror_features, mirrors_at, Classifier};
 use pushcore::hybrid::{HybridMpc, HybridSolution, SearchSettings};
 use pushcore::mlp::{Expect, Mlp};
 use pushcore::mpc::{Fallback, Mpc, MpcSettings, QpOutcome, Schedule, SolveStatus, StepResult};
+use pushcore::provenance::{check, LabelSettings};
 use pushcore::{Model, State, Track};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -69,6 +70,45 @@ pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) ->
     }
     map.insert("pusher".into(), serde_json::Value::String(model.kind().name().into()));
     MpcSettings::from_json(&obj.to_string()).map_err(|e| settings_err(e.to_string()))
+}
+
+/// A learned model for a controller of `model` and `settings`: loaded, and checked against
+/// the settings its labels were made with (`pushcore::provenance`). A mismatch is a
+/// `ModelMismatchError` naming the file and each differing field, unless `allow_mismatch`;
+/// then a `ModelMismatchWarning` names them, and they are returned for the caller to report.
+pub(crate) fn learned_classifier(
+    py: Python<'_>,
+    path: &std::path::Path,
+    model: &Model,
+    settings: &MpcSettings,
+    allow_mismatch: bool,
+) -> PyResult<(Classifier, Vec<String>, Option<LabelSettings>)> {
+    let mlp = Mlp::load(path, &Expect { pusher: model.kind(), segments: &settings.segments }).map_err(PushErr)?;
+    let recorded = mlp.meta().labelled_with.as_deref().cloned();
+    let accepted = check(recorded.as_ref(), model, settings).accept(allow_mismatch).map_err(|e| {
+        let msg = format!(
+            "{}: {e} (pass allow_model_mismatch=True, or --allow-model-mismatch on the command line, to use it anyway)",
+            path.display()
+        );
+        crate::error::mismatch_err(msg)
+    })?;
+    if !accepted.is_empty() {
+        let msg = format!(
+            "{}: using a model that does not match the controller (allow_model_mismatch): {}",
+            path.display(),
+            accepted.join("; ")
+        );
+        let cmsg = std::ffi::CString::new(msg.replace('\0', " ")).map_err(|e| input_err(e.to_string()))?;
+        PyErr::warn(py, &py.get_type::<crate::error::ModelMismatchWarning>(), &cmsg, 1)?;
+    }
+    Ok((Classifier::new(mlp), accepted, recorded))
+}
+
+fn label_settings_py<'py>(py: Python<'py>, s: &Option<LabelSettings>) -> PyResult<Bound<'py, PyAny>> {
+    match s {
+        Some(s) => crate::convert::to_py(py, &s.to_json()),
+        None => Ok(py.None().into_bound(py)),
+    }
 }
 
 fn state_arg(x: &Bound<'_, PyAny>) -> PyResult<State> {
@@ -494,29 +534,56 @@ impl PyHybridMpc {
 }
 
 /// "MPC (learned modes)": the classifier predicts the schedule, the convex MPC solves it.
-/// `LearnedMpc(model_path, pusher="point", track=Track.eight(), **settings)`.
+/// `LearnedMpc(model_path, pusher="point", track=Track.eight(), allow_model_mismatch=False,
+/// **settings)`. The model must have been labelled with this controller's settings, slider
+/// and pusher (`pushcore::provenance`); `allow_model_mismatch=True` accepts any mismatch,
+/// with a `ModelMismatchWarning`, and `model_mismatch` lists what was accepted.
 #[pyclass(name = "LearnedMpc", module = "pushpy")]
 pub struct PyLearnedMpc {
     mpc: Mpc,
     classifier: Classifier,
+    mismatch: Vec<String>,
+    labelled_with: Option<LabelSettings>,
 }
 
 #[pymethods]
 impl PyLearnedMpc {
     #[new]
-    #[pyo3(signature = (model_path, pusher = None, track = None, **kwargs))]
+    #[pyo3(signature = (model_path, pusher = None, track = None, allow_model_mismatch = false, **kwargs))]
     fn new(
+        py: Python<'_>,
         model_path: std::path::PathBuf,
         pusher: Option<&Bound<'_, PyAny>>,
         track: Option<PyRef<'_, PyTrack>>,
+        allow_model_mismatch: bool,
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let model = crate::model::model_or_point(pusher)?;
         let settings = settings_arg(&model, kwargs)?;
-        let mlp =
-            Mlp::load(&model_path, &Expect { pusher: model.kind(), segments: &settings.segments }).map_err(PushErr)?;
         let mpc = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
-        Ok(Self { mpc, classifier: Classifier::new(mlp) })
+        let (classifier, mismatch, labelled_with) =
+            learned_classifier(py, &model_path, &model, mpc.settings(), allow_model_mismatch)?;
+        Ok(Self { mpc, classifier, mismatch, labelled_with })
+    }
+
+    /// The mismatches accepted by `allow_model_mismatch=True`, one line each (`field: model
+    /// labelled with A, controller has B`); empty when the model matches.
+    #[getter]
+    fn model_mismatch(&self) -> Vec<String> {
+        self.mismatch.clone()
+    }
+
+    /// What the model's labels were made with: `{"mpc": .., "slider": .., "pusher": ..}`,
+    /// or None for a file that records nothing (format_version 1).
+    #[getter]
+    fn labelled_with<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        label_settings_py(py, &self.labelled_with)
+    }
+
+    /// The controller's MPC settings as a dict.
+    #[getter]
+    fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        crate::convert::to_py(py, self.mpc.settings())
     }
 
     /// The predicted schedule at `(t, x)`.

@@ -5,9 +5,7 @@ use crate::error::{input_err, settings_err, PushErr};
 use crate::model::model_arg;
 use crate::track::PyTrack;
 use numpy::{PyArray1, PyArrayMethods};
-use pushcore::classifier::Classifier;
 use pushcore::hybrid::{HybridMpc, SearchSettings};
-use pushcore::mlp::{Expect, Mlp};
 use pushcore::mpc::{Mpc, MpcSettings};
 use pushcore::nalgebra::Vector3;
 use pushcore::plant::PlantSettings;
@@ -157,32 +155,41 @@ pub fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDic
 /// another plant (an object with the `measure/step/push/truth` protocol, e.g.
 /// `pushpy.mujoco_plant.MujocoPlant`), already at its start poses; it carries its own
 /// noise and latency, and `plant`, `pose_noise_std`, `latency` and `seed` must then be left
-/// at their defaults.
+/// at their defaults. `allow_model_mismatch` as for `LearnedMpc`.
 #[pyclass(name = "Sim", module = "pushpy")]
 pub struct PySim {
     inner: Option<Sim>,
+    mismatch: Vec<String>,
 }
 
+/// The controller of a `Sim` or `Robot`, and the model mismatches an override accepted
+/// (see [`crate::mpc::learned_classifier`]).
 fn make_controller(
+    py: Python<'_>,
     kind: ControllerKind,
     model: Model,
     track: &Track,
-    model_path: Option<&str>,
+    model_path: Option<&std::path::Path>,
     settings: MpcSettings,
-) -> PyResult<Controller> {
+    allow_model_mismatch: bool,
+) -> PyResult<(Controller, Vec<String>)> {
     let mpc = || Mpc::new(model, track.clone(), settings.clone()).map_err(|e| PyErr::from(PushErr(e)));
     Ok(match kind {
         ControllerKind::Learned => {
             let path = model_path.ok_or_else(|| settings_err("controller 'learned' needs model_path"))?;
-            let mlp =
-                Mlp::load(path, &Expect { pusher: model.kind(), segments: &settings.segments }).map_err(PushErr)?;
-            Controller::Learned { mpc: mpc()?, classifier: Classifier::new(mlp) }
+            let mpc = mpc()?;
+            let (classifier, mismatch, _) =
+                crate::mpc::learned_classifier(py, path, &model, mpc.settings(), allow_model_mismatch)?;
+            (Controller::Learned { mpc, classifier }, mismatch)
         }
-        ControllerKind::Miqp => Controller::Miqp(
-            HybridMpc::new(model, track.clone(), settings.clone(), SearchSettings::default()).map_err(PushErr)?,
+        ControllerKind::Miqp => (
+            Controller::Miqp(
+                HybridMpc::new(model, track.clone(), settings.clone(), SearchSettings::default()).map_err(PushErr)?,
+            ),
+            Vec::new(),
         ),
-        ControllerKind::Fom => Controller::Fom(mpc()?),
-        ControllerKind::Stick => Controller::Stick(mpc()?),
+        ControllerKind::Fom => (Controller::Fom(mpc()?), Vec::new()),
+        ControllerKind::Stick => (Controller::Stick(mpc()?), Vec::new()),
     })
 }
 
@@ -191,8 +198,10 @@ impl PySim {
     #[new]
     #[pyo3(signature = (controller = "fom", pusher = None, track = None, model_path = None, duration = 10.0, rate = 250.0,
                         start_offset = None, pushes = None, plant = None, pose_noise_std = None, latency = 0.0, seed = 0,
-                        mpc_settings = None, robot_settings = None, pusher_start_gap = 0.0, engine = None))]
+                        mpc_settings = None, robot_settings = None, pusher_start_gap = 0.0, engine = None,
+                        allow_model_mismatch = false))]
     fn new(
+        py: Python<'_>,
         controller: &str,
         pusher: Option<&Bound<'_, PyAny>>,
         track: Option<PyRef<'_, PyTrack>>,
@@ -209,6 +218,7 @@ impl PySim {
         robot_settings: Option<&Bound<'_, PyDict>>,
         pusher_start_gap: f64,
         engine: Option<Bound<'_, PyAny>>,
+        allow_model_mismatch: bool,
     ) -> PyResult<Self> {
         let kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
         let model = crate::model::model_or_point(pusher)?;
@@ -245,9 +255,9 @@ impl PySim {
         s.plant = ps;
         s.robot = crate::convert::settings_from_kwargs(robot_settings)?;
         s.pusher_start_gap = pusher_start_gap;
-        let path = model_path.as_ref().map(|p| p.to_string_lossy().into_owned());
         let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
-        let ctrl = make_controller(kind, model, &track, path.as_deref(), settings)?;
+        let (ctrl, mismatch) =
+            make_controller(py, kind, model, &track, model_path.as_deref(), settings, allow_model_mismatch)?;
         let sim = match engine {
             None => Sim::new(ctrl, track, s).map_err(PushErr)?,
             Some(obj) => {
@@ -260,7 +270,14 @@ impl PySim {
                 Sim::with_plant(ctrl, track, s, Box::new(backend)).map_err(PushErr)?
             }
         };
-        Ok(Self { inner: Some(sim) })
+        Ok(Self { inner: Some(sim), mismatch })
+    }
+
+    /// The model mismatches accepted by `allow_model_mismatch=True` (see
+    /// `LearnedMpc.model_mismatch`); empty when the model matches or there is none.
+    #[getter]
+    fn model_mismatch(&self) -> Vec<String> {
+        self.mismatch.clone()
     }
 
     /// The plant's name (`"builtin"`, `"mujoco"`, `"external"`).
@@ -368,7 +385,7 @@ fn robot_output<'py>(py: Python<'py>, o: &RobotOutput, nu: usize) -> PyResult<Bo
 /// A controller a robot can run (SPEC §12): any controller kind behind the robot layer.
 ///
 /// `Robot(controller="learned", pusher=None, track=None, model_path=None, rate=250.0,
-/// mpc_settings=None, robot_settings=None)`. `step(t, slider_pose, pusher_pose)` takes what
+/// mpc_settings=None, robot_settings=None, allow_model_mismatch=False)`. `step(t, slider_pose, pusher_pose)` takes what
 /// a robot measures; `step_state(t, x)` a state. Neither raises for any measurement: off the
 /// face, separated or far away it approaches, on NaN it holds then ramps down; the result
 /// dict says which (`phase`) and which limits acted (`limited`).
@@ -376,14 +393,16 @@ fn robot_output<'py>(py: Python<'py>, o: &RobotOutput, nu: usize) -> PyResult<Bo
 pub struct PyRobot {
     inner: Robot,
     nu: usize,
+    mismatch: Vec<String>,
 }
 
 #[pymethods]
 impl PyRobot {
     #[new]
     #[pyo3(signature = (controller = "learned", pusher = None, track = None, model_path = None, rate = 250.0,
-                        mpc_settings = None, robot_settings = None))]
+                        mpc_settings = None, robot_settings = None, allow_model_mismatch = false))]
     fn new(
+        py: Python<'_>,
         controller: &str,
         pusher: Option<&Bound<'_, PyAny>>,
         track: Option<PyRef<'_, PyTrack>>,
@@ -391,6 +410,7 @@ impl PyRobot {
         rate: f64,
         mpc_settings: Option<&Bound<'_, PyDict>>,
         robot_settings: Option<&Bound<'_, PyDict>>,
+        allow_model_mismatch: bool,
     ) -> PyResult<Self> {
         let kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
         if !(rate.is_finite() && (1.0..=1e4).contains(&rate)) {
@@ -398,12 +418,19 @@ impl PyRobot {
         }
         let model = crate::model::model_or_point(pusher)?;
         let track = track.map(|t| t.inner.clone()).unwrap_or_else(Track::paper);
-        let path = model_path.as_ref().map(|p| p.to_string_lossy().into_owned());
         let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
-        let ctrl = make_controller(kind, model, &track, path.as_deref(), settings)?;
+        let (ctrl, mismatch) =
+            make_controller(py, kind, model, &track, model_path.as_deref(), settings, allow_model_mismatch)?;
         let rs: RobotSettings = crate::convert::settings_from_kwargs(robot_settings)?;
         let rs = RobotSettings { period: 1.0 / rate, ..rs };
-        Ok(Self { inner: Robot::new(ctrl, rs).map_err(PushErr)?, nu: model.nu() })
+        Ok(Self { inner: Robot::new(ctrl, rs).map_err(PushErr)?, nu: model.nu(), mismatch })
+    }
+
+    /// The model mismatches accepted by `allow_model_mismatch=True` (see
+    /// `LearnedMpc.model_mismatch`).
+    #[getter]
+    fn model_mismatch(&self) -> Vec<String> {
+        self.mismatch.clone()
     }
 
     /// One step from measured poses `(x, y, θ)` of the slider and the pusher.
