@@ -186,3 +186,13 @@ def test_disk_laps_track_on_mujoco(tmp_path) -> None:
     t = np.asarray(trace["t"])
     assert err[t > 7.0].mean() < 5e-3, err[t > 7.0].mean()
     assert m["fallback_safe_stop"] == 0
+
+
+def test_a_model_for_one_slider_is_refused_for_the_other(disk) -> None:
+    track = pushpy.Track.eight()
+    lm = pushpy.LearnedMpc("models/point-disk.safetensors", disk, track)
+    assert lm.predict(1.0, track.nominal(1.0, disk)[0]) is not None
+    with pytest.raises(pushpy.PushError, match="slider.shape"):
+        pushpy.LearnedMpc("models/point.safetensors", disk, track)
+    with pytest.raises(pushpy.PushError, match="slider.shape"):
+        pushpy.LearnedMpc("models/point-disk.safetensors", pushpy.PointPusher(), track)

@@ -157,7 +157,6 @@ def _train(args: argparse.Namespace) -> int:
 
 def _modemap(args: argparse.Namespace) -> int:
     from pushpy import modemap
-
     from pushpy.laps import default_model
 
     if args.slider == "disk" and args.pusher != "point":

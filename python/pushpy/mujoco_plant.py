@@ -197,7 +197,12 @@ class MujocoPlant:
         self.radius = float(params["radius"])
         self.mass, self.gravity = float(params["mass"]), float(params["gravity"])
         uniform = Slider(
-            shape=self.shape, a=self.a, b=self.b, radius=self.radius, mass=self.mass, gravity=self.gravity,
+            shape=self.shape,
+            a=self.a,
+            b=self.b,
+            radius=self.radius,
+            mass=self.mass,
+            gravity=self.gravity,
             mu_g=params["mu_g"],
         )
         self.slider = uniform
@@ -611,7 +616,12 @@ class _VideoRecorder:
 
 
 def start_poses(
-    pusher: str, x0: Sequence[float], *, a: float = 0.09, gap: float = 0.02, tip_radius: float = 0.005,
+    pusher: str,
+    x0: Sequence[float],
+    *,
+    a: float = 0.09,
+    gap: float = 0.02,
+    tip_radius: float = 0.005,
     slider: Slider | None = None,
 ) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """Slider pose ``x0[:3]`` and the pusher's reference point ``gap`` outside the boundary

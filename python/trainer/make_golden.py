@@ -25,16 +25,36 @@ def cases() -> dict[str, dict]:
     """The runs: every controller kind, both pushers, a mismatched plant, pushes."""
     mism = {"mu_p": 0.2}
     return {
-        "point-learned": dict(controller="learned", pusher=pushpy.PointPusher(), model_path=ROOT / "models/point.safetensors",
-                              duration=3.0, pushes=[[1.0, 0.01, 0.0, 0.05]]),
-        "line-learned": dict(controller="learned", pusher=pushpy.LinePusher(), model_path=ROOT / "models/line.safetensors",
-                             duration=3.0, plant=pushpy.LinePusher(**mism)),
-        "point-fom-paper": dict(controller="fom", pusher=pushpy.PointPusher(), duration=2.0,
-                                mpc_settings={"paper": True}, plant=pushpy.PointPusher(**mism)),
+        "point-learned": dict(
+            controller="learned",
+            pusher=pushpy.PointPusher(),
+            model_path=ROOT / "models/point.safetensors",
+            duration=3.0,
+            pushes=[[1.0, 0.01, 0.0, 0.05]],
+        ),
+        "line-learned": dict(
+            controller="learned",
+            pusher=pushpy.LinePusher(),
+            model_path=ROOT / "models/line.safetensors",
+            duration=3.0,
+            plant=pushpy.LinePusher(**mism),
+        ),
+        "point-fom-paper": dict(
+            controller="fom",
+            pusher=pushpy.PointPusher(),
+            duration=2.0,
+            mpc_settings={"paper": True},
+            plant=pushpy.PointPusher(**mism),
+        ),
         "line-stick": dict(controller="stick", pusher=pushpy.LinePusher(), duration=2.0),
         "point-miqp": dict(controller="miqp", pusher=pushpy.PointPusher(), duration=0.3, rate=20.0),
-        "point-separated": dict(controller="learned", pusher=pushpy.PointPusher(),
-                                model_path=ROOT / "models/point.safetensors", duration=2.0, pusher_start_gap=0.02),
+        "point-separated": dict(
+            controller="learned",
+            pusher=pushpy.PointPusher(),
+            model_path=ROOT / "models/point.safetensors",
+            duration=2.0,
+            pusher_start_gap=0.02,
+        ),
     }
 
 

@@ -92,8 +92,10 @@ def evaluate(model: str, pusher: str, slider: str, states: dict[str, np.ndarray]
     }
 
 
-def run(pusher: str, slider: str, plant: str, scenario: str, *, model: str | None = None,
-        laps_n: float | None = None, stride: int = 25, out: str | os.PathLike[str] = "out/onpolicy") -> dict[str, Any]:  # fmt: skip
+def run(
+    pusher: str, slider: str, plant: str, scenario: str, *, model: str | None = None, laps_n: float | None = None,
+    stride: int = 25, out: str | os.PathLike[str] = "out/onpolicy",
+) -> dict[str, Any]:  # fmt: skip
     """Collects, evaluates and writes ``<out>/<name>.json`` atomically; returns the result."""
     states = collect(pusher, slider, plant, scenario, model=model, laps_n=laps_n, stride=stride)
     model_path = str(states["model"])

@@ -91,7 +91,8 @@ fn report() {
             s.tol_feas = 1e-6;
         }),
     ];
-    let models = [("point", Model::paper(PusherKind::Point)), ("line", Model::paper(PusherKind::Line)), ("disk", Model::disk())];
+    let models =
+        [("point", Model::paper(PusherKind::Point)), ("line", Model::paper(PusherKind::Line)), ("disk", Model::disk())];
     let mut p99 = [0.0; 3];
     for (i, (label, model)) in models.into_iter().enumerate() {
         for (j, (name, tweak)) in variants.into_iter().enumerate() {

@@ -251,7 +251,9 @@ impl Slider {
                     * rect_polar_moment_abs(params.a, params.b)
             }
             // ∫|r| dA = 2π r³/3 over an area π r².
-            Shape::Disk => params.pressure_scale * params.mu_g * params.mass * params.gravity * (2.0 / 3.0) * params.radius,
+            Shape::Disk => {
+                params.pressure_scale * params.mu_g * params.mass * params.gravity * (2.0 / 3.0) * params.radius
+            }
         };
         let ls = LimitSurface { f_max, m_max, a11: 2.0 / (f_max * f_max), a33: 2.0 / (m_max * m_max) };
         Ok(Self { params, ls })
@@ -348,7 +350,12 @@ impl Slider {
             Shape::Disk => {
                 let rho = q[0].hypot(q[1]);
                 let phi = q[1].atan2(-q[0]);
-                Located { s: phi, gap: rho - (self.params.radius + margin), on_face: q[0] <= 0.0, frame: self.frame(phi) }
+                Located {
+                    s: phi,
+                    gap: rho - (self.params.radius + margin),
+                    on_face: q[0] <= 0.0,
+                    frame: self.frame(phi),
+                }
             }
         }
     }

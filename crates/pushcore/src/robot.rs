@@ -540,10 +540,8 @@ impl Robot {
             // Radially to the stand-off circle (outward, -n) and around it (along d).
             let out = rho_pre - rho;
             let around = if out > 1e-3 && lateral.abs() > 2e-3 { 0.0 } else { lateral };
-            let v = [
-                st.approach_gain * (-out * n[0] + around * d[0]),
-                st.approach_gain * (-out * n[1] + around * d[1]),
-            ];
+            let v =
+                [st.approach_gain * (-out * n[0] + around * d[0]), st.approach_gain * (-out * n[1] + around * d[1])];
             cap(v, st.approach_speed)
         };
         let (s, c) = slider[2].sin_cos();

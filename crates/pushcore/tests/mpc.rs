@@ -240,7 +240,8 @@ fn settings_update_and_construction_checks() {
 fn integral_action_is_bounded_windowed_and_reset() {
     use pushcore::mpc::MpcSettings;
     let kind = pushcore::PusherKind::Point;
-    let mut mpc = Mpc::new(pushcore::Model::paper(kind), pushcore::Track::paper(), MpcSettings::default_for(kind)).unwrap();
+    let mut mpc =
+        Mpc::new(pushcore::Model::paper(kind), pushcore::Track::paper(), MpcSettings::default_for(kind)).unwrap();
     let of = mpc.settings().offset_free;
     assert!(of.enabled && of.integral_gain > 0.0);
     let lateral = |t: f64, e: f64| {

@@ -491,8 +491,14 @@ mod tests {
         let (phi, fnn, ft) = (0.3f64, 0.7, -0.2);
         let w = m.wrench(phi, &[fnn, ft, 0.0]);
         let (n, d) = ([phi.cos(), -phi.sin()], [phi.sin(), phi.cos()]);
-        assert_relative_eq!(w, Vector3::new(n[0] * fnn + d[0] * ft, n[1] * fnn + d[1] * ft, -0.045 * ft), epsilon = 1e-15);
-        assert!(Model::new(SliderParams::disk(), PusherParams { kind: PusherKind::Line, ..Default::default() }).is_err());
+        assert_relative_eq!(
+            w,
+            Vector3::new(n[0] * fnn + d[0] * ft, n[1] * fnn + d[1] * ft, -0.045 * ft),
+            epsilon = 1e-15
+        );
+        assert!(
+            Model::new(SliderParams::disk(), PusherParams { kind: PusherKind::Line, ..Default::default() }).is_err()
+        );
         assert_eq!(m.p_max(), 1.0);
     }
 

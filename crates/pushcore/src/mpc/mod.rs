@@ -252,7 +252,7 @@ impl Mpc {
     /// The integral action's update (module `observer`, "Integral action").
     fn integrate(&mut self, t: f64, x: &State) {
         let of = &self.settings.offset_free;
-        if !(of.enabled && of.integral_gain > 0.0) || !t.is_finite() || x.iter().any(|v| !v.is_finite()) {
+        if !(of.enabled && of.integral_gain > 0.0 && t.is_finite()) || x.iter().any(|v| !v.is_finite()) {
             return;
         }
         let (xs, _) = nominal(&self.model, &self.track, t);

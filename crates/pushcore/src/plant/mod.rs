@@ -533,10 +533,8 @@ fn solve_contacts(model: &Model, geom: &[ContactGeom; MAX_NC], h: f64) -> Contac
     for c in 0..nc {
         let jc = jac(c);
         let t = &sol.twist;
-        let vm = [
-            jc[0][0] * t[0] + jc[0][1] * t[1] + jc[0][2] * t[2],
-            jc[1][0] * t[0] + jc[1][1] * t[1] + jc[1][2] * t[2],
-        ];
+        let vm =
+            [jc[0][0] * t[0] + jc[0][1] * t[1] + jc[0][2] * t[2], jc[1][0] * t[0] + jc[1][1] * t[1] + jc[1][2] * t[2]];
         sol.v_rel[c] = [geom[c].v[0] - vm[0], geom[c].v[1] - vm[1]];
         sol.modes[c] = if sol.f_n[c] <= FORCE_TOL {
             ContactMode::Separated
@@ -1040,10 +1038,13 @@ impl Plant {
     /// Deepest penetration of an on-face contact (0 if none) and that contact's normal.
     fn deepest_penetration(&self) -> (f64, [f64; 2]) {
         let geom = self.geometry(&self.slider, &self.pusher, &Vector3::zeros());
-        geom[..self.model.n_contacts()]
-            .iter()
-            .filter(|g| g.on_face)
-            .fold((0.0f64, [1.0, 0.0]), |(p, n), g| if -g.gap > p { (-g.gap, g.n) } else { (p, n) })
+        geom[..self.model.n_contacts()].iter().filter(|g| g.on_face).fold((0.0f64, [1.0, 0.0]), |(p, n), g| {
+            if -g.gap > p {
+                (-g.gap, g.n)
+            } else {
+                (p, n)
+            }
+        })
     }
 
     fn refresh_geometry(&mut self) {
