@@ -61,7 +61,7 @@ def tie(v: float) -> float:
 @pytest.mark.parametrize("kind", ["point", "line", "disk"])
 def test_exact_search_matches_scip(kind):
     hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
-    rows, problems = [], []
+    rows, problems, unproven = [], [], []
     for t, x in instances(kind, {"point": 11, "line": 22, "disk": 55}[kind], N_SCIP):
         t0 = time.perf_counter()
         label, obj, stats = hyb.solve(t, x)
@@ -88,7 +88,13 @@ def test_exact_search_matches_scip(kind):
         )
         rows.append(row)
         if mi.status != "optimal":
-            problems.append(("SCIP did not prove optimality", row, mi.status))
+            # SCIP stopped (time limit, or numerics on the disk's MIQP) without proving its
+            # incumbent: it must still not beat the label, nor bound above it.
+            unproven.append((row, mi.status))
+            if math.isfinite(mi.polished) and obj > mi.polished + tie(mi.polished):
+                problems.append(("SCIP's (unproven) schedule is better than the label", row, mi.polished))
+            if not math.isnan(mi.bound) and mi.bound > obj + SCIP_REL * abs(obj):
+                problems.append(("Rust objective below SCIP's dual bound", row))
             continue
         if abs(obj - mi.polished) > SCIP_REL * abs(mi.polished):
             problems.append(("objective differs from SCIP's schedule re-solved", row, mi.polished))
@@ -109,6 +115,8 @@ def test_exact_search_matches_scip(kind):
         f"rust {sum(r['t_rust'] for r in rows):.2f} s, scip {sum(r['t_scip'] for r in rows):.1f} s total"
     )
     assert not problems, "\n".join(map(str, problems))
+    # Most instances must be proven (the brute-force test covers every schedule exactly).
+    assert len(unproven) <= N_SCIP // 5, f"SCIP proved too few instances: {unproven}"
 
 
 @pytest.mark.parametrize("kind", ["point", "line", "disk"])

@@ -298,13 +298,15 @@ def test_demo_falls_back_to_fom_without_models(tmp_path, capsys):
     argv = ["demo", "--out", str(out), "--models", str(tmp_path / "none"), "--laps", "0.02", "--quiet"]
     assert cli.main(argv) == 0
     cap = capsys.readouterr()
-    # Both pushers on both plants (the built-in one and MuJoCo), side by side in out/.
-    assert cap.err.count("running the family-of-modes baseline (fom)") == 4
-    assert cap.out.count("| position error RMS [mm] |") == 4
-    for kind in ("point", "line"):
-        for name, plant in ((kind, "builtin"), (f"{kind}-mujoco", "mujoco")):
+    # Both pushers on the square and the point pusher on the disk, on both plants (the
+    # built-in one and MuJoCo), side by side in out/.
+    assert cap.err.count("running the family-of-modes baseline (fom)") == 6
+    assert cap.out.count("| position error RMS [mm] |") == 6
+    for kind, slider, stem in (("point", "square", "point"), ("line", "square", "line"), ("point", "disk", "point-disk")):
+        for name, plant in ((stem, "builtin"), (f"{stem}-mujoco", "mujoco")):
             doc = json.loads((out / name / "metrics.json").read_text())
-            assert (doc["config"]["pusher"], doc["config"]["controller"], doc["config"]["plant"]) == (kind, "fom", plant)
+            cfg = doc["config"]
+            assert (cfg["pusher"], cfg["slider"], cfg["controller"], cfg["plant"]) == (kind, slider, "fom", plant)
             assert (out / name / "run.mcap").exists()
 
 
