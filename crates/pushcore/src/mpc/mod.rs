@@ -157,6 +157,9 @@ pub struct Mpc {
     /// Integral state `z` (nominal body frame) and the time of its last update.
     integral: [f64; 2],
     integral_t: Option<f64>,
+    /// The world-frame shift `R(θ*) z` at `integral_t`, computed once per observation for
+    /// the solves and the classifier of that step.
+    shift: [f64; 2],
 }
 
 impl std::fmt::Debug for Mpc {
@@ -191,6 +194,7 @@ impl Mpc {
             observer: Observer::new(settings_offset_free),
             integral: [0.0; 2],
             integral_t: None,
+            shift: [0.0; 2],
         })
     }
 
@@ -270,6 +274,15 @@ impl Mpc {
             }
         }
         self.integral_t = Some(t);
+        self.shift = self.shift_at(t);
+    }
+
+    /// `R(θ*(t)) (z_x, σ z_y)`, the world-frame shift of the integral action at `t`.
+    fn shift_at(&self, t: f64) -> [f64; 2] {
+        let (xs, _) = nominal(&self.model, &self.track, t);
+        let (s, c) = xs[2].sin_cos();
+        let z = [self.integral[0], self.integral_sign(t) * self.integral[1]];
+        [c * z[0] - s * z[1], s * z[0] + c * z[1]]
     }
 
     /// The integral action's state `z` [m]: nominal body frame, the lateral component
@@ -295,12 +308,11 @@ impl Mpc {
         if self.integral == [0.0; 2] {
             return *x;
         }
-        let (xs, _) = nominal(&self.model, &self.track, t);
-        let (s, c) = xs[2].sin_cos();
-        let z = [self.integral[0], self.integral_sign(t) * self.integral[1]];
+        // The step's own time reuses the shift computed by `observe`.
+        let d = if self.integral_t == Some(t) { self.shift } else { self.shift_at(t) };
         let mut out = *x;
-        out[0] += c * z[0] - s * z[1];
-        out[1] += s * z[0] + c * z[1];
+        out[0] += d[0];
+        out[1] += d[1];
         out
     }
 
@@ -322,6 +334,7 @@ impl Mpc {
         self.session.set_disturbance(self.observer.estimate());
         self.integral = [0.0; 2];
         self.integral_t = None;
+        self.shift = [0.0; 2];
         self.prepared = None;
     }
 
