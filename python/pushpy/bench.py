@@ -165,6 +165,61 @@ def latency_table(ref, kinds, schedule, steps, n_ref):
     return head + rows + [""] + [f"* {n}" for n in notes]
 
 
+def _controller(ctrl: str, kind: str, track, model: Path, paper: bool):
+    extra = {"paper": True} if paper else {}
+    if ctrl == "Mpc.step":
+        mpc = pushpy.Mpc(pusher=kind, track=track, **extra)
+        return lambda t, x: mpc.step(t, x, "00000000")
+    return pushpy.LearnedMpc(str(model), pusher=kind, track=track, **extra).step
+
+
+def overhead_table(kinds, steps: int, models: Path):
+    """Default settings (observer + integral action) against ``paper`` settings, side by side.
+
+    Two closed loops on the plant advance in lockstep, one step each in turn, so both see
+    the same machine load: the fixed-schedule ``Mpc.step`` (the quantity of the 0.72 / 0.81 ms
+    reference) and the learned controller ``LearnedMpc.step`` (the control step).
+    """
+    rows = []
+    for kind in kinds:
+        pusher = pushpy.PointPusher() if kind == "point" else pushpy.LinePusher()
+        track = pushpy.Track.eight()
+        model = models / f"{kind}.safetensors"
+        for ctrl in ("Mpc.step", "LearnedMpc.step"):
+            if ctrl == "LearnedMpc.step" and not model.exists():
+                continue
+
+            x0, _ = track.nominal(0.0, pusher)
+            loops = {}
+            for name, paper in (("paper", True), ("default", False)):
+                plant = pushpy.Plant(np.asarray(x0) + START_OFFSET, pusher)
+                loops[name] = (_controller(ctrl, kind, track, model, paper), plant, [])
+            dt = 1.0 / RATE
+            for k in range(-20, steps):  # 20 warm-up steps (fresh memory), not timed
+                t = max(k, 0) * dt
+                for step, plant, wall in loops.values():
+                    x = np.asarray(plant.state)
+                    t0 = time.perf_counter()
+                    r = step(t, x)
+                    el = time.perf_counter() - t0
+                    if k >= 0:
+                        wall.append(el)
+                        plant.step(r.command, dt)
+            pw, dw = loops["paper"][2], loops["default"][2]
+            rows.append(
+                f"| {kind} | `{ctrl}` | {len(dw)} | {ms(pct(pw, 50))} / {ms(pct(pw, 99))} | "
+                f"{ms(pct(dw, 50))} / {ms(pct(dw, 99))} | {pct(dw, 50) / pct(pw, 50):.2f}x | "
+                f"{pct(dw, 99) / pct(pw, 99):.2f}x |"
+            )
+    return [
+        "### Offset-free overhead: default settings vs `paper` settings, same run (250 Hz, plant)",
+        "",
+        "| pusher | step | n | paper p50 / p99 [ms] | default p50 / p99 [ms] | p50 ratio | p99 ratio |",
+        "|---|---|---|---|---|---|---|",
+        *rows,
+    ]
+
+
 def search_table(ref, kinds, n_search, n_scip, seed=7):
     rows, notes = [], []
     for kind in kinds:
@@ -291,7 +346,7 @@ def main(argv=None) -> int:
     ap.add_argument("--schedule", default="00000000", help="fixed schedule of the latency run")
     ap.add_argument("--pusher", choices=["point", "line", "both"], default="both")
     ap.add_argument("--labels", type=int, default=None, help="labels per search in the throughput run (2000)")
-    ap.add_argument("--only", choices=["all", "dataset"], default="all", help="run only the throughput table")
+    ap.add_argument("--only", choices=["all", "dataset", "overhead"], default="all", help="run only one table")
     a = ap.parse_args(argv)
     steps = a.steps or 2000
     n_ref = a.ref or (30 if a.quick else 50)
@@ -311,7 +366,11 @@ def main(argv=None) -> int:
         out += [""]
         out += search_table(ref, kinds, n_search, n_scip)
         out += [""]
-    out += dataset_table(kinds, n_labels)
+    if a.only in ("all", "overhead"):
+        out += overhead_table(kinds, steps, Path(__file__).resolve().parents[2] / "models")
+        out += [""]
+    if a.only in ("all", "dataset"):
+        out += dataset_table(kinds, n_labels)
     out += ["", f"_total bench time {time.perf_counter() - t0:.0f} s_"]
     print("\n".join(out))
     return 0
