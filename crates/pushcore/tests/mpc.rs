@@ -297,3 +297,48 @@ fn mpc_model() -> &'static pushcore::Model {
     static M: std::sync::OnceLock<pushcore::Model> = std::sync::OnceLock::new();
     M.get_or_init(|| pushcore::Model::paper(pushcore::PusherKind::Point))
 }
+
+/// Closed loop on the controller's own model plus a constant body-frame velocity offset
+/// (SPEC §2's `f` integrated at 250 Hz, sticking schedule, first lobe), planning with the
+/// true offset and no integral action: returns the position error after 10 s [m].
+fn error_under_known_offset(kind: PusherKind, target: bool, d: [f64; 4]) -> f64 {
+    let mut s = MpcSettings::default_for(kind);
+    s.offset_free.integral_gain = 0.0;
+    s.offset_free.target = target;
+    let model = Model::paper(kind);
+    let track = Track::paper();
+    let mut mpc = Mpc::new(model, track.clone(), s).unwrap();
+    mpc.set_disturbance(d).unwrap();
+    let dt = 0.004;
+    let (mut x, _) = nominal(&model, &track, 0.0);
+    for k in 0..2500 {
+        let t = k as f64 * dt;
+        let u = mpc.step(t, &x, &Schedule::STICK).unwrap().u0;
+        // 4 Euler substeps per period.
+        for _ in 0..4 {
+            let f = model.f(&x, &u);
+            let (sn, cs) = x[2].sin_cos();
+            let dw = [cs * d[0] - sn * d[1], sn * d[0] + cs * d[1], d[2], d[3]];
+            for j in 0..4 {
+                x[j] += 0.25 * dt * (f[j] + dw[j]);
+            }
+        }
+    }
+    let (xs, _) = nominal(&model, &track, 2500.0 * dt);
+    (x - xs).xy().norm()
+}
+
+/// The steady-state target (observer module docs) removes the offset that a known constant
+/// model error leaves when it only enters the predicted motion.
+#[test]
+fn steady_state_target_removes_the_offset_of_a_known_disturbance() {
+    // The slider drifts sideways and turns faster than the model says.
+    let d = [-0.001, 0.002, 0.02, 0.0];
+    for kind in KINDS {
+        let with = error_under_known_offset(kind, true, d);
+        let without = error_under_known_offset(kind, false, d);
+        eprintln!("{kind:?}: target {:.4} mm, d only in the dynamics {:.4} mm", with * 1e3, without * 1e3);
+        assert!(with < 1e-4, "{kind:?}: {:.4} mm with the target", with * 1e3);
+        assert!(without > 4.0 * with.max(1e-5), "{kind:?}: {:.4} vs {:.4} mm", with * 1e3, without * 1e3);
+    }
+}

@@ -48,8 +48,9 @@ pub fn schedule_arg(obj: &Bound<'_, PyAny>) -> PyResult<Schedule> {
 
 /// The controller's settings: the project's default for `model`'s pusher (the paper's,
 /// SPEC §5, with offset-free tracking on: `MpcSettings::default_for`), overridden by
-/// `kwargs` (unknown keys and non-finite values are errors). `{"paper": true}` starts from
-/// the paper's settings instead (offset-free off).
+/// `kwargs` (unknown keys and non-finite values are errors; a partial `offset_free` fills
+/// in from the pusher's default). `{"paper": true}` starts from the paper's settings instead
+/// (offset-free off).
 pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<MpcSettings> {
     let mut obj = match kwargs {
         Some(k) => to_json(k.as_any())?,
@@ -64,9 +65,20 @@ pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) ->
         Some(serde_json::Value::Bool(b)) => b,
         Some(v) => return Err(settings_err(format!("paper must be true or false, got {v}"))),
     };
-    if !paper && !map.contains_key("offset_free") {
+    if !paper {
+        // A partial `offset_free` fills in from the pusher's default, not the generic one.
         let d = MpcSettings::default_for(model.kind()).offset_free;
-        map.insert("offset_free".into(), serde_json::to_value(d).map_err(|e| settings_err(e.to_string()))?);
+        let mut of = serde_json::to_value(d).map_err(|e| settings_err(e.to_string()))?;
+        match map.remove("offset_free") {
+            None => {}
+            Some(serde_json::Value::Object(user)) => {
+                if let Some(o) = of.as_object_mut() {
+                    o.extend(user);
+                }
+            }
+            Some(v) => return Err(settings_err(format!("offset_free must be a mapping, got {v}"))),
+        }
+        map.insert("offset_free".into(), of);
     }
     map.insert("pusher".into(), serde_json::Value::String(model.kind().name().into()));
     MpcSettings::from_json(&obj.to_string()).map_err(|e| settings_err(e.to_string()))

@@ -250,6 +250,9 @@ impl Mpc {
         let ev = self.observer.observe(&self.model, t, x);
         self.session.set_disturbance(self.observer.estimate());
         self.integrate(t, x);
+        // The nominal moves with the estimate (the steady-state target) and the planned-from
+        // state with the integral: the next solve prepares afresh.
+        self.prepared = None;
         ev
     }
 
@@ -353,6 +356,7 @@ impl Mpc {
     pub fn set_disturbance(&mut self, d: [f64; NX]) -> Result<(), InputError> {
         crate::error::check_vec("disturbance", &d, NX)?;
         self.session.set_disturbance(d);
+        self.prepared = None;
         Ok(())
     }
 

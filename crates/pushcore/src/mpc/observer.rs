@@ -29,6 +29,27 @@
 //! command in it was not the MPC's own (approach, limited, held), when a period is not in
 //! `(0, 0.1]` s, or when a measurement is not finite.
 //!
+//! # Steady-state target
+//!
+//! With `d` only in the predicted motion, the MPC still penalises the deviation from the
+//! nominal inputs that cancelling `d` needs, so it settles where that cost balances a
+//! position error: the offset stays (for a known `d` on the model itself, ~0.1-1 mm). With
+//! `target` (the textbook offset-free MPC), each step of the horizon is planned around the
+//! steady state of the disturbed model instead: the heading offset `δθ` and force offsets
+//! `δf` of least weighted norm `Q_θ δθ² + δfᵀ R δf` (SPEC §5's weights) with
+//!
+//! ```text
+//! J_θ δθ + B_f δf + D(θ*) d = 0      (rows ẋ, ẏ, ω of the step's Jacobians)
+//! ```
+//!
+//! a 3 x 3 solve per step, so zero position error is an equilibrium of the disturbed model.
+//! The nominal `(x*, u*)` of the QP moves by `(δθ, δf)`; the constraints are unchanged in
+//! absolute terms (they are written on `u* + ū`), and what the target leaves of `h D d` (the
+//! `d_p` row, a target that changes along the horizon) stays on the dynamics' right-hand
+//! side. Only `b` and the nominal change: the QP's structure and the number of solves are
+//! those of SPEC §5. `|δθ|` is bounded by `target_max_angle` (the whole offset is scaled
+//! back). At `d = 0` the target is zero, so labels made at `d = 0` are unchanged.
+//!
 //! # Integral action
 //!
 //! A disturbance the model can express is removed by the observer; the MPC's *own* closed-
@@ -76,6 +97,11 @@ pub struct OffsetFree {
     pub integral_window: f64,
     /// Mirror the lateral integral on clockwise stretches of the track (module docs).
     pub integral_mirror: bool,
+    /// Plan around the steady-state target of the disturbed model (module docs, "Steady-
+    /// state target"); off, `d` only enters the predicted motion.
+    pub target: bool,
+    /// Bound on the target's heading offset `|δθ_s|` [rad].
+    pub target_max_angle: f64,
 }
 
 impl Default for OffsetFree {
@@ -92,11 +118,25 @@ impl Default for OffsetFree {
             integral_limit: 0.003,
             integral_window: 0.004,
             integral_mirror: true,
+            target: true,
+            target_max_angle: 0.15,
         }
     }
 }
 
 impl OffsetFree {
+    /// The project's default for `pusher`: [`OffsetFree::default`], with a faster observer
+    /// (`time_constant` 0.3 s) for the line pusher. Measured on both plants, 7 laps: the line
+    /// pusher's MuJoCo error falls from 0.77 to 0.43 mm with the built-in one unchanged
+    /// (0.28 mm), while the point pusher's MuJoCo error rises from 0.84 to 1.42 mm (README,
+    /// "Offset-free tracking").
+    pub fn default_for(pusher: crate::model::PusherKind) -> Self {
+        match pusher {
+            crate::model::PusherKind::Point => Self::default(),
+            crate::model::PusherKind::Line => Self { time_constant: 0.3, ..Self::default() },
+        }
+    }
+
     /// Switched off (the paper's MPC), other fields at their defaults.
     pub fn off() -> Self {
         Self { enabled: false, ..Self::default() }
@@ -138,6 +178,13 @@ impl OffsetFree {
                 name: "mpc.offset_free.integral_gain",
                 value: self.integral_gain,
                 reason: "must be in [0, 10] 1/s",
+            });
+        }
+        if !(self.target_max_angle.is_finite() && self.target_max_angle > 0.0 && self.target_max_angle <= 0.5) {
+            return Err(SettingsError::Invalid {
+                name: "mpc.offset_free.target_max_angle",
+                value: self.target_max_angle,
+                reason: "must be in (0, 0.5] rad",
             });
         }
         for (name, v) in [

@@ -232,6 +232,15 @@ pub(crate) struct Assembly {
     pub rate_limit: Option<([f64; 2], f64)>,
     /// Disturbance estimate `d` of the offset-free model (body frame, `observer.rs`).
     pub disturbance: [f64; NX],
+    /// Plan around the steady-state target of the disturbed model, its heading bound, and
+    /// the weights of its minimum-norm solution (`Q_θ`, `R`).
+    target: bool,
+    target_max_angle: f64,
+    target_w: [f64; 1 + MAX_NU],
+    /// The target's heading offset `δθ_s` and force offsets `δf_s` of each step (0 when
+    /// off or `d = 0`).
+    target_theta: Vec<f64>,
+    target_df: Vec<Input>,
 }
 
 impl Assembly {
@@ -254,6 +263,11 @@ impl Assembly {
             seg_of_step,
             rate_limit: None,
             disturbance: [0.0; NX],
+            target: s.offset_free.target,
+            target_max_angle: s.offset_free.target_max_angle,
+            target_w: target_weights(s),
+            target_theta: vec![0.0; s.horizon + 1],
+            target_df: vec![[0.0; MAX_NU]; s.horizon + 1],
         }
     }
 
@@ -270,9 +284,79 @@ impl Assembly {
                 self.jb[i] = jb;
             }
         }
+        self.target_theta.fill(0.0);
+        self.target_df.fill([0.0; MAX_NU]);
+        if self.target && self.disturbance.iter().any(|&v| v != 0.0) {
+            self.apply_target();
+        }
         let mut e = x - self.xs[0];
         e[2] = wrap_angle(e[2]);
         self.xbar0 = e;
+    }
+
+    /// Moves the nominal of every step to the steady-state target of the disturbed model
+    /// (module docs): the heading offset `δθ` and force offsets `δf` of least weighted norm
+    /// `Q_θ δθ² + δfᵀ R δf` with `J_θ δθ + B_f δf + D(θ*) d = 0` on the slider's three rows
+    /// (zero position error), from the step's Jacobians. A singular or out-of-bound step is
+    /// scaled back to `|δθ| <= target_max_angle` or left at zero.
+    fn apply_target(&mut self) {
+        let m = self.model;
+        let nc = m.n_contacts();
+        let nf = 2 * nc;
+        for i in 0..=self.lay.n_steps {
+            // The last state has no Jacobian of its own: it keeps the previous step's target.
+            let k = i.min(self.lay.n_steps - 1);
+            if i == self.lay.n_steps {
+                self.target_theta[i] = self.target_theta[k];
+                self.target_df[i] = self.target_df[k];
+                self.xs[i][2] += self.target_theta[i];
+                for j in 0..MAX_NU {
+                    self.us[i][j] += self.target_df[i][j];
+                }
+                continue;
+            }
+            let (ja, jb) = (&self.ja[k], &self.jb[k]);
+            let dw = super::observer::to_world(self.xs[k][2], &self.disturbance);
+            // Columns of M (3 x (1 + nf)): δθ, then f_n, f_t of each contact.
+            let mut cols = [[0.0; 3]; 1 + MAX_NU];
+            let mut w = [0.0; 1 + MAX_NU];
+            for r in 0..3 {
+                cols[0][r] = ja[(r, 2)];
+            }
+            w[0] = self.target_w[0];
+            for c in 0..nc {
+                for (q, j) in [(1 + 2 * c, m.fn_index(c)), (2 + 2 * c, m.ft_index(c))] {
+                    for r in 0..3 {
+                        cols[q][r] = jb[(r, j)];
+                    }
+                    w[q] = self.target_w[1 + j];
+                }
+            }
+            // M W⁻¹ Mᵀ y = -D d, then (δθ, δf) = W⁻¹ Mᵀ y.
+            let mut g = nalgebra::Matrix3::<f64>::zeros();
+            for q in 0..=nf {
+                let v = nalgebra::Vector3::from(cols[q]);
+                g += v * v.transpose() / w[q];
+            }
+            let rhs = nalgebra::Vector3::new(-dw[0], -dw[1], -dw[2]);
+            let Some(y) = g.try_inverse().map(|gi| gi * rhs) else { continue };
+            let mut sol = [0.0; 1 + MAX_NU];
+            for q in 0..=nf {
+                sol[q] = nalgebra::Vector3::from(cols[q]).dot(&y) / w[q];
+            }
+            if sol[..=nf].iter().any(|v| !v.is_finite()) {
+                continue;
+            }
+            let scale = if sol[0].abs() > self.target_max_angle { self.target_max_angle / sol[0].abs() } else { 1.0 };
+            self.target_theta[i] = scale * sol[0];
+            self.xs[i][2] += scale * sol[0];
+            for c in 0..nc {
+                for (q, j) in [(1 + 2 * c, m.fn_index(c)), (2 + 2 * c, m.ft_index(c))] {
+                    self.target_df[i][j] = scale * sol[q];
+                    self.us[i][j] += scale * sol[q];
+                }
+            }
+        }
     }
 
     /// `G(x_0)` (rows: world x, y) of the first command `v_0 = G u_0` (module docs).
@@ -400,11 +484,32 @@ impl Assembly {
         let b0 = self.xbar0 + h * (self.ja[0] * self.xbar0);
         b[..NX].copy_from_slice(b0.as_slice());
         if self.disturbance.iter().any(|&v| v != 0.0) {
-            // Offset-free model: x̄_{i+1} = ... + h D(θ*_i) d on every step.
+            // Offset-free model: x̄_{i+1} = ... + h D(θ*_i) d on every step. Around the
+            // steady-state target (δθ_i in xs, δf_i in us) the deviations are from the moved
+            // nominal, and what the target does not cancel is left on the right-hand side:
+            // h (J_θ δθ_i + B δf_i + D d) + δθ_i - δθ_{i+1} (module docs).
             for i in 0..l.n_steps {
-                let dw = super::observer::to_world(self.xs[i][2], &self.disturbance);
+                let th0 = self.xs[i][2] - self.target_theta[i];
+                let dw = super::observer::to_world(th0, &self.disturbance);
+                let mut r = [0.0; NX];
                 for j in 0..NX {
-                    b[l.dyn_row(i, j)] += h * dw[j];
+                    r[j] = h * dw[j];
+                }
+                if self.target_theta[i] != 0.0 || self.target_theta[i + 1] != 0.0 {
+                    let (ja, jb) = (&self.ja[i], &self.jb[i]);
+                    for j in 0..NX {
+                        let mut lin = ja[(j, 2)] * self.target_theta[i];
+                        for c in 0..m.n_contacts() {
+                            for q in [m.fn_index(c), m.ft_index(c)] {
+                                lin += jb[(j, q)] * self.target_df[i][q];
+                            }
+                        }
+                        r[j] += h * lin;
+                    }
+                    r[2] += self.target_theta[i] - self.target_theta[i + 1];
+                }
+                for j in 0..NX {
+                    b[l.dyn_row(i, j)] += r[j];
                 }
             }
         }
@@ -512,6 +617,18 @@ fn clarabel_settings(s: &MpcSettings) -> Result<DefaultSettings<f64>, Error> {
         .iterative_refinement_enable(s.iterative_refinement)
         .build()
         .map_err(|e| Error::Solver(e.to_string()))
+}
+
+/// Weights of the steady-state target's minimum-norm solution: `Q_θ` (at least 1e-6), then
+/// `R` per input (SPEC §5's weights, so the target trades heading against force as the MPC
+/// does).
+fn target_weights(s: &MpcSettings) -> [f64; 1 + MAX_NU] {
+    let mut w = [1.0; 1 + MAX_NU];
+    w[0] = s.q[2].max(1e-6);
+    for (j, &r) in s.r.iter().enumerate().take(MAX_NU) {
+        w[1 + j] = r.max(1e-9);
+    }
+    w
 }
 
 fn weights(lay: &Layout, s: &MpcSettings) -> Vec<f64> {
@@ -652,6 +769,9 @@ impl Session {
         self.solver.update_P(&self.p.nzval).map_err(|e| Error::Solver(e.to_string()))?;
         self.mode_cost = s.mode_cost;
         self.asm.h = s.step;
+        self.asm.target = s.offset_free.target;
+        self.asm.target_max_angle = s.offset_free.target_max_angle;
+        self.asm.target_w = target_weights(s);
         self.time_limit_ns = s.time_limit.map(|t| (t * 1e9) as u64);
         Ok(())
     }

@@ -118,9 +118,9 @@ impl MpcSettings {
     }
 
     /// The project's default for `pusher`: the paper's settings with offset-free tracking
-    /// on (the observer of [`super::observer`] at its defaults).
+    /// on (the observer of [`super::observer`] at [`OffsetFree::default_for`]).
     pub fn default_for(pusher: PusherKind) -> Self {
-        Self { offset_free: OffsetFree::default(), ..Self::paper(pusher) }
+        Self { offset_free: OffsetFree::default_for(pusher), ..Self::paper(pusher) }
     }
 
     /// Parses a JSON document (partial documents fill in from [`MpcSettings::paper`]) and
