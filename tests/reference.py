@@ -133,6 +133,11 @@ class Horizon:
     q: np.ndarray = field(repr=False)
     q_n: np.ndarray = field(repr=False)
     r: np.ndarray = field(repr=False)
+    # Offset-free model (mpc/observer.rs): world-frame h D(theta*_i) d per step, and the
+    # steady-state target the cost is taken around: S (N+1, 4) state, V (N+1, nu) input.
+    dw: np.ndarray | None = field(default=None, repr=False)
+    S: np.ndarray | None = field(default=None, repr=False)
+    V: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def nu(self) -> int:
@@ -160,7 +165,40 @@ class Horizon:
         return np.tile(self.r, (N, 1))
 
 
-def horizon(kind: str, t: float, x, track=None) -> Horizon:
+#: The Rust default of ``offset_free.target_max_angle`` [rad].
+TARGET_MAX_ANGLE = 0.15
+
+
+def steady_target(hz: Horizon, d) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The offset-free MPC's steady-state target (``mpc/observer.rs``), independently: for
+    each step the heading and force offsets of least ``Q_theta dtheta^2 + df' R df`` with
+    ``A[:3, 2] dtheta + B[:3, f] df + D(theta*) d = 0``, from the KKT system (the Rust core
+    uses the normal equations). Returns ``(dw, S, V)``: the world-frame offset rates, and the
+    target's state and input offsets (step N repeats step N-1)."""
+    d = np.asarray(d, dtype=float)
+    forces = [j for pair in zip(hz.fn_idx, hz.ft_idx) for j in pair]
+    dw = np.zeros((N, 4))
+    S = np.zeros((N + 1, 4))
+    V = np.zeros((N + 1, hz.nu))
+    w = np.array([max(hz.q[2], 1e-6)] + [max(hz.r[j], 1e-9) for j in forces])
+    for i in range(N):
+        c, s = math.cos(hz.xs[i, 2]), math.sin(hz.xs[i, 2])
+        dw[i] = [c * d[0] - s * d[1], s * d[0] + c * d[1], d[2], d[3]]
+        if not d.any():
+            continue
+        m = np.column_stack([hz.A[i][:3, 2]] + [hz.B[i][:3, j] for j in forces])
+        k = len(w)
+        kkt = np.block([[2 * np.diag(w), m.T], [m, np.zeros((3, 3))]])
+        sol = np.linalg.solve(kkt, np.concatenate([np.zeros(k), -dw[i, :3]]))[:k]
+        if abs(sol[0]) > TARGET_MAX_ANGLE:
+            sol *= TARGET_MAX_ANGLE / abs(sol[0])
+        S[i, 2] = sol[0]
+        V[i, forces] = sol[1:]
+    S[N], V[N] = S[N - 1], V[N - 1]
+    return dw, S, V
+
+
+def horizon(kind: str, t: float, x, track=None, disturbance=None) -> Horizon:
     pusher = make_pusher(kind)
     track = track if track is not None else pushpy.Track.eight()
     x = np.asarray(x, dtype=float)
@@ -174,7 +212,17 @@ def horizon(kind: str, t: float, x, track=None) -> Horizon:
     xbar0 = x - xs[0]
     xbar0[2] = wrap(xbar0[2])
     q, q_n, r = WEIGHTS[kind]
-    return Horizon(kind, t, x, xs, us, a, b, xbar0, pusher.mu_p, pusher.p_max, q, q_n, r)
+    hz = Horizon(kind, t, x, xs, us, a, b, xbar0, pusher.mu_p, pusher.p_max, q, q_n, r)
+    if disturbance is not None:
+        hz.dw, hz.S, hz.V = steady_target(hz, disturbance)
+    return hz
+
+
+def _cost_offsets(hz: Horizon) -> tuple[np.ndarray | float, np.ndarray | float]:
+    """What X (xbar_1..N) and U (ubar_0..N-1) are penalised around: the target, or 0."""
+    if hz.S is None:
+        return 0.0, 0.0
+    return hz.S[1:], hz.V[:N]
 
 
 def sample_state(rng: np.random.Generator, kind: str, t: float, track=None) -> np.ndarray:
@@ -205,14 +253,18 @@ def _common(hz: Horizon):
     cons = []
     for i in range(N):
         prev = hz.xbar0 if i == 0 else X[i - 1]
-        cons.append(X[i] == prev + H * (hz.A[i] @ prev + hz.B[i] @ U[i]))
+        rhs = prev + H * (hz.A[i] @ prev + hz.B[i] @ U[i])
+        cons.append(X[i] == (rhs if hz.dw is None else rhs + H * hz.dw[i]))
     u_abs = hz.us[:N] + U
     for fi, ti in zip(hz.fn_idx, hz.ft_idx):
         fn, ft = u_abs[:, fi], u_abs[:, ti]
         cons += [fn >= 0, ft <= hz.mu * fn, -ft <= hz.mu * fn]
     p_abs = hz.xs[1:, 3] + X[:, 3]
     cons += [p_abs <= hz.p_max, -p_abs <= hz.p_max]
-    cost = cp.sum(cp.multiply(hz.state_weights(), cp.square(X))) + cp.sum(cp.multiply(hz.input_weights(), cp.square(U)))
+    s_off, v_off = _cost_offsets(hz)
+    cost = cp.sum(cp.multiply(hz.state_weights(), cp.square(X - s_off))) + cp.sum(
+        cp.multiply(hz.input_weights(), cp.square(U - v_off))
+    )
     return X, U, u_abs, cons, cost
 
 
@@ -302,7 +354,8 @@ def solve_schedule(hz: Horizon, schedule, **clarabel_opts) -> QpResult:
         return QpResult(status, math.inf, math.inf, None, solve_time=st, wall_time=wall)
     # Re-evaluate the cost from the solution (not the solver's reported value).
     xbar, ubar = X.value, U.value
-    qp = float(np.sum(hz.state_weights() * xbar**2) + np.sum(hz.input_weights() * ubar**2))
+    s_off, v_off = _cost_offsets(hz)
+    qp = float(np.sum(hz.state_weights() * (xbar - s_off) ** 2) + np.sum(hz.input_weights() * (ubar - v_off) ** 2))
     states, inputs = _predicted(hz, xbar, ubar)
     return QpResult(status, qp + mode_cost(modes), qp, inputs[0].copy(), states, inputs, st, wall)
 

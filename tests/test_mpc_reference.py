@@ -72,12 +72,22 @@ def cases(kind):
     return make_cases(kind, seed={"point": 1001, "line": 2002, "disk": 5005}[kind])
 
 
-def compare(mpc, kind, cases):
-    """Solves every case both ways; returns (rows, failures)."""
+def compare(mpc, kind, cases, disturbance=None, target=True):
+    """Solves every case both ways; returns (rows, failures). ``disturbance``: a body-frame
+    ``d`` per case for the offset-free model, around its steady-state target or (``target``
+    False) only in the predicted motion."""
     rows, failures = [], []
-    for t, x, sched in cases:
-        got = mpc.solve_qp(t, x, sched)
-        want = ref.solve_schedule(ref.horizon(kind, t, x), sched)
+    for k, (t, x, sched) in enumerate(cases):
+        if disturbance is None:
+            got = mpc.solve_qp(t, x, sched)
+            want = ref.solve_schedule(ref.horizon(kind, t, x), sched)
+        else:
+            d = disturbance[k]
+            got = mpc.solve_qp(t, x, sched, disturbance=d)
+            hz = ref.horizon(kind, t, x, disturbance=d)
+            if not target:
+                hz.S, hz.V = None, None
+            want = ref.solve_schedule(hz, sched)
         row = dict(t=t, x=x, schedule=sched, rust=got["status"], ref=want.status)
         if want.ok and got["status"] in ("solved", "almost_solved"):
             rel = abs(got["objective"] - want.objective) / max(abs(want.objective), 1e-300)
@@ -119,6 +129,31 @@ def test_solve_qp_matches_cvxpy(kind, mpc, cases):
 
 
 TIGHT = dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
+
+
+@pytest.mark.parametrize("target", [True, False], ids=["target", "dynamics-only"])
+def test_offset_free_qp_matches_cvxpy(kind, cases, target):
+    """The offset-free model (``mpc/observer.rs``): a disturbance estimate ``d`` in the
+    predicted motion, and the cost around the steady-state target of the disturbed model
+    (computed independently by ``reference.steady_target``) or, with ``target`` off, around
+    the nominal. ``d`` is drawn up to the observer's bounds."""
+    rng = np.random.default_rng({"point": 7007, "line": 8008, "disk": 9009}[kind])
+    bound = np.array([0.02, 0.02, 0.2, 0.02])
+    sub = cases[:30]
+    d = rng.uniform(-0.5, 0.5, (len(sub), 4)) * bound
+    mpc = pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), offset_free={"target": target})
+    rows, failures = compare(mpc, kind, sub, disturbance=d, target=target)
+    print(f"\n[{kind}] offset-free solve_qp ({'target' if target else 'dynamics only'}) vs cvxpy: {summary(rows)}")
+    assert sum("rel" in r for r in rows) >= 20, "too few feasible cases to be a meaningful test"
+    assert not failures, f"{len(failures)} of {len(rows)} disagree:\n" + "\n".join(map(str, failures[:10]))
+    # The target does move the optimum: the same cases without it differ.
+    if target:
+        plain = pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), offset_free={"target": False})
+        moved = [
+            abs(mpc.solve_qp(t, x, s, disturbance=dk)["objective"] - plain.solve_qp(t, x, s, disturbance=dk)["objective"])
+            for (t, x, s), dk in zip(sub, d)
+        ]
+        assert max(m for m in moved if math.isfinite(m)) > 1e-3
 
 
 def test_solve_qp_matches_cvxpy_at_tight_tolerances(kind, cases):

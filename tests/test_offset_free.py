@@ -60,3 +60,18 @@ def test_offset_free_settings_are_checked():
         pushpy.Mpc("point", paper="yes")
     assert pushpy.Mpc("point").settings["offset_free"]["enabled"] is True
     assert pushpy.Mpc("point", paper=True).settings["offset_free"]["enabled"] is False
+
+
+def test_per_pusher_defaults_and_partial_overrides():
+    """The line pusher's observer is faster (README, "Offset-free tracking"); a partial
+    ``offset_free`` keeps the pusher's other defaults; the target's bound is checked."""
+    line = pushpy.Mpc("line").settings["offset_free"]
+    point = pushpy.Mpc("point").settings["offset_free"]
+    assert line["time_constant"] == 0.3 and point["time_constant"] == 1.0
+    assert line["target"] is True and point["target"] is True
+    partial = pushpy.Mpc("line", offset_free={"integral_gain": 0.0}).settings["offset_free"]
+    assert partial["time_constant"] == 0.3 and partial["integral_gain"] == 0.0
+    with pytest.raises(pushpy.SettingsError, match="target_max_angle"):
+        pushpy.Mpc("point", offset_free={"target_max_angle": 0.0})
+    with pytest.raises(pushpy.SettingsError, match="mapping"):
+        pushpy.Mpc("point", offset_free=3)
