@@ -75,3 +75,30 @@ def test_per_pusher_defaults_and_partial_overrides():
         pushpy.Mpc("point", offset_free={"target_max_angle": 0.0})
     with pytest.raises(pushpy.SettingsError, match="mapping"):
         pushpy.Mpc("point", offset_free=3)
+
+
+def test_label_batch_plans_with_the_given_disturbances():
+    """``HybridMpc.label_batch(disturbances=...)`` labels each state for its own ``d``: the
+    label's objective is the convex MPC's for that schedule and ``d`` (steady-state target
+    included), zero rows give the plain labels, and a bad shape or value is refused."""
+    track = pushpy.Track.eight()
+    h = pushpy.HybridMpc("point", track)
+    mpc = pushpy.Mpc("point", track)
+    rng = np.random.default_rng(12)
+    ts = np.array([2.0, 7.5, 25.0])
+    xs = np.array([np.asarray(track.nominal(t, pushpy.PointPusher())[0]) for t in ts])
+    xs[:, 1] += 0.003
+    ds = rng.uniform(-0.5, 0.5, (3, 4)) * np.array([0.02, 0.02, 0.2, 0.02])
+    got = h.label_batch(ts, xs, disturbances=ds)
+    plain = h.label_batch(ts, xs)
+    zero = h.label_batch(ts, xs, disturbances=np.zeros((3, 4)))
+    assert np.array_equal(zero["labels"], plain["labels"]) and np.allclose(zero["objective"], plain["objective"])
+    for i in range(3):
+        label = "".join(str(v) for v in got["labels"][i])
+        want = mpc.solve_qp(float(ts[i]), xs[i], label, disturbance=ds[i])["objective"]
+        assert got["objective"][i] == pytest.approx(want, rel=1e-6)
+    assert not np.allclose(got["objective"], plain["objective"])
+    with pytest.raises(pushpy.InputError, match="one row per state"):
+        h.label_batch(ts, xs, disturbances=np.zeros((2, 4)))
+    with pytest.raises(pushpy.InputError, match="finite"):
+        h.label_batch(ts, xs, disturbances=np.full((3, 4), np.nan))

@@ -284,7 +284,7 @@ impl PyMpc {
         let (x, s) = (state_arg(x)?, schedule_arg(schedule)?);
         let d = disturbance.map(|d| disturbance_arg(d)).transpose()?;
         let inner = &mut self.inner;
-        let o = py.detach(|| with_disturbance(inner, d, |m| m.solve_qp(t, &x, &s)));
+        let o = py.detach(|| with_disturbance(inner, |m| m, d, |m| m.solve_qp(t, &x, &s)));
         let o = o.map_err(|e| PushErr(e.into()))?;
         outcome_dict(py, &o, self.inner.model().nu())
     }
@@ -305,13 +305,20 @@ fn disturbance_arg(d: &Bound<'_, PyAny>) -> PyResult<[f64; 4]> {
     Ok([v[0], v[1], v[2], v[3]])
 }
 
-/// Runs `f` with the MPC planning with `d` (if given), then restores the observer's estimate.
-fn with_disturbance<R>(mpc: &mut Mpc, d: Option<[f64; 4]>, f: impl FnOnce(&mut Mpc) -> R) -> R {
-    let Some(d) = d else { return f(mpc) };
-    let keep = mpc.disturbance();
-    mpc.set_disturbance(d).expect("checked finite");
-    let out = f(mpc);
-    mpc.set_disturbance(keep).expect("the observer's estimate is finite");
+/// Runs `f` on `owner` with its MPC (`mpc_of`) planning with `d` (if given), then restores
+/// the observer's estimate.
+fn with_disturbance<T, R>(
+    owner: &mut T,
+    mpc_of: impl Fn(&mut T) -> &mut Mpc,
+    d: Option<[f64; 4]>,
+    f: impl FnOnce(&mut T) -> R,
+) -> R {
+    let Some(d) = d else { return f(owner) };
+    let keep = mpc_of(owner).disturbance();
+    // Both are finite: `d` was checked, and the observer clamps its estimate.
+    let _ = mpc_of(owner).set_disturbance(d);
+    let out = f(owner);
+    let _ = mpc_of(owner).set_disturbance(keep);
     out
 }
 
@@ -462,21 +469,15 @@ impl PyHybridMpc {
         let inner = &mut self.inner;
         let sols = py
             .detach(|| {
-                let keep = inner.mpc().disturbance();
-                let out = ts
-                    .iter()
+                ts.iter()
                     .enumerate()
                     .map(|(i, &t)| {
                         inner.forget();
-                        if let Some(ds) = &ds {
-                            let d = [ds[4 * i], ds[4 * i + 1], ds[4 * i + 2], ds[4 * i + 3]];
-                            inner.mpc().set_disturbance(d).expect("checked finite");
-                        }
-                        inner.solve(t, &State::from_column_slice(&xs[4 * i..4 * i + 4]))
+                        let d = ds.as_ref().map(|ds| [ds[4 * i], ds[4 * i + 1], ds[4 * i + 2], ds[4 * i + 3]]);
+                        let x = State::from_column_slice(&xs[4 * i..4 * i + 4]);
+                        with_disturbance(inner, |h| h.mpc(), d, |h| h.solve(t, &x))
                     })
-                    .collect::<Result<Vec<_>, _>>();
-                inner.mpc().set_disturbance(keep).expect("the observer's estimate is finite");
-                out
+                    .collect::<Result<Vec<_>, _>>()
             })
             .map_err(|e| PushErr(e.into()))?;
         let mut labels = Vec::with_capacity(8 * k);
