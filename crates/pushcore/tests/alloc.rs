@@ -130,6 +130,12 @@ fn control_steps_do_not_allocate() {
             let (mut solves, mut fallbacks) = (0usize, 0usize);
             for k in 0..steps {
                 let t = k as f64 * dt;
+                // The offset-free path: observer and integral action, and on every other
+                // step a disturbance estimate that moves the nominal to its steady-state target.
+                c.observe(t, &x);
+                if k % 2 == 1 {
+                    c.set_disturbance([-0.001, 0.002, 0.02, 0.001]).unwrap();
+                }
                 let r = match k % 8 {
                     6 => c.step_family(t, &x).unwrap(),
                     7 => c.step_sticking(t, &x).unwrap(),
@@ -138,6 +144,7 @@ fn control_steps_do_not_allocate() {
                 solves += r.qp_solves as usize;
                 fallbacks += usize::from(r.fallback != pushcore::Fallback::None);
                 let u0 = r.u0;
+                c.remember(t, &x, &u0);
                 // The exact search's inner call, at the same (t, x).
                 solves += 1;
                 let q = c.solve_qp(t, &x, &schedules[(k + 3) % schedules.len()]).unwrap();
