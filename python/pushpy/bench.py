@@ -14,6 +14,10 @@ Measured side by side in one run, single-threaded, and printed as markdown table
 3. Labelling throughput of ``pushpy dataset`` (``trainer.dataset.label_shard``) in a pool of
    2 worker processes, plain search and now, alternating shard batches in one run.
 
+4. The offset-free overhead: default settings against ``paper`` settings in lockstep closed
+   loops (``--only overhead``); ``--only step`` prints ``Mpc.step`` p50 / p99 as JSON with
+   APIs every build has, for A/B runs of two builds (``PYTHONPATH`` to the other build).
+
 Warm-started and budgeted search in closed loop: ``cargo run --release -p pushcore --example
 hybrid_bench`` (also run by ``make bench``).
 
@@ -32,6 +36,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "RAYON_
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -346,7 +351,13 @@ def main(argv=None) -> int:
     ap.add_argument("--schedule", default="00000000", help="fixed schedule of the latency run")
     ap.add_argument("--pusher", choices=["point", "line", "both"], default="both")
     ap.add_argument("--labels", type=int, default=None, help="labels per search in the throughput run (2000)")
-    ap.add_argument("--only", choices=["all", "dataset", "overhead"], default="all", help="run only one table")
+    ap.add_argument(
+        "--only",
+        choices=["all", "dataset", "overhead", "step"],
+        default="all",
+        help="run only one table; step: Mpc.step p50 / p99 per pusher as JSON, with APIs every build has, "
+        "for A/B runs of two builds (README, Measured)",
+    )
     a = ap.parse_args(argv)
     steps = a.steps or 2000
     n_ref = a.ref or (30 if a.quick else 50)
@@ -354,6 +365,13 @@ def main(argv=None) -> int:
     n_scip = a.scip if a.scip is not None else (3 if a.quick else 5)
     kinds = ["point", "line"] if a.pusher == "both" else [a.pusher]
     n_labels = a.labels or (400 if a.quick else 2000)
+    if a.only == "step":
+        res = {}
+        for kind in kinds:
+            wall = run_track(kind, a.schedule, steps)["wall"]
+            res[kind] = [pct(wall, 50) * 1e3, pct(wall, 99) * 1e3]
+        print(json.dumps(res))
+        return 0
     t0 = time.perf_counter()
     out = [
         f"## pushpy bench ({'quick' if a.quick else 'full'}; pushpy {pushpy.__version__}, "
