@@ -73,8 +73,13 @@ def test_per_pusher_defaults_and_partial_overrides():
     assert partial["time_constant"] == 0.3 and partial["integral_gain"] == 0.0
     with pytest.raises(pushpy.SettingsError, match="target_max_angle"):
         pushpy.Mpc("point", offset_free={"target_max_angle": 0.0})
-    with pytest.raises(pushpy.SettingsError, match="mapping"):
+    with pytest.raises(pushpy.SettingsError, match="offset_free must be an object"):
         pushpy.Mpc("point", offset_free=3)
+    with pytest.raises(pushpy.SettingsError, match="offset_free"):
+        pushpy.Mpc("line", offset_free={"integral_gian": 0.5})
+    # The same fill-in with paper settings and an explicit observer.
+    paper_of = pushpy.Mpc("line", paper=True, offset_free={"enabled": True}).settings["offset_free"]
+    assert paper_of["time_constant"] == 0.3 and paper_of["target"] is True
 
 
 def test_label_batch_plans_with_the_given_disturbances():

@@ -65,20 +65,10 @@ pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) ->
         Some(serde_json::Value::Bool(b)) => b,
         Some(v) => return Err(settings_err(format!("paper must be true or false, got {v}"))),
     };
-    if !paper {
-        // A partial `offset_free` fills in from the pusher's default, not the generic one.
+    // A partial `offset_free` fills in from the pusher's default (`MpcSettings::from_json`).
+    if !paper && !map.contains_key("offset_free") {
         let d = MpcSettings::default_for(model.kind()).offset_free;
-        let mut of = serde_json::to_value(d).map_err(|e| settings_err(e.to_string()))?;
-        match map.remove("offset_free") {
-            None => {}
-            Some(serde_json::Value::Object(user)) => {
-                if let Some(o) = of.as_object_mut() {
-                    o.extend(user);
-                }
-            }
-            Some(v) => return Err(settings_err(format!("offset_free must be a mapping, got {v}"))),
-        }
-        map.insert("offset_free".into(), of);
+        map.insert("offset_free".into(), serde_json::to_value(d).map_err(|e| settings_err(e.to_string()))?);
     }
     map.insert("pusher".into(), serde_json::Value::String(model.kind().name().into()));
     MpcSettings::from_json(&obj.to_string()).map_err(|e| settings_err(e.to_string()))

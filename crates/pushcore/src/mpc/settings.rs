@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 /// `MpcSettings::paper(pusher)` of the document's `pusher` (point if absent), so a line
 /// pusher document does not silently get the point pusher's weights; unknown keys are errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(from = "PartialMpcSettings")]
+#[serde(try_from = "PartialMpcSettings")]
 pub struct MpcSettings {
     /// Which pusher the weights are for; must match the model. Fixed after construction.
     pub pusher: PusherKind,
@@ -123,8 +123,8 @@ impl MpcSettings {
         Self { offset_free: OffsetFree::default_for(pusher), ..Self::paper(pusher) }
     }
 
-    /// Parses a JSON document (partial documents fill in from [`MpcSettings::paper`]) and
-    /// validates it.
+    /// Parses a JSON document (partial documents fill in from [`MpcSettings::paper`], a
+    /// partial `offset_free` from [`OffsetFree::default_for`] the pusher) and validates it.
     pub fn from_json(s: &str) -> Result<Self, SettingsError> {
         let out: Self = serde_json::from_str(s).map_err(|e| SettingsError::Parse(e.to_string()))?;
         out.validate()?;
@@ -259,13 +259,28 @@ struct PartialMpcSettings {
     iterative_refinement: Option<bool>,
     max_iter: Option<u32>,
     time_limit: Option<f64>,
-    offset_free: Option<OffsetFree>,
+    /// Kept as JSON: a partial object fills in from the pusher's default
+    /// ([`OffsetFree::default_for`]), which is only known once `pusher` is read.
+    offset_free: Option<serde_json::Value>,
 }
 
-impl From<PartialMpcSettings> for MpcSettings {
-    fn from(p: PartialMpcSettings) -> Self {
+impl TryFrom<PartialMpcSettings> for MpcSettings {
+    type Error = String;
+
+    fn try_from(p: PartialMpcSettings) -> Result<Self, String> {
         let d = MpcSettings::paper(p.pusher.unwrap_or(PusherKind::Point));
-        MpcSettings {
+        let offset_free = match p.offset_free {
+            None => d.offset_free,
+            Some(serde_json::Value::Object(user)) => {
+                let mut base = serde_json::to_value(OffsetFree::default_for(d.pusher)).map_err(|e| e.to_string())?;
+                if let Some(o) = base.as_object_mut() {
+                    o.extend(user);
+                }
+                serde_json::from_value(base).map_err(|e| format!("offset_free: {e}"))?
+            }
+            Some(v) => return Err(format!("offset_free must be an object, got {v}")),
+        };
+        Ok(MpcSettings {
             pusher: d.pusher,
             horizon: p.horizon.unwrap_or(d.horizon),
             step: p.step.unwrap_or(d.step),
@@ -283,14 +298,28 @@ impl From<PartialMpcSettings> for MpcSettings {
             iterative_refinement: p.iterative_refinement.unwrap_or(d.iterative_refinement),
             max_iter: p.max_iter.unwrap_or(d.max_iter),
             time_limit: p.time_limit.or(d.time_limit),
-            offset_free: p.offset_free.unwrap_or(d.offset_free),
-        }
+            offset_free,
+        })
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn partial_offset_free_fills_in_from_the_pushers_default() {
+        let line = MpcSettings::from_json(r#"{"pusher": "line", "offset_free": {"integral_gain": 0.0}}"#).unwrap();
+        assert_eq!(line.offset_free, OffsetFree { integral_gain: 0.0, ..OffsetFree::default_for(PusherKind::Line) });
+        assert_eq!(line.offset_free.time_constant, 0.3);
+        let point = MpcSettings::from_json(r#"{"offset_free": {}}"#).unwrap();
+        assert_eq!(point.offset_free, OffsetFree::default_for(PusherKind::Point));
+        // Without the key, the paper's (off).
+        assert!(!MpcSettings::from_json(r#"{"pusher": "line"}"#).unwrap().offset_free.enabled);
+        for bad in [r#"{"offset_free": 3}"#, r#"{"offset_free": {"integral_gian": 1}}"#] {
+            assert!(MpcSettings::from_json(bad).is_err(), "{bad}");
+        }
+    }
 
     #[test]
     fn paper_values_validate_and_round_trip() {
