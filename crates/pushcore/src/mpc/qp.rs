@@ -38,7 +38,9 @@
 //! limit the rows are `-s <= 1` and `s = 0`: the problem of SPEC §5 exactly.
 //!
 //! **Offset-free model.** A disturbance estimate `d` (`observer.rs`) adds `h D(θ*_i) d` to
-//! the right-hand side of every step's dynamics rows: only `b` changes.
+//! the right-hand side of every step's dynamics rows, and its steady-state target moves the
+//! nominal (`Assembly::prepare_disturbance`, once per prepare, not per solve): only `b` and
+//! the nominal change, never the pattern.
 //!
 //! All values are written in a fixed order into one buffer (`Assembly::emit_a`) and
 //! scattered to the CSC order computed once, then passed to Clarabel's `update_A`/`update_b`.
@@ -241,6 +243,9 @@ pub(crate) struct Assembly {
     /// off or `d = 0`).
     target_theta: Vec<f64>,
     target_df: Vec<Input>,
+    /// What the offset-free model adds to each step's dynamics rows, from `prepare` (all
+    /// zero when `d = 0`): `h D(θ*_i) d`, less what the target cancels (module docs).
+    dyn_rhs: Vec<[f64; NX]>,
 }
 
 impl Assembly {
@@ -268,6 +273,7 @@ impl Assembly {
             target_w: target_weights(s),
             target_theta: vec![0.0; s.horizon + 1],
             target_df: vec![[0.0; MAX_NU]; s.horizon + 1],
+            dyn_rhs: vec![[0.0; NX]; s.horizon],
         }
     }
 
@@ -286,76 +292,89 @@ impl Assembly {
         }
         self.target_theta.fill(0.0);
         self.target_df.fill([0.0; MAX_NU]);
-        if self.target && self.disturbance.iter().any(|&v| v != 0.0) {
-            self.apply_target();
+        self.dyn_rhs.fill([0.0; NX]);
+        if self.disturbance.iter().any(|&v| v != 0.0) {
+            self.prepare_disturbance();
         }
         let mut e = x - self.xs[0];
         e[2] = wrap_angle(e[2]);
         self.xbar0 = e;
     }
 
-    /// Moves the nominal of every step to the steady-state target of the disturbed model
-    /// (module docs): the heading offset `δθ` and force offsets `δf` of least weighted norm
-    /// `Q_θ δθ² + δfᵀ R δf` with `J_θ δθ + B_f δf + D(θ*) d = 0` on the slider's three rows
-    /// (zero position error), from the step's Jacobians. A singular or out-of-bound step is
-    /// scaled back to `|δθ| <= target_max_angle` or left at zero.
-    fn apply_target(&mut self) {
+    /// The offset-free model's part of the problem (module docs). With `target`, moves the
+    /// nominal of every step to the steady-state target of the disturbed model: the heading
+    /// offset `δθ` and force offsets `δf` of least weighted norm `Q_θ δθ² + δfᵀ R δf` with
+    /// `J_θ δθ + B_f δf + D(θ*) d = 0` on the slider's three rows (zero position error),
+    /// from the step's Jacobians; `|δθ|` is scaled back to `target_max_angle`, and a singular
+    /// step keeps its nominal. Then the right-hand side of every step's dynamics rows:
+    /// `h (J_θ δθ_i + B δf_i + D(θ*_i) d) + δθ_i - δθ_{i+1}` (what the target leaves of
+    /// `h D d`; the deviations are from the moved nominal).
+    fn prepare_disturbance(&mut self) {
         let m = self.model;
-        let nc = m.n_contacts();
-        let nf = 2 * nc;
-        for i in 0..=self.lay.n_steps {
+        let n = self.lay.n_steps;
+        if self.target {
+            for i in 0..n {
+                self.target_step(i);
+            }
             // The last state has no Jacobian of its own: it keeps the previous step's target.
-            let k = i.min(self.lay.n_steps - 1);
-            if i == self.lay.n_steps {
-                self.target_theta[i] = self.target_theta[k];
-                self.target_df[i] = self.target_df[k];
+            self.target_theta[n] = self.target_theta[n - 1];
+            self.target_df[n] = self.target_df[n - 1];
+            for i in 0..=n {
                 self.xs[i][2] += self.target_theta[i];
                 for j in 0..MAX_NU {
                     self.us[i][j] += self.target_df[i][j];
                 }
-                continue;
             }
-            let (ja, jb) = (&self.ja[k], &self.jb[k]);
-            let dw = super::observer::to_world(self.xs[k][2], &self.disturbance);
-            // Columns of M (3 x (1 + nf)): δθ, then f_n, f_t of each contact.
-            let mut cols = [[0.0; 3]; 1 + MAX_NU];
-            let mut w = [0.0; 1 + MAX_NU];
-            for r in 0..3 {
-                cols[0][r] = ja[(r, 2)];
-            }
-            w[0] = self.target_w[0];
-            for c in 0..nc {
-                for (q, j) in [(1 + 2 * c, m.fn_index(c)), (2 + 2 * c, m.ft_index(c))] {
-                    for r in 0..3 {
-                        cols[q][r] = jb[(r, j)];
+        }
+        for i in 0..n {
+            let th = self.target_theta[i];
+            let dw = super::observer::to_world(self.xs[i][2] - th, &self.disturbance);
+            let (ja, jb) = (&self.ja[i], &self.jb[i]);
+            for j in 0..NX {
+                self.dyn_rhs[i][j] = self.h * dw[j];
+                if self.target {
+                    let mut lin = ja[(j, 2)] * th;
+                    for q in forces(&m) {
+                        lin += jb[(j, q)] * self.target_df[i][q];
                     }
-                    w[q] = self.target_w[1 + j];
+                    self.dyn_rhs[i][j] += self.h * lin;
                 }
             }
-            // M W⁻¹ Mᵀ y = -D d, then (δθ, δf) = W⁻¹ Mᵀ y.
-            let mut g = nalgebra::Matrix3::<f64>::zeros();
-            for q in 0..=nf {
-                let v = nalgebra::Vector3::from(cols[q]);
-                g += v * v.transpose() / w[q];
+            if self.target {
+                self.dyn_rhs[i][2] += th - self.target_theta[i + 1];
             }
-            let rhs = nalgebra::Vector3::new(-dw[0], -dw[1], -dw[2]);
-            let Some(y) = g.try_inverse().map(|gi| gi * rhs) else { continue };
-            let mut sol = [0.0; 1 + MAX_NU];
-            for q in 0..=nf {
-                sol[q] = nalgebra::Vector3::from(cols[q]).dot(&y) / w[q];
-            }
-            if sol[..=nf].iter().any(|v| !v.is_finite()) {
-                continue;
-            }
-            let scale = if sol[0].abs() > self.target_max_angle { self.target_max_angle / sol[0].abs() } else { 1.0 };
-            self.target_theta[i] = scale * sol[0];
-            self.xs[i][2] += scale * sol[0];
-            for c in 0..nc {
-                for (q, j) in [(1 + 2 * c, m.fn_index(c)), (2 + 2 * c, m.ft_index(c))] {
-                    self.target_df[i][j] = scale * sol[q];
-                    self.us[i][j] += scale * sol[q];
-                }
-            }
+        }
+    }
+
+    /// The steady-state target of step `i` (`prepare_disturbance`) into `target_theta[i]`,
+    /// `target_df[i]`; zero where the step's system is singular.
+    fn target_step(&mut self, i: usize) {
+        let m = self.model;
+        let (ja, jb) = (&self.ja[i], &self.jb[i]);
+        let dw = super::observer::to_world(self.xs[i][2], &self.disturbance);
+        // Columns of M (3 x (1 + 2 contacts)): δθ, then f_n, f_t of each contact.
+        let col = |j: usize| nalgebra::Vector3::new(jb[(0, j)], jb[(1, j)], jb[(2, j)]);
+        let theta = nalgebra::Vector3::new(ja[(0, 2)], ja[(1, 2)], ja[(2, 2)]);
+        // M W⁻¹ Mᵀ y = -D d, then (δθ, δf) = W⁻¹ Mᵀ y.
+        let mut g = theta * theta.transpose() / self.target_w[0];
+        for j in forces(&m) {
+            g += col(j) * col(j).transpose() / self.target_w[1 + j];
+        }
+        let Some(y) = g.try_inverse().map(|gi| gi * nalgebra::Vector3::new(-dw[0], -dw[1], -dw[2])) else {
+            return;
+        };
+        let mut sol = [0.0; 1 + MAX_NU];
+        sol[0] = theta.dot(&y) / self.target_w[0];
+        for j in forces(&m) {
+            sol[1 + j] = col(j).dot(&y) / self.target_w[1 + j];
+        }
+        if sol.iter().any(|v| !v.is_finite()) {
+            return;
+        }
+        let scale = if sol[0].abs() > self.target_max_angle { self.target_max_angle / sol[0].abs() } else { 1.0 };
+        self.target_theta[i] = scale * sol[0];
+        for j in 0..MAX_NU {
+            self.target_df[i][j] = scale * sol[1 + j];
         }
     }
 
@@ -484,32 +503,10 @@ impl Assembly {
         let b0 = self.xbar0 + h * (self.ja[0] * self.xbar0);
         b[..NX].copy_from_slice(b0.as_slice());
         if self.disturbance.iter().any(|&v| v != 0.0) {
-            // Offset-free model: x̄_{i+1} = ... + h D(θ*_i) d on every step. Around the
-            // steady-state target (δθ_i in xs, δf_i in us) the deviations are from the moved
-            // nominal, and what the target does not cancel is left on the right-hand side:
-            // h (J_θ δθ_i + B δf_i + D d) + δθ_i - δθ_{i+1} (module docs).
-            for i in 0..l.n_steps {
-                let th0 = self.xs[i][2] - self.target_theta[i];
-                let dw = super::observer::to_world(th0, &self.disturbance);
-                let mut r = [0.0; NX];
+            // Offset-free model (`prepare_disturbance`).
+            for (i, rhs) in self.dyn_rhs.iter().enumerate() {
                 for j in 0..NX {
-                    r[j] = h * dw[j];
-                }
-                if self.target_theta[i] != 0.0 || self.target_theta[i + 1] != 0.0 {
-                    let (ja, jb) = (&self.ja[i], &self.jb[i]);
-                    for j in 0..NX {
-                        let mut lin = ja[(j, 2)] * self.target_theta[i];
-                        for c in 0..m.n_contacts() {
-                            for q in [m.fn_index(c), m.ft_index(c)] {
-                                lin += jb[(j, q)] * self.target_df[i][q];
-                            }
-                        }
-                        r[j] += h * lin;
-                    }
-                    r[2] += self.target_theta[i] - self.target_theta[i + 1];
-                }
-                for j in 0..NX {
-                    b[l.dyn_row(i, j)] += r[j];
+                    b[l.dyn_row(i, j)] += rhs[j];
                 }
             }
         }
@@ -617,6 +614,12 @@ fn clarabel_settings(s: &MpcSettings) -> Result<DefaultSettings<f64>, Error> {
         .iterative_refinement_enable(s.iterative_refinement)
         .build()
         .map_err(|e| Error::Solver(e.to_string()))
+}
+
+/// The force inputs (`f_n`, `f_t` of each contact, in that order): the steady-state
+/// target's unknowns besides `δθ`.
+fn forces(m: &Model) -> impl Iterator<Item = usize> + '_ {
+    (0..m.n_contacts()).flat_map(|c| [m.fn_index(c), m.ft_index(c)])
 }
 
 /// Weights of the steady-state target's minimum-norm solution: `Q_θ` (at least 1e-6), then
@@ -787,7 +790,8 @@ impl Session {
         self.asm.rate_limit
     }
 
-    /// Sets the disturbance the next solves plan with.
+    /// Sets the disturbance the solves after the next [`Session::prepare`] plan with (it
+    /// moves the nominal, so it takes effect there).
     pub fn set_disturbance(&mut self, d: [f64; NX]) {
         self.asm.disturbance = d;
     }
