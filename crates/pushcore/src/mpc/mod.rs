@@ -273,18 +273,23 @@ impl Mpc {
                 for (z, ei) in self.integral.iter_mut().zip(e) {
                     *z = (*z + of.integral_gain * dt * ei).clamp(-of.integral_limit, of.integral_limit);
                 }
-                self.prepared = None;
             }
         }
         self.integral_t = Some(t);
-        self.shift = self.shift_at(t);
+        // The nominal and the sign just evaluated serve the step's shift too.
+        self.shift = self.shift_with(s, c, sigma);
     }
 
     /// `R(θ*(t)) (z_x, σ z_y)`, the world-frame shift of the integral action at `t`.
     fn shift_at(&self, t: f64) -> [f64; 2] {
         let (xs, _) = nominal(&self.model, &self.track, t);
         let (s, c) = xs[2].sin_cos();
-        let z = [self.integral[0], self.integral_sign(t) * self.integral[1]];
+        self.shift_with(s, c, self.integral_sign(t))
+    }
+
+    /// `R(θ*) (z_x, σ z_y)` from `sin θ*, cos θ*` and the mirror sign `σ`.
+    fn shift_with(&self, s: f64, c: f64, sigma: f64) -> [f64; 2] {
+        let z = [self.integral[0], sigma * self.integral[1]];
         [c * z[0] - s * z[1], s * z[0] + c * z[1]]
     }
 
