@@ -179,7 +179,8 @@ def _controller(ctrl: str, kind: str, track, model: Path, paper: bool):
 
 
 def overhead_table(kinds, steps: int, models: Path):
-    """Default settings (observer + integral action) against ``paper`` settings, side by side.
+    """Default settings (observer, steady-state target, integral action) against ``paper``
+    settings, side by side.
 
     Two closed loops on the plant advance in lockstep, one step each in turn, so both see
     the same machine load: the fixed-schedule ``Mpc.step`` (the quantity of the 0.72 / 0.81 ms
