@@ -153,7 +153,7 @@ fn compare(
 }
 
 fn classifier(kind: PusherKind) -> Option<Classifier> {
-    let path = format!("{}/../../models/{}.safetensors", env!("CARGO_MANIFEST_DIR"), kind.name());
+    let path = format!("{}/../../python/pushpy/models/{}.safetensors", env!("CARGO_MANIFEST_DIR"), kind.name());
     let seg = MpcSettings::paper(kind).segments;
     Mlp::load(path, &Expect { pusher: kind, segments: &seg }).ok().map(Classifier::new)
 }

@@ -5,12 +5,19 @@
 //! velocity-driven plant, a convex MPC for a given contact-mode schedule, the exact search
 //! over schedules (the MIQP) and the learned schedule classifier.
 //!
-//! Data flows one way: [`trajectory`] → [`model`] → mpc/hybrid → sim → log.
-//! The equations live in each module's docs; `SPEC.md` §n references point to the
-//! project's specification.
+//! # Layers
+//!
+//! Each module uses only its own layer and the ones below it (bottom to top):
+//!
+//! error -> geometry -> model -> trajectory -> plant -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
+//!
+//! `tests/architecture.rs` reads every `crate::` path and fails on one that runs back up;
+//! `docs/architecture.md` says what each layer may know. The equations live in each
+//! module's docs; `SPEC.md` §n references point to the project's specification.
 #![deny(missing_docs)]
 
 pub mod classifier;
+pub mod controller;
 pub mod error;
 pub mod geometry;
 pub mod hybrid;

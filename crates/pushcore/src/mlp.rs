@@ -64,6 +64,7 @@
 //!
 //! `python/trainer/export.py` writes and validates the same format.
 
+pub use crate::error::{WeightsError, FORMAT_VERSION, LEGACY_FORMAT_VERSION};
 use crate::geometry::{Slider, SliderParams};
 use crate::model::{Mode, Model, PusherKind, PusherParams};
 use crate::mpc::MpcSettings;
@@ -72,7 +73,6 @@ use safetensors::tensor::Metadata;
 use safetensors::{Dtype, SafeTensorError, SafeTensors};
 use std::collections::HashMap;
 use std::path::Path;
-use thiserror::Error;
 
 /// Number of input features.
 pub const N_INPUT: usize = 4;
@@ -86,10 +86,6 @@ pub const N_LOGITS: usize = N_SEGMENTS * N_MODES;
 pub const HIDDEN: [usize; 3] = [32, 50, 50];
 /// Value of the `format` metadata key.
 pub const FORMAT: &str = "pushpy-modes";
-/// Value of the `format_version` metadata key this code writes (and reads).
-pub const FORMAT_VERSION: &str = "2";
-/// The older version this code also reads: no label settings.
-pub const LEGACY_FORMAT_VERSION: &str = "1";
 /// The metadata keys holding the label settings (version 2 only).
 pub const LABEL_METADATA: [&str; 3] = ["mpc_settings", "slider_params", "pusher_params"];
 /// Value of the `mode_order` metadata key.
@@ -114,98 +110,6 @@ pub const KNOWN_METADATA: [&str; 13] = [
     "pusher_params",
 ];
 
-/// Why a weights file was refused.
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum WeightsError {
-    /// The file ends before the length its header declares.
-    #[error("weights file truncated: {found} bytes, header declares at least {expected}")]
-    Truncated {
-        /// Bytes the header declares (header length prefix + header, or + data).
-        expected: u64,
-        /// Bytes present.
-        found: usize,
-    },
-    /// The file is not a valid safetensors file (bad header, JSON, offsets, trailing bytes).
-    #[error("weights file corrupt: {0}")]
-    Corrupt(String),
-    /// `format_version` names a version this code does not read.
-    #[error(
-        "unsupported weights format version {found:?} (this build reads {LEGACY_FORMAT_VERSION:?} and {FORMAT_VERSION:?})"
-    )]
-    UnsupportedVersion {
-        /// The file's version.
-        found: String,
-    },
-    /// A required metadata key is absent.
-    #[error("weights metadata key {0:?} missing")]
-    MissingMetadata(&'static str),
-    /// A metadata key that the format does not define.
-    #[error("unknown weights metadata key {0:?}")]
-    UnknownMetadata(String),
-    /// A metadata value differs from what the caller or the format requires.
-    #[error("weights metadata {key:?} is {found:?}, expected {expected:?}")]
-    MetadataMismatch {
-        /// The key.
-        key: &'static str,
-        /// Required value.
-        expected: String,
-        /// Value in the file.
-        found: String,
-    },
-    /// A metadata value that is not one of the allowed values.
-    #[error("weights metadata {key:?} has invalid value {found:?}: {reason}")]
-    InvalidMetadata {
-        /// The key.
-        key: &'static str,
-        /// Value in the file.
-        found: String,
-        /// What is allowed.
-        reason: &'static str,
-    },
-    /// A label-settings key whose JSON does not parse as, or validate for, its type.
-    #[error("weights metadata {key:?} does not hold valid settings: {reason}")]
-    InvalidLabelSettings {
-        /// The key.
-        key: &'static str,
-        /// The parser's or validator's message.
-        reason: String,
-    },
-    /// A required tensor is absent.
-    #[error("weights tensor {0:?} missing")]
-    MissingTensor(String),
-    /// A tensor the format does not define.
-    #[error("unknown weights tensor {0:?}")]
-    UnknownTensor(String),
-    /// A tensor with the wrong shape.
-    #[error("weights tensor {name:?} has shape {found:?}, expected {expected:?}")]
-    WrongShape {
-        /// Tensor name.
-        name: String,
-        /// Required shape.
-        expected: Vec<usize>,
-        /// Shape in the file.
-        found: Vec<usize>,
-    },
-    /// A tensor that is not F32.
-    #[error("weights tensor {name:?} has dtype {found}, expected F32")]
-    WrongDtype {
-        /// Tensor name.
-        name: String,
-        /// Dtype in the file.
-        found: String,
-    },
-    /// A tensor holding NaN or infinite values.
-    #[error("weights tensor {0:?} contains NaN or infinite values")]
-    NonFinite(String),
-    /// A `norm.std` entry that is not strictly positive.
-    #[error("weights input normalisation: norm.std[{index}] = {value} must be > 0")]
-    BadNormalisation {
-        /// Feature index.
-        index: usize,
-        /// The offending value.
-        value: f64,
-    },
-}
 
 /// What the caller requires of a weights file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -39,12 +39,11 @@
 //! Numbers are equal within `1e-12` relative (an `f64` survives a JSON round trip, but not
 //! necessarily every tool's); everything else must be identical.
 
+pub use crate::error::{Difference, MismatchError};
 use crate::geometry::SliderParams;
 use crate::model::{Model, PusherParams};
 use crate::mpc::MpcSettings;
 use serde_json::Value;
-use std::fmt;
-use thiserror::Error;
 
 /// Field prefixes that cannot change a label, with the reason (module docs).
 pub const IGNORED: [(&str, &str); 2] = [
@@ -87,23 +86,6 @@ fn to_value<T: serde::Serialize>(v: &T) -> Value {
     serde_json::to_value(v).unwrap_or(Value::Null)
 }
 
-/// One field whose recorded value differs from the controller's.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Difference {
-    /// Dotted path, e.g. `mpc.q[3]`, `slider.a`, `pusher.mu_p`.
-    pub field: String,
-    /// The recorded value as JSON (`(absent)` if the record lacks the field).
-    pub labelled: String,
-    /// The controller's value as JSON (`(absent)` if it lacks the field).
-    pub controller: String,
-}
-
-impl fmt::Display for Difference {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: model labelled with {}, controller has {}", self.field, self.labelled, self.controller)
-    }
-}
-
 /// Whether a difference in `field` (a dotted path) can change a label (module docs).
 pub fn label_relevant(field: &str) -> bool {
     !IGNORED.iter().any(|(prefix, _)| {
@@ -120,25 +102,6 @@ pub struct ModelCheck {
     pub refused: Vec<Difference>,
     /// Differences in fields that cannot change a label ([`IGNORED`]).
     pub ignored: Vec<Difference>,
-}
-
-/// Why a model may not serve a controller.
-#[derive(Debug, Clone, PartialEq, Eq, Error)]
-pub enum MismatchError {
-    /// The file records no label settings.
-    #[error(
-        "the model records no label settings (weights format_version 1, written before they were recorded); if you \
-         know which settings labelled it, record them with `python -m trainer.export --retag FILE --settings paper` \
-         (or default, or the dataset's manifest.json)"
-    )]
-    Unrecorded,
-    /// Label-relevant differences, in field order.
-    #[error("the model was labelled with other settings than the controller's: {}", join(.0))]
-    Differs(Vec<Difference>),
-}
-
-fn join(d: &[Difference]) -> String {
-    d.iter().map(Difference::to_string).collect::<Vec<_>>().join("; ")
 }
 
 /// Compares the settings recorded in a model (`None`: none recorded) with a controller's.

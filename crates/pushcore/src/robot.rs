@@ -57,7 +57,7 @@
 use crate::error::{Error, SettingsError};
 use crate::geometry::Shape;
 use crate::model::{wrap_angle, Model, PusherKind, State};
-use crate::sim::{ControlOutput, Controller};
+use crate::controller::{ControlOutput, Controller};
 use crate::trajectory::{nominal, Track};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};

@@ -115,7 +115,7 @@ fn closed_loop_states(kind: PusherKind, seconds: f64) -> Vec<(f64, State)> {
 
 fn classifier(kind: PusherKind) -> Option<pushcore::classifier::Classifier> {
     use pushcore::mlp::{Expect, Mlp};
-    let path = format!("{}/../../models/{}.safetensors", env!("CARGO_MANIFEST_DIR"), kind.name());
+    let path = format!("{}/../../python/pushpy/models/{}.safetensors", env!("CARGO_MANIFEST_DIR"), kind.name());
     let seg = MpcSettings::paper(kind).segments;
     Mlp::load(path, &Expect { pusher: kind, segments: &seg }).ok().map(pushcore::classifier::Classifier::new)
 }

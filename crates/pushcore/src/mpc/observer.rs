@@ -54,7 +54,7 @@
 //!
 //! A disturbance the model can express is removed by the observer; the MPC's *own* closed-
 //! loop fixed point is not a model error (the plant may follow the model exactly) and leaves
-//! a steady offset of ~0.6 mm with SPEC §5's weights (README, "Why the steady error ..."). With
+//! a steady offset of ~0.6 mm with SPEC §5's weights (docs/offset-free.md). With
 //! `integral_gain > 0` the MPC also integrates the position error in the nominal's body frame,
 //! `z ← clamp(z + k Δ e_xy, ±integral_limit)` (only while `|e_xy| <= integral_window`, so a
 //! push does not wind it up), and plans from the shifted state `x + (R(θ*) z, 0, 0)`: its
@@ -89,7 +89,7 @@ pub struct OffsetFree {
     /// Length of the prediction window [s].
     pub window: f64,
     /// Integral action gain `k` on the position error [1/s]; 0 = off (module docs). The
-    /// default 0.5 was measured on both plants (README, "Offset-free tracking").
+    /// default 0.5 was measured on both plants (docs/offset-free.md).
     pub integral_gain: f64,
     /// Bound on each component of the integral state `z` [m].
     pub integral_limit: f64,
@@ -128,8 +128,8 @@ impl OffsetFree {
     /// The project's default for `pusher`: [`OffsetFree::default`], with a faster observer
     /// (`time_constant` 0.3 s) for the line pusher. Measured on both plants, 7 laps: the line
     /// pusher's MuJoCo error falls from 0.77 to 0.43 mm with the built-in one unchanged
-    /// (0.28 mm), while the point pusher's MuJoCo error rises from 0.84 to 1.42 mm (README,
-    /// "Offset-free tracking").
+    /// (0.28 mm), while the point pusher's MuJoCo error rises from 0.84 to 1.42 mm
+    /// (docs/offset-free.md, the time-constant table).
     pub fn default_for(pusher: crate::model::PusherKind) -> Self {
         match pusher {
             crate::model::PusherKind::Point => Self::default(),

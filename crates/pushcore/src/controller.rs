@@ -1,0 +1,230 @@
+//! The controllers a robot or the runner can step (SPEC §9): learned modes, the exact
+//! search, the family of modes and sticking only, behind one enum.
+//!
+//! Every kind takes the same call, [`Controller::step`]: the offset-free MPC observes the
+//! measured state, plans and remembers the applied input. It sits below [`crate::robot`]
+//! and [`crate::sim`], which wrap it; it knows nothing of plants or measurements.
+
+use crate::classifier::Classifier;
+use crate::error::{InputError, SettingsError};
+use crate::hybrid::HybridMpc;
+use crate::model::{Model, State, MAX_NU};
+use crate::mpc::{Fallback, Mpc, Schedule, SolveStatus, StepResult};
+use crate::trajectory::Track;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Which controller (SPEC §9).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerKind {
+    /// MPC (learned modes): classifier + convex MPC.
+    Learned,
+    /// MPC (MIQP): the exact search at every control step.
+    Miqp,
+    /// Family of modes: the best of a few fixed schedules.
+    Fom,
+    /// Sticking only.
+    Stick,
+}
+
+impl ControllerKind {
+    /// `"learned"`, `"miqp"`, `"fom"`, `"stick"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Learned => "learned",
+            ControllerKind::Miqp => "miqp",
+            ControllerKind::Fom => "fom",
+            ControllerKind::Stick => "stick",
+        }
+    }
+
+    /// Parses a name.
+    pub fn parse(s: &str) -> Result<Self, SettingsError> {
+        match s {
+            "learned" => Ok(ControllerKind::Learned),
+            "miqp" => Ok(ControllerKind::Miqp),
+            "fom" => Ok(ControllerKind::Fom),
+            "stick" => Ok(ControllerKind::Stick),
+            _ => Err(SettingsError::Other { name: "controller", reason: "must be learned, miqp, fom or stick" }),
+        }
+    }
+}
+
+/// A controller on the convex MPC engine.
+#[derive(Debug)]
+pub enum Controller {
+    /// Classifier + MPC.
+    Learned {
+        /// The MPC.
+        mpc: Mpc,
+        /// The schedule classifier.
+        classifier: Classifier,
+    },
+    /// Exact search + MPC.
+    Miqp(HybridMpc),
+    /// Family of modes.
+    Fom(Mpc),
+    /// Sticking only.
+    Stick(Mpc),
+}
+
+/// What one control step produced (a copy of the fields the trace keeps).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOutput {
+    /// Pusher velocity command `[vx, vy, ω]` (world).
+    pub command: Vector3<f64>,
+    /// Applied input `u_0` (padded).
+    pub u0: [f64; MAX_NU],
+    /// Schedule the command came from (`None` on a safe stop).
+    pub schedule: Option<Schedule>,
+    /// Objective of that schedule (QP + mode cost).
+    pub objective: f64,
+    /// QP status.
+    pub status: SolveStatus,
+    /// Fallback taken.
+    pub fallback: Fallback,
+    /// Interior-point iterations of the applied QP.
+    pub iterations: u32,
+    /// QPs solved in the step (search nodes for MIQP).
+    pub qp_solves: u32,
+    /// Wall time of the whole step (classifier or search included) [s].
+    pub compute_time: f64,
+}
+
+fn output(r: &StepResult, qp_solves: u32, compute_time: f64) -> ControlOutput {
+    ControlOutput {
+        command: r.command,
+        u0: r.u0,
+        schedule: r.schedule_used,
+        objective: r.objective,
+        status: r.status,
+        fallback: r.fallback,
+        iterations: r.iterations,
+        qp_solves,
+        compute_time,
+    }
+}
+
+impl Controller {
+    /// Which controller this is.
+    pub fn kind(&self) -> ControllerKind {
+        match self {
+            Controller::Learned { .. } => ControllerKind::Learned,
+            Controller::Miqp(_) => ControllerKind::Miqp,
+            Controller::Fom(_) => ControllerKind::Fom,
+            Controller::Stick(_) => ControllerKind::Stick,
+        }
+    }
+
+    /// The controller's model.
+    pub fn model(&mut self) -> Model {
+        *self.mpc().model()
+    }
+
+    /// The controller's track.
+    pub fn track(&mut self) -> &Track {
+        self.mpc().track()
+    }
+
+    /// Sets the command-rate limit of the controller's MPC ([`Mpc::set_command_limit`]).
+    pub fn set_command_limit(&mut self, limit: Option<([f64; 2], f64)>) {
+        self.mpc().set_command_limit(limit);
+    }
+
+    fn mpc(&mut self) -> &mut Mpc {
+        match self {
+            Controller::Learned { mpc, .. } | Controller::Fom(mpc) | Controller::Stick(mpc) => mpc,
+            Controller::Miqp(h) => h.mpc(),
+        }
+    }
+
+    /// One control step at measured state `x`.
+    ///
+    /// # Errors
+    /// A non-finite state or time, or a pusher off the face.
+    pub fn step(&mut self, t: f64, x: &State) -> Result<ControlOutput, InputError> {
+        let start = Instant::now();
+        if t.is_finite() && x.iter().all(|v| v.is_finite()) {
+            self.mpc().observe(t, x);
+        }
+        let out = self.step_inner(t, x, start);
+        if let Ok(o) = &out {
+            self.mpc().remember(t, x, &o.u0);
+        }
+        out
+    }
+
+    /// The disturbance estimate of the offset-free MPC (zero when off).
+    pub fn disturbance(&mut self) -> [f64; 4] {
+        self.mpc().disturbance()
+    }
+
+    /// The integral action state of the offset-free MPC (zero when off).
+    pub fn integral(&mut self) -> [f64; 2] {
+        self.mpc().integral()
+    }
+
+    /// The next observation of the offset-free MPC is skipped (the command applied was
+    /// not the controller's own).
+    pub fn forget_step(&mut self) {
+        self.mpc().forget_step();
+    }
+
+    /// Zeroes the offset-free MPC's disturbance estimate.
+    pub fn reset_observer(&mut self) {
+        self.mpc().reset_observer();
+    }
+
+    fn step_inner(&mut self, t: f64, x: &State, start: Instant) -> Result<ControlOutput, InputError> {
+        match self {
+            Controller::Learned { mpc, classifier } => {
+                crate::error::check_finite("t", t)?;
+                // The state the QP plans from (the integral action's shift), so the schedule
+                // is predicted for the problem that is solved.
+                let xq = mpc.shifted(t, x);
+                let modes = classifier.predict(mpc.model(), mpc.track(), t, &xq);
+                let r = mpc.step(t, x, &Schedule::from_modes(modes))?;
+                let mut best = output(r, r.qp_solves, 0.0);
+                // Under a command-rate limit the predicted first mode may be out of reach in
+                // one period (a velocity jump): plan from the mode the last command is in.
+                if let Some((v_prev, dv)) = mpc.command_limit() {
+                    let c = best.command;
+                    let off = (c[0] - v_prev[0]).abs().max((c[1] - v_prev[1]).abs());
+                    if off > 1.1 * dv {
+                        // Relax the first segment to the friction cone: the command can then
+                        // move continuously from the last one towards the predicted mode.
+                        let relaxed = Schedule::from_modes(modes).with_segment(0, None);
+                        let r2 = mpc.step(t, x, &relaxed)?;
+                        let second = output(r2, best.qp_solves + r2.qp_solves, 0.0);
+                        let better =
+                            second.status.is_ok() && (!best.status.is_ok() || second.objective < best.objective);
+                        if better {
+                            best = second;
+                        } else {
+                            best.qp_solves = second.qp_solves;
+                        }
+                    }
+                }
+                best.compute_time = start.elapsed().as_secs_f64();
+                Ok(best)
+            }
+            Controller::Miqp(h) => {
+                let (r, sol) = h.step(t, x)?;
+                let nodes = sol.search.nodes as u32 + r.qp_solves;
+                Ok(output(r, nodes, start.elapsed().as_secs_f64()))
+            }
+            Controller::Fom(mpc) => {
+                let r = mpc.step_family(t, x)?;
+                let q = r.qp_solves;
+                Ok(output(r, q, start.elapsed().as_secs_f64()))
+            }
+            Controller::Stick(mpc) => {
+                let r = mpc.step_sticking(t, x)?;
+                let q = r.qp_solves;
+                Ok(output(r, q, start.elapsed().as_secs_f64()))
+            }
+        }
+    }
+}
