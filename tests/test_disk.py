@@ -16,6 +16,7 @@ import pytest
 
 import pushpy
 from pushpy import laps
+from pushpy.shipped import MODELS_DIR as MODELS
 
 R = 0.045
 MU_G, MASS, G = 0.35, 0.827, 9.81
@@ -190,9 +191,9 @@ def test_disk_laps_track_on_mujoco(tmp_path) -> None:
 
 def test_a_model_for_one_slider_is_refused_for_the_other(disk) -> None:
     track = pushpy.Track.eight()
-    lm = pushpy.LearnedMpc("models/point-disk.safetensors", disk, track)
+    lm = pushpy.LearnedMpc(MODELS / "point-disk.safetensors", disk, track)
     assert lm.predict(1.0, track.nominal(1.0, disk)[0]) is not None
     with pytest.raises(pushpy.PushError, match="slider.shape"):
-        pushpy.LearnedMpc("models/point.safetensors", disk, track)
+        pushpy.LearnedMpc(MODELS / "point.safetensors", disk, track)
     with pytest.raises(pushpy.PushError, match="slider.shape"):
-        pushpy.LearnedMpc("models/point-disk.safetensors", pushpy.PointPusher(), track)
+        pushpy.LearnedMpc(MODELS / "point-disk.safetensors", pushpy.PointPusher(), track)

@@ -12,6 +12,7 @@ from mcap.reader import make_reader
 
 import pushpy
 from pushpy import cli, laps
+from pushpy import shipped as SHIPPED
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = ROOT / "crates" / "pushcore" / "tests" / "fixtures"
@@ -65,7 +66,7 @@ def test_controllers_reduce_the_start_offset(tmp_path, pusher, controller, durat
 
 @pytest.mark.parametrize("pusher", ["point", "line"])
 def test_shipped_learned_controller_tracks(tmp_path, pusher):
-    shipped = ROOT / "models" / f"{pusher}.safetensors"
+    shipped = SHIPPED.model_path(pusher)
     assert shipped.is_file(), f"{shipped} is committed with the project"
     trace, m, _ = laps.run(_short(tmp_path, pusher=pusher, controller="learned", model=str(shipped), duration=3.0),
                            write=False)  # fmt: skip
@@ -214,7 +215,7 @@ class _Interrupting:
 
 @pytest.mark.parametrize("exc", [KeyboardInterrupt(), RuntimeError("boom")])
 def test_interrupted_run_leaves_no_files(tmp_path, monkeypatch, capsys, exc):
-    monkeypatch.setattr(laps, "Sim", lambda **kw: _Interrupting(exc, **kw))
+    monkeypatch.setattr(laps.runner, "Sim", lambda **kw: _Interrupting(exc, **kw))
     out = tmp_path / "out"
     argv = ["laps", "--controller", "fom", "--duration", "3", "--rate", "50", "--quiet", "--out", str(out)]
     if isinstance(exc, KeyboardInterrupt):
@@ -293,21 +294,36 @@ def test_cli_bad_scenario_file_exit_2(tmp_path, capsys, text, message):
     assert err.startswith("pushpy laps: error:") and message in err and err.count("\n") == 1
 
 
-def test_demo_falls_back_to_fom_without_models(tmp_path, capsys):
+@pytest.mark.parametrize("full", [False, True])
+def test_demo_falls_back_to_fom_without_models(tmp_path, capsys, full):
     out = tmp_path / "demo"
     argv = ["demo", "--out", str(out), "--models", str(tmp_path / "none"), "--laps", "0.02", "--quiet"]
-    assert cli.main(argv) == 0
+    assert cli.main(argv + (["--full"] if full else [])) == 0
     cap = capsys.readouterr()
-    # Both pushers on the square and the point pusher on the disk, on both plants (the
-    # built-in one and MuJoCo), side by side in out/.
-    assert cap.err.count("running the family-of-modes baseline (fom)") == 6
-    assert cap.out.count("| position error RMS [mm] |") == 6
-    for kind, slider, stem in (("point", "square", "point"), ("line", "square", "line"), ("point", "disk", "point-disk")):
+    # The quick demo: the point pusher on the square; --full (make experiments): both pushers on
+    # the square and the point pusher on the disk. Each on both plants (built-in and MuJoCo).
+    runs = (("point", "square", "point"), ("line", "square", "line"), ("point", "disk", "point-disk"))
+    runs = runs if full else runs[:1]
+    assert cap.err.count("running the family-of-modes baseline (fom)") == 2 * len(runs)
+    assert cap.out.count("| position error RMS [mm] |") == 2 * len(runs)
+    assert ("`make experiments` or `pushpy demo --full`" in cap.out) is not full
+    for kind, slider, stem in runs:
         for name, plant in ((stem, "builtin"), (f"{stem}-mujoco", "mujoco")):
             doc = json.loads((out / name / "metrics.json").read_text())
             cfg = doc["config"]
             assert (cfg["pusher"], cfg["slider"], cfg["controller"], cfg["plant"]) == (kind, slider, "fom", plant)
             assert (out / name / "run.mcap").exists()
+    assert sorted(p.name for p in out.iterdir()) == sorted(n for _, _, s in runs for n in (s, f"{s}-mujoco"))
+
+
+def test_demo_uses_the_shipped_models_from_any_folder(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["demo", "--out", "demo", "--laps", "0.02", "--quiet", "--no-mujoco"]) == 0
+    cap = capsys.readouterr()
+    assert "not found" not in cap.err
+    doc = json.loads((tmp_path / "demo" / "point" / "metrics.json").read_text())
+    assert doc["config"]["controller"] == "learned"
+    assert Path(doc["config"]["model"]) == SHIPPED.model_path("point")
 
 
 def test_compare_skips_a_missing_model(tmp_path, capsys):
@@ -339,7 +355,7 @@ def test_sweep_runs_every_case_and_reports_them(tmp_path, monkeypatch):
     assert len(set(means)) == len(means), "every override must change the run"
     md = (out / "sweep.md").read_text()
     assert md.count("| NO |") == len(laps.SWEEP_CASES) and "plant mu_p 0.2" in md
-    monkeypatch.setattr(laps, "SWEEP_TRACKING_LIMIT", 1.0)
+    monkeypatch.setattr(laps.batch, "SWEEP_TRACKING_LIMIT", 1.0)
     assert cli.main(argv) == 0
 
 

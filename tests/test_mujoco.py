@@ -7,18 +7,16 @@ import json
 import math
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from mcap.reader import make_reader
 
 import pushpy
-from pushpy import laps
+from pushpy import laps, shipped
 from pushpy import mujoco_plant as mp
 
-ROOT = Path(__file__).resolve().parents[1]
-MODELS = {k: ROOT / "models" / f"{k}.safetensors" for k in ("point", "line")}
+MODELS = {k: shipped.model_path(k) for k in ("point", "line")}
 SLIDER = pushpy.Slider()
 
 

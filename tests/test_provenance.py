@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 
 import pushpy
 from pushpy import cli, laps
+from pushpy import shipped as SHIPPED
 from trainer import dataset as ds
 from trainer import export as ex
 from trainer.model import ModeNet
@@ -287,7 +288,7 @@ def test_retag_records_the_settings_and_keeps_every_tensor(tmp_path, capsys):
 
 @pytest.mark.parametrize("pusher", ["point", "line"])
 def test_the_shipped_models_record_the_paper_settings(tmp_path, pusher):
-    shipped = ROOT / "models" / f"{pusher}.safetensors"
+    shipped = SHIPPED.model_path(pusher)
     meta = ex.load_numpy(shipped, expect_pusher=pusher)[1]
     assert meta.format_version == 2 and meta.train_report["retagged_with"] == "paper"
     # As Rust reads them (a field added to a settings type since takes its default).
@@ -339,7 +340,8 @@ CORRUPT = [
 
 
 def test_python_and_rust_define_the_same_keys_and_versions():
-    src = (ROOT / "crates" / "pushcore" / "src" / "mlp.rs").read_text()
+    # Wherever in the crate the constants live (the weights reader or the error types).
+    src = "\n".join(f.read_text() for f in sorted((ROOT / "crates" / "pushcore" / "src").rglob("*.rs")))
 
     def strings(const: str) -> list[str]:
         m = re.search(rf"pub const {const}: (?:\[&str; \d+\]|&str) = \[?(.*?)\]?;", src, re.S)

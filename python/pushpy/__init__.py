@@ -7,6 +7,7 @@ package adds the command line, lap drivers and plots.
 """
 
 from pushpy import _native
+from pushpy._extras import MissingExtraError
 from pushpy._native import (
     HybridMpc,
     InputError,
@@ -40,6 +41,7 @@ __all__ = [
     "MpcResult",
     "InputError",
     "LinePusher",
+    "MissingExtraError",
     "ModelMismatchError",
     "ModelMismatchWarning",
     "Plant",

@@ -42,10 +42,12 @@ import sys  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 import pushpy  # noqa: E402
+from pushpy import shipped  # noqa: E402
 
 RATE = 250.0
 START_OFFSET = np.array([0.0, 0.02, 0.1, 0.0])
@@ -196,7 +198,7 @@ def overhead_table(kinds, steps: int, models: Path):
                 continue
 
             x0, _ = track.nominal(0.0, pusher)
-            loops = {}
+            loops: dict[str, tuple[Any, pushpy.Plant, list[float]]] = {}
             for name, paper in (("paper", True), ("default", False)):
                 plant = pushpy.Plant(np.asarray(x0) + START_OFFSET, pusher)
                 loops[name] = (_controller(ctrl, kind, track, model, paper), plant, [])
@@ -386,7 +388,7 @@ def main(argv=None) -> int:
         out += search_table(ref, kinds, n_search, n_scip)
         out += [""]
     if a.only in ("all", "overhead"):
-        out += overhead_table(kinds, steps, Path(__file__).resolve().parents[2] / "models")
+        out += overhead_table(kinds, steps, shipped.MODELS_DIR)
         out += [""]
     if a.only in ("all", "dataset"):
         out += dataset_table(kinds, n_labels)

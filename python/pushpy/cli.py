@@ -21,39 +21,52 @@ def _openloop(args: argparse.Namespace) -> int:
     print(f"{'case':<36} {'final error [mm]':>17} {'max error [mm]':>15}")
     for k, r in rows.items():
         print(f"{k:<36} {1e3 * r['final_position_error_m']:>17.3f} {1e3 * r['max_position_error_m']:>15.3f}")
-    from pushpy.laps import _write_text
+    from pushpy.laps import write_text
 
-    _write_text(out / "openloop.json", json.dumps(rows, indent=2) + "\n")
+    write_text(out / "openloop.json", json.dumps(rows, indent=2) + "\n")
     print(f"plots in {out}/")
     return 0
 
 
+#: What ``pushpy demo`` runs: 3 laps of the point pusher on the square (the quick first look,
+#: about 2 minutes on two cores) or, with ``--full`` (``make experiments``), 7 laps of both
+#: pushers on the square and of the point pusher on the disk (SPEC §11). Each runs on the
+#: built-in plant and on MuJoCo.
+DEMO_QUICK = (("point", "square"),)
+DEMO_FULL = (("point", "square"), ("line", "square"), ("point", "disk"))
+DEMO_LAPS = {"quick": 3.0, "full": 7.0}
+
+
 def _demo(args: argparse.Namespace) -> int:
-    """The nominal 7-lap run of both pushers on the square and of the point pusher on the disk
-    (SPEC §11) with the learned controller (fom if no model yet), on the built-in plant
-    (``OUT/point``, ``OUT/line``, ``OUT/point-disk``) and on MuJoCo (``OUT/point-mujoco``, ...)."""
-    from pushpy import laps
+    """Nominal laps with the learned controller (fom if no model yet) on the built-in plant
+    (``OUT/point``, ...) and on MuJoCo (``OUT/point-mujoco``, ...)."""
+    from pushpy import laps, shipped
 
     out = Path(args.out)
-    tables = []
+    models = Path(args.models) if args.models is not None else shipped.MODELS_DIR
     plants = ["builtin"] if args.no_mujoco else ["builtin", "mujoco"]
+    runs = DEMO_FULL if args.full else DEMO_QUICK
+    n_laps = args.laps if args.laps is not None else DEMO_LAPS["full" if args.full else "quick"]
     for plant in plants:
-        for kind, slider in (("point", "square"), ("line", "square"), ("point", "disk")):
-            stem = kind if slider == "square" else f"{kind}-{slider}"
-            model = Path(args.models) / f"{stem}.safetensors"
+        for kind, slider in runs:
+            stem = shipped.model_stem(kind, slider)
+            model = models / f"{stem}.safetensors"
             controller = "learned"
             if not model.is_file():
                 print(f"note: {model} not found (not trained yet?); running the family-of-modes baseline (fom) for the "
                       f"{stem} pusher instead", file=sys.stderr)  # fmt: skip
                 controller = "fom"
             name = stem if plant == "builtin" else f"{stem}-{plant}"
-            cfg = laps.LapsConfig(pusher=kind, slider=slider, controller=controller, model=str(model), laps=args.laps,
+            cfg = laps.LapsConfig(pusher=kind, slider=slider, controller=controller, model=str(model), laps=n_laps,
                                   scenario="nominal", plant=plant, out=str(out / name), progress=not args.quiet)  # fmt: skip
             r = laps.resolve(cfg)
             _, m, paths = laps.run(r)
-            tables.append(laps.metrics_table(m, title=laps._title(r)))
-            print(tables[-1])
-            print(f"outputs in {r.out}/\n")
+            print(laps.metrics_table(m, title=laps.run_title(r)))
+            print(f"outputs in {r.out}/: " + ", ".join(p.name for p in paths.values()) + "\n")
+    if not args.full:
+        print(f"This was {n_laps:g} laps of the point pusher on the square. The full set (7 laps of both pushers on the "
+              "square and of the point pusher on the disk, each on both plants) is `make experiments` or "
+              "`pushpy demo --full`.")  # fmt: skip
     return 0
 
 
@@ -84,7 +97,7 @@ def _laps(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"config": r.as_json(), "metrics": m}, indent=2))
     else:
-        print(laps.metrics_table(m, title=laps._title(r)))
+        print(laps.metrics_table(m, title=laps.run_title(r)))
         if not args.quiet:
             print(f"outputs in {r.out}/: " + ", ".join(p.name for p in paths.values()))
     return 0
@@ -117,6 +130,11 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _dataset(args: argparse.Namespace) -> int:
+    from pushpy._extras import require
+
+    require("pyarrow", "train", "pushpy dataset")
+    if args.ray or args.ray_address:
+        require("ray", "train", "pushpy dataset --ray")
     from trainer import dataset as ds
 
     defaults = ds.DatasetConfig(pusher=args.pusher, slider=args.slider)
@@ -134,6 +152,10 @@ def _dataset(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> int:
+    from pushpy._extras import require
+
+    require("torch", "train", "pushpy train")
+    require("pyarrow", "train", "pushpy train")
     from trainer.train import TrainConfig, train
 
     if args.slider is not None:
@@ -171,7 +193,7 @@ def _modemap(args: argparse.Namespace) -> int:
 
 def _batch_flags(p: argparse.ArgumentParser) -> None:
     """The flags that compare and sweep pass on to each of their runs."""
-    p.add_argument("--model", default=None, help="learned weights (default: models/{pusher}.safetensors)")
+    p.add_argument("--model", default=None, help="learned weights (default: the shipped pushpy/models/{pusher}.safetensors)")
     p.add_argument("--slider", choices=["square", "disk"], default="square", help="SPEC §1 square or §11 disk")
     p.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings over SPEC §5, as for laps")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -197,10 +219,14 @@ def _plant_flags(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="pushpy", description="Real-time hybrid MPC for planar pushing")
     sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("demo", help="the demo run of `make demo`: 7 nominal laps of both pushers")
-    d.add_argument("--out", default="out", help="output directory (results in OUT/point, OUT/line)")
-    d.add_argument("--models", default="models", help="directory of point.safetensors / line.safetensors")
-    d.add_argument("--laps", type=float, default=7.0, help=argparse.SUPPRESS)
+    d = sub.add_parser("demo", help="`make demo`: 3 nominal laps of the point pusher on both plants "
+                       "(--full: 7 laps of every pusher)")  # fmt: skip
+    d.add_argument("--out", default="out", help="output directory (results in OUT/point, OUT/point-mujoco, ...)")
+    d.add_argument("--full", action="store_true",
+                   help="`make experiments`: both pushers on the square and the point pusher on the disk")  # fmt: skip
+    d.add_argument("--models", default=None,
+                   help="directory of point / line / point-disk .safetensors (default: the shipped ones)")  # fmt: skip
+    d.add_argument("--laps", type=float, default=None, help="laps per run (default: 3; --full: 7)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.add_argument("--no-mujoco", action="store_true", help="only the built-in plant")
     d.set_defaults(func=_demo)
@@ -214,7 +240,11 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--controller", choices=["learned", "miqp", "fom", "stick"], default=None, help="default: learned")
     lp.add_argument("--slider", choices=["square", "disk"], default=None,
                     help="square (SPEC §1, default) or disk (SPEC §11, point pusher)")  # fmt: skip
-    lp.add_argument("--model", default=None, help="weights of the learned controller (default: models/{pusher}.safetensors)")
+    lp.add_argument(
+        "--model",
+        default=None,
+        help="weights of the learned controller (default: the shipped pushpy/models/{pusher}.safetensors)",
+    )
     lp.add_argument("--scenario", default=None, help="nominal (default), perturbed or mismatch")
     lp.add_argument("--scenario-file", default=None, help="JSON object with any of these options (e.g. plant_mu_p); "
                     "flags given on the command line win")  # fmt: skip
@@ -285,7 +315,9 @@ def build_parser() -> argparse.ArgumentParser:
     mm = sub.add_parser("modemap", help="first-segment mode over an error grid: exact search vs classifier")
     mm.add_argument("--pusher", choices=["point", "line"], default="point")
     mm.add_argument("--slider", choices=["square", "disk"], default="square")
-    mm.add_argument("--model", default=None, help="default: models/{pusher}.safetensors (disk: point-disk)")
+    mm.add_argument(
+        "--model", default=None, help="default: the shipped pushpy/models/{pusher}.safetensors (disk: point-disk)"
+    )
     mm.add_argument("--t", type=float, default=None, help="time on the track (default: 3/4 of a lap)")
     mm.add_argument("--extent", type=float, default=0.03, help="half-width of the error grid [m]")
     mm.add_argument("--grid", type=int, default=25)

@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from pushpy import SettingsError, Slider
+from pushpy._extras import MissingExtraError, require
 
 # Offscreen rendering without a display (Mesa's EGL); a user's own choice wins.
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -183,7 +184,7 @@ class MujocoPlant:
         mu_p: float = 0.3, line_width: float = 0.03, settings: MujocoSettings | Mapping[str, Any] | None = None,
         track_points: np.ndarray | None = None,
     ) -> None:  # fmt: skip
-        import mujoco
+        mujoco = require("mujoco", "mujoco", "the MuJoCo plant")
 
         if pusher not in ("point", "line"):
             raise SettingsError(f"unknown pusher {pusher!r} (choose from point, line)")
@@ -395,7 +396,7 @@ class MujocoPlant:
         offs = [0.0] if self.pusher_kind == "point" else [-self.line_width / 2, self.line_width / 2]
         return [np.array([px - math.sin(th) * o, py + math.cos(th) * o]) for o in offs]
 
-    def _body(self, e: Sequence[float]) -> tuple[float, float]:
+    def _body(self, e: Sequence[float] | np.ndarray) -> tuple[float, float]:
         sx, sy, th = self.slider_pose()
         c, s = math.cos(th), math.sin(th)
         return c * (e[0] - sx) + s * (e[1] - sy), -s * (e[0] - sx) + c * (e[1] - sy)
@@ -555,11 +556,14 @@ class _VideoRecorder:
     """Renders frames offscreen and pipes them to ffmpeg; the file appears atomically."""
 
     def __init__(self, plant: MujocoPlant, path: Path, *, fps: int, speedup: float, size: tuple[int, int]) -> None:
-        import mujoco
+        mujoco = require("mujoco", "mujoco", "the MuJoCo video")
 
         exe = ffmpeg_exe()
         if exe is None:
-            raise RuntimeError("no ffmpeg found for --video (pip install imageio-ffmpeg, or apt-get install ffmpeg)")
+            raise MissingExtraError(
+                "--video needs ffmpeg: the 'mujoco' extra brings one (pip install 'pushpy[mujoco]'), "
+                "or apt-get install ffmpeg"
+            )
         if not (fps > 0 and speedup > 0):
             raise ValueError("fps and speedup must be > 0")
         self.path = path

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 import pushpy
+from pushpy import shipped
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "tests" / "fixtures" / "square_golden.json"
@@ -28,14 +29,14 @@ def cases() -> dict[str, dict]:
         "point-learned": dict(
             controller="learned",
             pusher=pushpy.PointPusher(),
-            model_path=ROOT / "models/point.safetensors",
+            model_path=shipped.model_path("point"),
             duration=3.0,
             pushes=[[1.0, 0.01, 0.0, 0.05]],
         ),
         "line-learned": dict(
             controller="learned",
             pusher=pushpy.LinePusher(),
-            model_path=ROOT / "models/line.safetensors",
+            model_path=shipped.model_path("line"),
             duration=3.0,
             plant=pushpy.LinePusher(**mism),
         ),
@@ -51,7 +52,7 @@ def cases() -> dict[str, dict]:
         "point-separated": dict(
             controller="learned",
             pusher=pushpy.PointPusher(),
-            model_path=ROOT / "models/point.safetensors",
+            model_path=shipped.model_path("point"),
             duration=2.0,
             pusher_start_gap=0.02,
         ),

@@ -70,7 +70,7 @@ def train(
 ) -> dict[str, Any]:
     """Trains and writes `<out>/<pusher>.safetensors`, `<pusher>.report.json` and `<pusher>.accuracy.png`.
 
-    `models/` holds the shipped files in exactly this layout (`pushpy train --out models`).
+    `python/pushpy/models/` holds the shipped files in exactly this layout (`pushpy train --out python/pushpy/models`).
     `assume_settings` (``"paper"`` / ``"default"``) is used only for a manifest that records
     no label settings.
     """
@@ -150,7 +150,7 @@ def train(
     )
     out.mkdir(parents=True, exist_ok=True)
     slider = dcfg.get("slider", "square")
-    # The file stem: models/point, models/line, models/point-disk (SPEC §11).
+    # The file stem: point, line, point-disk (SPEC §11; pushpy.shipped.model_stem).
     pusher = dcfg["pusher"] if slider == "square" else f"{dcfg['pusher']}-{slider}"
     model_path = out / f"{pusher}.safetensors"
     summary = {k: report[k] for k in ("segment_accuracy", "schedule_accuracy", "regret")}

@@ -1,0 +1,239 @@
+"""Validation of a :class:`~pushpy.laps.config.LapsConfig` and its defaults: :func:`resolve`
+turns it into a :class:`~pushpy.laps.config.Resolved` or fails before anything runs."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from pushpy import LearnedMpc, ModelMismatchWarning, Mpc, Robot, SettingsError, Track, shipped
+from pushpy._extras import require
+from pushpy.laps.config import (
+    CONTROLLERS,
+    DEFAULT_RATE,
+    MISMATCH_C_SCALE,
+    MISMATCH_MU_P,
+    NOISE_THETA_PER_M,
+    NOMINAL_OFFSET,
+    PLANTS,
+    PUSH_FRACTIONS,
+    PUSH_LATERAL,
+    PUSH_TURN,
+    PUSHERS,
+    SCENARIOS,
+    SLIDERS,
+    START_GAP,
+    LapsConfig,
+    Resolved,
+    pusher_model,
+)
+
+
+def check_number(name: str, v: Any, *, positive: bool = False, nonneg: bool = False) -> float:
+    """A finite float (optionally > 0 or >= 0), or ValueError naming ``name``."""
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise ValueError(f"{name} must be > 0, got {v!r}")
+    if nonneg and v < 0:
+        raise ValueError(f"{name} must be >= 0, got {v!r}")
+    return float(v)
+
+
+def check_choice(name: str, v: Any, choices: Sequence[str]) -> str:
+    """``v`` if it is one of ``choices``, else ValueError naming them."""
+    if v not in choices:
+        raise ValueError(f"unknown {name} {v!r} (choose from {', '.join(choices)})")
+    return str(v)
+
+
+def parse_pushes(spec: str | Sequence[Sequence[float]]) -> tuple[tuple[float, float, float, float], ...]:
+    """``"t:dx:dy:dtheta,..."`` (or rows of four numbers) as push tuples [s, m, m, rad]."""
+    rows: list[Sequence[Any]]
+    if isinstance(spec, str):
+        items = [s.strip() for s in spec.split(",") if s.strip()]
+        rows = []
+        for item in items:
+            parts = item.split(":")
+            try:
+                rows.append([float(p) for p in parts])
+            except ValueError:
+                msg = f"pushes: cannot read {item!r}; expected t:dx:dy:dtheta items separated by commas"
+                raise ValueError(msg) from None
+    elif isinstance(spec, Sequence):
+        rows = list(spec)
+    else:
+        raise ValueError(f"pushes must be a string t:dx:dy:dtheta,... or a list of [t, dx, dy, dtheta], got {spec!r}")
+    out = []
+    for r in rows:
+        if not isinstance(r, Sequence) or isinstance(r, str) or len(r) != 4:
+            raise ValueError(f"pushes: {r!r} is not t:dx:dy:dtheta (four numbers)")
+        t, dx, dy, dth = (check_number("pushes", v) for v in r)
+        if t < 0:
+            raise ValueError(f"pushes: time {t} is negative")
+        out.append((t, dx, dy, dth))
+    return tuple(sorted(out))
+
+
+def perturbed_pushes(laps: float, track: Track | None = None) -> tuple[tuple[float, float, float, float], ...]:
+    """The perturbed scenario's pushes: four per (started) lap, lateral and turning, alternating."""
+    track = track or Track.eight()
+    period = float(track.period or track.duration)
+    pushes = []
+    for lap in range(max(1, math.ceil(laps - 1e-9))):
+        for i, frac in enumerate(PUSH_FRACTIONS):
+            t = (lap + frac) * period
+            if t >= laps * period:
+                break
+            heading = float(track.pose(t)[2])
+            s = 1.0 if i % 2 == 0 else -1.0
+            dx, dy = s * PUSH_LATERAL * -math.sin(heading), s * PUSH_LATERAL * math.cos(heading)
+            pushes.append((t, dx, dy, s * PUSH_TURN))
+    return tuple(pushes)
+
+
+def resolve(cfg: LapsConfig) -> Resolved:
+    """Validates ``cfg`` and fills in the scenario's defaults.
+
+    Raises:
+        ValueError: an unknown name, a non-finite or out-of-range number, bad push syntax.
+        FileNotFoundError: the learned controller's weights file does not exist.
+    """
+    pusher = check_choice("pusher", cfg.pusher, PUSHERS)
+    controller = check_choice("controller", cfg.controller, CONTROLLERS)
+    scenario = check_choice("scenario", cfg.scenario, SCENARIOS)
+    slider = check_choice("slider", cfg.slider, SLIDERS)
+    if slider == "disk" and pusher != "point":
+        raise ValueError("the disk takes the point pusher only (--pusher point)")
+    model_obj = pusher_model(pusher, slider)
+    track = Track.eight()
+    period = float(track.period or track.duration)
+    if cfg.duration is not None:
+        duration = check_number("duration", cfg.duration, positive=True)
+        laps = duration / period
+    else:
+        default_laps = 1.0 if scenario == "perturbed" else 7.0
+        laps = check_number("laps", cfg.laps, positive=True) if cfg.laps is not None else default_laps
+        duration = laps * period
+    rate = check_number("rate", cfg.rate, positive=True) if cfg.rate is not None else DEFAULT_RATE.get(controller, 250.0)
+    if cfg.latency is not None and cfg.latency_periods is not None:
+        raise ValueError("give latency or latency_periods, not both")
+    latency = 0.0
+    if cfg.latency is not None:
+        latency = check_number("latency", cfg.latency, nonneg=True)
+    elif cfg.latency_periods is not None:
+        latency = check_number("latency_periods", cfg.latency_periods, nonneg=True) / rate
+    noise = check_number("noise", cfg.noise, nonneg=True)
+    noise_theta = (
+        check_number("noise_theta", cfg.noise_theta, nonneg=True)
+        if cfg.noise_theta is not None
+        else noise * NOISE_THETA_PER_M
+    )
+    mu_p = check_number("plant_mu_p", cfg.plant_mu_p, positive=True) if cfg.plant_mu_p is not None else None
+    c = check_number("plant_c", cfg.plant_c, positive=True) if cfg.plant_c is not None else None
+    if scenario == "mismatch":
+        mu_p = MISMATCH_MU_P if mu_p is None else mu_p
+        c = MISMATCH_C_SCALE if c is None else c
+    if cfg.pushes is not None:
+        pushes = parse_pushes(cfg.pushes)
+    else:
+        pushes = perturbed_pushes(laps, track) if scenario == "perturbed" else ()
+    for p in pushes:
+        if p[0] >= duration:
+            raise ValueError(f"pushes: time {p[0]} s is not inside the run (duration {duration:.3f} s)")
+    offset = (0.0, 0.0, 0.0, 0.0) if scenario == "perturbed" else NOMINAL_OFFSET
+    model = None
+    if controller == "learned":
+        model = cfg.model if cfg.model is not None else default_model(pusher, slider)
+        if not Path(model).is_file():
+            raise FileNotFoundError(
+                f"model file {model} not found (train one with `pushpy train`, pass --model, or pick another controller)"
+            )
+    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or cfg.seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {cfg.seed!r}")
+    mpc = None
+    if cfg.mpc is not None:
+        if not isinstance(cfg.mpc, Mapping):
+            raise ValueError(f"mpc settings must be a JSON object of MpcSettings keys, got {type(cfg.mpc).__name__}")
+        mpc = dict(cfg.mpc)
+        # Checked here, against the pusher's own weights, so a misspelt key fails before the run.
+        try:
+            Mpc(model_obj, track, **mpc)
+        except SettingsError as e:
+            raise SettingsError(f"mpc settings {json.dumps(mpc)}: {e}") from None
+    if not isinstance(cfg.allow_model_mismatch, bool):
+        raise ValueError(f"allow_model_mismatch must be true or false, got {cfg.allow_model_mismatch!r}")
+    if model is not None:
+        # Checked here so that a mismatch fails before the run; the run itself warns.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ModelMismatchWarning)
+            LearnedMpc(model, model_obj, track, allow_model_mismatch=cfg.allow_model_mismatch, **(mpc or {}))
+    plant = check_choice("plant", cfg.plant, PLANTS)
+    gap = (
+        START_GAP[plant]
+        if cfg.pusher_start_gap is None
+        else check_number("pusher_start_gap", cfg.pusher_start_gap, nonneg=True)
+    )
+    robot = settings_dict("robot", cfg.robot)
+    if robot is not None:
+        try:
+            Robot("fom", model_obj, track, robot_settings=robot)
+        except SettingsError as e:
+            raise SettingsError(f"robot settings {json.dumps(robot)}: {e}") from None
+    mujoco = settings_dict("mujoco", cfg.mujoco)
+    if plant == "builtin" and (mujoco is not None or cfg.video is not None):
+        raise ValueError("mujoco settings and --video need --plant mujoco")
+    if plant == "mujoco":
+        require("mujoco", "mujoco", "the MuJoCo plant (--plant mujoco)")  # before anything runs
+        from pushpy.mujoco_plant import MujocoSettings
+
+        ms = MujocoSettings.from_mapping(mujoco_overrides(mujoco, mu_p, c, (noise, noise, noise_theta), latency, cfg.seed))
+        sl = model_obj.slider
+        ms.validate(sl.c, 0.09, 0.09, radius=float(sl.params["radius"]) if slider == "disk" else None)
+    out = Path(cfg.out) if cfg.out is not None else Path("out") / run_name(pusher, controller, scenario, plant, slider)
+    return Resolved(
+        pusher=pusher, controller=controller, slider=slider, model=model, scenario=scenario, duration=duration, laps=laps,
+        rate=rate, start_offset=offset, pushes=pushes, plant_mu_p=mu_p, plant_c=c,
+        pose_noise_std=(noise, noise, noise_theta), latency=latency, seed=cfg.seed, mpc=mpc, plant=plant,
+        mujoco=mujoco, robot=robot, pusher_start_gap=gap, allow_model_mismatch=cfg.allow_model_mismatch,
+        video=cfg.video, out=out, mcap=bool(cfg.mcap), progress=bool(cfg.progress),
+    )  # fmt: skip
+
+
+def default_model(pusher: str, slider: str = "square") -> str:
+    """The shipped weights of a pusher and slider (package data: :mod:`pushpy.shipped`)."""
+    return str(shipped.model_path(pusher, slider))
+
+
+def run_name(pusher: str, controller: str, scenario: str, plant: str, slider: str = "square") -> str:
+    """The default output folder's name of a run."""
+    base = f"{pusher}-{controller}-{scenario}" if slider == "square" else f"{pusher}-{slider}-{controller}-{scenario}"
+    return base if plant == "builtin" else f"{base}-{plant}"
+
+
+def settings_dict(name: str, v: Any) -> dict[str, Any] | None:
+    """A settings mapping as a dict (``None`` stays ``None``)."""
+    if v is None:
+        return None
+    if not isinstance(v, Mapping):
+        raise ValueError(f"{name} settings must be a JSON object, got {type(v).__name__}")
+    return dict(v)
+
+
+def mujoco_overrides(
+    mujoco: Mapping[str, Any] | None, mu_p: float | None, c: float | None, noise: Sequence[float], latency: float,
+    seed: int,
+) -> dict[str, Any]:  # fmt: skip
+    """The MuJoCo settings of a run: the plant mismatch (``mu_p``, ``c`` as the ring's scale),
+    noise, latency and seed, under explicit ``mujoco`` overrides."""
+    ms: dict[str, Any] = {"pose_noise_std": tuple(noise), "latency": latency, "seed": seed}
+    if mu_p is not None:
+        ms["mu_p"] = mu_p
+    if c is not None:
+        ms["ring_scale"] = c
+    ms.update(mujoco or {})
+    return ms
