@@ -1,7 +1,12 @@
 # One entry point for people, pre-commit and CI.
-#   make demo   - 7 simulated laps with the shipped models: plots, MCAP log, metrics table in out/
-#   make test   - Rust and Python test suites
+#   make demo         - 3 laps of the point pusher on the built-in plant and on MuJoCo: plots, MCAP logs,
+#                       metrics tables in out/ (under 2 minutes after the build)
+#   make experiments  - the full set: 7 laps of both pushers on the square and of the point pusher on the
+#                       disk, on both plants (`pushpy demo --full`)
+#   make test         - Rust and Python test suites, the import layers, the wheel in a fresh venv
 #   make lint / fmt / bench
+# Dependencies come from pyproject.toml only: `dependencies` and the extras
+# (mujoco for the demo; mujoco, train, ref, test, dev for the tests and lint).
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -15,16 +20,27 @@ export RAY_USAGE_STATS_ENABLED := 0
 
 NATIVE_SRC := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml pyproject.toml
 
-.PHONY: demo test test-rust test-python lint fmt bench develop clean venv-test
+DEMO_EXTRAS := mujoco
+TEST_EXTRAS := mujoco train ref test dev
+# The requirement lines of pyproject.toml's dependencies and of the extras given as arguments.
+PYPROJECT_DEPS := $(PY) -c 'import sys, tomllib; p = tomllib.load(open("pyproject.toml", "rb"))["project"]; \
+	print("\n".join(p["dependencies"] + [d for e in sys.argv[1:] for d in p["optional-dependencies"][e]]))'
 
-$(VENV)/.demo-deps: requirements/demo.txt
+.PHONY: demo experiments test test-rust test-python lint-imports lint fmt bench develop clean
+
+$(VENV)/.venv:
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PIP) install -q --upgrade pip
-	$(PIP) install -q -r requirements/demo.txt
+	$(PIP) install -q --upgrade pip 'maturin>=1.5,<2'
 	touch $@
 
-$(VENV)/.test-deps: requirements/test.txt requirements/demo.txt $(VENV)/.demo-deps
-	$(PIP) install -q -r requirements/test.txt
+$(VENV)/.demo-deps: pyproject.toml $(VENV)/.venv
+	$(PYPROJECT_DEPS) $(DEMO_EXTRAS) > $(VENV)/demo-requirements.txt
+	$(PIP) install -q -r $(VENV)/demo-requirements.txt
+	touch $@
+
+$(VENV)/.test-deps: pyproject.toml $(VENV)/.demo-deps
+	$(PYPROJECT_DEPS) $(TEST_EXTRAS) > $(VENV)/test-requirements.txt
+	$(PIP) install -q -r $(VENV)/test-requirements.txt
 	touch $@
 
 # The extension is always built in release mode: the tests call the solvers thousands of times.
@@ -37,12 +53,20 @@ develop: $(VENV)/.native
 demo: $(VENV)/.native
 	$(PY) -m pushpy.cli demo --out out
 
+experiments: $(VENV)/.native
+	$(PY) -m pushpy.cli demo --full --out out
+
 test: test-rust test-python
 
 test-rust:
 	cargo test --workspace --exclude pushpy
 
-test-python: $(VENV)/.test-deps $(VENV)/.native
+# The Python import layers of pyproject.toml's [tool.importlinter] (one-way: no module imports
+# one above it).
+lint-imports: $(VENV)/.test-deps $(VENV)/.native
+	$(VENV)/bin/lint-imports --no-cache
+
+test-python: lint-imports
 	$(PY) -m pytest -q
 
 lint: $(VENV)/.test-deps
