@@ -9,7 +9,7 @@
 //!
 //! Each module uses only its own layer and the ones below it (bottom to top):
 //!
-//! error -> geometry -> model -> trajectory -> plant -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
+//! error -> geometry -> model -> trajectory -> plant -> sensing -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
 //!
 //! `tests/architecture.rs` reads every `crate::` path and fails on one that runs back up;
 //! `docs/architecture.md` says what each layer may know. The equations live in each
@@ -28,6 +28,7 @@ pub mod mpc;
 pub mod plant;
 pub mod provenance;
 pub mod robot;
+pub mod sensing;
 pub mod sim;
 pub mod trajectory;
 

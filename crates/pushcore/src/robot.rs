@@ -57,6 +57,7 @@
 use crate::error::{Error, SettingsError};
 use crate::geometry::Shape;
 use crate::model::{wrap_angle, Model, PusherKind, State};
+use crate::sensing::Frame;
 use crate::controller::{ControlOutput, Controller};
 use crate::trajectory::{nominal, Track};
 use nalgebra::Vector3;
@@ -298,6 +299,7 @@ pub struct Robot {
     in_contact: bool,
     out_count: u32,
     bad_count: u32,
+    last_frame: Option<Frame>,
 }
 
 impl Robot {
@@ -318,6 +320,7 @@ impl Robot {
             in_contact: false,
             out_count: 0,
             bad_count: 0,
+            last_frame: None,
         })
     }
 
@@ -362,6 +365,7 @@ impl Robot {
         self.in_contact = false;
         self.out_count = 0;
         self.bad_count = 0;
+        self.last_frame = None;
     }
 
     /// One step from a state `x = [x, y, θ, p]`: the pusher is taken to touch the face at
@@ -375,6 +379,28 @@ impl Robot {
         let b = [fr.r[0] - fr.n[0] * tip, fr.r[1] - fr.n[1] * tip];
         let pusher = Vector3::new(x[0] + c * b[0] - s * b[1], x[1] + s * b[0] + c * b[1], x[2]);
         self.step(t, &slider, &pusher)
+    }
+
+    /// One step from what a camera delivered (SPEC §13): a new frame, or `None` when none
+    /// arrived since the last step, when the newest frame is used again (a controller that
+    /// ignores a frame's sample time treats an old frame as new). Before the first frame
+    /// the step is a bad measurement (hold, then ramp down). Never fails.
+    pub fn step_frame(&mut self, t: f64, frame: Option<&Frame>) -> RobotOutput {
+        if let Some(f) = frame {
+            self.last_frame = Some(*f);
+        }
+        match self.last_frame {
+            Some(f) => self.step(t, &f.slider, &f.pusher),
+            None => {
+                let nan = Vector3::from_element(f64::NAN);
+                self.step(t, &nan, &nan)
+            }
+        }
+    }
+
+    /// The newest frame [`Robot::step_frame`] was given.
+    pub fn last_frame(&self) -> Option<&Frame> {
+        self.last_frame.as_ref()
     }
 
     /// One step from measured poses (module docs). Never fails.

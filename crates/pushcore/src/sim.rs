@@ -15,6 +15,7 @@ use crate::model::{Mode, Model, State, MAX_NU};
 use crate::mpc::{Fallback, SolveStatus, N_SEGMENTS};
 use crate::plant::{ContactMode, Plant, PlantSettings};
 use crate::robot::{contact_estimate, Robot, RobotSettings};
+use crate::sensing::{Camera, Frame, SensingSettings};
 use crate::trajectory::{nominal, Track};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -49,6 +50,9 @@ pub struct SimSettings {
     pub robot: RobotSettings,
     /// Start with the pusher this far from the face, centred on `p` [m] (0: touching).
     pub pusher_start_gap: f64,
+    /// What the controller is given to measure (SPEC §13; default `ideal`: the plant's
+    /// measurement at every control instant).
+    pub sensing: SensingSettings,
 }
 
 impl Default for SimSettings {
@@ -61,6 +65,7 @@ impl Default for SimSettings {
             plant: PlantSettings::default(),
             robot: RobotSettings::default(),
             pusher_start_gap: 0.0,
+            sensing: SensingSettings::ideal(),
         }
     }
 }
@@ -98,6 +103,7 @@ impl SimSettings {
             });
         }
         self.robot_settings().validate()?;
+        self.sensing.validate(self.rate)?;
         self.plant.validate()
     }
 
@@ -122,8 +128,10 @@ pub struct Trace {
     pub t: Vec<f64>,
     /// True state `[x, y, θ, p]` (4 per row).
     pub x: Vec<f64>,
-    /// Measured state (4 per row).
+    /// Measured state (4 per row): from the newest frame the controller had.
     pub x_meas: Vec<f64>,
+    /// Sample time of that frame [s] (NaN before the first); `t - frame_time` is its age.
+    pub frame_time: Vec<f64>,
     /// Nominal state (4 per row).
     pub x_star: Vec<f64>,
     /// Applied input (`nu` per row).
@@ -171,6 +179,7 @@ impl Trace {
             t: Vec::with_capacity(n),
             x: Vec::with_capacity(4 * n),
             x_meas: Vec::with_capacity(4 * n),
+            frame_time: Vec::with_capacity(n),
             x_star: Vec::with_capacity(4 * n),
             u0: Vec::with_capacity(nu * n),
             command: Vec::with_capacity(3 * n),
@@ -244,6 +253,12 @@ pub trait PlantBackend: Send + Sync + std::fmt::Debug {
     fn gap(&self) -> f64;
     /// A short name (`"builtin"`, `"mujoco"`).
     fn name(&self) -> &'static str;
+    /// The engine's time step [s] if it only advances by whole steps (MuJoCo), `0` if it
+    /// takes any duration. The runner puts the instants it splits a period at (camera
+    /// frames) on this grid.
+    fn timestep(&self) -> f64 {
+        0.0
+    }
 }
 
 impl PlantBackend for Plant {
@@ -308,6 +323,7 @@ pub struct Sim {
     step: usize,
     next_push: usize,
     pushes: Vec<Push>,
+    camera: Camera,
 }
 
 impl Sim {
@@ -362,7 +378,8 @@ impl Sim {
         let mut pushes = settings.pushes.clone();
         pushes.sort_by(|a, b| a.time.total_cmp(&b.time));
         let trace = Trace::with_capacity(settings.steps(), model.nu(), pushes.len());
-        Ok(Self { robot, plant, track, model, settings, trace, step: 0, next_push: 0, pushes })
+        let camera = Camera::new(settings.sensing, settings.rate)?;
+        Ok(Self { robot, plant, track, model, settings, trace, step: 0, next_push: 0, pushes, camera })
     }
 
     /// Whether the run is complete.
@@ -425,9 +442,19 @@ impl Sim {
             let (slider_true, pusher_true) = (self.plant.slider_pose(), self.plant.pusher_pose());
             let p_true = contact_estimate(&self.model, tip, &slider_true, &pusher_true).p;
             let x_true = State::new(slider_true[0], slider_true[1], slider_true[2], p_true);
-            let (slider_meas, pusher_meas) = self.plant.measure()?;
-            let out = self.robot.step(t, &slider_meas, &pusher_meas);
-            let contact = self.plant.step(&out.command, period)?;
+            let frame = if self.settings.sensing.is_ideal() {
+                let (slider, pusher) = self.plant.measure()?;
+                Some(Frame { time: t, slider, pusher })
+            } else {
+                self.take_frames(t + 1e-9)?;
+                self.camera.deliver(t)
+            };
+            let out = self.robot.step_frame(t, frame.as_ref());
+            let (slider_meas, frame_time) = match self.robot.last_frame() {
+                Some(f) => (f.slider, f.time),
+                None => (Vector3::from_element(f64::NAN), f64::NAN),
+            };
+            let contact = self.hold(&out.command, t, period)?;
             let (xs, _) = nominal(&self.model, &self.track, t);
             let x_meas = match out.estimate {
                 Some(e) => State::new(slider_meas[0], slider_meas[1], slider_meas[2], e.p),
@@ -437,6 +464,7 @@ impl Sim {
             tr.t.push(t);
             tr.x.extend_from_slice(x_true.as_slice());
             tr.x_meas.extend_from_slice(x_meas.as_slice());
+            tr.frame_time.push(frame_time);
             tr.x_star.extend_from_slice(xs.as_slice());
             tr.command.extend_from_slice(out.command.as_slice());
             tr.pusher.extend_from_slice(self.plant.pusher_pose().as_slice());
@@ -480,6 +508,51 @@ impl Sim {
         Ok(())
     }
 
+    /// Takes the camera frames whose sample time is before `until` (on the plant's grid).
+    fn take_frames(&mut self, until: f64) -> Result<(), Error> {
+        while self.grid(self.camera.next_sample()) < until {
+            let (slider, pusher) = self.plant.measure()?;
+            self.camera.take(self.grid(self.camera.next_sample()), &slider, &pusher);
+        }
+        Ok(())
+    }
+
+    /// `t` on the plant's time grid ([`PlantBackend::timestep`]).
+    fn grid(&self, t: f64) -> f64 {
+        let dt = self.plant.timestep();
+        if dt > 0.0 {
+            (t / dt).round() * dt
+        } else {
+            t
+        }
+    }
+
+    /// Holds `cmd` from `t` for `period`, stopping at camera frames to take them; returns
+    /// the plant's contact code at the end.
+    fn hold(&mut self, cmd: &Vector3<f64>, t: f64, period: f64) -> Result<i8, Error> {
+        if self.settings.sensing.is_ideal() {
+            return self.plant.step(cmd, period);
+        }
+        let end = t + period;
+        let mut tau = t;
+        let mut contact = -1;
+        loop {
+            self.take_frames(tau + 1e-9)?;
+            if end - tau <= 1e-9 {
+                break;
+            }
+            let next = self.grid(self.camera.next_sample()).min(end);
+            contact = self.plant.step(cmd, next - tau)?;
+            tau = next;
+        }
+        Ok(contact)
+    }
+
+    /// Frames the camera took, lost and delivered so far.
+    pub fn frame_counts(&self) -> (u64, u64, u64) {
+        self.camera.counts()
+    }
+
     /// Runs to the end and returns the trace.
     ///
     /// # Errors
@@ -504,7 +577,7 @@ pub fn contact_code(m: ContactMode) -> i8 {
 mod tests {
     use super::*;
     use crate::model::PusherKind;
-    use crate::mpc::MpcSettings;
+    use crate::mpc::{Mpc, MpcSettings};
 
     fn fom(kind: PusherKind) -> Controller {
         Controller::Fom(Mpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind)).unwrap())

@@ -10,12 +10,13 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 /// Bottom to top. Keep in step with `docs/architecture.md` and `src/lib.rs`.
-const LAYERS: [&str; 14] = [
+const LAYERS: [&str; 15] = [
     "error",      // error types every module may use; uses none of them
     "geometry",   // slider shapes, limit surface
     "model",      // point and line pusher: dynamics, Jacobians, pusher velocity
     "trajectory", // nominal trajectories
     "plant",      // the built-in velocity-driven quasi-static plant
+    "sensing",    // camera frames: rate, noise, latency, loss (SPEC §13)
     "mpc",        // convex MPC: QP assembly and solve, schedules, offset-free observer
     "provenance", // which settings a model's labels were made with
     "mlp",        // weights file and allocation-free inference

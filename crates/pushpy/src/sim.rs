@@ -27,6 +27,7 @@ struct PyPlantBackend {
     pusher: Vector3<f64>,
     gap: f64,
     name: &'static str,
+    timestep: f64,
 }
 
 fn plant_failure(e: PyErr) -> pushcore::Error {
@@ -52,7 +53,14 @@ impl PyPlantBackend {
             Ok(n) if n == "mujoco" => "mujoco",
             _ => "external",
         };
-        let mut b = Self { obj: obj.unbind(), slider: Vector3::zeros(), pusher: Vector3::zeros(), gap: 0.0, name };
+        // An engine that advances by whole steps says so (`timestep`, s); others take any
+        // duration.
+        let timestep = match obj.getattr("timestep").and_then(|t| t.extract::<f64>()) {
+            Ok(dt) if dt.is_finite() && dt > 0.0 => dt,
+            _ => 0.0,
+        };
+        let mut b =
+            Self { obj: obj.unbind(), slider: Vector3::zeros(), pusher: Vector3::zeros(), gap: 0.0, name, timestep };
         Python::attach(|py| b.refresh(py))?;
         Ok(b)
     }
@@ -111,6 +119,10 @@ impl PlantBackend for PyPlantBackend {
     fn name(&self) -> &'static str {
         self.name
     }
+
+    fn timestep(&self) -> f64 {
+        self.timestep
+    }
 }
 
 fn arr2<'py, T: numpy::Element + Copy>(py: Python<'py>, v: &[T], cols: usize) -> PyResult<Bound<'py, PyAny>> {
@@ -124,6 +136,7 @@ pub fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDic
     d.set_item("t", PyArray1::from_slice(py, &tr.t))?;
     d.set_item("x", arr2(py, &tr.x, 4)?)?;
     d.set_item("x_meas", arr2(py, &tr.x_meas, 4)?)?;
+    d.set_item("frame_time", PyArray1::from_slice(py, &tr.frame_time))?;
     d.set_item("x_star", arr2(py, &tr.x_star, 4)?)?;
     d.set_item("u0", arr2(py, &tr.u0, tr.nu)?)?;
     d.set_item("command", arr2(py, &tr.command, 3)?)?;

@@ -63,7 +63,8 @@ mod lcp;
 
 pub use contact::{resolve_velocity, Resolution};
 use contact::{in_contact_axes, integrate_pose, solve_contacts, ContactGeom, ContactSolution};
-use disturbance::{CommandQueue, Rng};
+pub use disturbance::Rng;
+use disturbance::CommandQueue;
 
 use crate::error::{check_finite, InputError, SettingsError};
 use crate::geometry::SliderParams;
@@ -358,7 +359,7 @@ impl Plant {
             pusher,
             time: 0.0,
             contact: ContactInfo { n_contacts: model.n_contacts(), ..Default::default() },
-            rng: Rng { state: settings.seed },
+            rng: Rng::new(settings.seed),
             queue: CommandQueue::new(),
         };
         plant.refresh_geometry();
@@ -557,6 +558,7 @@ impl Plant {
 
 #[cfg(test)]
 mod tests {
+    use super::contact::enumerate_modes;
     use super::*;
     use approx::assert_relative_eq;
 
@@ -581,7 +583,7 @@ mod tests {
 
     #[test]
     fn normals_have_unit_variance() {
-        let mut rng = Rng { state: 7 };
+        let mut rng = Rng::new(7);
         let n = 100_000;
         let (mut m, mut v) = (0.0, 0.0);
         for _ in 0..n {
