@@ -82,6 +82,23 @@ def test_moving_away_opens_a_gap(pusher):
     assert np.linalg.norm(plant.slider_pose[:2] - x0[:2]) > 1e-3
 
 
+@pytest.mark.parametrize("pusher", PUSHERS, ids=IDS)
+def test_step_info_has_one_type_in_and_out_of_contact(pusher):
+    # info["mode"] is a name whatever the contact (as each entry of "contacts"), and
+    # "mode_code" the trace's code: never None out of contact and an int in it.
+    x0 = np.array([0.1, 0.2, 0.7, 0.0])
+    plant = Plant(x0, pusher)
+    c, s = np.cos(0.7), np.sin(0.7)
+    out_of_contact = plant.step(np.array([-c, -s, 0.0]) * 0.02, 0.25)
+    in_contact = plant.step(np.array([c, s, 0.0]) * 0.05, 0.5)
+    assert not out_of_contact["in_contact"] and in_contact["in_contact"]
+    assert (out_of_contact["mode"], out_of_contact["mode_code"]) == ("separated", -1)
+    assert in_contact["mode"] in ("stick", "slide_left", "slide_right")
+    assert in_contact["mode_code"] == ("stick", "slide_left", "slide_right").index(in_contact["mode"])
+    for info in (out_of_contact, in_contact):
+        assert type(info["mode"]) is str and type(info["mode_code"]) is int
+
+
 def test_mismatched_friction_slides():
     ctrl = PointPusher()
     x = np.array([0.0, 0.0, 0.0, 0.0])

@@ -4,7 +4,7 @@ use crate::convert::{settings_from_kwargs, FloatArray};
 use crate::error::{settings_err, PushResult};
 use crate::model::model_arg;
 use numpy::PyArray1;
-use pushcore::model::State;
+use pushcore::model::{Mode, State};
 use pushcore::plant::{resolve_velocity as core_resolve, ContactInfo, ContactMode, Plant, PlantSettings, StepInfo};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -34,7 +34,16 @@ fn contact_dict<'py>(py: Python<'py>, c: &ContactInfo) -> PyResult<Bound<'py, Py
     }
     d.set_item("contacts", list)?;
     d.set_item("in_contact", c.in_contact())?;
-    d.set_item("mode", c.mode().map(|m| m as u8))?;
+    // One type whatever the contact: the name, as each contact's own `mode`, and the code of
+    // `Sim`'s trace (`-1` separated, `0` stick, `1` slide left, `2` slide right).
+    let (name, code) = match c.mode() {
+        None => (mode_name(ContactMode::Separated), -1i8),
+        Some(Mode::Stick) => (mode_name(ContactMode::Stick), 0),
+        Some(Mode::SlideLeft) => (mode_name(ContactMode::SlideLeft), 1),
+        Some(Mode::SlideRight) => (mode_name(ContactMode::SlideRight), 2),
+    };
+    d.set_item("mode", name)?;
+    d.set_item("mode_code", code)?;
     d.set_item("gap", c.min_gap())?;
     d.set_item("twist", c.twist.as_slice().to_vec())?;
     Ok(d)
