@@ -14,7 +14,7 @@ use crate::error::{Error, InputError, SettingsError};
 use crate::model::{Mode, Model, State, MAX_NU};
 use crate::mpc::{Fallback, SolveStatus, N_SEGMENTS};
 use crate::plant::{ContactMode, Plant, PlantSettings};
-use crate::robot::{contact_estimate, Robot, RobotSettings};
+use crate::robot::{contact_estimate, Robot, RobotOutput, RobotSettings};
 use crate::sensing::{Camera, Frame, SensingSettings};
 use crate::trajectory::{nominal, Track};
 use nalgebra::Vector3;
@@ -30,6 +30,21 @@ pub struct Push {
     pub time: f64,
     /// `[dx [m], dy [m], dθ [rad]]`.
     pub offset: [f64; 3],
+}
+
+/// How the time a controller takes is charged (SPEC §13, "Compute"): its command takes effect
+/// only once computed, and the previous one holds until then.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ComputeCharge {
+    /// Not charged: a command takes effect at the instant it was measured for (the paper's
+    /// simulations, and the default).
+    #[default]
+    None,
+    /// A fixed charge per step [s] (reproducible runs).
+    Fixed(f64),
+    /// The measured wall time of each step (what a robot would see on this machine).
+    Measured,
 }
 
 /// Closed-loop settings. Defaults: the paper's nominal run (SPEC §9) without its length.
@@ -53,6 +68,8 @@ pub struct SimSettings {
     /// What the controller is given to measure (SPEC §13; default `ideal`: the plant's
     /// measurement at every control instant).
     pub sensing: SensingSettings,
+    /// How compute time is charged (default: not at all).
+    pub compute: ComputeCharge,
 }
 
 impl Default for SimSettings {
@@ -66,6 +83,7 @@ impl Default for SimSettings {
             robot: RobotSettings::default(),
             pusher_start_gap: 0.0,
             sensing: SensingSettings::ideal(),
+            compute: ComputeCharge::None,
         }
     }
 }
@@ -104,6 +122,15 @@ impl SimSettings {
         }
         self.robot_settings().validate()?;
         self.sensing.validate(self.rate)?;
+        if let ComputeCharge::Fixed(c) = self.compute {
+            if !(c.is_finite() && (0.0..=1.0).contains(&c)) {
+                return Err(SettingsError::Invalid {
+                    name: "sim.compute.fixed",
+                    value: c,
+                    reason: "must be in [0, 1] s",
+                });
+            }
+        }
         self.plant.validate()
     }
 
@@ -168,6 +195,10 @@ pub struct Trace {
     /// Integral action state `z` of the offset-free MPC after the step (2 per row, nominal
     /// body frame, lateral mirrored on clockwise stretches; zero when off).
     pub integral: Vec<f64>,
+    /// Deadline per row: 0 the command was ready within its period, 1 the step overran
+    /// its period (a deadline miss: the previous command held until it was ready), 2 the
+    /// controller was still busy with an earlier step and did not run.
+    pub deadline: Vec<u8>,
     /// Index of the first row at or after each push.
     pub push_rows: Vec<usize>,
 }
@@ -197,6 +228,7 @@ impl Trace {
             limited: Vec::with_capacity(n),
             disturbance: Vec::with_capacity(4 * n),
             integral: Vec::with_capacity(2 * n),
+            deadline: Vec::with_capacity(n),
             push_rows: Vec::with_capacity(pushes),
         }
     }
@@ -324,6 +356,13 @@ pub struct Sim {
     next_push: usize,
     pushes: Vec<Push>,
     camera: Camera,
+    /// The command the plant is holding, and the next one with the time it is ready.
+    applied: Vector3<f64>,
+    pending: Option<(f64, Vector3<f64>)>,
+    /// The controller is computing until then (compute charge).
+    busy_until: f64,
+    last_out: Option<RobotOutput>,
+    deadline_misses: u64,
 }
 
 impl Sim {
@@ -379,7 +418,23 @@ impl Sim {
         pushes.sort_by(|a, b| a.time.total_cmp(&b.time));
         let trace = Trace::with_capacity(settings.steps(), model.nu(), pushes.len());
         let camera = Camera::new(settings.sensing, settings.rate)?;
-        Ok(Self { robot, plant, track, model, settings, trace, step: 0, next_push: 0, pushes, camera })
+        Ok(Self {
+            robot,
+            plant,
+            track,
+            model,
+            settings,
+            trace,
+            step: 0,
+            next_push: 0,
+            pushes,
+            camera,
+            applied: Vector3::zeros(),
+            pending: None,
+            busy_until: f64::NEG_INFINITY,
+            last_out: None,
+            deadline_misses: 0,
+        })
     }
 
     /// Whether the run is complete.
@@ -442,19 +497,36 @@ impl Sim {
             let (slider_true, pusher_true) = (self.plant.slider_pose(), self.plant.pusher_pose());
             let p_true = contact_estimate(&self.model, tip, &slider_true, &pusher_true).p;
             let x_true = State::new(slider_true[0], slider_true[1], slider_true[2], p_true);
-            let frame = if self.settings.sensing.is_ideal() {
-                let (slider, pusher) = self.plant.measure()?;
-                Some(Frame { time: t, slider, pusher })
-            } else {
-                self.take_frames(t + 1e-9)?;
-                self.camera.deliver(t)
+            let busy = self.busy_until > t + 1e-9;
+            let (out, deadline) = match (busy, self.last_out) {
+                (true, Some(last)) => (RobotOutput { compute_time: 0.0, ..last }, 2u8),
+                _ => {
+                    let frame = if self.settings.sensing.is_ideal() {
+                        let (slider, pusher) = self.plant.measure()?;
+                        Some(Frame { time: t, slider, pusher })
+                    } else {
+                        self.take_frames(t + 1e-9)?;
+                        self.camera.deliver(t)
+                    };
+                    let out = self.robot.step_frame(t, frame.as_ref());
+                    let charge = match self.settings.compute {
+                        ComputeCharge::None => 0.0,
+                        ComputeCharge::Fixed(c) => c,
+                        ComputeCharge::Measured => out.compute_time,
+                    };
+                    self.busy_until = t + charge;
+                    self.pending = Some((t + charge, out.command));
+                    self.last_out = Some(out);
+                    let missed = charge > period + 1e-9;
+                    self.deadline_misses += u64::from(missed);
+                    (out, u8::from(missed))
+                }
             };
-            let out = self.robot.step_frame(t, frame.as_ref());
             let (slider_meas, frame_time) = match self.robot.last_frame() {
                 Some(f) => (f.slider, f.time),
                 None => (Vector3::from_element(f64::NAN), f64::NAN),
             };
-            let contact = self.hold(&out.command, t, period)?;
+            let contact = self.hold(t, period)?;
             let (xs, _) = nominal(&self.model, &self.track, t);
             let x_meas = match out.estimate {
                 Some(e) => State::new(slider_meas[0], slider_meas[1], slider_meas[2], e.p),
@@ -465,6 +537,7 @@ impl Sim {
             tr.x.extend_from_slice(x_true.as_slice());
             tr.x_meas.extend_from_slice(x_meas.as_slice());
             tr.frame_time.push(frame_time);
+            tr.deadline.push(deadline);
             tr.x_star.extend_from_slice(xs.as_slice());
             tr.command.extend_from_slice(out.command.as_slice());
             tr.pusher.extend_from_slice(self.plant.pusher_pose().as_slice());
@@ -527,25 +600,44 @@ impl Sim {
         }
     }
 
-    /// Holds `cmd` from `t` for `period`, stopping at camera frames to take them; returns
-    /// the plant's contact code at the end.
-    fn hold(&mut self, cmd: &Vector3<f64>, t: f64, period: f64) -> Result<i8, Error> {
-        if self.settings.sensing.is_ideal() {
-            return self.plant.step(cmd, period);
-        }
+    /// Runs the plant from `t` for `period`: it holds the applied command and switches to
+    /// the pending one when that is ready (compute charge), stopping at camera frames to take
+    /// them; returns the plant's contact code at the end.
+    fn hold(&mut self, t: f64, period: f64) -> Result<i8, Error> {
+        let ideal = self.settings.sensing.is_ideal();
         let end = t + period;
         let mut tau = t;
         let mut contact = -1;
         loop {
-            self.take_frames(tau + 1e-9)?;
+            if let Some((ready, cmd)) = self.pending {
+                if self.grid(ready) <= tau + 1e-9 {
+                    self.applied = cmd;
+                    self.pending = None;
+                }
+            }
+            if !ideal {
+                self.take_frames(tau + 1e-9)?;
+            }
             if end - tau <= 1e-9 {
                 break;
             }
-            let next = self.grid(self.camera.next_sample()).min(end);
-            contact = self.plant.step(cmd, next - tau)?;
+            let mut next = end;
+            if !ideal {
+                next = next.min(self.grid(self.camera.next_sample()));
+            }
+            if let Some((ready, _)) = self.pending {
+                next = next.min(self.grid(ready));
+            }
+            let cmd = self.applied;
+            contact = self.plant.step(&cmd, next - tau)?;
             tau = next;
         }
         Ok(contact)
+    }
+
+    /// Control steps that overran their period so far (compute charge).
+    pub fn deadline_misses(&self) -> u64 {
+        self.deadline_misses
     }
 
     /// Frames the camera took, lost and delivered so far.

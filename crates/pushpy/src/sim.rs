@@ -10,7 +10,8 @@ use pushcore::mpc::{Mpc, MpcSettings};
 use pushcore::nalgebra::Vector3;
 use pushcore::plant::PlantSettings;
 use pushcore::robot::{Robot, RobotOutput, RobotSettings, LIMIT_ACCEL, LIMIT_SPEED, LIMIT_TURN};
-use pushcore::sim::{Controller, ControllerKind, PlantBackend, Push, Sim, SimSettings, Trace};
+use pushcore::sensing::SensingSettings;
+use pushcore::sim::{ComputeCharge, Controller, ControllerKind, PlantBackend, Push, Sim, SimSettings, Trace};
 use pushcore::{Model, Track};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -125,6 +126,35 @@ impl PlantBackend for PyPlantBackend {
     }
 }
 
+/// The compute charge: `None` or `"none"` (not charged), `"measured"`, or a fixed charge in
+/// seconds.
+fn compute_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<ComputeCharge> {
+    let Some(obj) = obj else { return Ok(ComputeCharge::None) };
+    if let Ok(name) = obj.extract::<String>() {
+        return match name.as_str() {
+            "none" => Ok(ComputeCharge::None),
+            "measured" => Ok(ComputeCharge::Measured),
+            _ => Err(settings_err(format!("compute_charge must be 'none', 'measured' or seconds, got {name:?}"))),
+        };
+    }
+    match obj.extract::<f64>() {
+        Ok(c) if c.is_finite() && (0.0..=1.0).contains(&c) => Ok(ComputeCharge::Fixed(c)),
+        _ => Err(settings_err("compute_charge must be 'none', 'measured' or a number of seconds in [0, 1]")),
+    }
+}
+
+/// SPEC §13's sensing model: a case name (`"ideal"`, `"realistic"`, `"noisy"`) or a dict of
+/// `SensingSettings` fields (`"case"` picks the case the others override).
+fn sensing_arg(obj: Option<&Bound<'_, PyAny>>, rate: f64) -> PyResult<SensingSettings> {
+    let Some(obj) = obj else { return Ok(SensingSettings::ideal()) };
+    if let Ok(name) = obj.extract::<String>() {
+        return SensingSettings::named(&name).map_err(|e| settings_err(e.to_string()));
+    }
+    let dict = obj.cast::<PyDict>().map_err(|_| settings_err("sensing must be a case name or a dict of settings"))?;
+    let value = crate::convert::to_json(dict.as_any())?;
+    SensingSettings::from_json(&value.to_string(), rate).map_err(|e| settings_err(e.to_string()))
+}
+
 fn arr2<'py, T: numpy::Element + Copy>(py: Python<'py>, v: &[T], cols: usize) -> PyResult<Bound<'py, PyAny>> {
     let rows = v.len().checked_div(cols).unwrap_or(0);
     Ok(PyArray1::from_slice(py, v).reshape([rows, cols])?.into_any())
@@ -137,6 +167,7 @@ pub fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDic
     d.set_item("x", arr2(py, &tr.x, 4)?)?;
     d.set_item("x_meas", arr2(py, &tr.x_meas, 4)?)?;
     d.set_item("frame_time", PyArray1::from_slice(py, &tr.frame_time))?;
+    d.set_item("deadline", PyArray1::from_slice(py, &tr.deadline))?;
     d.set_item("x_star", arr2(py, &tr.x_star, 4)?)?;
     d.set_item("u0", arr2(py, &tr.u0, tr.nu)?)?;
     d.set_item("command", arr2(py, &tr.command, 3)?)?;
@@ -212,7 +243,7 @@ impl PySim {
     #[pyo3(signature = (controller = "fom", pusher = None, track = None, model_path = None, duration = 10.0, rate = 250.0,
                         start_offset = None, pushes = None, plant = None, pose_noise_std = None, latency = 0.0, seed = 0,
                         mpc_settings = None, robot_settings = None, pusher_start_gap = 0.0, engine = None,
-                        allow_model_mismatch = false))]
+                        allow_model_mismatch = false, sensing = None, compute_charge = None))]
     fn new(
         py: Python<'_>,
         controller: &str,
@@ -232,9 +263,12 @@ impl PySim {
         pusher_start_gap: f64,
         engine: Option<Bound<'_, PyAny>>,
         allow_model_mismatch: bool,
+        sensing: Option<&Bound<'_, PyAny>>,
+        compute_charge: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
         let model = crate::model::model_or_point(pusher)?;
+        let sensing = sensing_arg(sensing, rate)?;
         let plant_model = match plant {
             Some(p) => model_arg(p)?,
             None => model,
@@ -268,6 +302,8 @@ impl PySim {
         s.plant = ps;
         s.robot = crate::convert::settings_from_kwargs(robot_settings)?;
         s.pusher_start_gap = pusher_start_gap;
+        s.sensing = sensing;
+        s.compute = compute_arg(compute_charge)?;
         let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
         let (ctrl, mismatch) =
             make_controller(py, kind, model, &track, model_path.as_deref(), settings, allow_model_mismatch)?;
