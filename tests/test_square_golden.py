@@ -15,7 +15,7 @@ FIXTURE = json.loads((Path(__file__).parent / "fixtures" / "square_golden.json")
 @pytest.mark.parametrize("name", sorted(FIXTURE))
 def test_square_runs_are_bit_for_bit(name: str) -> None:
     got = make_golden.digest(make_golden.cases()[name])
-    diff = {k: (FIXTURE[name].get(k), v) for k, v in got.items() if FIXTURE[name].get(k) != v}
     assert set(FIXTURE[name]) <= set(got), "trace columns went missing"
-    got = {k: v for k, v in got.items() if k in FIXTURE[name]}
+    # Columns added since the fixture was made are not compared; every one it holds is.
+    diff = {k: (want, got[k]) for k, want in FIXTURE[name].items() if got[k] != want}
     assert not diff, f"{name}: columns differ from the fixture: {sorted(diff)}"
