@@ -12,6 +12,7 @@
 
 pub mod classifier;
 pub mod error;
+pub mod estimator;
 pub mod geometry;
 pub mod hybrid;
 pub mod log;
