@@ -10,6 +10,31 @@ use pushcore::estimator::{
 use pushcore::model::wrap_angle;
 use pushcore::nalgebra::Vector3;
 use pushcore::{resolve_velocity, Model, PusherKind, State};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Counts allocations made on this thread while `ON` is set (the harness's other threads
+/// allocate at will).
+struct Counting;
+thread_local! {
+    static ON: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+static COUNT: AtomicUsize = AtomicUsize::new(0);
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if ON.try_with(|c| c.get()).unwrap_or(false) {
+            COUNT.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(p, l) }
+    }
+}
+#[global_allocator]
+static GLOBAL: Counting = Counting;
 
 /// Deterministic standard normals.
 struct Rng(u64);
@@ -157,6 +182,38 @@ fn disturbance_converges_noiseless_and_under_noise() {
         let c = noisy.est.counters();
         assert_eq!(c.resets, 1, "{c:?}");
         assert!(c.rejected * 100 <= c.frames, "{c:?}");
+    }
+}
+
+/// Time for `d_ω` to reach 63 % of a step in the true disturbance applied after 10 s at
+/// `d = 0` (the filter in its steady state).
+fn step_response(kind: PusherKind, noise: [f64; 3]) -> f64 {
+    let model = Model::paper(kind);
+    let mut truth = Truth { model, x: State::new(0.0, 0.0, 0.2, 0.004), d: [0.0; 4] };
+    let mut est = Estimator::new(model, EstimatorSettings::default_for(kind)).unwrap();
+    let mut rng = Rng(11);
+    for k in 0..(20.0 / PERIOD) as usize {
+        let t = k as f64 * PERIOD;
+        if k == (10.0 / PERIOD) as usize {
+            truth.d = TRUE_D;
+        }
+        est.update(&truth.frame(t, noise, &mut rng), true);
+        if t > 10.0 && est.estimate(t).unwrap().disturbance[2] >= 0.63 * TRUE_D[2] {
+            return t - 10.0;
+        }
+        let v = truth.command([0.05, 0.0]);
+        est.record_command(t, &v, true);
+        truth.advance(&v, PERIOD);
+    }
+    f64::INFINITY
+}
+
+#[test]
+fn steady_state_time_constant_follows_the_setting() {
+    for (kind, tau) in [(PusherKind::Point, 1.0), (PusherKind::Line, 0.3)] {
+        let t63 = step_response(kind, [0.0; 3]);
+        println!("{kind:?}: 63 % of a step in d after {t63:.3} s (time_constant {tau} s)");
+        assert!(t63 > 0.5 * tau && t63 < 1.5 * tau, "{kind:?}: {t63}");
     }
 }
 
@@ -348,4 +405,34 @@ fn settings_are_validated_and_unknown_keys_rejected() {
     let mut est = Estimator::new(Model::paper(PusherKind::Point), EstimatorSettings::default()).unwrap();
     assert!(est.set_settings(EstimatorSettings { rate: 0.0, ..Default::default() }).is_err());
     assert_eq!(est.settings().rate, 250.0);
+}
+
+#[test]
+fn no_allocation_after_construction() {
+    let model = Model::paper(PusherKind::Line);
+    let mut truth = Truth { model, x: State::new(0.0, 0.0, 0.2, 0.004), d: TRUE_D };
+    let mut est = Estimator::new(model, EstimatorSettings::default_for(PusherKind::Line)).unwrap();
+    let mut rng = Rng(3);
+    let frames: Vec<Frame> = (0..300).map(|k| truth.frame(k as f64 * PERIOD, [5e-4, 0.01, 2e-4], &mut rng)).collect();
+    let v = truth.command([0.05, 0.0]);
+    ON.with(|c| c.set(true));
+    let before = COUNT.load(Ordering::Relaxed);
+    for (k, f) in frames.iter().enumerate() {
+        est.record_command(f.t, &v, true);
+        // 10 ms late, a frame every other period, every kind of bad frame now and then.
+        if k % 2 == 0 {
+            est.update(&frames[k.saturating_sub(3)], true);
+        }
+        if k % 50 == 0 {
+            est.update(&Frame { t: f64::NAN, ..*f }, true);
+            est.update(f, k % 100 == 0);
+            est.reset();
+        }
+        let _ = est.estimate(f.t);
+        let _ = est.snapshot();
+    }
+    let n = COUNT.load(Ordering::Relaxed) - before;
+    ON.with(|c| c.set(false));
+    assert_eq!(n, 0, "{n} allocations");
+    assert!(est.counters().updated > 50);
 }
