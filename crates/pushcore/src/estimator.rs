@@ -81,8 +81,9 @@
 //! effect at `t_f` are dropped as frames are used. When the ring is full the oldest entry is
 //! overwritten (counted): if the command in effect at `t_f` is lost, the history is
 //! incomplete, the next frame re-initialises the filter ([`ResetReason::History`]), and an
-//! estimate made meanwhile predicts from the oldest retained command (the slider still
-//! before it) and says so (`Estimate::history_complete`). 128 entries hold 0.5 s at 250 Hz.
+//! estimate made meanwhile takes the pusher as still (in contact) until the oldest retained
+//! command and says so (`Estimate::history_complete`). 128 entries hold 0.5 s at 250 Hz,
+//! far more than a camera's latency; only a frame gap that long loses history.
 //!
 //! # Resets and gating
 //!
@@ -746,7 +747,7 @@ impl Estimator {
         if nu[0].hypot(nu[1]) > self.settings.reset_jump {
             return self.reinit(frame, FrameStatus::Reset(ResetReason::Jump));
         }
-        if !(self.nis <= self.settings.gate) {
+        if self.nis.is_nan() || self.nis > self.settings.gate {
             self.rejections += 1;
             if self.rejections > self.settings.max_rejections {
                 return self.reinit(frame, FrameStatus::Reset(ResetReason::Outliers));
@@ -912,7 +913,7 @@ impl Estimator {
         let mut tau = t0;
         while tau < t1 - TIME_EPS {
             let (cmd, t_next) = self.ring.at(tau);
-            let end = if t_next < t1 { t_next } else { t1 };
+            let end = t_next.min(t1);
             let len = end - tau;
             let n = ((len / hmax - 1e-9).ceil()).max(1.0) as usize;
             let h = len / n as f64;
