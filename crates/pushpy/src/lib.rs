@@ -3,6 +3,7 @@
 
 mod convert;
 mod error;
+mod estimator;
 mod model;
 mod mpc;
 mod plant;
@@ -25,6 +26,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<mpc::PyLearnedMpc>()?;
     m.add_class::<sim::PySim>()?;
     m.add_class::<sim::PyRobot>()?;
+    m.add_class::<estimator::PyEstimator>()?;
     m.add_function(wrap_pyfunction!(sim::write_mcap, m)?)?;
     m.add_function(wrap_pyfunction!(plant::resolve_velocity, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
