@@ -579,16 +579,7 @@ impl Estimator {
             self.q_free[NX + i] = 0.0;
         }
         let sd = s.initial_disturbance_std;
-        let p0 = [
-            s.sigma_slider_pos,
-            s.sigma_slider_pos,
-            s.sigma_slider_angle,
-            sigma_c,
-            sd[0],
-            sd[1],
-            sd[2],
-            sd[3],
-        ];
+        let p0 = [s.sigma_slider_pos, s.sigma_slider_pos, s.sigma_slider_angle, sigma_c, sd[0], sd[1], sd[2], sd[3]];
         self.p0 = ZMat::from_diagonal(&ZVec::from_fn(|i, _| p0[i] * p0[i]));
         let (a, b, c) = (s.sigma_slider_pos, s.sigma_slider_angle, s.sigma_pusher_pos);
         self.r_diag = YVec::new(a * a, a * a, b * b, c * c, c * c);

@@ -162,7 +162,10 @@ fn disturbance_converges_noiseless_and_under_noise() {
         let noisy = run(kind, s, [1e-3, 0.022, 2e-4], 0, 20.0);
         println!(
             "{kind:?}: noiseless d = {:?} (t63 {:.2} s), 1 mm d = {:?}, counters {:?}",
-            clean.d_mean, clean.t63, noisy.d_mean, noisy.est.counters()
+            clean.d_mean,
+            clean.t63,
+            noisy.d_mean,
+            noisy.est.counters()
         );
         // The identifiable combination: d_ω and the kinematically tied d_x, d_y + d_p.
         assert!((clean.d_mean[2] - TRUE_D[2]).abs() < 0.05 * TRUE_D[2].abs(), "{:?}", clean.d_mean);

@@ -105,11 +105,7 @@ impl PyEstimator {
 
     /// `(state [x, y, θ, p], d [d_x, d_y, d_ω, d_p])` at `t`, or `None` before the first
     /// frame.
-    fn estimate<'py>(
-        &self,
-        py: Python<'py>,
-        t: f64,
-    ) -> Option<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    fn estimate<'py>(&self, py: Python<'py>, t: f64) -> Option<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
         self.inner
             .estimate(t)
             .map(|e| (PyArray1::from_slice(py, e.state.as_slice()), PyArray1::from_slice(py, &e.disturbance)))
