@@ -413,7 +413,7 @@ fn settings_are_validated_and_unknown_keys_rejected() {
 #[test]
 fn no_allocation_after_construction() {
     let model = Model::paper(PusherKind::Line);
-    let mut truth = Truth { model, x: State::new(0.0, 0.0, 0.2, 0.004), d: TRUE_D };
+    let truth = Truth { model, x: State::new(0.0, 0.0, 0.2, 0.004), d: TRUE_D };
     let mut est = Estimator::new(model, EstimatorSettings::default_for(PusherKind::Line)).unwrap();
     let mut rng = Rng(3);
     let frames: Vec<Frame> = (0..300).map(|k| truth.frame(k as f64 * PERIOD, [5e-4, 0.01, 2e-4], &mut rng)).collect();
