@@ -19,6 +19,7 @@
 pub mod classifier;
 pub mod controller;
 pub mod error;
+pub mod estimator;
 pub mod geometry;
 pub mod hybrid;
 pub mod log;
