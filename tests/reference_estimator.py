@@ -118,7 +118,9 @@ class ReferenceEstimator:
         dq = float(np.hypot(*(dr - s.tip_radius * dn)))
         sigma_c = math.hypot(s.sigma_slider_pos, s.sigma_pusher_pos) / dq
         w2 = (OMEGA_TAU / s.time_constant) ** 2
-        qd = [sig * w2 / math.sqrt(s.rate) for sig in (s.sigma_slider_pos, s.sigma_slider_pos, s.sigma_slider_angle, sigma_c)]
+        qd = [
+            sig * w2 / math.sqrt(s.rate) for sig in (s.sigma_slider_pos, s.sigma_slider_pos, s.sigma_slider_angle, sigma_c)
+        ]
         base = [s.position_noise**2, s.position_noise**2, s.angle_noise**2, s.position_noise**2]
         self.q_contact = np.array(base + [q * q for q in qd])
         self.q_free = np.array(base + [0.0] * 4)

@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 
 def _openloop(args: argparse.Namespace) -> int:
@@ -88,6 +89,8 @@ def _laps(args: argparse.Namespace) -> int:
 
     keys = laps.SCENARIO_KEYS
     overrides = {k: getattr(args, k) for k in keys if hasattr(args, k)}
+    base = laps.load_scenario(args.scenario_file).get("sensing") if args.scenario_file else None
+    overrides["sensing"] = _sensing_arg(args, base)
     cfg = laps.config_from(overrides, args.scenario_file)
     cfg.mcap = not args.no_mcap
     cfg.progress = not args.quiet
@@ -111,7 +114,10 @@ def _compare(args: argparse.Namespace) -> int:
     doc, paths = laps.compare(args.pusher, args.scenario, laps=args.laps, out=args.out, model=args.model,
                               miqp_rate=args.miqp_rate, rate=args.rate, progress=not args.quiet, mpc=args.mpc,
                               plant=args.plant or "builtin", mujoco=args.mujoco, robot=args.robot,
-                              slider=args.slider, allow_model_mismatch=bool(args.allow_model_mismatch))  # fmt: skip
+                              slider=args.slider, allow_model_mismatch=bool(args.allow_model_mismatch),
+                              sensing=_sensing_arg(args),
+                              compute_charge=args.compute_charge if args.compute_charge is not None else "measured",
+                              estimator=args.estimator)  # fmt: skip
     print(laps.compare_table(doc))
     print(f"wrote {paths['md']} and {paths['json']}")
     return 0
@@ -123,7 +129,8 @@ def _sweep(args: argparse.Namespace) -> int:
     doc, paths = laps.sweep(args.pusher, args.controller, laps=args.laps, rate=args.rate, model=args.model,
                             out=args.out, progress=not args.quiet, mpc=args.mpc, plant=args.plant or "builtin",
                             mujoco=args.mujoco, robot=args.robot, slider=args.slider,
-                            allow_model_mismatch=bool(args.allow_model_mismatch))  # fmt: skip
+                            allow_model_mismatch=bool(args.allow_model_mismatch), sensing=_sensing_arg(args),
+                            compute_charge=args.compute_charge, estimator=args.estimator)  # fmt: skip
     print(laps.sweep_table(doc))
     print(f"wrote {paths['md']} and {paths['json']}")
     return 0 if all(row["tracking"] for row in doc["rows"]) else 1
@@ -199,12 +206,65 @@ def _batch_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     _mismatch_flag(p)
     _plant_flags(p)
+    _sensing_flags(p)
 
 
 def _mismatch_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--allow-model-mismatch", action="store_true", default=None,
                    help="run a learned model labelled with other MPC settings, slider or pusher (or recording none); "
                         "the run warns and its metrics list the mismatch")  # fmt: skip
+
+
+def _sensing_flags(p: argparse.ArgumentParser) -> None:
+    """SPEC §13's sensing model and the compute charge; the flags override the case's values."""
+    g = p.add_argument_group("sensing (SPEC §13) and compute")
+    g.add_argument("--sensing", default=None, metavar="CASE|JSON",
+                   help="ideal (default), realistic, noisy, or a JSON object of sensing settings")  # fmt: skip
+    g.add_argument("--camera-rate", type=float, default=None, help="camera frames per second (0: every control period)")
+    g.add_argument("--slider-noise", type=float, default=None, help="slider position noise std [m]")
+    g.add_argument("--slider-noise-theta", type=float, default=None, help="slider angle noise std [rad]")
+    g.add_argument("--pusher-noise", type=float, default=None, help="pusher position noise std [m]")
+    g.add_argument("--pusher-noise-theta", type=float, default=None, help="pusher angle noise std [rad]")
+    g.add_argument("--frame-latency", type=float, default=None, help="camera latency [s]")
+    g.add_argument("--drop-rate", type=float, default=None, help="share of frames lost, in [0, 1)")
+    g.add_argument("--estimator", type=_estimator_arg, default=None, metavar="on|off|JSON",
+                   help="the state estimator (an EKF on pose and disturbance) instead of the observer; "
+                        "JSON: its settings")  # fmt: skip
+    g.add_argument("--compute-charge", default=None, metavar="measured|SECONDS",
+                   help="a command takes effect only once computed: the measured time or a fixed charge")  # fmt: skip
+
+
+def _estimator_arg(text: str) -> Any:
+    if text in ("on", "off"):
+        return text == "on"
+    return _json_object(text)
+
+
+#: Sensing flags and the SensingSettings field each sets.
+_SENSING_FLAGS = {
+    "camera_rate": "camera_rate",
+    "slider_noise": "slider_position_std",
+    "slider_noise_theta": "slider_angle_std",
+    "pusher_noise": "pusher_position_std",
+    "pusher_noise_theta": "pusher_angle_std",
+    "frame_latency": "latency",
+    "drop_rate": "drop_rate",
+}
+
+
+def _sensing_arg(args: argparse.Namespace, base: Any = None) -> Any:
+    """The sensing of the command line: ``--sensing`` (a case or JSON) under the single flags."""
+    v = getattr(args, "sensing", None)
+    if v is None:
+        v = base
+    elif v.lstrip().startswith("{"):
+        v = _json_object(v)
+    flags = {field: getattr(args, f) for f, field in _SENSING_FLAGS.items() if getattr(args, f, None) is not None}
+    if not flags:
+        return v
+    d = {"case": v} if isinstance(v, str) else dict(v or {})
+    d.update(flags)
+    return d
 
 
 def _plant_flags(p: argparse.ArgumentParser) -> None:
@@ -250,7 +310,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "flags given on the command line win")  # fmt: skip
     lp.add_argument("--laps", type=float, default=None, help="laps of 37.7 s (default: 7; perturbed: 1)")
     lp.add_argument("--duration", type=float, default=None, help="simulated time [s] (overrides --laps)")
-    lp.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default: 250; miqp: 20)")
+    lp.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default: 250; miqp --search plain: 20)")
+    lp.add_argument("--search", choices=["realtime", "plain"], default=None,
+                    help="miqp: realtime (default: warm, the classifier's hint, a budget of one period) or plain "
+                         "(the paper's search, to the certificate, 20 Hz)")  # fmt: skip
     lp.add_argument("--plant-mu-p", type=float, default=None, help="plant's pusher friction (mismatch default: 0.2)")
     lp.add_argument("--plant-c", type=float, default=None, help="scale of the plant's c (mismatch default: 1.1)")
     lp.add_argument("--noise", type=float, default=None, help="pose noise std, position [m]")
@@ -263,6 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="MPC settings over SPEC §5 (inline JSON or a file), e.g. '{\"q\": [30, 30, 1, 3000]}'")  # fmt: skip
     _plant_flags(lp)
     _mismatch_flag(lp)
+    _sensing_flags(lp)
     lp.add_argument("--pusher-start-gap", type=float, default=None,
                     help="start with the pusher this far behind the face [m] (default: 0 builtin, 0.02 mujoco)")  # fmt: skip
     lp.add_argument("--video", default=None, metavar="PATH", help="MP4 of a MuJoCo run (offscreen, MUJOCO_GL=egl)")
@@ -277,7 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--scenario", choices=["nominal", "perturbed", "mismatch"], default="nominal")
     c.add_argument("--laps", type=float, default=None, help="default: the scenario's (7; perturbed: 1)")
     c.add_argument("--rate", type=float, default=250.0, help="rate of learned, fom and stick [Hz]")
-    c.add_argument("--miqp-rate", type=float, default=20.0, help="rate of the MIQP controller [Hz]")
+    c.add_argument("--miqp-rate", type=float, default=20.0, help="rate of the paper's plain MIQP (miqp-plain) [Hz]")
     c.add_argument("--out", default=None, help="output directory (default: out/compare-{pusher}-{scenario})")
     _batch_flags(c)
     c.set_defaults(func=_compare)

@@ -179,6 +179,12 @@ class MujocoPlant:
 
     name = "mujoco"
 
+    @property
+    def timestep(self) -> float:
+        """MuJoCo advances by whole steps of this length [s]; the runner puts the instants it
+        splits a control period at (camera frames, SPEC §13) on this grid."""
+        return self.settings.timestep
+
     def __init__(
         self, pusher: str, slider_pose: Sequence[float], pusher_pose: Sequence[float], *, slider: Slider | None = None,
         mu_p: float = 0.3, line_width: float = 0.03, settings: MujocoSettings | Mapping[str, Any] | None = None,

@@ -29,7 +29,8 @@ struct Args {
 }
 
 fn parse() -> Result<Args, String> {
-    let mut a = Args { pusher: PusherKind::Point, controller: ControllerKind::Learned, laps: 1.0, rate: 250.0, model: None };
+    let mut a =
+        Args { pusher: PusherKind::Point, controller: ControllerKind::Learned, laps: 1.0, rate: 250.0, model: None };
     let mut model_given = false;
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -63,7 +64,9 @@ fn number(flag: &str, v: &str) -> Result<f64, String> {
 
 /// The model shipped in the Python package (`python/pushpy/models/`).
 fn shipped_model(kind: PusherKind) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../python/pushpy/models").join(format!("{}.safetensors", kind.name()))
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../python/pushpy/models")
+        .join(format!("{}.safetensors", kind.name()))
 }
 
 fn controller(a: &Args) -> Result<Controller, String> {
@@ -125,17 +128,28 @@ fn main() -> ExitCode {
         }
     };
     let err = position_errors(&trace);
-    let last: Vec<f64> = (0..trace.len()).filter(|&k| trace.t[k] >= trace.t[trace.len() - 1] - lap).map(|k| err[k]).collect();
+    let last: Vec<f64> =
+        (0..trace.len()).filter(|&k| trace.t[k] >= trace.t[trace.len() - 1] - lap).map(|k| err[k]).collect();
     let mean = last.iter().sum::<f64>() / last.len() as f64;
     let max = last.iter().copied().fold(0.0, f64::max);
     let rms = (err.iter().map(|e| e * e).sum::<f64>() / err.len() as f64).sqrt();
     let mut ct: Vec<f64> = trace.compute_time.clone();
     let sticking = trace.contact.iter().filter(|&&c| c == 0).count() as f64 / trace.len() as f64;
     let stops = trace.fallback.iter().filter(|&&f| f == 2).count();
-    println!("{} pusher, {} controller, {} laps at {} Hz, built-in plant", a.pusher.name(), a.controller.name(), a.laps, a.rate);
+    println!(
+        "{} pusher, {} controller, {} laps at {} Hz, built-in plant",
+        a.pusher.name(),
+        a.controller.name(),
+        a.laps,
+        a.rate
+    );
     println!("  last-lap position error   mean {:.3} mm, max {:.3} mm", 1e3 * mean, 1e3 * max);
     println!("  whole-run RMS error       {:.3} mm", 1e3 * rms);
-    println!("  step compute time         p50 {:.3} ms, p99 {:.3} ms", 1e3 * percentile(&mut ct, 0.5), 1e3 * percentile(&mut ct, 0.99));
+    println!(
+        "  step compute time         p50 {:.3} ms, p99 {:.3} ms",
+        1e3 * percentile(&mut ct, 0.5),
+        1e3 * percentile(&mut ct, 0.99)
+    );
     println!("  sticking share            {:.1} %", 100.0 * sticking);
     println!("  safe stops                {stops}");
     ExitCode::SUCCESS

@@ -7,6 +7,7 @@
 
 use crate::classifier::Classifier;
 use crate::error::{InputError, SettingsError};
+use crate::estimator::{Estimator, EstimatorSettings};
 use crate::hybrid::HybridMpc;
 use crate::model::{Model, State, MAX_NU};
 use crate::mpc::{Fallback, Mpc, Schedule, SolveStatus, StepResult};
@@ -91,6 +92,12 @@ pub struct ControlOutput {
     pub qp_solves: u32,
     /// Wall time of the whole step (classifier or search included) [s].
     pub compute_time: f64,
+    /// The exact search's certificate: `Some(true)` when it proved its schedule optimal,
+    /// `Some(false)` when it stopped early (budget, node limit); `None` for other kinds.
+    pub certified: Option<bool>,
+    /// The search's proven relative gap `(J - J_lower) / |J|` (0 when certified, NaN for
+    /// other kinds).
+    pub gap: f64,
 }
 
 fn output(r: &StepResult, qp_solves: u32, compute_time: f64) -> ControlOutput {
@@ -104,6 +111,8 @@ fn output(r: &StepResult, qp_solves: u32, compute_time: f64) -> ControlOutput {
         iterations: r.iterations,
         qp_solves,
         compute_time,
+        certified: None,
+        gap: f64::NAN,
     }
 }
 
@@ -145,9 +154,18 @@ impl Controller {
     /// # Errors
     /// A non-finite state or time, or a pusher off the face.
     pub fn step(&mut self, t: f64, x: &State) -> Result<ControlOutput, InputError> {
+        self.step_sampled(t, t, x)
+    }
+
+    /// [`Controller::step`] from a measurement sampled at `t_sample <= t` (a late camera
+    /// frame): the state estimator, when set, predicts it forward to `t`.
+    ///
+    /// # Errors
+    /// As [`Controller::step`].
+    pub fn step_sampled(&mut self, t: f64, t_sample: f64, x: &State) -> Result<ControlOutput, InputError> {
         let start = Instant::now();
         if t.is_finite() && x.iter().all(|v| v.is_finite()) {
-            self.mpc().observe(t, x);
+            self.mpc().observe_sampled(t, t_sample, x);
         }
         let out = self.step_inner(t, x, start);
         if let Ok(o) = &out {
@@ -170,6 +188,24 @@ impl Controller {
     /// not the controller's own).
     pub fn forget_step(&mut self) {
         self.mpc().forget_step();
+    }
+
+    /// Sets (or removes) the state estimator of the controller's MPC ([`Mpc::set_estimator`]).
+    ///
+    /// # Errors
+    /// Invalid estimator settings.
+    pub fn set_estimator(&mut self, settings: Option<EstimatorSettings>) -> Result<(), SettingsError> {
+        self.mpc().set_estimator(settings)
+    }
+
+    /// The state estimator, when set.
+    pub fn estimator(&mut self) -> Option<&Estimator> {
+        self.mpc().estimator()
+    }
+
+    /// Records the command actually sent at `t` for the estimator ([`Mpc::record_sent`]).
+    pub fn record_sent(&mut self, t: f64, v: &Vector3<f64>, in_contact: bool) {
+        self.mpc().record_sent(t, v, in_contact);
     }
 
     /// Zeroes the offset-free MPC's disturbance estimate.
@@ -213,7 +249,17 @@ impl Controller {
             Controller::Miqp(h) => {
                 let (r, sol) = h.step(t, x)?;
                 let nodes = sol.search.nodes as u32 + r.qp_solves;
-                Ok(output(r, nodes, start.elapsed().as_secs_f64()))
+                let mut out = output(r, nodes, start.elapsed().as_secs_f64());
+                let s = &sol.search;
+                out.certified = Some(s.certified);
+                out.gap = if s.certified {
+                    0.0
+                } else if s.feasible && s.objective.is_finite() {
+                    ((s.objective - s.lower_bound) / s.objective.abs().max(1e-12)).max(0.0)
+                } else {
+                    f64::INFINITY
+                };
+                Ok(out)
             }
             Controller::Fom(mpc) => {
                 let r = mpc.step_family(t, x)?;

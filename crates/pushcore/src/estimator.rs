@@ -285,16 +285,7 @@ impl EstimatorSettings {
     }
 }
 
-/// A camera frame: sample time, slider pose, pusher pose (SPEC §13).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Frame {
-    /// Sample time `t_s` \[s\].
-    pub t: f64,
-    /// Slider pose `(x, y, θ)` \[m, m, rad\].
-    pub slider: Vector3<f64>,
-    /// Pusher reference point and bar angle `(x, y, θ_p)` \[m, m, rad\] (`θ_p` unused).
-    pub pusher: Vector3<f64>,
-}
+pub use crate::sensing::Frame;
 
 /// Why the filter was re-initialised.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -679,27 +670,27 @@ impl Estimator {
     }
 
     fn update_inner(&mut self, frame: &Frame, in_contact: bool) -> FrameStatus {
-        if !frame.t.is_finite() || frame.slider.iter().chain(frame.pusher.iter()).any(|v| !v.is_finite()) {
+        if !frame.time.is_finite() || frame.slider.iter().chain(frame.pusher.iter()).any(|v| !v.is_finite()) {
             return FrameStatus::NonFinite;
         }
         if !self.settings.enabled {
             if let Some((tp, _)) = self.passthrough {
-                if (frame.t - tp).abs() <= TIME_EPS {
+                if (frame.time - tp).abs() <= TIME_EPS {
                     return FrameStatus::Duplicate;
                 }
-                if frame.t < tp {
+                if frame.time < tp {
                     return FrameStatus::OutOfOrder;
                 }
             }
-            self.passthrough = Some((frame.t, self.measured_state(frame)));
-            self.t = frame.t;
+            self.passthrough = Some((frame.time, self.measured_state(frame)));
+            self.t = frame.time;
             return FrameStatus::Passthrough;
         }
         if self.t.is_finite() {
-            if (frame.t - self.t).abs() <= TIME_EPS {
+            if (frame.time - self.t).abs() <= TIME_EPS {
                 return FrameStatus::Duplicate;
             }
-            if frame.t < self.t {
+            if frame.time < self.t {
                 return FrameStatus::OutOfOrder;
             }
         }
@@ -718,10 +709,10 @@ impl Estimator {
             return self.reinit(frame, FrameStatus::Reset(ResetReason::History));
         }
         let (mut z, mut p) = (self.z, self.p);
-        self.predict(&mut z, Some(&mut p), self.t, frame.t);
+        self.predict(&mut z, Some(&mut p), self.t, frame.time);
         self.z = z;
         self.p = p;
-        self.t = frame.t;
+        self.t = frame.time;
         self.ring.prune(self.t);
         let y = YVec::new(frame.slider[0], frame.slider[1], frame.slider[2], frame.pusher[0], frame.pusher[1]);
         let (hz, hm) = self.measure_model(&self.z);
@@ -825,7 +816,7 @@ impl Estimator {
             self.z[i] = x[i];
         }
         self.p = self.p0;
-        self.t = frame.t;
+        self.t = frame.time;
         self.initialized = true;
         self.pending_reset = false;
         self.rejections = 0;

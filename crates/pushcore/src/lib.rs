@@ -9,7 +9,7 @@
 //!
 //! Each module uses only its own layer and the ones below it (bottom to top):
 //!
-//! error -> geometry -> model -> trajectory -> plant -> sensing -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
+//! error -> geometry -> model -> trajectory -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
 //!
 //! `tests/architecture.rs` reads every `crate::` path and fails on one that runs back up;
 //! `docs/architecture.md` says what each layer may know. The equations live in each

@@ -110,7 +110,6 @@ pub const KNOWN_METADATA: [&str; 13] = [
     "pusher_params",
 ];
 
-
 /// What the caller requires of a weights file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Expect<'a> {

@@ -54,11 +54,11 @@
 //! controller error (which a finite, clamped state should never give) is a safe stop
 //! (ramped the same way). Nothing here allocates after construction.
 
+use crate::controller::{ControlOutput, Controller};
 use crate::error::{Error, SettingsError};
 use crate::geometry::Shape;
 use crate::model::{wrap_angle, Model, PusherKind, State};
 use crate::sensing::Frame;
-use crate::controller::{ControlOutput, Controller};
 use crate::trajectory::{nominal, Track};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -300,6 +300,7 @@ pub struct Robot {
     out_count: u32,
     bad_count: u32,
     last_frame: Option<Frame>,
+    step_time: f64,
 }
 
 impl Robot {
@@ -321,6 +322,7 @@ impl Robot {
             out_count: 0,
             bad_count: 0,
             last_frame: None,
+            step_time: f64::NAN,
         })
     }
 
@@ -390,7 +392,7 @@ impl Robot {
             self.last_frame = Some(*f);
         }
         match self.last_frame {
-            Some(f) => self.step(t, &f.slider, &f.pusher),
+            Some(f) => self.step_at(t, f.time, &f.slider, &f.pusher),
             None => {
                 let nan = Vector3::from_element(f64::NAN);
                 self.step(t, &nan, &nan)
@@ -405,7 +407,14 @@ impl Robot {
 
     /// One step from measured poses (module docs). Never fails.
     pub fn step(&mut self, t: f64, slider: &Vector3<f64>, pusher: &Vector3<f64>) -> RobotOutput {
+        self.step_at(t, t, slider, pusher)
+    }
+
+    /// [`Robot::step`] from poses sampled at `t_sample <= t` (the controller's estimator, when
+    /// set, predicts them forward to `t`). Never fails.
+    pub fn step_at(&mut self, t: f64, t_sample: f64, slider: &Vector3<f64>, pusher: &Vector3<f64>) -> RobotOutput {
         let start = std::time::Instant::now();
+        self.step_time = t;
         let finite = t.is_finite() && slider.iter().chain(pusher.iter()).all(|v| v.is_finite());
         if !finite {
             self.bad_count = self.bad_count.saturating_add(1);
@@ -449,7 +458,8 @@ impl Robot {
                 None
             };
             self.controller.set_command_limit(limit);
-            match self.controller.step(t, &x) {
+            let t_sample = if t_sample.is_finite() && t_sample <= t { t_sample } else { t };
+            match self.controller.step_sampled(t, t_sample, &x) {
                 Ok(out) => {
                     let mut cmd = out.command;
                     if self.model.kind() == PusherKind::Line {
@@ -596,6 +606,10 @@ impl Robot {
             self.controller.forget_step();
         }
         self.last_command = command;
+        if self.step_time.is_finite() {
+            // What the estimator predicts with: the command sent, not the MPC's.
+            self.controller.record_sent(self.step_time, &command, phase == Phase::Contact);
+        }
         RobotOutput {
             command,
             raw_command: raw,

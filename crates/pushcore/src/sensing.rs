@@ -273,7 +273,8 @@ impl Camera {
             self.len -= 1;
         }
         let tail = (self.head + self.len) % MAX_IN_FLIGHT;
-        self.queue[tail] = InFlight { arrival: time + self.settings.latency, frame: Frame { time, slider: sl, pusher: pu } };
+        self.queue[tail] =
+            InFlight { arrival: time + self.settings.latency, frame: Frame { time, slider: sl, pusher: pu } };
         self.len += 1;
     }
 
@@ -314,7 +315,10 @@ mod tests {
         assert!(SensingSettings::from_json(r#"{"drop_rate": 1.0}"#, 250.0).is_err());
         assert!(SensingSettings::from_json(r#"{"latency": -1}"#, 250.0).is_err());
         assert_eq!(SensingSettings::noisy().slider_angle(), 0.022);
-        assert!((SensingSettings { slider_position_std: 0.9e-3, ..SensingSettings::ideal() }.slider_angle() - 0.02).abs() < 1e-12);
+        assert!(
+            (SensingSettings { slider_position_std: 0.9e-3, ..SensingSettings::ideal() }.slider_angle() - 0.02).abs()
+                < 1e-12
+        );
     }
 
     #[test]

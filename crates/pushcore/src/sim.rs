@@ -11,6 +11,7 @@
 //! whole run up front, so the loop itself does not allocate in this crate.
 
 use crate::error::{Error, InputError, SettingsError};
+use crate::estimator::EstimatorSettings;
 use crate::model::{Mode, Model, State, MAX_NU};
 use crate::mpc::{Fallback, SolveStatus, N_SEGMENTS};
 use crate::plant::{ContactMode, Plant, PlantSettings};
@@ -70,6 +71,9 @@ pub struct SimSettings {
     pub sensing: SensingSettings,
     /// How compute time is charged (default: not at all).
     pub compute: ComputeCharge,
+    /// The controller's state estimator (`crate::estimator`); `None` (the default): the
+    /// measured state goes to the MPC, with the offset-free observer.
+    pub estimator: Option<EstimatorSettings>,
 }
 
 impl Default for SimSettings {
@@ -84,6 +88,7 @@ impl Default for SimSettings {
             pusher_start_gap: 0.0,
             sensing: SensingSettings::ideal(),
             compute: ComputeCharge::None,
+            estimator: None,
         }
     }
 }
@@ -122,6 +127,9 @@ impl SimSettings {
         }
         self.robot_settings().validate()?;
         self.sensing.validate(self.rate)?;
+        if let Some(e) = &self.estimator {
+            e.validate()?;
+        }
         if let ComputeCharge::Fixed(c) = self.compute {
             if !(c.is_finite() && (0.0..=1.0).contains(&c)) {
                 return Err(SettingsError::Invalid {
@@ -195,6 +203,19 @@ pub struct Trace {
     /// Integral action state `z` of the offset-free MPC after the step (2 per row, nominal
     /// body frame, lateral mirrored on clockwise stretches; zero when off).
     pub integral: Vec<f64>,
+    /// The exact search's certificate per row: 1 proven optimal, 0 stopped early, 255 no
+    /// search (other kinds, approach).
+    pub certified: Vec<u8>,
+    /// The search's proven relative gap per row (0 when certified, NaN without a search).
+    pub search_gap: Vec<f64>,
+    /// The estimator's state `[x, y, θ, p]` at its newest frame's sample time (4 per row;
+    /// NaN without an estimator or before its first frame); the MPC plans from it
+    /// predicted to the row's time.
+    pub estimate: Vec<f64>,
+    /// Its covariance's diagonal `diag P` over `[x, y, θ, p, d]` (8 per row).
+    pub covariance: Vec<f64>,
+    /// Its last normalised innovation `νᵀ S⁻¹ ν` (NaN without one).
+    pub nis: Vec<f64>,
     /// Deadline per row: 0 the command was ready within its period, 1 the step overran
     /// its period (a deadline miss: the previous command held until it was ready), 2 the
     /// controller was still busy with an earlier step and did not run.
@@ -228,6 +249,11 @@ impl Trace {
             limited: Vec::with_capacity(n),
             disturbance: Vec::with_capacity(4 * n),
             integral: Vec::with_capacity(2 * n),
+            estimate: Vec::with_capacity(4 * n),
+            covariance: Vec::with_capacity(8 * n),
+            nis: Vec::with_capacity(n),
+            certified: Vec::with_capacity(n),
+            search_gap: Vec::with_capacity(n),
             deadline: Vec::with_capacity(n),
             push_rows: Vec::with_capacity(pushes),
         }
@@ -413,6 +439,7 @@ impl Sim {
         settings.validate()?;
         let mut controller = controller;
         let model = controller.model();
+        controller.set_estimator(settings.estimator)?;
         let robot = Robot::new(controller, settings.robot_settings())?;
         let mut pushes = settings.pushes.clone();
         pushes.sort_by(|a, b| a.time.total_cmp(&b.time));
@@ -559,6 +586,8 @@ impl Sim {
                     });
                     tr.iterations.push(c.iterations);
                     tr.qp_solves.push(c.qp_solves);
+                    tr.certified.push(c.certified.map_or(255, u8::from));
+                    tr.search_gap.push(c.gap);
                 }
                 None => {
                     tr.u0.extend_from_slice(&[0.0; MAX_NU][..nu]);
@@ -569,12 +598,28 @@ impl Sim {
                     tr.fallback.push(if out.phase == crate::robot::Phase::Stop { 2 } else { 0 });
                     tr.iterations.push(0);
                     tr.qp_solves.push(0);
+                    tr.certified.push(255);
+                    tr.search_gap.push(f64::NAN);
                 }
             }
             tr.compute_time.push(out.compute_time);
             tr.phase.push(out.phase.code());
             tr.limited.push(out.limited);
             tr.disturbance.extend_from_slice(&self.robot.controller().disturbance());
+            match self.robot.controller().estimator().map(|e| e.snapshot()) {
+                Some(snap) if snap.initialized => {
+                    tr.estimate.extend_from_slice(&snap.z.as_slice()[..4]);
+                    for i in 0..8 {
+                        tr.covariance.push(snap.covariance[(i, i)]);
+                    }
+                    tr.nis.push(snap.nis);
+                }
+                _ => {
+                    tr.estimate.extend_from_slice(&[f64::NAN; 4]);
+                    tr.covariance.extend_from_slice(&[f64::NAN; 8]);
+                    tr.nis.push(f64::NAN);
+                }
+            }
             tr.integral.extend_from_slice(&self.robot.controller().integral());
             self.step += 1;
         }
@@ -605,32 +650,32 @@ impl Sim {
     /// them; returns the plant's contact code at the end.
     fn hold(&mut self, t: f64, period: f64) -> Result<i8, Error> {
         let ideal = self.settings.sensing.is_ideal();
-        let end = t + period;
-        let mut tau = t;
+        // Offsets from `t`, so that a period held whole is stepped for exactly `period`.
+        let mut done = 0.0;
         let mut contact = -1;
         loop {
             if let Some((ready, cmd)) = self.pending {
-                if self.grid(ready) <= tau + 1e-9 {
+                if self.grid(ready) - t <= done + 1e-9 {
                     self.applied = cmd;
                     self.pending = None;
                 }
             }
             if !ideal {
-                self.take_frames(tau + 1e-9)?;
+                self.take_frames(t + done + 1e-9)?;
             }
-            if end - tau <= 1e-9 {
+            if period - done <= 1e-9 {
                 break;
             }
-            let mut next = end;
+            let mut next = period;
             if !ideal {
-                next = next.min(self.grid(self.camera.next_sample()));
+                next = next.min(self.grid(self.camera.next_sample()) - t);
             }
             if let Some((ready, _)) = self.pending {
-                next = next.min(self.grid(ready));
+                next = next.min(self.grid(ready) - t);
             }
             let cmd = self.applied;
-            contact = self.plant.step(&cmd, next - tau)?;
-            tau = next;
+            contact = self.plant.step(&cmd, next - done)?;
+            done = next;
         }
         Ok(contact)
     }

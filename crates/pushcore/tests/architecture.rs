@@ -10,13 +10,14 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 /// Bottom to top. Keep in step with `docs/architecture.md` and `src/lib.rs`.
-const LAYERS: [&str; 15] = [
+const LAYERS: [&str; 16] = [
     "error",      // error types every module may use; uses none of them
     "geometry",   // slider shapes, limit surface
     "model",      // point and line pusher: dynamics, Jacobians, pusher velocity
     "trajectory", // nominal trajectories
     "plant",      // the built-in velocity-driven quasi-static plant
     "sensing",    // camera frames: rate, noise, latency, loss (SPEC §13)
+    "estimator",  // offset-free EKF: frames and commands to state and disturbance
     "mpc",        // convex MPC: QP assembly and solve, schedules, offset-free observer
     "provenance", // which settings a model's labels were made with
     "mlp",        // weights file and allocation-free inference
@@ -224,7 +225,8 @@ fn the_checker_sees_a_back_edge() {
     // The parser itself: a group import, a qualified path and a root re-export are edges;
     // a comment is not.
     let re = root_reexports("pub use error::{Error, Result};");
-    let code = strip_comments("use crate::{sim::Trace, model::State};\n// crate::robot\nfn f() -> crate::Result<()> {}");
+    let code =
+        strip_comments("use crate::{sim::Trace, model::State};\n// crate::robot\nfn f() -> crate::Result<()> {}");
     let mut refs = crate_refs(&code, &re);
     refs.sort();
     assert_eq!(refs, vec!["error", "model", "sim"]);

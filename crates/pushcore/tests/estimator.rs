@@ -89,7 +89,7 @@ impl Truth {
     fn frame(&self, t: f64, noise: [f64; 3], rng: &mut Rng) -> Frame {
         let q = self.pusher();
         Frame {
-            t,
+            time: t,
             slider: Vector3::new(
                 self.x[0] + noise[0] * rng.normal(),
                 self.x[1] + noise[0] * rng.normal(),
@@ -239,7 +239,7 @@ fn latency_compensation_reduces_the_state_error() {
 fn frame(t: f64, x: [f64; 4]) -> Frame {
     let (s, c) = x[2].sin_cos();
     Frame {
-        t,
+        time: t,
         slider: Vector3::new(x[0], x[1], x[2]),
         pusher: Vector3::new(x[0] - 0.045 * c - s * x[3], x[1] - 0.045 * s + c * x[3], x[2]),
     }
@@ -263,7 +263,7 @@ fn bad_frames_each_have_a_documented_behaviour() {
     assert_eq!(est.update(&frame(0.002, [5e-3, 0.0, 0.0, 0.0]), true), FrameStatus::OutOfOrder);
     let nan = Frame { slider: Vector3::new(f64::NAN, 0.0, 0.0), ..frame(0.008, [0.0; 4]) };
     assert_eq!(est.update(&nan, true), FrameStatus::NonFinite);
-    assert_eq!(est.update(&Frame { t: f64::INFINITY, ..frame(0.0, [0.0; 4]) }, true), FrameStatus::NonFinite);
+    assert_eq!(est.update(&Frame { time: f64::INFINITY, ..frame(0.0, [0.0; 4]) }, true), FrameStatus::NonFinite);
     let after = est.snapshot();
     assert_eq!(before.z, after.z);
     assert_eq!(before.t, after.t);
@@ -368,7 +368,7 @@ fn disk_contact_coordinate_is_an_angle() {
     let q = [-rr * phi.cos(), rr * phi.sin()];
     let (sn, cs) = th.sin_cos();
     let f = Frame {
-        t: 0.0,
+        time: 0.0,
         slider: Vector3::new(0.1, 0.2, th),
         pusher: Vector3::new(0.1 + cs * q[0] - sn * q[1], 0.2 + sn * q[0] + cs * q[1], 0.0),
     };
@@ -421,17 +421,17 @@ fn no_allocation_after_construction() {
     ON.with(|c| c.set(true));
     let before = COUNT.load(Ordering::Relaxed);
     for (k, f) in frames.iter().enumerate() {
-        est.record_command(f.t, &v, true);
+        est.record_command(f.time, &v, true);
         // 10 ms late, a frame every other period, every kind of bad frame now and then.
         if k % 2 == 0 {
             est.update(&frames[k.saturating_sub(3)], true);
         }
         if k % 50 == 0 {
-            est.update(&Frame { t: f64::NAN, ..*f }, true);
+            est.update(&Frame { time: f64::NAN, ..*f }, true);
             est.update(f, k % 100 == 0);
             est.reset();
         }
-        let _ = est.estimate(f.t);
+        let _ = est.estimate(f.time);
         let _ = est.snapshot();
     }
     let n = COUNT.load(Ordering::Relaxed) - before;

@@ -99,7 +99,8 @@ impl PyEstimator {
         pusher_pose: &Bound<'_, PyAny>,
         in_contact: bool,
     ) -> PyResult<&'static str> {
-        let f = Frame { t: t_s, slider: vec3(slider_pose, "slider_pose")?, pusher: vec3(pusher_pose, "pusher_pose")? };
+        let f =
+            Frame { time: t_s, slider: vec3(slider_pose, "slider_pose")?, pusher: vec3(pusher_pose, "pusher_pose")? };
         Ok(self.inner.update(&f, in_contact).name())
     }
 

@@ -6,6 +6,7 @@ use crate::error::{input_err, settings_err, PushErr};
 use crate::track::PyTrack;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pushcore::classifier::{features, mirror_features, mirrors_at, Classifier};
+use pushcore::estimator::EstimatorSettings;
 use pushcore::hybrid::{HybridMpc, HybridSolution, SearchSettings};
 use pushcore::mlp::{Expect, Mlp};
 use pushcore::mpc::{Fallback, Mpc, MpcSettings, QpOutcome, Schedule, SolveStatus, StepResult};
@@ -51,6 +52,47 @@ pub fn schedule_arg(obj: &Bound<'_, PyAny>) -> PyResult<Schedule> {
 /// `kwargs` (unknown keys and non-finite values are errors; a partial `offset_free` fills
 /// in from the pusher's default). `{"paper": true}` starts from the paper's settings instead
 /// (offset-free off).
+/// The `estimator` keyword of a controller: `None`/`False` (none: the observer of the
+/// offset-free MPC), `True` (the pusher's defaults) or a dict over them
+/// (`pushcore::estimator::EstimatorSettings`).
+pub(crate) fn estimator_arg(model: &Model, v: Option<&Bound<'_, PyAny>>) -> PyResult<Option<EstimatorSettings>> {
+    let Some(v) = v else { return Ok(None) };
+    if v.is_none() {
+        return Ok(None);
+    }
+    if let Ok(b) = v.extract::<bool>() {
+        return Ok(b.then(|| EstimatorSettings::default_for(model.kind())));
+    }
+    let d =
+        v.cast::<PyDict>().map_err(|_| settings_err("estimator must be None, True, False or a dict of settings"))?;
+    let mut base =
+        serde_json::to_value(EstimatorSettings::default_for(model.kind())).map_err(|e| settings_err(e.to_string()))?;
+    if let (Some(b), serde_json::Value::Object(o)) = (base.as_object_mut(), to_json(d.as_any())?) {
+        for (k, val) in o {
+            b.insert(k, val);
+        }
+    }
+    let s = EstimatorSettings::from_json(&base.to_string()).map_err(|e| settings_err(e.to_string()))?;
+    Ok(Some(s))
+}
+
+/// `kwargs` without its `estimator` key, and that key's settings.
+pub(crate) fn split_estimator<'py>(
+    model: &Model,
+    kwargs: Option<&Bound<'py, PyDict>>,
+) -> PyResult<(Option<Bound<'py, PyDict>>, Option<EstimatorSettings>)> {
+    let Some(k) = kwargs else { return Ok((None, None)) };
+    let k = k.copy()?;
+    let est = match k.get_item("estimator")? {
+        Some(v) => {
+            k.del_item("estimator")?;
+            estimator_arg(model, Some(&v))?
+        }
+        None => None,
+    };
+    Ok((Some(k), est))
+}
+
 pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<MpcSettings> {
     let mut obj = match kwargs {
         Some(k) => to_json(k.as_any())?,
@@ -221,13 +263,34 @@ impl PyMpc {
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let model = crate::model::model_or_point(pusher)?;
-        let settings = settings_arg(&model, kwargs)?;
-        Ok(Self { inner: Mpc::new(model, track_arg(track), settings).map_err(PushErr)? })
+        let (kwargs, est) = split_estimator(&model, kwargs)?;
+        let settings = settings_arg(&model, kwargs.as_ref())?;
+        let mut inner = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
+        inner.set_estimator(est).map_err(|e| PushErr(e.into()))?;
+        Ok(Self { inner })
     }
 
     /// One control step with a given schedule (falls back to the family of modes, then a
-    /// safe stop).
+    /// safe stop), as `Sim` and `Robot` step a controller: the offset-free MPC (observer or
+    /// estimator) takes `x` as the measurement at `t`, plans, and remembers the command.
+    /// `solve` is the same plan for one state, remembering nothing.
     fn step(
+        &mut self,
+        py: Python<'_>,
+        t: f64,
+        x: &Bound<'_, PyAny>,
+        schedule: &Bound<'_, PyAny>,
+    ) -> PyResult<PyMpcResult> {
+        let (x, s) = (state_arg(x)?, schedule_arg(schedule)?);
+        let nu = self.inner.model().nu();
+        let inner = &mut self.inner;
+        py.detach(|| stateful(inner, t, &x, |m| m.step(t, &x, &s)).map(|r| PyMpcResult::from_result(&r, nu)))
+            .map_err(|e| PushErr(e.into()).into())
+    }
+
+    /// The plan for one state with a given schedule, stateless (no observation, nothing
+    /// remembered): what `step` plans, without the offset-free MPC's memory of earlier steps.
+    fn solve(
         &mut self,
         py: Python<'_>,
         t: f64,
@@ -241,8 +304,18 @@ impl PyMpc {
             .map_err(|e| PushErr(e.into()).into())
     }
 
-    /// One step of the family-of-modes controller (best of `settings["family"]`).
+    /// One step of the family-of-modes controller (best of `settings["family"]`), stateful
+    /// as `step`.
     fn step_family(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
+        let x = state_arg(x)?;
+        let nu = self.inner.model().nu();
+        let inner = &mut self.inner;
+        py.detach(|| stateful(inner, t, &x, |m| m.step_family(t, &x)).map(|r| PyMpcResult::from_result(&r, nu)))
+            .map_err(|e| PushErr(e.into()).into())
+    }
+
+    /// The family of modes' plan for one state, stateless (as `solve`).
+    fn solve_family(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
         let x = state_arg(x)?;
         let nu = self.inner.model().nu();
         let inner = &mut self.inner;
@@ -250,12 +323,12 @@ impl PyMpc {
             .map_err(|e| PushErr(e.into()).into())
     }
 
-    /// One step of the sticking-only controller.
+    /// One step of the sticking-only controller, stateful as `step`.
     fn step_sticking(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
         let x = state_arg(x)?;
         let nu = self.inner.model().nu();
         let inner = &mut self.inner;
-        py.detach(|| inner.step_sticking(t, &x).map(|r| PyMpcResult::from_result(r, nu)))
+        py.detach(|| stateful(inner, t, &x, |m| m.step_sticking(t, &x)).map(|r| PyMpcResult::from_result(&r, nu)))
             .map_err(|e| PushErr(e.into()).into())
     }
 
@@ -287,6 +360,22 @@ impl PyMpc {
 }
 
 /// A 4-vector disturbance argument, finite.
+/// A controller step as `Sim` and `Robot` take it (`pushcore::controller::Controller::step`):
+/// observe `x` at `t` (observer or estimator), plan with `plan`, remember the input applied.
+fn stateful(
+    mpc: &mut Mpc,
+    t: f64,
+    x: &State,
+    plan: impl FnOnce(&mut Mpc) -> Result<&StepResult, pushcore::InputError>,
+) -> Result<StepResult, pushcore::InputError> {
+    if t.is_finite() && x.iter().all(|v| v.is_finite()) {
+        mpc.observe(t, x);
+    }
+    let r = plan(mpc)?.clone();
+    mpc.remember(t, x, &r.u0);
+    Ok(r)
+}
+
 fn disturbance_arg(d: &Bound<'_, PyAny>) -> PyResult<[f64; 4]> {
     let v = FloatArray::new(d, "disturbance")?.vector("disturbance", 4)?;
     if v.iter().any(|x| !x.is_finite()) {
@@ -527,12 +616,22 @@ impl PyHybridMpc {
     }
 
     /// One step of the "MPC (MIQP)" controller: the exact label, then the convex MPC.
+    ///
+    /// Stateful as `Mpc.step`: the offset-free MPC takes `x` as the measurement at `t` and
+    /// remembers the command (`solve` is the stateless search for one state).
     fn step(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
         let x = state_arg(x)?;
         let nu = self.model.nu();
         let inner = &mut self.inner;
-        py.detach(|| inner.step(t, &x).map(|(r, _)| PyMpcResult::from_result(r, nu)))
-            .map_err(|e| PushErr(e.into()).into())
+        py.detach(|| {
+            if t.is_finite() && x.iter().all(|v| v.is_finite()) {
+                inner.mpc().observe(t, &x);
+            }
+            let r = inner.step(t, &x).map(|(r, _)| r.clone())?;
+            inner.mpc().remember(t, &x, &r.u0);
+            Ok::<_, pushcore::InputError>(PyMpcResult::from_result(&r, nu))
+        })
+        .map_err(|e| PushErr(e.into()).into())
     }
 }
 
@@ -562,8 +661,10 @@ impl PyLearnedMpc {
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let model = crate::model::model_or_point(pusher)?;
-        let settings = settings_arg(&model, kwargs)?;
-        let mpc = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
+        let (kwargs, est) = split_estimator(&model, kwargs)?;
+        let settings = settings_arg(&model, kwargs.as_ref())?;
+        let mut mpc = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
+        mpc.set_estimator(est).map_err(|e| PushErr(e.into()))?;
         let (classifier, mismatch, labelled_with) =
             learned_classifier(py, &model_path, &model, mpc.settings(), allow_model_mismatch)?;
         Ok(Self { mpc, classifier, mismatch, labelled_with })
@@ -597,8 +698,27 @@ impl PyLearnedMpc {
         Ok(Schedule::from_modes(m).to_string())
     }
 
-    /// One control step: predict, then solve the QP of that schedule.
+    /// One control step as `Sim` and `Robot` take it: the offset-free MPC (observer or
+    /// estimator) takes `x` as the measurement at `t`, the classifier predicts the schedule
+    /// for the state the QP plans from, the QP is solved and its command remembered.
     fn step(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
+        let x = state_arg(x)?;
+        pushcore::error::check_finite("t", t).map_err(|e| PushErr(e.into()))?;
+        let nu = self.mpc.model().nu();
+        let (mpc, cls) = (&mut self.mpc, &self.classifier);
+        py.detach(|| {
+            stateful(mpc, t, &x, |m| {
+                let modes = cls.predict(m.model(), m.track(), t, &m.shifted(t, &x));
+                m.step(t, &x, &Schedule::from_modes(modes))
+            })
+            .map(|r| PyMpcResult::from_result(&r, nu))
+        })
+        .map_err(|e| PushErr(e.into()).into())
+    }
+
+    /// The plan for one state, stateless: predict, then solve the QP of that schedule
+    /// (no observation, nothing remembered).
+    fn solve(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
         let x = state_arg(x)?;
         pushcore::error::check_finite("t", t).map_err(|e| PushErr(e.into()))?;
         let nu = self.mpc.model().nu();
@@ -608,5 +728,11 @@ impl PyLearnedMpc {
             mpc.step(t, &x, &Schedule::from_modes(m)).map(|r| PyMpcResult::from_result(r, nu))
         })
         .map_err(|e| PushErr(e.into()).into())
+    }
+
+    /// The disturbance estimate `(d_x, d_y, d_ω, d_p)` the next step plans around.
+    #[getter]
+    fn disturbance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.mpc.disturbance())
     }
 }

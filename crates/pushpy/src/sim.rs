@@ -5,7 +5,9 @@ use crate::error::{input_err, settings_err, PushErr};
 use crate::model::model_arg;
 use crate::track::PyTrack;
 use numpy::{PyArray1, PyArrayMethods};
+use pushcore::classifier::Classifier;
 use pushcore::hybrid::{HybridMpc, SearchSettings};
+use pushcore::mlp::{Expect, Mlp};
 use pushcore::mpc::{Mpc, MpcSettings};
 use pushcore::nalgebra::Vector3;
 use pushcore::plant::PlantSettings;
@@ -168,6 +170,11 @@ pub fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDic
     d.set_item("x_meas", arr2(py, &tr.x_meas, 4)?)?;
     d.set_item("frame_time", PyArray1::from_slice(py, &tr.frame_time))?;
     d.set_item("deadline", PyArray1::from_slice(py, &tr.deadline))?;
+    d.set_item("certified", PyArray1::from_slice(py, &tr.certified))?;
+    d.set_item("estimate", arr2(py, &tr.estimate, 4)?)?;
+    d.set_item("covariance", arr2(py, &tr.covariance, 8)?)?;
+    d.set_item("nis", PyArray1::from_slice(py, &tr.nis))?;
+    d.set_item("search_gap", PyArray1::from_slice(py, &tr.search_gap))?;
     d.set_item("x_star", arr2(py, &tr.x_star, 4)?)?;
     d.set_item("u0", arr2(py, &tr.u0, tr.nu)?)?;
     d.set_item("command", arr2(py, &tr.command, 3)?)?;
@@ -216,6 +223,7 @@ fn make_controller(
     model_path: Option<&std::path::Path>,
     settings: MpcSettings,
     allow_model_mismatch: bool,
+    search_budget: Option<f64>,
 ) -> PyResult<(Controller, Vec<String>)> {
     let mpc = || Mpc::new(model, track.clone(), settings.clone()).map_err(|e| PyErr::from(PushErr(e)));
     Ok(match kind {
@@ -226,12 +234,23 @@ fn make_controller(
                 crate::mpc::learned_classifier(py, path, &model, mpc.settings(), allow_model_mismatch)?;
             (Controller::Learned { mpc, classifier }, mismatch)
         }
-        ControllerKind::Miqp => (
-            Controller::Miqp(
-                HybridMpc::new(model, track.clone(), settings.clone(), SearchSettings::default()).map_err(PushErr)?,
-            ),
-            Vec::new(),
-        ),
+        ControllerKind::Miqp => {
+            if let Some(b) = search_budget {
+                if !(b.is_finite() && b > 0.0 && b <= 10.0) {
+                    return Err(settings_err(format!("invalid setting search_budget = {b}: must be in (0, 10] s")));
+                }
+            }
+            let search = SearchSettings { budget: search_budget, ..SearchSettings::default() };
+            let mut h = HybridMpc::new(model, track.clone(), settings.clone(), search).map_err(PushErr)?;
+            if let Some(path) = model_path {
+                // The classifier's prediction is only a warm incumbent: it changes the work,
+                // never the result, so a model labelled with other settings still serves.
+                let expect = Expect { pusher: model.kind(), segments: &settings.segments };
+                let mlp = Mlp::load(path, &expect).map_err(PushErr)?;
+                h.set_classifier(Some(Classifier::new(mlp))).map_err(|e| settings_err(e.to_string()))?;
+            }
+            (Controller::Miqp(h), Vec::new())
+        }
         ControllerKind::Fom => (Controller::Fom(mpc()?), Vec::new()),
         ControllerKind::Stick => (Controller::Stick(mpc()?), Vec::new()),
     })
@@ -243,7 +262,8 @@ impl PySim {
     #[pyo3(signature = (controller = "fom", pusher = None, track = None, model_path = None, duration = 10.0, rate = 250.0,
                         start_offset = None, pushes = None, plant = None, pose_noise_std = None, latency = 0.0, seed = 0,
                         mpc_settings = None, robot_settings = None, pusher_start_gap = 0.0, engine = None,
-                        allow_model_mismatch = false, sensing = None, compute_charge = None))]
+                        allow_model_mismatch = false, sensing = None, compute_charge = None, search_budget = None,
+                        estimator = None))]
     fn new(
         py: Python<'_>,
         controller: &str,
@@ -265,6 +285,8 @@ impl PySim {
         allow_model_mismatch: bool,
         sensing: Option<&Bound<'_, PyAny>>,
         compute_charge: Option<&Bound<'_, PyAny>>,
+        search_budget: Option<f64>,
+        estimator: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
         let model = crate::model::model_or_point(pusher)?;
@@ -304,9 +326,18 @@ impl PySim {
         s.pusher_start_gap = pusher_start_gap;
         s.sensing = sensing;
         s.compute = compute_arg(compute_charge)?;
+        s.estimator = crate::mpc::estimator_arg(&model, estimator)?;
         let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
-        let (ctrl, mismatch) =
-            make_controller(py, kind, model, &track, model_path.as_deref(), settings, allow_model_mismatch)?;
+        let (ctrl, mismatch) = make_controller(
+            py,
+            kind,
+            model,
+            &track,
+            model_path.as_deref(),
+            settings,
+            allow_model_mismatch,
+            search_budget,
+        )?;
         let sim = match engine {
             None => Sim::new(ctrl, track, s).map_err(PushErr)?,
             Some(obj) => {
@@ -411,6 +442,8 @@ fn robot_output<'py>(py: Python<'py>, o: &RobotOutput, nu: usize) -> PyResult<Bo
                 c.schedule.and_then(|s| s.labels()).map(|l| l.iter().map(|m| char::from(b'0' + m)).collect::<String>()),
             )?;
             d.set_item("objective", c.objective)?;
+            d.set_item("certified", c.certified)?;
+            d.set_item("search_gap", if c.gap.is_nan() { None } else { Some(c.gap) })?;
             d.set_item("u0", PyArray1::from_slice(py, &c.u0[..nu]))?;
             d.set_item(
                 "fallback",
@@ -424,6 +457,8 @@ fn robot_output<'py>(py: Python<'py>, o: &RobotOutput, nu: usize) -> PyResult<Bo
         None => {
             d.set_item("schedule", py.None())?;
             d.set_item("objective", py.None())?;
+            d.set_item("certified", py.None())?;
+            d.set_item("search_gap", py.None())?;
             d.set_item("u0", py.None())?;
             d.set_item("fallback", py.None())?;
         }
@@ -434,7 +469,9 @@ fn robot_output<'py>(py: Python<'py>, o: &RobotOutput, nu: usize) -> PyResult<Bo
 /// A controller a robot can run (SPEC §12): any controller kind behind the robot layer.
 ///
 /// `Robot(controller="learned", pusher=None, track=None, model_path=None, rate=250.0,
-/// mpc_settings=None, robot_settings=None, allow_model_mismatch=False)`. `step(t, slider_pose, pusher_pose)` takes what
+/// mpc_settings=None, robot_settings=None, allow_model_mismatch=False, search_budget=None)`
+/// (`search_budget`: seconds per exact search, `miqp` only; `model_path` gives it the
+/// classifier's hint). `step(t, slider_pose, pusher_pose)` takes what
 /// a robot measures; `step_state(t, x)` a state. Neither raises for any measurement: off the
 /// face, separated or far away it approaches, on NaN it holds then ramps down; the result
 /// dict says which (`phase`) and which limits acted (`limited`).
@@ -449,7 +486,8 @@ pub struct PyRobot {
 impl PyRobot {
     #[new]
     #[pyo3(signature = (controller = "learned", pusher = None, track = None, model_path = None, rate = 250.0,
-                        mpc_settings = None, robot_settings = None, allow_model_mismatch = false))]
+                        mpc_settings = None, robot_settings = None, allow_model_mismatch = false, search_budget = None,
+                        estimator = None))]
     fn new(
         py: Python<'_>,
         controller: &str,
@@ -460,6 +498,8 @@ impl PyRobot {
         mpc_settings: Option<&Bound<'_, PyDict>>,
         robot_settings: Option<&Bound<'_, PyDict>>,
         allow_model_mismatch: bool,
+        search_budget: Option<f64>,
+        estimator: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
         if !(rate.is_finite() && (1.0..=1e4).contains(&rate)) {
@@ -468,8 +508,17 @@ impl PyRobot {
         let model = crate::model::model_or_point(pusher)?;
         let track = track.map(|t| t.inner.clone()).unwrap_or_else(Track::paper);
         let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
-        let (ctrl, mismatch) =
-            make_controller(py, kind, model, &track, model_path.as_deref(), settings, allow_model_mismatch)?;
+        let (mut ctrl, mismatch) = make_controller(
+            py,
+            kind,
+            model,
+            &track,
+            model_path.as_deref(),
+            settings,
+            allow_model_mismatch,
+            search_budget,
+        )?;
+        ctrl.set_estimator(crate::mpc::estimator_arg(&model, estimator)?).map_err(|e| settings_err(e.to_string()))?;
         let rs: RobotSettings = crate::convert::settings_from_kwargs(robot_settings)?;
         let rs = RobotSettings { period: 1.0 / rate, ..rs };
         Ok(Self { inner: Robot::new(ctrl, rs).map_err(PushErr)?, nu: model.nu(), mismatch })

@@ -55,6 +55,7 @@ from pushpy.laps.config import (
     PUSHERS,
     SCENARIO_KEYS,
     SCENARIOS,
+    SENSING_CASES,
     SLIDERS,
     START_GAP,
     LapsConfig,
@@ -71,7 +72,8 @@ from pushpy.laps.runner import CHUNK, make_mujoco_plant, make_sim, run, simulate
 __all__ = [
     "CHUNK", "CONTROLLERS", "DEFAULT_RATE", "MISMATCH_C_SCALE", "MISMATCH_MU_P", "NOISE_THETA_PER_M", "NOMINAL_OFFSET",
     "PAPER_BANDWIDTH", "PLANTS", "PUSHERS", "PUSH_FRACTIONS", "PUSH_LATERAL", "PUSH_TURN", "RECOVERY_HOLD",
-    "RECOVERY_THRESHOLD", "SCENARIOS", "SCENARIO_KEYS", "SLIDERS", "START_GAP", "SWEEP_CASES", "SWEEP_TRACKING_LIMIT",
+    "RECOVERY_THRESHOLD", "SCENARIOS", "SCENARIO_KEYS", "SENSING_CASES",
+    "SLIDERS", "START_GAP", "SWEEP_CASES", "SWEEP_TRACKING_LIMIT",
     "LapsConfig", "Resolved", "compare", "compare_table", "config_from", "default_model", "errors", "load_scenario",
     "make_mujoco_plant", "make_sim", "metrics", "metrics_table", "parse_pushes", "perturbed_pushes", "pusher_model",
     "recovery_times", "resolve", "run", "run_title", "simulate", "sweep", "sweep_table", "wrap_angle", "write_outputs",

@@ -33,7 +33,16 @@ MISMATCH_C_SCALE = 1.1
 #: Orientation noise per metre of position noise when not given: one over the half-width of
 #: the slider, so a noisy corner moves about as much as the noisy centre.
 NOISE_THETA_PER_M = 1 / 0.045
-DEFAULT_RATE = {"miqp": 20.0}
+#: The exact search's two ways: "realtime" (250 Hz, warm-started, the classifier's hint, a
+#: budget of one control period) and "plain" (the paper's MIQP: 20 Hz, run to the certificate).
+SEARCHES = ("realtime", "plain")
+DEFAULT_RATE = {"miqp": 250.0}
+PLAIN_SEARCH_RATE = 20.0
+#: SPEC §13's named sensing cases (``ideal`` is the paper's experiment and the default).
+SENSING_CASES = ("ideal", "realistic", "noisy")
+#: The keys of a sensing mapping: SensingSettings' fields, and ``case`` to start from a named case.
+SENSING_KEYS = ("case", "camera_rate", "slider_position_std", "slider_angle_std", "pusher_position_std",
+                "pusher_angle_std", "latency", "drop_rate", "seed")  # fmt: skip
 
 
 @dataclasses.dataclass
@@ -60,6 +69,12 @@ class LapsConfig:
     plant: str = "builtin"  # builtin or mujoco
     mujoco: Mapping[str, Any] | None = None  # MujocoSettings overrides
     robot: Mapping[str, Any] | None = None  # RobotSettings overrides (limits, approach)
+    # What the controller measures (SPEC §13): a case name (ideal, realistic, noisy) or a mapping
+    # of SENSING_KEYS, e.g. {"case": "realistic", "camera_rate": 100}; default ideal.
+    sensing: str | Mapping[str, Any] | None = None
+    compute_charge: str | float | None = None  # "measured", seconds per step, or None (not charged)
+    estimator: bool | Mapping[str, Any] | None = None  # state estimator (EKF) settings, True: defaults; None: observer
+    search: str = "realtime"  # miqp: realtime (budget of one period, hint) or plain (the paper's 20 Hz search)
     pusher_start_gap: float | None = None  # [m], default 0 (builtin) / 0.02 (mujoco)
     allow_model_mismatch: bool = False  # run a learned model labelled with other settings
     video: str | None = None  # MP4 of a MuJoCo run
@@ -95,6 +110,11 @@ class Resolved:
     plant: str
     mujoco: dict[str, Any] | None
     robot: dict[str, Any] | None
+    sensing: dict[str, Any]
+    compute_charge: str | float | None
+    estimator: dict[str, Any] | bool | None
+    search: str
+    search_budget: float | None
     pusher_start_gap: float
     allow_model_mismatch: bool
     video: str | None

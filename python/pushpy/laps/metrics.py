@@ -104,9 +104,36 @@ def metrics(trace: Mapping[str, Any], period: float) -> dict[str, Any]:
         "approach_steps": int(np.sum(np.asarray(trace["phase"]) == 1)) if "phase" in trace else 0,
         "limited_share": float(np.mean(np.asarray(trace["limited"]) > 0)) if "limited" in trace else 0.0,
         "mode_switches": int(np.count_nonzero(np.diff(first))) if len(first) > 1 else 0,
+        "deadline_misses": int(np.sum(np.asarray(trace["deadline"]) == 1)) if "deadline" in trace else 0,
+        "steps_skipped_busy": int(np.sum(np.asarray(trace["deadline"]) == 2)) if "deadline" in trace else 0,
+        "frame_age_mean_ms": _frame_age_ms(trace, t),
+        **_search_metrics(trace),
         "steps": n,
         "duration_s": float(duration),
     }
+
+
+def _search_metrics(trace: Mapping[str, Any]) -> dict[str, Any]:
+    """The exact search's certificates: share of its steps proven optimal, largest gap."""
+    if "certified" not in trace:
+        return {"search_steps": 0, "certified_share": None, "search_gap_max": None}
+    cert = np.asarray(trace["certified"])
+    searched = cert != 255
+    gaps = np.asarray(trace["search_gap"], dtype=float)[searched]
+    return {
+        "search_steps": int(searched.sum()),
+        "certified_share": float(np.mean(cert[searched] == 1)) if searched.any() else None,
+        "search_gap_max": float(gaps.max()) if len(gaps) else None,
+    }
+
+
+def _frame_age_ms(trace: Mapping[str, Any], t: np.ndarray) -> float | None:
+    """Mean age of the frame the controller had [ms] (SPEC §13), ``None`` without one."""
+    if "frame_time" not in trace:
+        return None
+    age = t - np.asarray(trace["frame_time"], dtype=float)
+    age = age[np.isfinite(age)]
+    return float(1e3 * age.mean()) if len(age) else None
 
 
 def metrics_table(m: Mapping[str, Any], *, title: str | None = None) -> str:
@@ -135,6 +162,16 @@ def metrics_table(m: Mapping[str, Any], *, title: str | None = None) -> str:
             f"{m.get('approach_steps', 0)} / {100 * m.get('limited_share', 0.0):.1f} %",
         ),
         ("mode switches (first segment)", str(m["mode_switches"])),
+        (
+            "exact search: certified / largest gap",
+            "-"
+            if not m.get("search_steps")
+            else f"{100 * m['certified_share']:.1f} % of {m['search_steps']} / {m['search_gap_max']:.2e}",
+        ),
+        (
+            "deadline misses / steps skipped busy",
+            f"{m.get('deadline_misses', 0)} / {m.get('steps_skipped_busy', 0)}",
+        ),
         ("steps / simulated time", f"{m['steps']} / {m['duration_s']:.1f} s"),
     ]
     if m.get("model_mismatch"):

@@ -10,7 +10,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from pushpy import LearnedMpc, ModelMismatchWarning, Mpc, Robot, SettingsError, Track, shipped
+from pushpy import LearnedMpc, ModelMismatchWarning, Mpc, Robot, SettingsError, Sim, Track, shipped
 from pushpy._extras import require
 from pushpy.laps.config import (
     CONTROLLERS,
@@ -19,12 +19,16 @@ from pushpy.laps.config import (
     MISMATCH_MU_P,
     NOISE_THETA_PER_M,
     NOMINAL_OFFSET,
+    PLAIN_SEARCH_RATE,
     PLANTS,
     PUSH_FRACTIONS,
     PUSH_LATERAL,
     PUSH_TURN,
     PUSHERS,
     SCENARIOS,
+    SEARCHES,
+    SENSING_CASES,
+    SENSING_KEYS,
     SLIDERS,
     START_GAP,
     LapsConfig,
@@ -119,7 +123,9 @@ def resolve(cfg: LapsConfig) -> Resolved:
         default_laps = 1.0 if scenario == "perturbed" else 7.0
         laps = check_number("laps", cfg.laps, positive=True) if cfg.laps is not None else default_laps
         duration = laps * period
-    rate = check_number("rate", cfg.rate, positive=True) if cfg.rate is not None else DEFAULT_RATE.get(controller, 250.0)
+    search = check_choice("search", cfg.search, SEARCHES)
+    default_rate = PLAIN_SEARCH_RATE if (controller, search) == ("miqp", "plain") else DEFAULT_RATE.get(controller, 250.0)
+    rate = check_number("rate", cfg.rate, positive=True) if cfg.rate is not None else default_rate
     if cfg.latency is not None and cfg.latency_periods is not None:
         raise ValueError("give latency or latency_periods, not both")
     latency = 0.0
@@ -153,6 +159,14 @@ def resolve(cfg: LapsConfig) -> Resolved:
             raise FileNotFoundError(
                 f"model file {model} not found (train one with `pushpy train`, pass --model, or pick another controller)"
             )
+    search_budget = None
+    if controller == "miqp" and search == "realtime":
+        # Warm-started, budgeted to one period; the classifier's prediction (the shipped one
+        # unless --model says otherwise) is a warm incumbent, which changes the work only.
+        search_budget = 1.0 / rate
+        model = cfg.model if cfg.model is not None else default_model(pusher, slider)
+        if not Path(model).is_file():
+            raise FileNotFoundError(f"model file {model} not found (the real-time search's hint; pass --model)")
     if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or cfg.seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {cfg.seed!r}")
     mpc = None
@@ -167,7 +181,7 @@ def resolve(cfg: LapsConfig) -> Resolved:
             raise SettingsError(f"mpc settings {json.dumps(mpc)}: {e}") from None
     if not isinstance(cfg.allow_model_mismatch, bool):
         raise ValueError(f"allow_model_mismatch must be true or false, got {cfg.allow_model_mismatch!r}")
-    if model is not None:
+    if model is not None and controller == "learned":
         # Checked here so that a mismatch fails before the run; the run itself warns.
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ModelMismatchWarning)
@@ -194,14 +208,60 @@ def resolve(cfg: LapsConfig) -> Resolved:
         ms = MujocoSettings.from_mapping(mujoco_overrides(mujoco, mu_p, c, (noise, noise, noise_theta), latency, cfg.seed))
         sl = model_obj.slider
         ms.validate(sl.c, 0.09, 0.09, radius=float(sl.params["radius"]) if slider == "disk" else None)
+    sensing = sensing_dict(cfg.sensing, cfg.seed)
+    estimator: dict[str, Any] | bool | None = cfg.estimator
+    if estimator is not None and not isinstance(estimator, bool):
+        estimator = settings_dict("estimator", estimator)
+    charge = compute_charge(cfg.compute_charge)
+    try:  # the Rust core validates both, before anything runs
+        Sim(controller="stick", pusher=model_obj, track=track, duration=1.0 / rate, rate=rate, sensing=sensing,
+            compute_charge=charge, estimator=estimator)  # fmt: skip
+    except SettingsError as e:
+        raise SettingsError(f"sensing {json.dumps(sensing)} / compute_charge {charge!r} / estimator: {e}") from None
     out = Path(cfg.out) if cfg.out is not None else Path("out") / run_name(pusher, controller, scenario, plant, slider)
     return Resolved(
         pusher=pusher, controller=controller, slider=slider, model=model, scenario=scenario, duration=duration, laps=laps,
         rate=rate, start_offset=offset, pushes=pushes, plant_mu_p=mu_p, plant_c=c,
         pose_noise_std=(noise, noise, noise_theta), latency=latency, seed=cfg.seed, mpc=mpc, plant=plant,
-        mujoco=mujoco, robot=robot, pusher_start_gap=gap, allow_model_mismatch=cfg.allow_model_mismatch,
+        mujoco=mujoco, robot=robot, sensing=sensing, compute_charge=charge, estimator=estimator, search=search,
+        search_budget=search_budget, pusher_start_gap=gap, allow_model_mismatch=cfg.allow_model_mismatch,
         video=cfg.video, out=out, mcap=bool(cfg.mcap), progress=bool(cfg.progress),
     )  # fmt: skip
+
+
+def sensing_dict(v: Any, seed: int = 0) -> dict[str, Any]:
+    """SPEC §13's sensing of a run as a mapping of :data:`SENSING_KEYS`: a case name, a mapping
+    (``case`` picks the case its other keys override), or ``None`` (ideal). The noise seed is
+    the run's unless the mapping sets one."""
+    if v is None:
+        v = "ideal"
+    if isinstance(v, str):
+        d: dict[str, Any] = {"case": check_choice("sensing case", v, SENSING_CASES)}
+    elif isinstance(v, Mapping):
+        d = dict(v)
+        unknown = sorted(set(d) - set(SENSING_KEYS))
+        if unknown:
+            raise ValueError(f"unknown sensing keys {unknown} (known: {', '.join(SENSING_KEYS)})")
+        if "case" in d:
+            check_choice("sensing case", d["case"], SENSING_CASES)
+    else:
+        raise ValueError(f"sensing must be a case name ({', '.join(SENSING_CASES)}) or a mapping, got {v!r}")
+    d.setdefault("seed", seed)
+    return d
+
+
+def compute_charge(v: Any) -> str | float | None:
+    """The compute charge of a run: ``None`` (not charged), ``"measured"`` or seconds per step."""
+    if v is None or v == "none":
+        return None
+    if v == "measured":
+        return "measured"
+    if isinstance(v, str):
+        try:
+            v = float(v)
+        except ValueError:
+            raise ValueError(f"compute_charge must be 'measured', 'none' or seconds, got {v!r}") from None
+    return check_number("compute_charge", v, nonneg=True)
 
 
 def default_model(pusher: str, slider: str = "square") -> str:

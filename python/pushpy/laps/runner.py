@@ -45,7 +45,8 @@ def make_sim(r: Resolved) -> tuple[Sim, Any]:
         controller=r.controller, pusher=pusher_model(r.pusher, r.slider), track=Track.eight(), model_path=r.model,
         duration=r.duration,
         rate=r.rate, start_offset=r.start_offset, pushes=list(r.pushes), mpc_settings=r.mpc,
-        pusher_start_gap=r.pusher_start_gap, allow_model_mismatch=r.allow_model_mismatch,
+        pusher_start_gap=r.pusher_start_gap, allow_model_mismatch=r.allow_model_mismatch, sensing=r.sensing,
+        compute_charge=r.compute_charge, search_budget=r.search_budget, estimator=r.estimator,
     )  # fmt: skip
     if r.plant == "mujoco":
         engine = make_mujoco_plant(r)

@@ -37,8 +37,8 @@ use std::path::{Path, PathBuf};
 
 mod schema;
 
-pub use schema::{FRAME_TRANSFORM_SCHEMA, RUN_INFO_SCHEMA, SCENE_UPDATE_SCHEMA, STEP_METRICS_SCHEMA};
 use schema::*;
+pub use schema::{FRAME_TRANSFORM_SCHEMA, RUN_INFO_SCHEMA, SCENE_UPDATE_SCHEMA, STEP_METRICS_SCHEMA};
 
 /// The slider and pusher entities are republished on `/scene` every this many rows.
 pub const SCENE_STRIDE: usize = 10;

@@ -2,8 +2,8 @@
 //! and the JSON Schemas they are written with (minimal: the fields written, in the Foxglove
 //! schemas' layout).
 
-use serde::{Serialize, Serializer};
 use super::ns;
+use serde::{Serialize, Serializer};
 use std::collections::BTreeMap;
 
 // ---- message types (field names are the Foxglove schemas') ----

@@ -44,6 +44,7 @@ pub use schedule::{Schedule, N_SCHEDULES, N_SEGMENTS};
 pub use settings::{default_family, MpcSettings};
 
 use crate::error::{Error, InputError, SettingsError};
+use crate::estimator::{Estimator, EstimatorSettings, Frame};
 use crate::model::{wrap_angle, Input, Model, State, MAX_NU, NX};
 use crate::trajectory::{nominal, Track};
 use nalgebra::Vector3;
@@ -160,6 +161,10 @@ pub struct Mpc {
     /// The world-frame shift `R(θ*) z` at `integral_t`, computed once per observation for
     /// the solves and the classifier of that step.
     shift: [f64; 2],
+    /// The state estimator (`crate::estimator`), when one is set: it replaces the observer,
+    /// and the MPC plans from its estimate `(t, x̂)` of the step being observed.
+    estimator: Option<Box<Estimator>>,
+    estimated: Option<(f64, State)>,
 }
 
 impl std::fmt::Debug for Mpc {
@@ -195,7 +200,66 @@ impl Mpc {
             integral: [0.0; 2],
             integral_t: None,
             shift: [0.0; 2],
+            estimator: None,
+            estimated: None,
         })
+    }
+
+    /// Sets (or with `None` removes) the state estimator (`crate::estimator`). With one, each
+    /// observation is a frame to it (the measured state as slider and pusher poses, at its
+    /// sample time), the MPC plans from its estimate predicted to the step's time and
+    /// around its disturbance, and the commands sent are recorded for its prediction; the
+    /// observer is not used. The integral action stays.
+    ///
+    /// # Errors
+    /// Invalid estimator settings.
+    pub fn set_estimator(&mut self, settings: Option<EstimatorSettings>) -> Result<(), SettingsError> {
+        self.estimator = match settings {
+            Some(s) => Some(Box::new(Estimator::new(self.model, s)?)),
+            None => None,
+        };
+        self.estimated = None;
+        self.prepared = None;
+        Ok(())
+    }
+
+    /// The state estimator, when set.
+    pub fn estimator(&self) -> Option<&Estimator> {
+        self.estimator.as_deref()
+    }
+
+    /// [`Mpc::observe`] of a measurement sampled at `t_sample <= t` (a late camera frame): the
+    /// estimator predicts it forward to `t` with the commands sent since; without an
+    /// estimator the sample time is not used.
+    pub fn observe_sampled(&mut self, t: f64, t_sample: f64, x: &State) -> ObserverEvent {
+        let Some(est) = self.estimator.as_deref_mut() else {
+            return self.observe(t, x);
+        };
+        self.estimated = None;
+        if t.is_finite() && t_sample.is_finite() && x.iter().all(|v| v.is_finite()) {
+            let frame = frame_of(&self.model, est.settings().tip_radius, t_sample, x);
+            est.update(&frame, true);
+            if let Some(e) = est.estimate(t) {
+                let pm = self.model.p_max();
+                let mut xe = e.state;
+                xe[3] = xe[3].clamp(-pm, pm);
+                self.estimated = Some((t, xe));
+                self.session.set_disturbance(e.disturbance);
+            }
+        }
+        let xp = self.estimated.map_or(*x, |(_, xe)| xe);
+        self.integrate(t, &xp);
+        self.prepared = None;
+        ObserverEvent::Updated
+    }
+
+    /// Records the pusher velocity actually sent at `t` (after a robot's limits, or an
+    /// approach command with `in_contact` false) for the estimator's prediction; it replaces
+    /// the MPC's own command of that instant. A no-op without an estimator.
+    pub fn record_sent(&mut self, t: f64, v: &nalgebra::Vector3<f64>, in_contact: bool) {
+        if let Some(est) = self.estimator.as_deref_mut() {
+            est.record_command(t, v, in_contact);
+        }
     }
 
     /// The paper's controller for `kind` on the paper's 8-track.
@@ -247,6 +311,9 @@ impl Mpc {
     /// `t` against the step remembered last ([`Mpc::remember`]) and makes the next solves
     /// plan with it (module `observer`). A no-op when `offset_free` is off.
     pub fn observe(&mut self, t: f64, x: &State) -> ObserverEvent {
+        if self.estimator.is_some() {
+            return self.observe_sampled(t, t, x);
+        }
         let ev = self.observer.observe(&self.model, t, x);
         self.session.set_disturbance(self.observer.estimate());
         self.integrate(t, x);
@@ -313,6 +380,11 @@ impl Mpc {
     /// The state the MPC plans from: `x` shifted by the integral action, `x + (R(θ*) z, 0, 0)`
     /// (module `observer`); `x` itself when `z = 0`.
     pub fn shifted(&self, t: f64, x: &State) -> State {
+        // With an estimator, the estimate of this step's state is planned from instead.
+        let x = match self.estimated {
+            Some((te, ref xe)) if te == t => xe,
+            _ => x,
+        };
         if self.integral == [0.0; 2] {
             return *x;
         }
@@ -328,6 +400,15 @@ impl Mpc {
     /// [`Mpc::observe`].
     pub fn remember(&mut self, t: f64, x: &State, u: &Input) {
         self.observer.remember(t, x, u);
+        if let Some(est) = self.estimator.as_deref_mut() {
+            let xp = match self.estimated {
+                Some((te, xe)) if te == t => xe,
+                _ => *x,
+            };
+            if xp.iter().all(|v| v.is_finite()) && u.iter().all(|v| v.is_finite()) {
+                est.record_command(t, &self.model.pusher_velocity(&xp, u), true);
+            }
+        }
     }
 
     /// The next observation is skipped: the command applied was not the MPC's.
@@ -339,6 +420,10 @@ impl Mpc {
     /// Zeroes the disturbance estimate and the integral action.
     pub fn reset_observer(&mut self) {
         self.observer.reset();
+        if let Some(est) = self.estimator.as_deref_mut() {
+            est.reset();
+        }
+        self.estimated = None;
         self.session.set_disturbance(self.observer.estimate());
         self.integral = [0.0; 2];
         self.integral_t = None;
@@ -348,7 +433,10 @@ impl Mpc {
 
     /// The disturbance estimate `d = (d_x, d_y, d_ω, d_p)` (body frame).
     pub fn disturbance(&self) -> [f64; NX] {
-        self.observer.estimate()
+        match self.estimator.as_deref() {
+            Some(est) => est.estimate(est.snapshot().t).map_or([0.0; NX], |e| e.disturbance),
+            None => self.observer.estimate(),
+        }
     }
 
     /// Plans the next solves with the disturbance `d` (body frame) instead of the observer's
@@ -643,5 +731,18 @@ impl Mpc {
                 }
             }
         }
+    }
+}
+
+/// A camera frame of state `x` at `t`: the slider pose, and the pusher's reference point on
+/// the face at `p` (the boundary point moved out by `tip_radius`), bar flush.
+fn frame_of(model: &Model, tip_radius: f64, t: f64, x: &State) -> Frame {
+    let fr = model.slider().frame(x[3]);
+    let b = [fr.r[0] - fr.n[0] * tip_radius, fr.r[1] - fr.n[1] * tip_radius];
+    let (s, c) = x[2].sin_cos();
+    Frame {
+        time: t,
+        slider: nalgebra::Vector3::new(x[0], x[1], x[2]),
+        pusher: nalgebra::Vector3::new(x[0] + c * b[0] - s * b[1], x[1] + s * b[0] + c * b[1], x[2]),
     }
 }

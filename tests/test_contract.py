@@ -1,0 +1,94 @@
+"""One controller contract: every controller object's ``step`` does what ``Sim`` and ``Robot``
+do with it (estimate, plan, remember the command); ``solve`` is the stateless plan for one
+state. And the state estimator on what a robot measures (SPEC §13)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pushpy
+from pushpy import shipped
+
+PERIOD = 1 / 250
+
+
+def _users_loop(ctrl, plant: pushpy.Plant, steps: int) -> np.ndarray:
+    xs = []
+    for k in range(steps):
+        t = k * PERIOD
+        x = plant.measure()
+        r = ctrl.step(t, x)
+        plant.step(r.command, PERIOD)
+        xs.append(plant.state)
+    return np.array(xs)
+
+
+def _sim(controller: str, steps: int, **kw) -> np.ndarray:
+    sim = pushpy.Sim(controller=controller, pusher=pushpy.PointPusher(), duration=steps * PERIOD, rate=250.0,
+                     robot_settings={"accel_limit": 1e3, "speed_limit": 10.0}, **kw)  # fmt: skip
+    sim.advance(steps * PERIOD)
+    return sim
+
+
+def test_learned_step_in_a_users_loop_equals_sim_step_for_step():
+    steps = 500
+    track = pushpy.Track.eight()
+    model = shipped.model_path("point")
+    x0 = np.asarray(track.nominal(0.0, pushpy.PointPusher())[0]) + np.array([0.0, 0.02, 0.1, 0.0])
+    own = _users_loop(pushpy.LearnedMpc(model, pushpy.PointPusher(), track), pushpy.Plant(x0), steps)
+    sim = _sim("learned", steps, model_path=model)
+    tr = sim.trace()
+    # Sim's row k is the state before step k's command; the user's loop records after it.
+    err = np.abs(own[:-1, :3] - tr["x"][1:, :3]).max()
+    assert err < 1e-7, f"user's loop and Sim differ by {err}"
+    # The offset-free MPC ran in both: its disturbance estimate is the same, and not zero.
+    assert np.abs(tr["disturbance"]).max() > 0
+
+
+def test_solve_is_stateless_and_step_remembers():
+    track = pushpy.Track.eight()
+    mpc = pushpy.Mpc(pushpy.PointPusher(), track)
+    x0 = np.asarray(track.nominal(0.0, pushpy.PointPusher())[0]) + np.array([0.0, 0.003, 0.0, 0.0])
+    a = mpc.solve(0.0, x0, "00000000")
+    b = mpc.solve(0.0, x0, "00000000")
+    assert np.array_equal(a.command, b.command)
+    # A user's loop on a plant with another mu_p teaches the observer a disturbance;
+    # solve plans with it but changes nothing.
+    learned = pushpy.LearnedMpc(shipped.model_path("point"), pushpy.PointPusher(), track)
+    _users_loop(learned, pushpy.Plant(x0, pushpy.PointPusher(mu_p=0.2)), 750)
+    d = learned.disturbance.copy()
+    assert np.abs(d).max() > 0
+    x = np.asarray(track.nominal(3.0, pushpy.PointPusher())[0])
+    first, second = learned.solve(3.0, x).command, learned.solve(3.0, x).command
+    assert np.array_equal(first, second)
+    assert np.array_equal(learned.disturbance, d)
+
+
+@pytest.mark.parametrize("case", ["noisy", "realistic"])
+def test_the_estimator_stays_active_under_noise_and_bounded(case):
+    steps = 2500  # 10 s
+    sim = _sim("fom", steps, sensing=case, estimator=True)
+    tr = sim.trace()
+    d = tr["disturbance"]
+    late = d[steps // 2 :]
+    assert np.abs(late).max() > 0, "the estimate switched itself off"
+    assert np.abs(late[:, :2]).max() <= 0.02 + 1e-12 and np.abs(late[:, 2]).max() <= 0.2 + 1e-12
+    assert np.isfinite(tr["nis"][steps // 2 :]).all()
+    assert (tr["covariance"][steps // 2 :] > 0).all()
+    # Beside it, the paper's controller on the same measurements (no estimate at all).
+    paper = _sim("fom", steps, sensing=case, mpc_settings={"paper": True}).trace()
+    assert np.abs(paper["disturbance"]).max() == 0
+    err = np.hypot(*(tr["x"][-steps // 4 :, :2] - tr["x_star"][-steps // 4 :, :2]).T).mean()
+    err_paper = np.hypot(*(paper["x"][-steps // 4 :, :2] - paper["x_star"][-steps // 4 :, :2]).T).mean()
+    print(f"{case}: estimator {1e3 * err:.3f} mm, paper {1e3 * err_paper:.3f} mm")
+    assert err < 0.005
+
+
+def test_bad_estimator_settings_are_refused():
+    with pytest.raises(pushpy.SettingsError):
+        _sim("fom", 10, estimator={"sigma_slider_pos": -1.0})
+    with pytest.raises(pushpy.SettingsError):
+        _sim("fom", 10, estimator={"no_such_key": 1.0})
+    with pytest.raises(pushpy.SettingsError):
+        pushpy.LearnedMpc(shipped.model_path("point"), pushpy.PointPusher(), estimator="yes")
