@@ -9,6 +9,7 @@ package adds the command line, lap drivers and plots.
 from pushpy import _native
 from pushpy._extras import MissingExtraError
 from pushpy._native import (
+    Estimator,
     HybridMpc,
     InputError,
     LearnedMpc,
@@ -35,6 +36,7 @@ from pushpy.sliders import make_pusher, make_slider
 __version__: str = _native.__version__
 
 __all__ = [
+    "Estimator",
     "HybridMpc",
     "LearnedMpc",
     "Mpc",

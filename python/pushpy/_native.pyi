@@ -181,9 +181,18 @@ class MpcResult:
 class Mpc:
     """Convex MPC for a given schedule (SPEC §5)."""
 
-    def __init__(self, pusher: PusherLike | None = None, track: Track | None = None, **settings: Any) -> None: ...
-    def step(self, t: float, x: ArrayLike, schedule: Schedule) -> MpcResult: ...
+    def __init__(
+        self, pusher: PusherLike | None = None, track: Track | None = None, *, estimator: bool | dict[str, Any] | None = None,
+        **settings: Any,
+    ) -> None: ...  # fmt: skip
+    def step(self, t: float, x: ArrayLike, schedule: Schedule) -> MpcResult:
+        """A control step as ``Sim`` and ``Robot`` take it: the offset-free MPC (observer, or the
+        state estimator with ``estimator=``) takes ``x`` as the measurement at ``t``, plans,
+        and remembers the command."""
+    def solve(self, t: float, x: ArrayLike, schedule: Schedule) -> MpcResult:
+        """The plan for one state, stateless (no observation, nothing remembered)."""
     def step_family(self, t: float, x: ArrayLike) -> MpcResult: ...
+    def solve_family(self, t: float, x: ArrayLike) -> MpcResult: ...
     def step_sticking(self, t: float, x: ArrayLike) -> MpcResult: ...
     def solve_qp(
         self, t: float, x: ArrayLike, schedule: Schedule, disturbance: ArrayLike | None = None
@@ -220,7 +229,8 @@ class HybridMpc:
     def features(
         self, times_: ArrayLike, states: ArrayLike, symmetry: bool = True
     ) -> tuple[FloatArray, npt.NDArray[np.bool_]]: ...
-    def step(self, t: float, x: ArrayLike) -> MpcResult: ...
+    def step(self, t: float, x: ArrayLike) -> MpcResult:
+        """A control step (stateful, as ``Mpc.step``): observe, search, plan, remember."""
     @property
     def settings(self) -> dict[str, Any]:
         """The full effective MPC settings the search labels with."""
@@ -241,10 +251,20 @@ class LearnedMpc:
         pusher: PusherLike | None = None,
         track: Track | None = None,
         allow_model_mismatch: bool = False,
+        *,
+        estimator: bool | dict[str, Any] | None = None,
         **settings: Any,
     ) -> None: ...
     def predict(self, t: float, x: ArrayLike) -> str: ...
-    def step(self, t: float, x: ArrayLike) -> MpcResult: ...
+    def step(self, t: float, x: ArrayLike) -> MpcResult:
+        """A control step as ``Sim`` and ``Robot`` take it: the offset-free MPC (observer, or
+        the state estimator with ``estimator=``) takes ``x`` as the measurement at ``t``, the
+        classifier predicts for the state the QP plans from, the command is remembered."""
+    def solve(self, t: float, x: ArrayLike) -> MpcResult:
+        """The plan for one state, stateless: predict, solve (nothing observed or remembered)."""
+    @property
+    def disturbance(self) -> FloatArray:
+        """The disturbance estimate the next step plans around."""
     @property
     def model_mismatch(self) -> list[str]:
         """Mismatches accepted by ``allow_model_mismatch=True``, one line each
@@ -277,7 +297,15 @@ class Sim:
         pusher_start_gap: float = 0.0,
         engine: Any | None = None,
         allow_model_mismatch: bool = False,
-    ) -> None: ...
+        sensing: str | dict[str, Any] | None = None,
+        compute_charge: str | float | None = None,
+        search_budget: float | None = None,
+        estimator: bool | dict[str, Any] | None = None,
+    ) -> None:
+        """``sensing``: SPEC §13's camera (``"ideal"``, ``"realistic"``, ``"noisy"`` or a dict);
+        ``compute_charge``: ``None``, ``"measured"`` or seconds per step; ``search_budget``:
+        seconds per exact search (``miqp``; ``model_path`` gives it the classifier's hint);
+        ``estimator``: the state estimator (``True`` or its settings)."""
     def advance(self, until: float) -> None: ...
     @property
     def model_mismatch(self) -> list[str]:
@@ -291,8 +319,8 @@ class Sim:
     def trace(self) -> dict[str, Any]:
         """Per control step: t, x, x_meas, x_star, u0, command, pusher, gap, contact, schedule,
         objective, status, fallback, iterations, qp_solves, compute_time, phase, limited,
-        disturbance, integral;
-        push_rows."""
+        disturbance, integral, frame_time, deadline, certified, search_gap, estimate, covariance,
+        nis; push_rows."""
 
 class Robot:
     """A controller a robot can run (SPEC §12): measured poses in, a limited command out."""
@@ -307,6 +335,8 @@ class Robot:
         mpc_settings: dict[str, Any] | None = None,
         robot_settings: dict[str, Any] | None = None,
         allow_model_mismatch: bool = False,
+        search_budget: float | None = None,
+        estimator: bool | dict[str, Any] | None = None,
     ) -> None: ...
     @property
     def model_mismatch(self) -> list[str]:
@@ -323,3 +353,17 @@ class Robot:
 
 def write_mcap(path: str | PathLike[str], sim: Sim, scenario: str = "nominal") -> dict[str, Any]:
     """Writes the run to an MCAP file (Foxglove schemas), atomically."""
+
+class Estimator:
+    """The offset-free state estimator (an EKF on ``[x, y, θ, p, d]``, ``docs/realtime.md``)."""
+
+    def __init__(self, pusher: PusherLike, settings: dict[str, Any] | str | None = None, **kwargs: Any) -> None: ...
+    def record_command(self, t: float, v: ArrayLike, in_contact: bool = True) -> str: ...
+    def update(self, t_s: float, slider_pose: ArrayLike, pusher_pose: ArrayLike, in_contact: bool = True) -> str: ...
+    def estimate(self, t: float) -> tuple[FloatArray, FloatArray] | None: ...
+    def covariance(self) -> FloatArray: ...
+    def innovation(self) -> tuple[FloatArray, float]: ...
+    def snapshot(self) -> dict[str, Any]: ...
+    def reset(self) -> None: ...
+    @property
+    def settings(self) -> dict[str, Any]: ...

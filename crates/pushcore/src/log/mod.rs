@@ -244,6 +244,13 @@ fn write_to<W: Write + Seek>(
             limited: tr.limited[k],
             disturbance: Nums(&tr.disturbance[4 * k..4 * k + 4]),
             integral: Nums(&tr.integral[2 * k..2 * k + 2]),
+            frame_time: Num(tr.frame_time.get(k).copied().unwrap_or(f64::NAN)),
+            deadline: tr.deadline.get(k).copied().unwrap_or(0),
+            estimate: Nums(tr.estimate.get(4 * k..4 * k + 4).unwrap_or(&[])),
+            covariance: Nums(tr.covariance.get(8 * k..8 * k + 8).unwrap_or(&[])),
+            nis: Num(tr.nis.get(k).copied().unwrap_or(f64::NAN)),
+            certified: tr.certified.get(k).copied().unwrap_or(255),
+            search_gap: Num(tr.search_gap.get(k).copied().unwrap_or(f64::NAN)),
         };
         log.message(metrics, t, &m)?;
     }

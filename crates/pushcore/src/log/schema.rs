@@ -216,6 +216,13 @@ pub(super) struct StepMetrics<'a> {
     pub(super) limited: u8,
     pub(super) disturbance: Nums<'a>,
     pub(super) integral: Nums<'a>,
+    pub(super) frame_time: Num,
+    pub(super) deadline: u8,
+    pub(super) estimate: Nums<'a>,
+    pub(super) covariance: Nums<'a>,
+    pub(super) nis: Num,
+    pub(super) certified: u8,
+    pub(super) search_gap: Num,
 }
 
 #[derive(Serialize)]
@@ -426,7 +433,14 @@ pub const STEP_METRICS_SCHEMA: &str = concat!(
     r#""phase":{"title":"pushpy.Phase","oneOf":[{"title":"CONTACT","const":0},{"title":"APPROACH","const":1},{"title":"BAD_MEASUREMENT","const":2},{"title":"STOP","const":3}]},"#,
     r#""disturbance":{"type":"array","items":{"type":["number","null"]},"description":"offset-free estimate (d_x, d_y [m/s, body], d_omega [rad/s], d_p [m/s])"},"#,
     r#""integral":{"type":"array","items":{"type":["number","null"]},"description":"integral action state z (along, lateral [m], nominal body frame)"},"#,
-    r#""limited":{"type":"integer","minimum":0,"description":"bits: 1 speed, 2 acceleration, 4 turn-rate limit active"}"#,
+    r#""limited":{"type":"integer","minimum":0,"description":"bits: 1 speed, 2 acceleration, 4 turn-rate limit active"},"#,
+    r#""frame_time":{"type":["number","null"],"description":"sample time of the camera frame the controller had [s]"},"#,
+    r#""deadline":{"type":"integer","description":"0 on time, 1 deadline missed, 2 skipped (controller busy)"},"#,
+    r#""estimate":{"type":"array","items":{"type":["number","null"]},"description":"state estimator: [x, y, theta, p] at its newest frame"},"#,
+    r#""covariance":{"type":"array","items":{"type":["number","null"]},"description":"state estimator: diag P over [x, y, theta, p, d]"},"#,
+    r#""nis":{"type":["number","null"],"description":"state estimator: normalised innovation squared"},"#,
+    r#""certified":{"type":"integer","description":"exact search: 1 certified, 0 stopped early, 255 no search"},"#,
+    r#""search_gap":{"type":["number","null"],"description":"exact search: proven relative gap"}"#,
     "}}"
 );
 
