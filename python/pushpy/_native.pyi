@@ -182,9 +182,13 @@ class Mpc:
     """Convex MPC for a given schedule (SPEC §5)."""
 
     def __init__(
-        self, pusher: PusherLike | None = None, track: Track | None = None, *, estimator: bool | dict[str, Any] | None = None,
+        self,
+        pusher: PusherLike | None = None,
+        track: Track | None = None,
+        *,
+        estimator: bool | dict[str, Any] | None = None,
         **settings: Any,
-    ) -> None: ...  # fmt: skip
+    ) -> None: ...
     def step(self, t: float, x: ArrayLike, schedule: Schedule) -> MpcResult:
         """A control step as ``Sim`` and ``Robot`` take it: the offset-free MPC (observer, or the
         state estimator with ``estimator=``) takes ``x`` as the measurement at ``t``, plans,

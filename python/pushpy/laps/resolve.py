@@ -209,9 +209,11 @@ def resolve(cfg: LapsConfig) -> Resolved:
         sl = model_obj.slider
         ms.validate(sl.c, 0.09, 0.09, radius=float(sl.params["radius"]) if slider == "disk" else None)
     sensing = sensing_dict(cfg.sensing, cfg.seed)
-    estimator: dict[str, Any] | bool | None = cfg.estimator
-    if estimator is not None and not isinstance(estimator, bool):
-        estimator = settings_dict("estimator", estimator)
+    estimator: dict[str, Any] | bool | None = None
+    if isinstance(cfg.estimator, bool):
+        estimator = cfg.estimator
+    elif cfg.estimator is not None:
+        estimator = settings_dict("estimator", cfg.estimator)
     charge = compute_charge(cfg.compute_charge)
     try:  # the Rust core validates both, before anything runs
         Sim(controller="stick", pusher=model_obj, track=track, duration=1.0 / rate, rate=rate, sensing=sensing,
