@@ -92,3 +92,29 @@ def test_bad_estimator_settings_are_refused():
         _sim("fom", 10, estimator={"no_such_key": 1.0})
     with pytest.raises(pushpy.SettingsError):
         pushpy.LearnedMpc(shipped.model_path("point"), pushpy.PointPusher(), estimator="yes")
+
+
+def _circle(sensing: str, estimator) -> dict:
+    track = pushpy.Track.circle(radius=0.15, speed=0.05, ccw=True)
+    plant = pushpy.PointPusher(pushpy.Slider(pressure_scale=1.1), mu_p=0.2)
+    sim = pushpy.Sim("fom", "point", track=track, duration=20.0, rate=50.0, plant=plant,
+                     start_offset=(0, 0.005, 0.0, 0), sensing=sensing, estimator=estimator)  # fmt: skip
+    sim.advance(20.0)
+    return sim.trace()
+
+
+def test_the_estimate_under_noise_is_near_the_noiseless_one():
+    # Issue 19's check: a constant model error (c x1.1, mu_p 0.2) on a circle; the steady
+    # disturbance estimate with 1 mm / 0.022 rad of pose noise is within 30 % of the noiseless
+    # one (the estimator told its camera's noise, as the runner does: laps.estimator_for).
+    from pushpy.laps.resolve import estimator_for
+
+    steady = {}
+    for case in ("ideal", "noisy"):
+        tr = _circle(case, estimator_for({"case": case}, 50.0))
+        t = np.asarray(tr["t"])
+        steady[case] = np.asarray(tr["disturbance"])[t > 10.0].mean(axis=0)
+    ref, noisy = steady["ideal"], steady["noisy"]
+    print(f"steady d: noiseless {ref}, noisy {noisy}")
+    big = np.abs(ref) > 0.2 * np.abs(ref).max()
+    assert np.all(np.abs(noisy[big] - ref[big]) <= 0.3 * np.abs(ref[big]))

@@ -145,6 +145,18 @@ fn compute_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<ComputeCharge> {
     }
 }
 
+/// The full sensing settings of `spec` (a case name or a dict, as `Sim(sensing=...)`) at
+/// control rate `rate`, every default filled in: what a run's camera does.
+#[pyfunction]
+#[pyo3(signature = (spec = None, rate = 250.0))]
+pub fn sensing_settings<'py>(py: Python<'py>, spec: Option<&Bound<'py, PyAny>>, rate: f64) -> PyResult<Bound<'py, PyAny>> {
+    let s = sensing_arg(spec, rate)?;
+    let d = crate::convert::to_py(py, &s)?;
+    d.set_item("slider_angle_std", s.slider_angle())?;
+    d.set_item("pusher_angle_std", s.pusher_angle())?;
+    Ok(d)
+}
+
 /// SPEC §13's sensing model: a case name (`"ideal"`, `"realistic"`, `"noisy"`) or a dict of
 /// `SensingSettings` fields (`"case"` picks the case the others override).
 fn sensing_arg(obj: Option<&Bound<'_, PyAny>>, rate: f64) -> PyResult<SensingSettings> {

@@ -210,10 +210,12 @@ def resolve(cfg: LapsConfig) -> Resolved:
         ms.validate(sl.c, 0.09, 0.09, radius=float(sl.params["radius"]) if slider == "disk" else None)
     sensing = sensing_dict(cfg.sensing, cfg.seed)
     estimator: dict[str, Any] | bool | None = None
-    if isinstance(cfg.estimator, bool):
+    if cfg.estimator is True:
+        estimator = estimator_for(sensing, rate)
+    elif isinstance(cfg.estimator, bool):
         estimator = cfg.estimator
     elif cfg.estimator is not None:
-        estimator = settings_dict("estimator", cfg.estimator)
+        estimator = {**estimator_for(sensing, rate), **(settings_dict("estimator", cfg.estimator) or {})}
     charge = compute_charge(cfg.compute_charge)
     try:  # the Rust core validates both, before anything runs
         Sim(controller="stick", pusher=model_obj, track=track, duration=1.0 / rate, rate=rate, sensing=sensing,
@@ -250,6 +252,21 @@ def sensing_dict(v: Any, seed: int = 0) -> dict[str, Any]:
         raise ValueError(f"sensing must be a case name ({', '.join(SENSING_CASES)}) or a mapping, got {v!r}")
     d.setdefault("seed", seed)
     return d
+
+
+def estimator_for(sensing: Mapping[str, Any], rate: float) -> dict[str, Any]:
+    """The estimator's measurement model for a run's camera: its noise (with a floor, so an
+    ideal camera still gives a well-posed filter) and its frame rate. A robot sets these
+    from its own sensors; the simulated run knows its camera."""
+    from pushpy import _native
+
+    cam = _native.sensing_settings(dict(sensing), rate)
+    return {
+        "sigma_slider_pos": max(float(cam["slider_position_std"]), 1e-4),
+        "sigma_slider_angle": max(float(cam["slider_angle_std"]), 2e-3),
+        "sigma_pusher_pos": max(float(cam["pusher_position_std"]), 1e-4),
+        "rate": float(cam["camera_rate"]) or rate,
+    }
 
 
 def compute_charge(v: Any) -> str | float | None:
