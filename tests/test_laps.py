@@ -332,11 +332,14 @@ def test_compare_skips_a_missing_model(tmp_path, capsys):
             "--quiet", "--out", str(out)]  # fmt: skip
     assert cli.main(argv) == 0
     doc = json.loads((out / "compare.json").read_text())
-    assert list(doc["controllers"]) == ["miqp", "fom", "stick"]
-    assert doc["controllers"]["miqp"]["rate_hz"] == 20.0 and doc["controllers"]["fom"]["rate_hz"] == 250.0
-    assert any("learned skipped" in n for n in doc["notes"])
+    # Without the model, learned modes and the real-time search (whose hint it is) are
+    # skipped; the paper's plain search, the family of modes and sticking run.
+    assert list(doc["controllers"]) == ["miqp-plain", "fom", "stick"]
+    assert doc["controllers"]["miqp-plain"]["rate_hz"] == 20.0 and doc["controllers"]["fom"]["rate_hz"] == 250.0
+    assert any("learned skipped" in n for n in doc["notes"]) and any("miqp skipped" in n for n in doc["notes"])
+    assert doc["compute_charge"] == "measured"
     md = (out / "compare.md").read_text()
-    assert "250 Hz vs MIQP 20 Hz" in md and "| miqp | 20 |" in md
+    assert "250 Hz vs MIQP 20 Hz" in md and "| miqp-plain | 20 |" in md and "Compute charged: measured" in md
 
 
 def test_sweep_runs_every_case_and_reports_them(tmp_path, monkeypatch):

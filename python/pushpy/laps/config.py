@@ -38,6 +38,8 @@ NOISE_THETA_PER_M = 1 / 0.045
 SEARCHES = ("realtime", "plain")
 DEFAULT_RATE = {"miqp": 250.0}
 PLAIN_SEARCH_RATE = 20.0
+#: The real-time search's budget as a share of the control period.
+SEARCH_BUDGET_SHARE = 0.6
 #: SPEC §13's named sensing cases (``ideal`` is the paper's experiment and the default).
 SENSING_CASES = ("ideal", "realistic", "noisy")
 #: The keys of a sensing mapping: SensingSettings' fields, and ``case`` to start from a named case.

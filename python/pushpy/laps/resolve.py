@@ -20,6 +20,7 @@ from pushpy.laps.config import (
     NOISE_THETA_PER_M,
     NOMINAL_OFFSET,
     PLAIN_SEARCH_RATE,
+    SEARCH_BUDGET_SHARE,
     PLANTS,
     PUSH_FRACTIONS,
     PUSH_LATERAL,
@@ -161,9 +162,11 @@ def resolve(cfg: LapsConfig) -> Resolved:
             )
     search_budget = None
     if controller == "miqp" and search == "realtime":
-        # Warm-started, budgeted to one period; the classifier's prediction (the shipped one
-        # unless --model says otherwise) is a warm incumbent, which changes the work only.
-        search_budget = 1.0 / rate
+        # Warm-started, budgeted within one period (the step's warm incumbents, the label's
+        # QP and the robot layer need the rest: with the whole period as budget every step
+        # overran it, measured); the classifier's prediction (the shipped one unless --model
+        # says otherwise) is a warm incumbent, which changes the work only.
+        search_budget = SEARCH_BUDGET_SHARE / rate
         model = cfg.model if cfg.model is not None else default_model(pusher, slider)
         if not Path(model).is_file():
             raise FileNotFoundError(f"model file {model} not found (the real-time search's hint; pass --model)")
