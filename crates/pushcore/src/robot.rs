@@ -607,8 +607,16 @@ impl Robot {
         }
         self.last_command = command;
         if self.step_time.is_finite() {
-            // What the estimator predicts with: the command sent, not the MPC's.
-            self.controller.record_sent(self.step_time, &command, phase == Phase::Contact);
+            // What the estimator predicts with: the command sent, not the MPC's; but the bar's
+            // flush-keeping turn is the robot's, not a motion of the contact the model knows
+            // (it assumes the bar flush), so the MPC's own turn rate stands for it.
+            let mut sent = command;
+            if let (Phase::Contact, Some(c)) = (phase, control) {
+                if self.model.kind() == PusherKind::Line {
+                    sent[2] = c.command[2];
+                }
+            }
+            self.controller.record_sent(self.step_time, &sent, phase == Phase::Contact);
         }
         RobotOutput {
             command,

@@ -149,7 +149,11 @@ fn compute_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<ComputeCharge> {
 /// control rate `rate`, every default filled in: what a run's camera does.
 #[pyfunction]
 #[pyo3(signature = (spec = None, rate = 250.0))]
-pub fn sensing_settings<'py>(py: Python<'py>, spec: Option<&Bound<'py, PyAny>>, rate: f64) -> PyResult<Bound<'py, PyAny>> {
+pub fn sensing_settings<'py>(
+    py: Python<'py>,
+    spec: Option<&Bound<'py, PyAny>>,
+    rate: f64,
+) -> PyResult<Bound<'py, PyAny>> {
     let s = sensing_arg(spec, rate)?;
     let d = crate::convert::to_py(py, &s)?;
     d.set_item("slider_angle_std", s.slider_angle())?;
