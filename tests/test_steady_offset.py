@@ -36,7 +36,8 @@ def _loop(kind: str, hold: str) -> float:
     """Mean position error over the last 2 s [m] of a sticking-only MPC on the circle."""
     pusher = pushpy.PointPusher() if kind == "point" else pushpy.LinePusher()
     track = pushpy.Track.circle()
-    mpc = pushpy.Mpc(pusher, track)
+    # SPEC §5's MPC: its own fixed point, with no offset-free memory across steps.
+    mpc = pushpy.Mpc(pusher, track, paper=True)
     x = track.nominal(0.0, pusher)[0] + np.array([0.0, 0.0, 0.0, DP])
     plant = pushpy.Plant(x, pusher) if hold == "plant" else None
     dt = 1.0 / RATE

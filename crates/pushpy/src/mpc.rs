@@ -323,6 +323,15 @@ impl PyMpc {
             .map_err(|e| PushErr(e.into()).into())
     }
 
+    /// The sticking-only plan for one state, stateless (as `solve`).
+    fn solve_sticking(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
+        let x = state_arg(x)?;
+        let nu = self.inner.model().nu();
+        let inner = &mut self.inner;
+        py.detach(|| inner.step_sticking(t, &x).map(|r| PyMpcResult::from_result(r, nu)))
+            .map_err(|e| PushErr(e.into()).into())
+    }
+
     /// One step of the sticking-only controller, stateful as `step`.
     fn step_sticking(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
         let x = state_arg(x)?;
