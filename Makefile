@@ -6,7 +6,7 @@
 #   make test         - Rust and Python test suites, the import layers, the wheel in a fresh venv
 #   make lint / fmt / bench
 # Dependencies come from pyproject.toml only: `dependencies` and the extras
-# (mujoco for the demo; mujoco, train, ref, test, dev for the tests and lint).
+# (mujoco for the demo; mujoco, train, ref, node, test, dev for the tests and lint).
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -21,7 +21,7 @@ export RAY_USAGE_STATS_ENABLED := 0
 NATIVE_SRC := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml pyproject.toml
 
 DEMO_EXTRAS := mujoco
-TEST_EXTRAS := mujoco train ref test dev
+TEST_EXTRAS := mujoco train ref node test dev
 # The requirement lines of pyproject.toml's dependencies and of the extras given as arguments.
 PYPROJECT_DEPS := $(PY) -c 'import sys, tomllib; p = tomllib.load(open("pyproject.toml", "rb"))["project"]; \
 	print("\n".join(p["dependencies"] + [d for e in sys.argv[1:] for d in p["optional-dependencies"][e]]))'

@@ -356,6 +356,12 @@ class Robot:
     @property
     def settings(self) -> dict[str, Any]: ...
 
+def sensing_settings(spec: str | dict[str, Any] | None = None, rate: float = 250.0) -> dict[str, Any]:
+    """The full sensing settings of ``spec`` (a case name or a dict, as ``Sim(sensing=...)``)
+    at control rate ``rate``, every default filled in (SPEC §13): ``camera_rate``,
+    ``slider_position_std``, ``slider_angle_std``, ``pusher_position_std``,
+    ``pusher_angle_std``, ``latency``, ``drop_rate``, ``seed``."""
+
 def write_mcap(path: str | PathLike[str], sim: Sim, scenario: str = "nominal") -> dict[str, Any]:
     """Writes the run to an MCAP file (Foxglove schemas), atomically."""
 
