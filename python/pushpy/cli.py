@@ -198,6 +198,42 @@ def _modemap(args: argparse.Namespace) -> int:
     return 0
 
 
+def _robot_sim(args: argparse.Namespace) -> int:
+    from pushpy.node import robot_sim
+
+    cfg = robot_sim.RobotSimConfig(
+        plant=args.plant, pusher=args.pusher, slider=args.slider, duration=args.duration or None,
+        endpoint=args.endpoint, prefix=args.prefix, plant_step=args.plant_step, command_timeout=args.command_timeout,
+        sensing=_sensing_arg(args), seed=args.seed, pusher_start_gap=args.pusher_start_gap, mujoco=args.mujoco,
+        out=args.out,
+    )  # fmt: skip
+    rep = robot_sim.run(cfg)
+    print(robot_sim.summary(rep))
+    print(f"wrote {Path(args.out) / 'robot_sim.json'} and {Path(args.out) / 'trace.npz'}")
+    return 0
+
+
+def _robot_sim_parser(sub: Any) -> None:
+    rs = sub.add_parser("robot-sim", help="a plant in real time behind the node's transport: publishes camera frames, "
+                        "applies the newest command, stops the pusher when commands stop")  # fmt: skip
+    rs.add_argument("--plant", choices=["builtin", "mujoco"], default="builtin", help="SPEC §8 (default) or §10")
+    rs.add_argument("--pusher", choices=["point", "line"], default="point")
+    rs.add_argument("--slider", choices=["square", "disk"], default="square", help="SPEC §1 / §11 (point pusher)")
+    rs.add_argument("--duration", type=float, default=20.0, help="run time [s] (0: until SIGINT / SIGTERM)")
+    rs.add_argument("--endpoint", default="tcp/127.0.0.1:7447", help="the node's Zenoh endpoint (its --listen)")
+    rs.add_argument("--prefix", default="pushpy", help="key prefix (the node's --prefix)")
+    rs.add_argument("--plant-step", type=float, default=0.001, help="plant step on the monotonic clock [s]")
+    rs.add_argument("--command-timeout", type=float, default=0.02,
+                    help="the plant's watchdog: no command for this long [s] and the pusher stops")  # fmt: skip
+    rs.add_argument("--seed", type=int, default=0, help="sensing seed (noise and losses)")
+    rs.add_argument("--pusher-start-gap", type=float, default=None,
+                    help="start with the pusher this far behind the face [m] (mujoco only; default 0.02)")  # fmt: skip
+    rs.add_argument("--mujoco", type=_json_object, default=None, metavar="JSON", help="MuJoCo scene settings")
+    rs.add_argument("--out", default="out/robot-sim", help="output directory: robot_sim.json, trace.npz")
+    _camera_flags(rs.add_argument_group("camera (SPEC §13; rate 0: 250 Hz)"))
+    rs.set_defaults(func=_robot_sim)
+
+
 def _batch_flags(p: argparse.ArgumentParser) -> None:
     """The flags that compare and sweep pass on to each of their runs."""
     p.add_argument("--model", default=None, help="learned weights (default: the shipped pushpy/models/{pusher}.safetensors)")
@@ -218,6 +254,16 @@ def _mismatch_flag(p: argparse.ArgumentParser) -> None:
 def _sensing_flags(p: argparse.ArgumentParser) -> None:
     """SPEC §13's sensing model and the compute charge; the flags override the case's values."""
     g = p.add_argument_group("sensing (SPEC §13) and compute")
+    _camera_flags(g)
+    g.add_argument("--estimator", type=_estimator_arg, default=None, metavar="on|off|JSON",
+                   help="the state estimator (an EKF on pose and disturbance) instead of the observer; "
+                        "JSON: its settings")  # fmt: skip
+    g.add_argument("--compute-charge", default=None, metavar="measured|SECONDS",
+                   help="a command takes effect only once computed: the measured time or a fixed charge")  # fmt: skip
+
+
+def _camera_flags(g: argparse._ArgumentGroup) -> None:
+    """SPEC §13's camera: a case or settings, and the single flags over them (:func:`_sensing_arg`)."""
     g.add_argument("--sensing", default=None, metavar="CASE|JSON",
                    help="ideal (default), realistic, noisy, or a JSON object of sensing settings")  # fmt: skip
     g.add_argument("--camera-rate", type=float, default=None, help="camera frames per second (0: every control period)")
@@ -227,11 +273,6 @@ def _sensing_flags(p: argparse.ArgumentParser) -> None:
     g.add_argument("--pusher-noise-theta", type=float, default=None, help="pusher angle noise std [rad]")
     g.add_argument("--frame-latency", type=float, default=None, help="camera latency [s]")
     g.add_argument("--drop-rate", type=float, default=None, help="share of frames lost, in [0, 1)")
-    g.add_argument("--estimator", type=_estimator_arg, default=None, metavar="on|off|JSON",
-                   help="the state estimator (an EKF on pose and disturbance) instead of the observer; "
-                        "JSON: its settings")  # fmt: skip
-    g.add_argument("--compute-charge", default=None, metavar="measured|SECONDS",
-                   help="a command takes effect only once computed: the measured time or a fixed charge")  # fmt: skip
 
 
 def _estimator_arg(text: str) -> Any:
@@ -400,6 +441,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--assume-settings", choices=["paper", "default"], default=None,
                    help="label settings of a dataset whose manifest records none (format 1)")  # fmt: skip
     t.set_defaults(func=_train)
+
+    _robot_sim_parser(sub)
     return p
 
 
