@@ -274,3 +274,160 @@ impl Controller {
         }
     }
 }
+
+/// Everything that builds a [`Controller`], as one serde document (the controller node's
+/// configuration uses it): the kind, the model, the track, the learned model file and the
+/// settings overrides. Missing keys take the project's defaults.
+///
+/// `mpc` holds overrides of [`MpcSettings::default_for`] the pusher (`{"paper": true}`
+/// starts from SPEC §5's settings instead, offset-free off); `estimator` is `null` / `false`
+/// (off), `true` (the pusher's defaults) or an object of overrides of
+/// [`EstimatorSettings::default_for`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// Which controller.
+    pub kind: ControllerKind,
+    /// The slider.
+    pub slider: crate::geometry::SliderParams,
+    /// The pusher.
+    pub pusher: crate::model::PusherParams,
+    /// The nominal trajectory (`None`: the paper's 8-track).
+    pub track: Option<Track>,
+    /// The classifier's weights (learned: required; miqp: optional warm hint).
+    pub model_path: Option<std::path::PathBuf>,
+    /// Accept a learned model labelled with other settings (the differences are returned).
+    pub allow_model_mismatch: bool,
+    /// MPC settings overrides.
+    pub mpc: serde_json::Value,
+    /// Estimator: `null`, a boolean or overrides.
+    pub estimator: serde_json::Value,
+    /// Budget of the exact search per step [s] (miqp; `None`: unbudgeted).
+    pub search_budget: Option<f64>,
+}
+
+impl Default for ControllerSpec {
+    fn default() -> Self {
+        Self {
+            kind: ControllerKind::Learned,
+            slider: Default::default(),
+            pusher: Default::default(),
+            track: None,
+            model_path: None,
+            allow_model_mismatch: false,
+            mpc: serde_json::json!({}),
+            estimator: serde_json::Value::Null,
+            search_budget: None,
+        }
+    }
+}
+
+impl ControllerSpec {
+    /// The model of the spec.
+    ///
+    /// # Errors
+    /// Invalid slider or pusher parameters.
+    pub fn model(&self) -> Result<Model, SettingsError> {
+        Model::new(self.slider, self.pusher)
+    }
+
+    /// The MPC settings: the overrides on the pusher's defaults.
+    ///
+    /// # Errors
+    /// Unknown or invalid settings.
+    pub fn mpc_settings(&self, model: &Model) -> Result<crate::mpc::MpcSettings, SettingsError> {
+        let mut obj = match &self.mpc {
+            serde_json::Value::Null => serde_json::json!({}),
+            v => v.clone(),
+        };
+        let map =
+            obj.as_object_mut().ok_or(SettingsError::Other { name: "mpc", reason: "must be an object of settings" })?;
+        if map.contains_key("pusher") {
+            return Err(SettingsError::Other { name: "mpc.pusher", reason: "the pusher is the spec's" });
+        }
+        let paper = match map.remove("paper") {
+            None => false,
+            Some(serde_json::Value::Bool(b)) => b,
+            Some(_) => return Err(SettingsError::Other { name: "mpc.paper", reason: "must be true or false" }),
+        };
+        if !paper && !map.contains_key("offset_free") {
+            let d = crate::mpc::MpcSettings::default_for(model.kind()).offset_free;
+            map.insert("offset_free".into(), serde_json::to_value(d).map_err(|e| SettingsError::Parse(e.to_string()))?);
+        }
+        map.insert("pusher".into(), serde_json::Value::String(model.kind().name().into()));
+        crate::mpc::MpcSettings::from_json(&obj.to_string())
+    }
+
+    /// The estimator settings (`None`: off).
+    ///
+    /// # Errors
+    /// Unknown or invalid settings, or a value that is neither null, a boolean nor an object.
+    pub fn estimator_settings(&self, model: &Model) -> Result<Option<EstimatorSettings>, SettingsError> {
+        let base = EstimatorSettings::default_for(model.kind());
+        match &self.estimator {
+            serde_json::Value::Null | serde_json::Value::Bool(false) => Ok(None),
+            serde_json::Value::Bool(true) => Ok(Some(base)),
+            serde_json::Value::Object(o) => {
+                let mut b = serde_json::to_value(base).map_err(|e| SettingsError::Parse(e.to_string()))?;
+                if let Some(m) = b.as_object_mut() {
+                    for (k, v) in o {
+                        m.insert(k.clone(), v.clone());
+                    }
+                }
+                EstimatorSettings::from_json(&b.to_string()).map(Some)
+            }
+            _ => Err(SettingsError::Other { name: "estimator", reason: "must be null, a boolean or an object" }),
+        }
+    }
+
+    /// Builds the controller; returns it with the model mismatches `allow_model_mismatch`
+    /// accepted (empty otherwise).
+    ///
+    /// # Errors
+    /// Invalid settings, a missing, corrupt or mismatched weights file, a solver that
+    /// cannot be set up.
+    pub fn build(&self) -> Result<(Controller, Vec<String>), crate::error::Error> {
+        use crate::mlp::{Expect, Mlp};
+        let model = self.model()?;
+        let track = self.track.clone().unwrap_or_else(Track::paper).prepared()?;
+        let settings = self.mpc_settings(&model)?;
+        let expect = Expect { pusher: model.kind(), segments: &settings.segments };
+        let mpc = || Mpc::new(model, track.clone(), settings.clone());
+        let (mut ctrl, accepted) = match self.kind {
+            ControllerKind::Learned => {
+                let path = self
+                    .model_path
+                    .as_ref()
+                    .ok_or(SettingsError::Other { name: "model_path", reason: "the learned controller needs one" })?;
+                let mlp = Mlp::load(path, &expect)?;
+                let recorded = mlp.meta().labelled_with.as_deref().cloned();
+                let accepted =
+                    crate::provenance::check(recorded.as_ref(), &model, &settings).accept(self.allow_model_mismatch)?;
+                (Controller::Learned { mpc: mpc()?, classifier: Classifier::new(mlp) }, accepted)
+            }
+            ControllerKind::Miqp => {
+                if let Some(b) = self.search_budget {
+                    if !(b.is_finite() && b > 0.0 && b <= 10.0) {
+                        return Err(SettingsError::Invalid {
+                            name: "search_budget",
+                            value: b,
+                            reason: "must be in (0, 10] s",
+                        }
+                        .into());
+                    }
+                }
+                let search = crate::hybrid::SearchSettings { budget: self.search_budget, ..Default::default() };
+                let mut h = HybridMpc::new(model, track.clone(), settings.clone(), search)?;
+                if let Some(path) = &self.model_path {
+                    // Only a warm incumbent: it changes the work, never the result.
+                    h.set_classifier(Some(Classifier::new(Mlp::load(path, &expect)?)))?;
+                }
+                (Controller::Miqp(h), Vec::new())
+            }
+            ControllerKind::Fom => (Controller::Fom(mpc()?), Vec::new()),
+            ControllerKind::Stick => (Controller::Stick(mpc()?), Vec::new()),
+        };
+        ctrl.set_estimator(self.estimator_settings(&model)?)?;
+        Ok((ctrl, accepted))
+    }
+}

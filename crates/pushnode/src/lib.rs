@@ -1,0 +1,17 @@
+//! pushpy's controller node (docs/node.md): the robot layer of SPEC §12 at a fixed rate
+//! behind Zenoh, with watchdogs and a Foxglove live view. The binary `pushpy-node`
+//! (`main.rs`) runs it; the modules are a library so the tests reach them.
+//!
+//! Layers, bottom to top (a module uses only those before it): `wire`, `clock`, `stats`,
+//! `alloc` -> `runtime` -> `config` -> `view` -> the binary.
+
+pub mod alloc;
+pub mod clock;
+pub mod stats;
+pub mod wire;
+
+pub mod runtime;
+
+pub mod config;
+
+pub mod view;

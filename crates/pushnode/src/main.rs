@@ -1,0 +1,453 @@
+//! `pushpy-node`: the controller node (docs/node.md). `pushpy serve` writes its
+//! configuration and starts it; it can be started by hand:
+//!
+//! ```text
+//! pushpy-node --print-config > node.json    # the defaults
+//! pushpy-node --config node.json            # run; Ctrl-C ramps down, stops, writes the summary
+//! ```
+//!
+//! Threads: the control loop (paced by the clock, steps the robot layer, publishes the
+//! command: nothing in the step allocates, and the count says so), Zenoh's own (they decode
+//! measurements into the newest-measurement slot), and the main thread (live view, status,
+//! summary).
+
+use pushnode::clock::{self, ClockKind};
+use pushnode::config::NodeConfig;
+use pushnode::runtime::{self, Incoming, Node, StepRecord, PHASE_NAMES};
+use pushnode::stats::Histogram;
+use pushnode::wire::{Measurement, WireError};
+use pushnode::{alloc, view};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use zenoh::Wait;
+
+#[global_allocator]
+static ALLOC: alloc::Counting = alloc::Counting;
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::SeqCst);
+}
+
+fn install_signals() {
+    for sig in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+        unsafe { libc::signal(sig, on_signal as *const () as libc::sighandler_t) };
+    }
+}
+
+/// What Zenoh's threads leave for the control loop.
+#[derive(Default)]
+struct Inbox {
+    newest: Option<Incoming>,
+    received: u64,
+    duplicates: u64,
+    out_of_order: u64,
+    wrong_size: u64,
+    wrong_header: u64,
+    wrong_version: u64,
+}
+
+/// What the control loop measures (the main thread reads it for the status).
+struct LoopStats {
+    steps: u64,
+    misses: u64,
+    jitter: Histogram,
+    step_time: Histogram,
+    tick_to_sent: Histogram,
+    arrival_to_sent: Histogram,
+    error: Histogram,
+    step_allocs: u64,
+    qp_solves: u64,
+    transport_allocs: u64,
+    publish_errors: u64,
+    counters: runtime::Counters,
+    last: Option<StepRecord>,
+    last_jitter: f64,
+    in_contact: bool,
+    done: bool,
+}
+
+impl LoopStats {
+    fn new() -> Self {
+        let h = || Histogram::new(1e-5, 20_000);
+        Self {
+            steps: 0,
+            misses: 0,
+            jitter: h(),
+            step_time: h(),
+            tick_to_sent: h(),
+            arrival_to_sent: h(),
+            error: Histogram::new(1e-6, 100_000),
+            step_allocs: 0,
+            qp_solves: 0,
+            transport_allocs: 0,
+            publish_errors: 0,
+            counters: runtime::Counters::default(),
+            last: None,
+            last_jitter: 0.0,
+            in_contact: false,
+            done: false,
+        }
+    }
+}
+
+fn status_json(
+    cfg: &NodeConfig,
+    inbox: &Inbox,
+    s: &LoopStats,
+    refused: &[String],
+    port: Option<u16>,
+) -> serde_json::Value {
+    let last = s.last.as_ref();
+    let phase = last.map_or("waiting", |r| PHASE_NAMES.get(r.command.phase as usize).copied().unwrap_or("unknown"));
+    let phases: serde_json::Map<String, serde_json::Value> = PHASE_NAMES
+        .iter()
+        .zip(s.counters.phases.iter())
+        .map(|(n, c)| ((*n).to_string(), serde_json::json!(c)))
+        .collect();
+    serde_json::json!({
+        "version": 1,
+        "state": if s.done { "finished" } else { phase },
+        "track_time": last.map(|r| r.t).filter(|t| t.is_finite()),
+        "controller": cfg.controller.kind.name(),
+        "pusher": cfg.controller.pusher.kind.name(),
+        "rate": cfg.rate,
+        "steps": s.steps,
+        "deadline_misses": s.misses,
+        "miss_share": if s.steps > 0 { s.misses as f64 / s.steps as f64 } else { 0.0 },
+        "jitter_ms": s.jitter.summary_ms(),
+        "step_ms": s.step_time.summary_ms(),
+        "tick_to_sent_ms": s.tick_to_sent.summary_ms(),
+        "arrival_to_sent_ms": s.arrival_to_sent.summary_ms(),
+        "error_mm": {
+            "mean": if s.error.count() > 0 { Some(1e3 * s.error.mean()) } else { None },
+            "max": if s.error.count() > 0 { Some(1e3 * s.error.max()) } else { None },
+        },
+        "measurements": {
+            "received": inbox.received,
+            "used": s.counters.used,
+            "duplicates": inbox.duplicates + s.counters.duplicates,
+            "out_of_order": inbox.out_of_order + s.counters.out_of_order,
+            "wrong_size": inbox.wrong_size,
+            "wrong_header": inbox.wrong_header,
+            "wrong_version": inbox.wrong_version,
+        },
+        "stale_events": s.counters.stale_events,
+        "acquisitions": s.counters.acquisitions,
+        "phases": phases,
+        "in_contact": s.in_contact,
+        "allocations": {"step": s.step_allocs, "qp_solves": s.qp_solves, "transport": s.transport_allocs},
+        "publish_errors": s.publish_errors,
+        "thread_settings_refused": refused,
+        "foxglove_port": port,
+    })
+}
+
+/// Writes `text` to `path` through a temporary file renamed into place.
+fn write_atomic(path: &std::path::Path, text: &str) -> Result<(), String> {
+    let tmp = path.with_extension("json.part");
+    std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn zenoh_config(cfg: &NodeConfig) -> Result<zenoh::Config, String> {
+    let mut z = zenoh::Config::default();
+    let json = |v: &serde_json::Value| v.to_string();
+    let set = |z: &mut zenoh::Config, k: &str, v: String| z.insert_json5(k, &v).map_err(|e| format!("zenoh {k}: {e}"));
+    set(&mut z, "mode", json(&serde_json::json!("peer")))?;
+    set(&mut z, "listen/endpoints", json(&serde_json::json!(cfg.transport.listen)))?;
+    set(&mut z, "connect/endpoints", json(&serde_json::json!(cfg.transport.connect)))?;
+    set(&mut z, "scouting/multicast/enabled", "false".into())?;
+    Ok(z)
+}
+
+/// A line on stdout (the events a supervisor reads); a closed pipe is not an error.
+fn say(v: &serde_json::Value) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "{v}");
+    let _ = out.flush();
+}
+
+fn usage() -> ExitCode {
+    eprintln!("usage: pushpy-node (--config FILE|- | --config-json JSON) [--check] | --print-config");
+    ExitCode::from(2)
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut config_path = None;
+    let mut config_json: Option<String> = None;
+    let mut check_only = false;
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--print-config" => {
+                match serde_json::to_string_pretty(&NodeConfig::default()) {
+                    Ok(s) => println!("{s}"),
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return ExitCode::FAILURE;
+                    }
+                }
+                return ExitCode::SUCCESS;
+            }
+            "--config" => match it.next() {
+                Some(p) => config_path = Some(p.clone()),
+                None => return usage(),
+            },
+            "--config-json" => match it.next() {
+                Some(j) => config_json = Some(j.clone()),
+                None => return usage(),
+            },
+            "--check" => check_only = true,
+            "-h" | "--help" => return usage(),
+            other => {
+                eprintln!("error: unknown option {other}");
+                return usage();
+            }
+        }
+    }
+    let (path, text) = match (config_path, config_json) {
+        (Some(p), None) => (p, None),
+        (None, Some(j)) => ("--config-json".to_string(), Some(j)),
+        _ => return usage(),
+    };
+    let text = if let Some(t) = text {
+        t
+    } else if path == "-" {
+        let mut s = String::new();
+        if let Err(e) = std::io::Read::read_to_string(&mut std::io::stdin(), &mut s) {
+            eprintln!("error: stdin: {e}");
+            return ExitCode::from(2);
+        }
+        s
+    } else {
+        match std::fs::read_to_string(&path) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("error: {path}: {e}");
+                return ExitCode::from(2);
+            }
+        }
+    };
+    let cfg = match NodeConfig::from_json(&text) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {path}: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    match run(cfg, check_only) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn build_node(cfg: &NodeConfig) -> Result<Node, String> {
+    let (ctrl, accepted) = cfg.controller.build().map_err(|e| e.to_string())?;
+    if !accepted.is_empty() {
+        eprintln!("warning: using a model that does not match the controller: {}", accepted.join("; "));
+    }
+    let track =
+        cfg.controller.track.clone().unwrap_or_else(pushcore::Track::paper).prepared().map_err(|e| e.to_string())?;
+    let robot_settings = pushcore::robot::RobotSettings { period: 1.0 / cfg.rate, ..cfg.robot };
+    let robot = pushcore::robot::Robot::new(ctrl, robot_settings).map_err(|e| e.to_string())?;
+    let duration = cfg.duration.unwrap_or(f64::INFINITY);
+    Ok(Node::new(robot, track, 1.0 / cfg.rate, duration, cfg.watchdog))
+}
+
+fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
+    // Everything is built before the loop starts.
+    let mut node = build_node(&cfg)?;
+    if check_only {
+        say(&serde_json::json!({"event": "checked", "controller": cfg.controller.kind.name()}));
+        return Ok(());
+    }
+    install_signals();
+    let clock = if cfg.clock == "realtime" { ClockKind::Realtime } else { ClockKind::Monotonic };
+    let period = 1.0 / cfg.rate;
+    let mut view =
+        view::View::start(cfg.view.foxglove.as_deref(), cfg.view.mcap.as_deref(), *node.model(), node.path())?;
+    let session = zenoh::open(zenoh_config(&cfg)?).wait().map_err(|e| format!("zenoh: {e}"))?;
+    let prefix = &cfg.transport.prefix;
+    let inbox = Arc::new(Mutex::new(Inbox::default()));
+    let sub_inbox = Arc::clone(&inbox);
+    let _sub = session
+        .declare_subscriber(format!("{prefix}/measurement"))
+        .callback(move |sample| {
+            let arrival = clock.now();
+            let bytes = sample.payload().to_bytes();
+            let decoded = Measurement::decode(&bytes);
+            let Ok(mut ib) = sub_inbox.lock() else { return };
+            ib.received += 1;
+            match decoded {
+                Ok(m) => match ib.newest {
+                    // The newest by stamp stays; a late, older one is counted and dropped
+                    // (after a long silence any is taken: the sender may have restarted).
+                    Some(o) if o.m.seq == m.seq && o.m.stamp.to_bits() == m.stamp.to_bits() => ib.duplicates += 1,
+                    Some(o) if m.stamp <= o.m.stamp && arrival - o.arrival < 0.25 => ib.out_of_order += 1,
+                    _ => ib.newest = Some(Incoming { m, arrival }),
+                },
+                Err(WireError::Size { .. }) => ib.wrong_size += 1,
+                Err(WireError::Header) => ib.wrong_header += 1,
+                Err(WireError::Version(_)) => ib.wrong_version += 1,
+            }
+        })
+        .wait()
+        .map_err(|e| format!("zenoh subscriber: {e}"))?;
+    let publisher = session
+        .declare_publisher(format!("{prefix}/command"))
+        .express(true)
+        .wait()
+        .map_err(|e| format!("zenoh publisher: {e}"))?;
+    let status_pub =
+        session.declare_publisher(format!("{prefix}/status")).wait().map_err(|e| format!("zenoh publisher: {e}"))?;
+    let stats = Arc::new(Mutex::new(LoopStats::new()));
+    let refused = Arc::new(Mutex::new(Vec::<String>::new()));
+    say(&serde_json::json!({
+        "event": "ready",
+        "listen": cfg.transport.listen,
+        "prefix": prefix,
+        "foxglove_port": view.port(),
+        "rate": cfg.rate,
+        "controller": cfg.controller.kind.name(),
+    }));
+
+    let loop_stats = Arc::clone(&stats);
+    let loop_inbox = Arc::clone(&inbox);
+    let loop_refused = Arc::clone(&refused);
+    let (realtime, priority, spin, exit_at_end) = (cfg.realtime, cfg.priority, cfg.spin, cfg.exit_at_end);
+    let control = std::thread::Builder::new()
+        .name("pushpy-control".into())
+        .spawn(move || {
+            let r = clock::tune_thread(realtime, priority);
+            if let Ok(mut v) = loop_refused.lock() {
+                *v = r;
+            }
+            let mut next = clock.now() + period;
+            let mut stopping = 0u32;
+            loop {
+                let woke = clock.wait_until(next, spin);
+                alloc::mark(true);
+                let before = alloc::count();
+                let newest = loop_inbox.lock().ok().and_then(|ib| ib.newest);
+                let mut rec = node.step(woke, newest);
+                if STOP.load(Ordering::SeqCst) {
+                    // Asked to stop: zero, phase stopped, a few times so the robot hears it.
+                    rec.command.velocity = [0.0; 3];
+                    rec.command.phase = runtime::PHASE_STOPPED;
+                    stopping += 1;
+                }
+                let ready = clock.now();
+                rec.command.sent = ready;
+                let buf = rec.command.encode();
+                let step_allocs = alloc::count() - before;
+                let published = publisher.put(&buf[..]).wait();
+                let sent = clock.now();
+                let transport_allocs = alloc::count() - before - step_allocs;
+                alloc::mark(false);
+                let late = sent > next + period;
+                if late {
+                    node.note_miss();
+                }
+                if let Ok(mut s) = loop_stats.lock() {
+                    alloc::mark(true);
+                    let b2 = alloc::count();
+                    s.steps += 1;
+                    s.misses += u64::from(late);
+                    s.jitter.add(woke - next);
+                    s.step_time.add(ready - woke);
+                    s.tick_to_sent.add(sent - woke);
+                    if rec.arrival.is_finite() {
+                        s.arrival_to_sent.add(sent - rec.arrival);
+                    }
+                    if rec.error.is_finite() && rec.command.phase == 0 {
+                        s.error.add(rec.error);
+                    }
+                    s.publish_errors += u64::from(published.is_err());
+                    s.counters = node.counters;
+                    s.in_contact = node.in_contact();
+                    s.last = Some(rec);
+                    s.last_jitter = woke - next;
+                    s.qp_solves += u64::from(rec.qp_solves);
+                    s.step_allocs += step_allocs + (alloc::count() - b2);
+                    s.transport_allocs += transport_allocs;
+                    alloc::mark(false);
+                }
+                if (rec.finished && exit_at_end) || stopping >= 3 {
+                    break;
+                }
+                next += period;
+                let now = clock.now();
+                if now > next {
+                    // Overran: skip the ticks already past (each one a missed deadline).
+                    let skipped = ((now - next) / period).ceil();
+                    next += skipped * period;
+                }
+            }
+            if let Ok(mut s) = loop_stats.lock() {
+                s.done = true;
+            }
+        })
+        .map_err(|e| format!("control thread: {e}"))?;
+
+    // Main thread: live view at its rate, status at 2 Hz, until the loop ends.
+    let view_period = 1.0 / cfg.view.rate;
+    let mut next_status = clock.now();
+    let mut last_seq = 0u32;
+    loop {
+        std::thread::sleep(std::time::Duration::from_secs_f64(view_period));
+        let now = clock.now();
+        let (rec, jitter, done) = match stats.lock() {
+            Ok(s) => (s.last, s.last_jitter, s.done),
+            Err(_) => break,
+        };
+        if let Some(r) = rec {
+            if r.command.seq != last_seq {
+                last_seq = r.command.seq;
+                view.log(&r, jitter, now);
+            }
+        }
+        if now >= next_status || done {
+            next_status = now + 0.5;
+            let status = {
+                let ib = inbox.lock().map_err(|_| "inbox poisoned")?;
+                let s = stats.lock().map_err(|_| "stats poisoned")?;
+                let rf = refused.lock().map(|v| v.clone()).unwrap_or_default();
+                status_json(&cfg, &ib, &s, &rf, view.port())
+            };
+            let _ = status_pub.put(status.to_string()).wait();
+            view.log_status(&status);
+            if done {
+                break;
+            }
+        }
+        if control.is_finished() {
+            // The loop ended: one more status with `done` set.
+            continue;
+        }
+    }
+    control.join().map_err(|_| "the control thread panicked".to_string())?;
+    let status = {
+        let ib = inbox.lock().map_err(|_| "inbox poisoned")?;
+        let s = stats.lock().map_err(|_| "stats poisoned")?;
+        let rf = refused.lock().map(|v| v.clone()).unwrap_or_default();
+        status_json(&cfg, &ib, &s, &rf, view.port())
+    };
+    view.close()?;
+    drop(session);
+    if let Some(p) = &cfg.summary {
+        write_atomic(p, &serde_json::to_string_pretty(&status).map_err(|e| e.to_string())?)?;
+    }
+    say(
+        &serde_json::json!({"event": "stopped", "steps": status["steps"], "deadline_misses": status["deadline_misses"]}),
+    );
+    Ok(())
+}

@@ -1,0 +1,87 @@
+//! The control step allocates nothing once the node is built but Clarabel's one allocation
+//! per QP solve (`crates/pushcore/tests/alloc.rs` pins that share): every controller kind,
+//! both pushers, through contact, staleness, a re-acquisition and bad measurements.
+
+use pushcore::controller::{ControllerKind, ControllerSpec};
+use pushcore::robot::{Robot, RobotSettings};
+use pushcore::trajectory::{nominal, Track};
+use pushcore::{Model, PusherKind};
+use pushnode::alloc::{self, Counting};
+use pushnode::runtime::{Incoming, Node, WatchdogSettings};
+use pushnode::wire::Measurement;
+use std::path::PathBuf;
+
+#[global_allocator]
+static ALLOC: Counting = Counting;
+
+const P: f64 = 0.004;
+
+fn shipped(kind: PusherKind) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("../../python/pushpy/models/{}.safetensors", kind.name()))
+}
+
+fn measurement(model: &Model, seq: u32, t: f64, arrival: f64) -> Incoming {
+    let (x, _) = nominal(model, &Track::paper(), t);
+    // Off the nominal (3 mm, 0.02 rad), the pusher touching the face at p.
+    let slider = [x[0], x[1] + 0.003, x[2] + 0.02];
+    let (s, c) = slider[2].sin_cos();
+    let back = -0.045 - 0.0002;
+    let pusher = [slider[0] + c * back - s * x[3], slider[1] + s * back + c * x[3], slider[2]];
+    Incoming { m: Measurement { seq, stamp: arrival, slider, pusher, flags: 3 }, arrival }
+}
+
+fn count_run(kind: ControllerKind, pusher: PusherKind) -> (u64, u64) {
+    let mut spec = ControllerSpec { kind, ..Default::default() };
+    spec.pusher.kind = pusher;
+    if matches!(kind, ControllerKind::Learned | ControllerKind::Miqp) {
+        spec.model_path = Some(shipped(pusher));
+    }
+    if kind == ControllerKind::Miqp {
+        spec.search_budget = Some(0.6 * P);
+    }
+    spec.estimator = serde_json::json!(true);
+    let (ctrl, _) = spec.build().expect("builds");
+    let model = spec.model().expect("model");
+    let robot = Robot::new(ctrl, RobotSettings { period: P, ..Default::default() }).expect("robot");
+    let mut node = Node::new(robot, Track::paper(), P, f64::INFINITY, WatchdogSettings::default());
+    // Warm up: the solvers' first solves may size their work space.
+    let mut now = 100.0;
+    for k in 0..30u32 {
+        node.step(now, Some(measurement(&model, k + 1, f64::from(k) * P, now)));
+        now += P;
+    }
+    alloc::mark(true);
+    let before = alloc::count();
+    let mut seq = 100;
+    let mut solves = 0u64;
+    for k in 30..150u32 {
+        seq += 1;
+        let t = f64::from(k) * P;
+        let mut m = measurement(&model, seq, t, now);
+        if k % 37 == 0 {
+            m.m.slider[0] = f64::NAN;
+        }
+        // A stale stretch (no new measurement for 5 periods) every 50 steps.
+        let fresh = if k % 50 < 45 { Some(m) } else { None };
+        solves += u64::from(node.step(now, fresh).qp_solves);
+        now += P;
+    }
+    // A long gap: re-acquisition.
+    now += 1.0;
+    solves += u64::from(node.step(now, Some(measurement(&model, seq + 1, 0.0, now))).qp_solves);
+    let n = alloc::count() - before;
+    alloc::mark(false);
+    (n, solves)
+}
+
+#[test]
+fn the_step_allocates_nothing() {
+    for pusher in [PusherKind::Point, PusherKind::Line] {
+        for kind in [ControllerKind::Learned, ControllerKind::Miqp, ControllerKind::Fom, ControllerKind::Stick] {
+            let (n, solves) = count_run(kind, pusher);
+            println!("{} / {}: {n} allocations, {solves} QP solves in 121 steps", kind.name(), pusher.name());
+            assert!(solves > 0, "{} / {}: the controller never solved", kind.name(), pusher.name());
+            assert!(n <= solves, "{} / {}: {n} allocations for {solves} QP solves", kind.name(), pusher.name());
+        }
+    }
+}
