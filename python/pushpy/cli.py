@@ -213,6 +213,78 @@ def _robot_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _serve(args: argparse.Namespace) -> int:
+    import os
+
+    from pushpy.node import serve
+
+    estimator: Any = None
+    if args.estimator is not None:
+        estimator = {"on": True, "off": False}.get(args.estimator)
+        if estimator is None:
+            estimator = _json_object(args.estimator)
+    robot = dict(args.robot or {})
+    if args.tip_radius is not None:
+        robot["tip_radius"] = args.tip_radius
+    watchdog = {"stale_after": args.stale_after} if args.stale_after is not None else {}
+    duration = args.duration
+    if args.laps is not None:
+        from pushpy import Track
+
+        duration = args.laps * float(Track.eight().period or 0.0)
+    cfg = serve.node_config(
+        pusher=args.pusher, slider=args.slider, controller=args.controller, model=args.model, rate=args.rate,
+        duration=duration, listen=args.listen, connect=args.connect, prefix=args.prefix,
+        foxglove=None if args.foxglove == "off" else args.foxglove, mcap=args.mcap, view_rate=args.view_rate,
+        summary=args.summary, estimator=estimator, mpc=args.mpc, robot=robot, watchdog=watchdog,
+        search_budget=args.search_budget, allow_model_mismatch=bool(args.allow_model_mismatch),
+        realtime=args.realtime, clock=args.clock,
+    )  # fmt: skip
+    if args.print_config:
+        print(json.dumps(cfg, indent=2))
+        return 0
+    argv = serve.node_argv(cfg)
+    sys.stdout.flush()
+    os.execv(argv[0], argv)  # the node takes this process over: signals reach it directly
+    return 0  # pragma: no cover
+
+
+def _serve_parser(sub: Any) -> None:
+    sv = sub.add_parser("serve", help="the controller node (pushpy-node): the robot layer at a fixed rate behind "
+                        "Zenoh, with watchdogs and a Foxglove live view (docs/node.md)")  # fmt: skip
+    sv.add_argument("--pusher", choices=["point", "line"], default="point")
+    sv.add_argument("--slider", choices=["square", "disk"], default="square")
+    sv.add_argument("--controller", choices=["learned", "miqp", "fom", "stick"], default="learned")
+    sv.add_argument("--model", default=None,
+                    help="classifier weights (default: the shipped model; miqp takes it as a hint, 'none': no hint)")  # fmt: skip
+    sv.add_argument("--rate", type=float, default=250.0, help="control rate [Hz]")
+    sv.add_argument(
+        "--duration", type=float, default=None, help="track time after which the node stops [s] (default: never)"
+    )
+    sv.add_argument("--laps", type=float, default=None, help="stop after this many laps of the 8-track")
+    sv.add_argument("--listen", default="tcp/127.0.0.1:7447", help="Zenoh endpoint the node listens on")
+    sv.add_argument("--connect", default=None, help="Zenoh endpoint the node connects to (a router, a remote robot)")
+    sv.add_argument("--prefix", default="pushpy", help="key prefix of measurement, command, status")
+    sv.add_argument("--foxglove", default="127.0.0.1:8765", help="Foxglove WebSocket host:port (port 0: any), or off")
+    sv.add_argument("--mcap", default=None, help="also write the live view's channels to this MCAP file")
+    sv.add_argument("--view-rate", type=float, default=50.0, help="live view messages per second")
+    sv.add_argument("--summary", default=None, help="write the run's summary (JSON) here at exit")
+    sv.add_argument("--estimator", default=None, metavar="on|off|JSON", help="the state estimator (default off)")
+    sv.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings overrides")
+    sv.add_argument("--robot", type=_json_object, default=None, metavar="JSON", help="robot layer settings (SPEC §12)")
+    sv.add_argument("--tip-radius", type=float, default=None,
+                    help="the pusher tip's radius [m] (robot setting tip_radius; robot-sim --plant mujoco: 0.005)")  # fmt: skip
+    sv.add_argument("--stale-after", type=float, default=None,
+                    help="measurements older than this are stale: ramp down and stop [s] (default: 1.75 periods)")  # fmt: skip
+    sv.add_argument("--search-budget", type=float, default=None, help="miqp: search budget per step [s]")
+    sv.add_argument("--allow-model-mismatch", action="store_true")
+    sv.add_argument("--realtime", action="store_true", help="ask for SCHED_FIFO on the control thread")
+    sv.add_argument("--clock", choices=["monotonic", "realtime"], default="monotonic",
+                    help="stamps and pacing: monotonic (one host) or realtime (synchronised hosts)")  # fmt: skip
+    sv.add_argument("--print-config", action="store_true", help="print the node's configuration and exit")
+    sv.set_defaults(func=_serve)
+
+
 def _robot_sim_parser(sub: Any) -> None:
     rs = sub.add_parser("robot-sim", help="a plant in real time behind the node's transport: publishes camera frames, "
                         "applies the newest command, stops the pusher when commands stop")  # fmt: skip
@@ -442,6 +514,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="label settings of a dataset whose manifest records none (format 1)")  # fmt: skip
     t.set_defaults(func=_train)
 
+    _serve_parser(sub)
     _robot_sim_parser(sub)
     return p
 

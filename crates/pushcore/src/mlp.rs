@@ -226,7 +226,8 @@ pub struct Mlp {
 impl Mlp {
     /// Reads and validates a weights file (see the module docs for the format).
     pub fn load(path: impl AsRef<Path>, expect: &Expect<'_>) -> crate::Result<Self> {
-        let bytes = std::fs::read(path)?;
+        let path = path.as_ref();
+        let bytes = std::fs::read(path).map_err(|e| crate::Error::Io(format!("{}: {e}", path.display())))?;
         Ok(Self::from_bytes(&bytes, expect)?)
     }
 

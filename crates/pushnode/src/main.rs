@@ -27,6 +27,9 @@ static ALLOC: alloc::Counting = alloc::Counting;
 
 static STOP: AtomicBool = AtomicBool::new(false);
 
+/// QP solves after which the step's allocations count as the loop's own (before: warm-up).
+const WARMUP_SOLVES: u64 = 20;
+
 extern "C" fn on_signal(_: libc::c_int) {
     STOP.store(true, Ordering::SeqCst);
 }
@@ -60,6 +63,7 @@ struct LoopStats {
     arrival_to_sent: Histogram,
     error: Histogram,
     step_allocs: u64,
+    warmup_allocs: u64,
     qp_solves: u64,
     transport_allocs: u64,
     publish_errors: u64,
@@ -82,6 +86,7 @@ impl LoopStats {
             arrival_to_sent: h(),
             error: Histogram::new(1e-6, 100_000),
             step_allocs: 0,
+            warmup_allocs: 0,
             qp_solves: 0,
             transport_allocs: 0,
             publish_errors: 0,
@@ -139,7 +144,12 @@ fn status_json(
         "acquisitions": s.counters.acquisitions,
         "phases": phases,
         "in_contact": s.in_contact,
-        "allocations": {"step": s.step_allocs, "qp_solves": s.qp_solves, "transport": s.transport_allocs},
+        "allocations": {
+            "step": s.step_allocs,
+            "warmup": s.warmup_allocs,
+            "qp_solves": s.qp_solves,
+            "transport": s.transport_allocs,
+        },
         "publish_errors": s.publish_errors,
         "thread_settings_refused": refused,
         "foxglove_port": port,
@@ -376,8 +386,15 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
                     s.in_contact = node.in_contact();
                     s.last = Some(rec);
                     s.last_jitter = woke - next;
+                    // The solvers' first solves build their timer trees (Clarabel): counted apart.
+                    let warm = s.qp_solves < WARMUP_SOLVES;
                     s.qp_solves += u64::from(rec.qp_solves);
-                    s.step_allocs += step_allocs + (alloc::count() - b2);
+                    let n = step_allocs + (alloc::count() - b2);
+                    if warm {
+                        s.warmup_allocs += n;
+                    } else {
+                        s.step_allocs += n;
+                    }
                     s.transport_allocs += transport_allocs;
                     alloc::mark(false);
                 }

@@ -1,0 +1,129 @@
+"""``pushpy serve``: the controller node's configuration from the command line, and the
+``pushpy-node`` binary that runs it (docs/node.md).
+
+The configuration is the node's one JSON document (``pushpy-node --print-config`` prints
+its defaults); this module fills it in the way ``pushpy laps`` resolves a run: the shipped
+model of the pusher and slider, the real-time search's budget and hint for ``miqp``, the
+estimator's noise from the sensing it expects.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from pushpy.laps.config import SEARCH_BUDGET_SHARE
+from pushpy.shipped import model_path
+from pushpy.sliders import make_pusher
+
+#: Environment variable naming the node binary (wins over every other place).
+NODE_ENV = "PUSHPY_NODE"
+BINARY = "pushpy-node"
+_REPO = Path(__file__).resolve().parents[3]
+
+
+class NodeNotFoundError(FileNotFoundError):
+    """The ``pushpy-node`` binary is not built or not on the PATH."""
+
+
+def find_node() -> Path:
+    """The node binary: ``$PUSHPY_NODE``, ``pushpy-node`` on the PATH, or this source tree's
+    ``target/release`` then ``target/debug`` build.
+
+    Raises:
+        NodeNotFoundError: none of them exists (the message says how to build it).
+    """
+    env = os.environ.get(NODE_ENV)
+    if env:
+        p = Path(env)
+        if not p.is_file():
+            raise NodeNotFoundError(f"${NODE_ENV} = {env}: no such file")
+        return p
+    on_path = shutil.which(BINARY)
+    if on_path:
+        return Path(on_path)
+    for profile in ("release", "debug"):
+        p = _REPO / "target" / profile / BINARY
+        if p.is_file():
+            return p
+    raise NodeNotFoundError(
+        f"{BINARY} not found: build it with `make node` (cargo build --release -p pushnode), "
+        f"put it on the PATH (cargo install --path crates/pushnode) or set ${NODE_ENV}"
+    )
+
+
+def node_config(
+    *,
+    pusher: str = "point",
+    slider: str = "square",
+    controller: str = "learned",
+    model: str | None = None,
+    rate: float = 250.0,
+    duration: float | None = None,
+    listen: str = "tcp/127.0.0.1:7447",
+    connect: str | None = None,
+    prefix: str = "pushpy",
+    foxglove: str | None = "127.0.0.1:8765",
+    mcap: str | None = None,
+    view_rate: float = 50.0,
+    summary: str | None = None,
+    estimator: bool | Mapping[str, Any] | None = None,
+    mpc: Mapping[str, Any] | None = None,
+    robot: Mapping[str, Any] | None = None,
+    watchdog: Mapping[str, Any] | None = None,
+    search_budget: float | None = None,
+    allow_model_mismatch: bool = False,
+    realtime: bool = False,
+    clock: str = "monotonic",
+) -> dict[str, Any]:
+    """The node's configuration document (checked by the node itself when it starts).
+
+    ``model=None`` takes the shipped model of the pusher and slider for ``learned`` and
+    ``miqp`` (whose search takes the classifier's guess as a warm incumbent); ``"none"``
+    gives ``miqp`` no hint. ``search_budget=None`` gives ``miqp`` the real-time budget of
+    ``pushpy laps`` (``SEARCH_BUDGET_SHARE`` of a period).
+    """
+    p = make_pusher(pusher, slider)
+    path: str | None = None
+    if model is None and controller in ("learned", "miqp"):
+        path = str(model_path(pusher, slider))
+    elif model not in (None, "none"):
+        path = str(model)
+    if controller == "learned" and path is None:
+        raise ValueError("the learned controller needs a model (--model PATH)")
+    if path is not None and not Path(path).is_file():
+        raise FileNotFoundError(f"model file {path} not found")
+    budget = search_budget
+    if controller == "miqp" and budget is None:
+        budget = SEARCH_BUDGET_SHARE / rate
+    spec: dict[str, Any] = {
+        "kind": controller,
+        "slider": dict(p.slider.params),
+        "pusher": dict(p.params),
+        "model_path": path,
+        "allow_model_mismatch": bool(allow_model_mismatch),
+        "mpc": dict(mpc or {}),
+        "estimator": estimator if isinstance(estimator, (bool, type(None))) else dict(estimator),
+        "search_budget": budget if controller == "miqp" else None,
+    }
+    return {
+        "controller": spec,
+        "robot": dict(robot or {}),
+        "rate": float(rate),
+        "duration": duration,
+        "clock": clock,
+        "watchdog": dict(watchdog or {}),
+        "transport": {"listen": [listen], "connect": [connect] if connect else [], "prefix": prefix},
+        "view": {"foxglove": foxglove, "mcap": mcap, "rate": float(min(view_rate, rate))},
+        "summary": summary,
+        "realtime": bool(realtime),
+    }
+
+
+def node_argv(config: Mapping[str, Any]) -> list[str]:
+    """The command line that runs the node with ``config``."""
+    return [str(find_node()), "--config-json", json.dumps(config)]
