@@ -268,7 +268,7 @@ def test_bad_messages_are_ignored_and_counted(node_env: dict[str, str], procs: l
             nan = Measurement(seq=2, stamp=time.monotonic(), slider=(math.nan, 0.0, 0.0), pusher=PUSHER, flags=3)
             pub.put(nan.encode())  # non-finite: the robot layer holds, then ramps down
             time.sleep(0.02)  # the node steps with it before a newer one replaces it
-            for k in range(50):
+            for _ in range(50):
                 c.publish_measurement(time.monotonic(), SLIDER, PUSHER)
                 time.sleep(PERIOD)
             time.sleep(1.2)

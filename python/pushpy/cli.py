@@ -256,7 +256,7 @@ def _serve_parser(sub: Any) -> None:
     sv.add_argument("--slider", choices=["square", "disk"], default="square")
     sv.add_argument("--controller", choices=["learned", "miqp", "fom", "stick"], default="learned")
     sv.add_argument("--model", default=None,
-                    help="classifier weights (default: the shipped model; miqp takes it as a hint, 'none': no hint)")  # fmt: skip
+                    help="classifier weights (default: the shipped model; a hint for miqp; 'none': no hint)")  # fmt: skip
     sv.add_argument("--rate", type=float, default=250.0, help="control rate [Hz]")
     sv.add_argument(
         "--duration", type=float, default=None, help="track time after which the node stops [s] (default: never)"
@@ -273,9 +273,9 @@ def _serve_parser(sub: Any) -> None:
     sv.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings overrides")
     sv.add_argument("--robot", type=_json_object, default=None, metavar="JSON", help="robot layer settings (SPEC §12)")
     sv.add_argument("--tip-radius", type=float, default=None,
-                    help="the pusher tip's radius [m] (robot setting tip_radius; robot-sim --plant mujoco: 0.005)")  # fmt: skip
+                    help="the pusher tip's radius [m] (robot setting; robot-sim --plant mujoco: 0.005)")  # fmt: skip
     sv.add_argument("--stale-after", type=float, default=None,
-                    help="measurements older than this are stale: ramp down and stop [s] (default: 1.75 periods)")  # fmt: skip
+                    help="no measurement for this long: ramp down and stop [s] (default: 1.75 periods)")  # fmt: skip
     sv.add_argument("--search-budget", type=float, default=None, help="miqp: search budget per step [s]")
     sv.add_argument("--allow-model-mismatch", action="store_true")
     sv.add_argument("--realtime", action="store_true", help="ask for SCHED_FIFO on the control thread")
