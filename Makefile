@@ -4,7 +4,8 @@
 #   make experiments  - the full set: 7 laps of both pushers on the square and of the point pusher on the
 #                       disk, on both plants (`pushpy demo --full`)
 #   make test         - Rust and Python test suites, the import layers, the wheel in a fresh venv
-#   make lint / fmt / bench
+#   make node         - the controller node, target/release/pushpy-node (`pushpy serve`)
+#   make lint / fmt / bench / bench-node
 # Dependencies come from pyproject.toml only: `dependencies` and the extras
 # (mujoco for the demo; mujoco, train, ref, node, test, dev for the tests and lint).
 SHELL := /bin/bash
@@ -26,7 +27,7 @@ TEST_EXTRAS := mujoco train ref node test dev
 PYPROJECT_DEPS := $(PY) -c 'import sys, tomllib; p = tomllib.load(open("pyproject.toml", "rb"))["project"]; \
 	print("\n".join(p["dependencies"] + [d for e in sys.argv[1:] for d in p["optional-dependencies"][e]]))'
 
-.PHONY: demo experiments test test-rust test-python lint-imports lint fmt bench develop clean
+.PHONY: demo experiments test test-rust test-python lint-imports lint fmt bench develop node node-debug bench-node clean
 
 $(VENV)/.venv:
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -50,6 +51,15 @@ $(VENV)/.native: $(VENV)/.demo-deps $(NATIVE_SRC)
 
 develop: $(VENV)/.native
 
+# The controller node (`pushpy serve`, docs/node.md): target/release/pushpy-node.
+node:
+	cargo build --release -p pushnode
+
+# The tests run the debug build: `cargo test` has built its dependencies already, and its
+# own code is small (the core is optimised in every profile).
+node-debug:
+	cargo build -q -p pushnode
+
 demo: $(VENV)/.native
 	$(PY) -m pushpy.cli demo --out out
 
@@ -66,8 +76,8 @@ test-rust:
 lint-imports: $(VENV)/.test-deps $(VENV)/.native
 	$(VENV)/bin/lint-imports --no-cache
 
-test-python: lint-imports
-	$(PY) -m pytest -q
+test-python: lint-imports node-debug
+	PUSHPY_NODE=$(abspath target/debug/pushpy-node) $(PY) -m pytest -q
 
 lint: $(VENV)/.test-deps
 	cargo fmt --all --check
@@ -85,6 +95,11 @@ bench: $(VENV)/.test-deps $(VENV)/.native
 	cargo bench -p pushcore
 	cargo run --release -q -p pushcore --example hybrid_bench -- 200
 	$(PY) python/pushpy/bench.py
+
+# The node against robot-sim on loopback, side by side with Sim (docs/node.md; ~10 min).
+bench-node: $(VENV)/.test-deps $(VENV)/.native node
+	PUSHPY_NODE=$(abspath target/release/pushpy-node) $(PY) -m pushpy.node.bench --laps 2
+	PUSHPY_NODE=$(abspath target/release/pushpy-node) $(PY) -m pushpy.node.bench --jitter
 
 clean:
 	rm -rf target $(VENV) out

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from pushpy import PointPusher, Track
 from pushpy.node import Client, Command, Measurement, zenoh_config
@@ -143,8 +144,14 @@ def test_loopback_tracks(pusher: str, node_env: dict[str, str], procs: list[Proc
     # After the solvers' warm-up the step allocates only Clarabel's one per QP solve.
     a = s["allocations"]
     assert a["step"] <= a["qp_solves"] - 20 and a["warmup"] < 100, a
-    assert (tmp_path / "view.mcap").stat().st_size > 1000
+    # The live view's channels, in the MCAP file too (renamed into place when complete).
     assert not (tmp_path / "view.mcap.part").exists()
+    with open(tmp_path / "view.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
+    counts = {summary.channels[k].topic: n for k, n in summary.statistics.channel_message_counts.items()}
+    assert set(counts) == {"/scene", "/pushpy/state", "/pushpy/status"}, counts
+    assert counts["/pushpy/state"] > 300 and counts["/pushpy/status"] >= 10, counts
 
 
 def test_killed_node_stops_the_pusher_and_a_new_node_takes_over(
@@ -360,3 +367,23 @@ def test_bad_configurations_fail_with_a_message(node_env: dict[str, str]) -> Non
     r = subprocess.run(cli("serve", "--model", "/nonexistent.safetensors", "--print-config"), capture_output=True,
                        text=True, timeout=60)  # fmt: skip
     assert r.returncode != 0 and "nonexistent" in r.stderr
+
+
+def test_a_restarted_plant_is_picked_up(node_env: dict[str, str], procs: list[Proc], tmp_path: Path) -> None:
+    """The plant process ends and a new one starts from the start pose: the node goes stale,
+    stops, then re-acquires the track's origin and pushes the new run."""
+    port = free_port()
+    node, _ = serve(procs, node_env, port, "--summary", str(tmp_path / "node.json"))
+    first = robot_sim(procs, node_env, port, tmp_path / "a", "--duration", "2.5")
+    assert first.wait(60) == 0, first.err[-5:]
+    time.sleep(0.5)
+    second = robot_sim(procs, node_env, port, tmp_path / "b", "--duration", "4")
+    assert second.wait(60) == 0, second.err[-5:]
+    node.p.send_signal(signal.SIGTERM)
+    assert node.wait(10) == 0
+    s = json.loads((tmp_path / "node.json").read_text())
+    assert s["acquisitions"] >= 2 and s["stale_events"] >= 1, s
+    b = json.loads((tmp_path / "b" / "robot_sim.json").read_text())
+    print(b["commands"], b["tracking"])
+    assert b["commands"]["per_phase"].get("contact", 0) > 500, b["commands"]
+    assert b["tracking"]["last_lap"]["mean_m"] < 3e-3, b["tracking"]

@@ -278,7 +278,8 @@ def _serve_parser(sub: Any) -> None:
                     help="no measurement for this long: ramp down and stop [s] (default: 1.75 periods)")  # fmt: skip
     sv.add_argument("--search-budget", type=float, default=None, help="miqp: search budget per step [s]")
     sv.add_argument("--allow-model-mismatch", action="store_true")
-    sv.add_argument("--realtime", action="store_true", help="ask for SCHED_FIFO on the control thread")
+    sv.add_argument("--no-realtime", dest="realtime", action="store_false",
+                    help="do not ask for SCHED_FIFO for the control thread (asked by default)")  # fmt: skip
     sv.add_argument("--clock", choices=["monotonic", "realtime"], default="monotonic",
                     help="stamps and pacing: monotonic (one host) or realtime (synchronised hosts)")  # fmt: skip
     sv.add_argument("--print-config", action="store_true", help="print the node's configuration and exit")

@@ -67,7 +67,8 @@ pub struct NodeConfig {
     pub view: ViewSettings,
     /// Where to write the run's summary (JSON) at exit.
     pub summary: Option<PathBuf>,
-    /// Ask for `SCHED_FIFO` on the control thread.
+    /// Ask for `SCHED_FIFO` on the control thread (refused without the privilege: the
+    /// status says so and the loop runs at normal priority).
     pub realtime: bool,
     /// Its priority.
     pub priority: i32,
@@ -88,7 +89,7 @@ impl Default for NodeConfig {
             transport: TransportSettings::default(),
             view: ViewSettings::default(),
             summary: None,
-            realtime: false,
+            realtime: true,
             priority: 50,
             spin: 2e-4,
         }

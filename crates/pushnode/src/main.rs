@@ -61,6 +61,7 @@ struct LoopStats {
     step_time: Histogram,
     tick_to_sent: Histogram,
     arrival_to_sent: Histogram,
+    stamp_to_arrival: Histogram,
     error: Histogram,
     step_allocs: u64,
     warmup_allocs: u64,
@@ -84,6 +85,7 @@ impl LoopStats {
             step_time: h(),
             tick_to_sent: h(),
             arrival_to_sent: h(),
+            stamp_to_arrival: Histogram::new(1e-5, 100_000),
             error: Histogram::new(1e-6, 100_000),
             step_allocs: 0,
             warmup_allocs: 0,
@@ -127,6 +129,7 @@ fn status_json(
         "step_ms": s.step_time.summary_ms(),
         "tick_to_sent_ms": s.tick_to_sent.summary_ms(),
         "arrival_to_sent_ms": s.arrival_to_sent.summary_ms(),
+        "stamp_to_arrival_ms": s.stamp_to_arrival.summary_ms(),
         "error_mm": {
             "mean": if s.error.count() > 0 { Some(1e3 * s.error.mean()) } else { None },
             "max": if s.error.count() > 0 { Some(1e3 * s.error.max()) } else { None },
@@ -377,6 +380,7 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
                     s.tick_to_sent.add(sent - woke);
                     if rec.arrival.is_finite() {
                         s.arrival_to_sent.add(sent - rec.arrival);
+                        s.stamp_to_arrival.add(rec.arrival - rec.command.stamp);
                     }
                     if rec.error.is_finite() && rec.command.phase == 0 {
                         s.error.add(rec.error);

@@ -77,7 +77,7 @@ def node_config(
     watchdog: Mapping[str, Any] | None = None,
     search_budget: float | None = None,
     allow_model_mismatch: bool = False,
-    realtime: bool = False,
+    realtime: bool = True,
     clock: str = "monotonic",
 ) -> dict[str, Any]:
     """The node's configuration document (checked by the node itself when it starts).
