@@ -76,8 +76,10 @@ test-rust:
 lint-imports: $(VENV)/.test-deps $(VENV)/.native
 	$(VENV)/bin/lint-imports --no-cache
 
+# On every core (pytest-xdist), then the tests that keep real-time deadlines alone.
 test-python: lint-imports node-debug
-	PUSHPY_NODE=$(abspath target/debug/pushpy-node) $(PY) -m pytest -q
+	PUSHPY_NODE=$(abspath target/debug/pushpy-node) $(PY) -m pytest -q -n auto -m "not realtime"
+	PUSHPY_NODE=$(abspath target/debug/pushpy-node) $(PY) -m pytest -q -p no:xdist -m realtime
 
 lint: $(VENV)/.test-deps
 	cargo fmt --all --check

@@ -32,6 +32,8 @@ from pushpy.node.serve import find_node
 
 PERIOD = 0.004
 
+pytestmark = pytest.mark.realtime
+
 
 def free_port() -> int:
     with socket.socket() as s:
@@ -364,18 +366,29 @@ def test_bad_configurations_fail_with_a_message(node_env: dict[str, str]) -> Non
     r = subprocess.run([node, "--config-json", json.dumps({"controller": {"kind": "fom"}}), "--check"],
                        capture_output=True, text=True, timeout=30)  # fmt: skip
     assert r.returncode == 0 and "checked" in r.stdout, r.stderr
+    # Every controller kind, both pushers, the disk: built before any loop runs.
+    for args in (["--pusher", "line", "--controller", "miqp"], ["--pusher", "line", "--controller", "learned"],
+                 ["--slider", "disk", "--controller", "learned"], ["--controller", "miqp", "--model", "none"],
+                 ["--controller", "fom", "--estimator", "on"], ["--controller", "stick"]):  # fmt: skip
+        doc = json.loads(subprocess.run(cli("serve", *args, "--print-config"), capture_output=True, text=True,
+                                        timeout=60, check=True).stdout)  # fmt: skip
+        r = subprocess.run([node, "--config-json", json.dumps(doc), "--check"], capture_output=True, text=True,
+                           timeout=60)  # fmt: skip
+        assert r.returncode == 0 and "checked" in r.stdout, (args, r.stderr)
     r = subprocess.run(cli("serve", "--model", "/nonexistent.safetensors", "--print-config"), capture_output=True,
                        text=True, timeout=60)  # fmt: skip
     assert r.returncode != 0 and "nonexistent" in r.stderr
 
 
 def test_a_restarted_plant_is_picked_up(node_env: dict[str, str], procs: list[Proc], tmp_path: Path) -> None:
-    """The plant process ends and a new one starts from the start pose: the node goes stale,
-    stops, then re-acquires the track's origin and pushes the new run."""
+    """The plant process is killed mid-run and a new one starts from the start pose: the node
+    goes stale, stops, then re-acquires the track's origin and pushes the new run."""
     port = free_port()
     node, _ = serve(procs, node_env, port, "--summary", str(tmp_path / "node.json"))
-    first = robot_sim(procs, node_env, port, tmp_path / "a", "--duration", "2.5")
-    assert first.wait(60) == 0, first.err[-5:]
+    first = robot_sim(procs, node_env, port, tmp_path / "a", "--duration", "20")
+    time.sleep(3.5)
+    first.p.send_signal(signal.SIGKILL)
+    first.wait(10)
     time.sleep(0.5)
     second = robot_sim(procs, node_env, port, tmp_path / "b", "--duration", "4")
     assert second.wait(60) == 0, second.err[-5:]

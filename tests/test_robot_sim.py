@@ -38,6 +38,8 @@ PUSH = (0.02 * math.cos(0.1), 0.02 * math.sin(0.1), 0.0)
 #: The fake node's control period [s] (the node's 250 Hz).
 PERIOD = 0.004
 
+pytestmark = pytest.mark.realtime
+
 
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
