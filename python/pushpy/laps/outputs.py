@@ -14,19 +14,14 @@ from typing import Any
 import numpy as np
 
 from pushpy import Sim, write_mcap
+from pushpy._files import write_atomic
 from pushpy.laps.config import Resolved, pusher_model
 from pushpy.laps.metrics import errors, metrics_table
 
 
 def write_text(path: Path, text: str) -> Path:
     """Writes ``text`` to ``path`` atomically (a temporary beside it, then ``os.replace``)."""
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return write_atomic(path, text)
 
 
 def write_report(out_dir: Path, name: str, doc: Mapping[str, Any], table: str) -> dict[str, Path]:

@@ -33,7 +33,6 @@ import gc
 import io
 import json
 import math
-import os
 import signal
 import threading
 import time
@@ -46,6 +45,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from pushpy import Plant, Track, _native
+from pushpy._files import write_atomic
 from pushpy.laps.config import NOMINAL_OFFSET, PLANTS, PUSHERS, SLIDERS, START_GAP, pusher_model
 from pushpy.laps.resolve import check_choice, check_number, sensing_dict, settings_dict
 from pushpy.node.client import DEFAULT_ENDPOINT, Client
@@ -311,8 +311,8 @@ def run(
         out.mkdir(parents=True, exist_ok=True)
         buf = io.BytesIO()
         np.savez(buf, **trace)  # type: ignore[arg-type]  # numpy's stub types the keywords as allow_pickle
-        _write_atomic(out / "trace.npz", buf.getvalue())
-        _write_atomic(out / "robot_sim.json", (json.dumps(rep, indent=2, allow_nan=False) + "\n").encode())
+        write_atomic(out / "trace.npz", buf.getvalue())
+        write_atomic(out / "robot_sim.json", (json.dumps(rep, indent=2, allow_nan=False) + "\n").encode())
     return rep
 
 
@@ -464,12 +464,3 @@ def summary(rep: Mapping[str, Any]) -> str:
     return (f"robot-sim: {rep['steps']} steps in {rep['elapsed_s']:.1f} s, {rep['commands']['received']} commands, "
             f"{rep['frames']['published']} frames, watchdog trips {wd['trips']}, round trip p50/p99 {ms(rt['p50'])}/"
             f"{ms(rt['p99'])} ms, lateness p99 {ms(late['p99'])} ms, error mean/max {err} mm")  # fmt: skip
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
