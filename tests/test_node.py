@@ -197,7 +197,7 @@ def test_frozen_plant_node_ramps_down_and_stops_then_resumes(
     node_env: dict[str, str], procs: list[Proc], tmp_path: Path
 ) -> None:
     port = free_port()
-    serve(procs, node_env, port, "--controller", "stick")
+    node, _ = serve(procs, node_env, port, "--controller", "stick")
     commands: list[tuple[Command, float]] = []
     lock = threading.Lock()
 
@@ -226,9 +226,9 @@ def test_frozen_plant_node_ramps_down_and_stops_then_resumes(
         first_zero = zero.sent - last_stamp
         print(f"last measurement -> first stale command {1e3 * first_stale:.2f} ms, -> zero {1e3 * first_zero:.2f} ms")
         # Stops commanding the controller's velocity within 3 periods, zero one period later
-        # (slack: the test's own 250 Hz publisher on shared cores).
-        assert first_stale <= 3 * PERIOD + 0.004, first_stale
-        assert first_zero <= 4 * PERIOD + 0.004, first_zero
+        # (slack: this test's own publisher is a Python thread on shared cores).
+        assert first_stale <= 3 * PERIOD + 0.008, first_stale
+        assert first_zero <= 4 * PERIOD + 0.008, first_zero
         assert seen[-1][0].phase_name == "stopped" and seen[-1][0].velocity == (0.0, 0.0, 0.0)
         # The plant comes back: the node resumes by itself.
         stop.clear()
@@ -242,6 +242,13 @@ def test_frozen_plant_node_ramps_down_and_stops_then_resumes(
         assert "contact" in tail or "approach" in tail, tail
         status = c.status()
         assert status is not None and status["stale_events"] >= 1 and status["acquisitions"] >= 2, status
+        # The node's own clock: last arrival to the stale and the zero command.
+        print("node: stale after", status["stale_reaction_max_ms"], "ms, zero after", status["stop_reaction_max_ms"], "ms")
+        assert status["stale_reaction_max_ms"] <= 3e3 * PERIOD + 1.0, status
+        assert status["stop_reaction_max_ms"] <= 4e3 * PERIOD + 1.0, status
+    # And it said so, on stdout.
+    events = [json.loads(x)["event"] for x in node.lines if x.startswith("{")]
+    assert "stale" in events and events.count("acquired") >= 2, events
 
 
 def raw_session(port: int) -> Any:

@@ -144,6 +144,8 @@ fn status_json(
             "wrong_version": inbox.wrong_version,
         },
         "stale_events": s.counters.stale_events,
+        "stale_reaction_max_ms": 1e3 * s.counters.stale_reaction_max,
+        "stop_reaction_max_ms": 1e3 * s.counters.stop_reaction_max,
         "acquisitions": s.counters.acquisitions,
         "phases": phases,
         "in_contact": s.in_contact,
@@ -423,13 +425,30 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
     let view_period = 1.0 / cfg.view.rate;
     let mut next_status = clock.now();
     let mut last_seq = 0u32;
+    let mut seen = runtime::Counters::default();
+    let mut was_stale = false;
     loop {
         std::thread::sleep(std::time::Duration::from_secs_f64(view_period));
         let now = clock.now();
-        let (rec, jitter, done) = match stats.lock() {
-            Ok(s) => (s.last, s.last_jitter, s.done),
+        let (rec, jitter, done, counters) = match stats.lock() {
+            Ok(s) => (s.last, s.last_jitter, s.done, s.counters),
             Err(_) => break,
         };
+        // Say what the watchdog did, on stdout (the supervisor's events).
+        let stale_now =
+            rec.is_some_and(|r| r.command.phase == runtime::PHASE_STALE || r.command.phase == runtime::PHASE_STOPPED);
+        if counters.acquisitions > seen.acquisitions {
+            say(
+                &serde_json::json!({"event": "acquired", "track_time": rec.map(|r| r.t), "count": counters.acquisitions}),
+            );
+        }
+        if counters.stale_events > seen.stale_events {
+            say(&serde_json::json!({"event": "stale", "track_time": rec.map(|r| r.t), "count": counters.stale_events}));
+        } else if was_stale && !stale_now && counters.stale_events > 0 {
+            say(&serde_json::json!({"event": "resumed", "track_time": rec.map(|r| r.t)}));
+        }
+        was_stale = stale_now;
+        seen = counters;
         if let Some(r) = rec {
             if r.command.seq != last_seq {
                 last_seq = r.command.seq;

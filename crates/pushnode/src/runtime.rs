@@ -88,6 +88,10 @@ pub struct Counters {
     pub acquisitions: u64,
     /// Periods in each phase code 0-6.
     pub phases: [u64; 7],
+    /// Longest time from the last measurement's arrival to the first stale command [s].
+    pub stale_reaction_max: f64,
+    /// Longest time from the last measurement's arrival to the zero command [s].
+    pub stop_reaction_max: f64,
 }
 
 /// What one period produced.
@@ -277,6 +281,7 @@ impl Node {
                 self.stale_steps = 0;
                 if !finished {
                     self.counters.stale_events += 1;
+                    self.counters.stale_reaction_max = self.counters.stale_reaction_max.max(age);
                 }
             }
             self.stale_steps += 1;
@@ -284,6 +289,9 @@ impl Node {
             let k = self.stale_steps.min(n + 1);
             let cmd = self.stale_start_cmd * (1.0 - k as f64 / (n + 1) as f64);
             let phase = if k > n { PHASE_STOPPED } else { PHASE_STALE };
+            if self.stale_steps == n + 1 && !finished {
+                self.counters.stop_reaction_max = self.counters.stop_reaction_max.max(age);
+            }
             let mut r = self.record(now, cmd, phase, 0, None, t, fresh.map_or(f64::NAN, |i| i.arrival));
             r.finished = finished && k > n;
             return r;

@@ -44,31 +44,36 @@ fn count_run(kind: ControllerKind, pusher: PusherKind) -> (u64, u64) {
     let model = spec.model().expect("model");
     let robot = Robot::new(ctrl, RobotSettings { period: P, ..Default::default() }).expect("robot");
     let mut node = Node::new(robot, Track::paper(), P, f64::INFINITY, WatchdogSettings::default());
-    // Warm up: the solvers' first solves may size their work space.
+    // The same stretch twice: the first warms up every path (Clarabel builds a solver's
+    // timer tree on its first solves; the budgeted search's paths depend on timing), the
+    // second is counted.
     let mut now = 100.0;
-    for k in 0..30u32 {
-        node.step(now, Some(measurement(&model, k + 1, f64::from(k) * P, now)));
-        now += P;
-    }
+    let mut seq = 0;
+    let mut stretch = |node: &mut Node, now: &mut f64, seq: &mut u32| {
+        let mut solves = 0u64;
+        for k in 0..150u32 {
+            *seq += 1;
+            let t = f64::from(k) * P;
+            let mut m = measurement(&model, *seq, t, *now);
+            if k % 37 == 36 {
+                m.m.slider[0] = f64::NAN;
+            }
+            // A stale stretch (no new measurement for 5 periods) every 50 steps.
+            let fresh = if k % 50 < 45 { Some(m) } else { None };
+            solves += u64::from(node.step(*now, fresh).qp_solves);
+            *now += P;
+        }
+        // A long gap: re-acquisition at the start.
+        *now += 1.0;
+        *seq += 1;
+        solves += u64::from(node.step(*now, Some(measurement(&model, *seq, 0.0, *now))).qp_solves);
+        *now += P;
+        solves
+    };
+    stretch(&mut node, &mut now, &mut seq);
     alloc::mark(true);
     let before = alloc::count();
-    let mut seq = 100;
-    let mut solves = 0u64;
-    for k in 30..150u32 {
-        seq += 1;
-        let t = f64::from(k) * P;
-        let mut m = measurement(&model, seq, t, now);
-        if k % 37 == 0 {
-            m.m.slider[0] = f64::NAN;
-        }
-        // A stale stretch (no new measurement for 5 periods) every 50 steps.
-        let fresh = if k % 50 < 45 { Some(m) } else { None };
-        solves += u64::from(node.step(now, fresh).qp_solves);
-        now += P;
-    }
-    // A long gap: re-acquisition.
-    now += 1.0;
-    solves += u64::from(node.step(now, Some(measurement(&model, seq + 1, 0.0, now))).qp_solves);
+    let solves = stretch(&mut node, &mut now, &mut seq);
     let n = alloc::count() - before;
     alloc::mark(false);
     (n, solves)
@@ -79,7 +84,7 @@ fn the_step_allocates_nothing() {
     for pusher in [PusherKind::Point, PusherKind::Line] {
         for kind in [ControllerKind::Learned, ControllerKind::Miqp, ControllerKind::Fom, ControllerKind::Stick] {
             let (n, solves) = count_run(kind, pusher);
-            println!("{} / {}: {n} allocations, {solves} QP solves in 121 steps", kind.name(), pusher.name());
+            println!("{} / {}: {n} allocations, {solves} QP solves in 151 steps", kind.name(), pusher.name());
             assert!(solves > 0, "{} / {}: the controller never solved", kind.name(), pusher.name());
             assert!(n <= solves, "{} / {}: {n} allocations for {solves} QP solves", kind.name(), pusher.name());
         }
