@@ -49,7 +49,7 @@ fn count_run(kind: ControllerKind, pusher: PusherKind) -> (u64, u64) {
     // second is counted.
     let mut now = 100.0;
     let mut seq = 0;
-    let mut stretch = |node: &mut Node, now: &mut f64, seq: &mut u32| {
+    let stretch = |node: &mut Node, now: &mut f64, seq: &mut u32| {
         let mut solves = 0u64;
         for k in 0..150u32 {
             *seq += 1;
