@@ -68,6 +68,9 @@ struct LoopStats {
     qp_solves: u64,
     transport_allocs: u64,
     publish_errors: u64,
+    searches: u64,
+    certified: u64,
+    gap_max: f64,
     counters: runtime::Counters,
     last: Option<StepRecord>,
     last_jitter: f64,
@@ -92,6 +95,9 @@ impl LoopStats {
             qp_solves: 0,
             transport_allocs: 0,
             publish_errors: 0,
+            searches: 0,
+            certified: 0,
+            gap_max: 0.0,
             counters: runtime::Counters::default(),
             last: None,
             last_jitter: 0.0,
@@ -156,6 +162,11 @@ fn status_json(
             "transport": s.transport_allocs,
         },
         "publish_errors": s.publish_errors,
+        "search": {
+            "steps": s.searches,
+            "certified_share": if s.searches > 0 { Some(s.certified as f64 / s.searches as f64) } else { None },
+            "gap_max": if s.searches > 0 { Some(s.gap_max) } else { None },
+        },
         "thread_settings_refused": refused,
         "foxglove_port": port,
     })
@@ -388,6 +399,13 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
                         s.error.add(rec.error);
                     }
                     s.publish_errors += u64::from(published.is_err());
+                    if let Some(c) = rec.certified {
+                        s.searches += 1;
+                        s.certified += u64::from(c);
+                        if rec.gap.is_finite() {
+                            s.gap_max = s.gap_max.max(rec.gap);
+                        }
+                    }
                     s.counters = node.counters;
                     s.in_contact = node.in_contact();
                     s.last = Some(rec);

@@ -115,6 +115,10 @@ pub struct StepRecord {
     pub finished: bool,
     /// QPs the controller solved (Clarabel allocates once per solve, nothing else does).
     pub qp_solves: u32,
+    /// The exact search's certificate (`None`: no search this period).
+    pub certified: Option<bool>,
+    /// Its proven relative gap (NaN: no search).
+    pub gap: f64,
 }
 
 /// The node's state between periods.
@@ -373,6 +377,8 @@ impl Node {
             arrival,
             finished: false,
             qp_solves: out.and_then(|o| o.control).map_or(0, |c| c.qp_solves),
+            certified: out.and_then(|o| o.control).and_then(|c| c.certified),
+            gap: out.and_then(|o| o.control).map_or(f64::NAN, |c| c.gap),
         }
     }
 

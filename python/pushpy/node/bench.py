@@ -79,7 +79,9 @@ def node_run(
     return json.loads((out / "node.json").read_text()), json.loads((out / "rs" / "robot_sim.json").read_text())
 
 
-def sim_run(plant: str, pusher: str, laps: float, sensing: str, latency: float, out: Path) -> dict[str, Any]:
+def sim_run(
+    plant: str, pusher: str, laps: float, sensing: str, latency: float, out: Path, controller: str = "learned"
+) -> dict[str, Any]:
     """``Sim`` with the sensing case, ``latency`` added to its frames and compute charged."""
     from pushpy import laps as L
     from pushpy.laps.resolve import sensing_dict
@@ -88,7 +90,7 @@ def sim_run(plant: str, pusher: str, laps: float, sensing: str, latency: float, 
     sens["latency"] = float(sens.get("latency", 0.0)) + latency
     if sensing == "ideal":
         sens["camera_rate"] = 250.0
-    cfg = L.LapsConfig(pusher=pusher, plant=plant, laps=laps, sensing=sens, compute_charge="measured",
+    cfg = L.LapsConfig(pusher=pusher, plant=plant, laps=laps, sensing=sens, compute_charge="measured", controller=controller,
                        out=str(out), mcap=False, progress=False)  # fmt: skip
     _, m, _ = L.run(L.resolve(cfg))
     return m
@@ -100,27 +102,30 @@ def _ms(v: Any) -> str:
 
 def compare(
     plants: list[str], pushers: list[str], laps: float, sensing: str, out: Path, *, realtime: bool = True,
-    reuse: bool = False,
+    reuse: bool = False, controller: str = "learned",
 ) -> list[dict[str, Any]]:  # fmt: skip
     lap = float(Track.eight().period or 0.0)
     rows = []
     for plant in plants:
         for pusher in pushers:
-            d = out / f"{plant}-{pusher}"
+            d = out / f"{plant}-{pusher}-{controller}"
             if reuse and (d / "node.json").is_file() and (d / "rs" / "robot_sim.json").is_file():
                 node = json.loads((d / "node.json").read_text())
                 rs = json.loads((d / "rs" / "robot_sim.json").read_text())
             else:
-                node, rs = node_run(plant, pusher, laps * lap, d, sensing=sensing, realtime=realtime)
+                node, rs = node_run(plant, pusher, laps * lap, d, sensing=sensing, realtime=realtime,
+                                    controller=controller)  # fmt: skip
             # What the node adds to a frame's age before its command leaves: the wait for the
             # tick and the hop (the compute Sim charges itself).
             wait = (node["arrival_to_sent_ms"]["p50"] or 0.0) - (node["step_ms"]["p50"] or 0.0)
             age = node["stamp_to_arrival_ms"]["p50"] or 0.0
             sens_latency = 0.0 if sensing == "ideal" else 0.010
             latency = max(0.0, 1e-3 * (age + wait) - sens_latency)
-            m = sim_run(plant, pusher, laps, sensing, latency, d / "sim")
+            m = sim_run(plant, pusher, laps, sensing, latency, d / "sim", controller)
             rows.append({
-                "plant": plant, "pusher": pusher, "laps": laps, "sensing": sensing,
+                "plant": plant, "pusher": pusher, "controller": controller, "laps": laps, "sensing": sensing,
+                "certified_share": node["search"]["certified_share"], "sim_certified_share": m.get("certified_share"),
+                "sim_deadline_misses": m.get("deadline_misses"),
                 "node_mean_mm": 1e3 * rs["tracking"]["last_lap"]["mean_m"],
                 "node_max_mm": 1e3 * rs["tracking"]["last_lap"]["max_m"],
                 "sim_mean_mm": 1e3 * m["position_error_mean_m"],
@@ -136,18 +141,24 @@ def compare(
     return rows
 
 
+def _share(v: Any) -> str:
+    return "-" if v is None else f"{100 * v:.1f} %"
+
+
 def table(rows: list[dict[str, Any]]) -> str:
-    head = ("| plant | pusher | node mean / max [mm] | Sim mean / max [mm] | node / Sim | misses | jitter p99 | "
-            "step p50 / p99 | round trip p50 / p99 | tick->sent p99 | stale |")  # fmt: skip
-    lines = [head, "|" + "---|" * 11]
+    head = ("| plant | pusher | controller | node mean / max [mm] | Sim mean / max [mm] | node / Sim | misses | "
+            "jitter p99 | step p50 / p99 | round trip p50 / p99 | tick->sent p99 | stale | "
+            "certified node / Sim |")  # fmt: skip
+    lines = [head, "|" + "---|" * 13]
     for r in rows:
         ratio = r["node_mean_mm"] / r["sim_mean_mm"] if r["sim_mean_mm"] > 0 else float("nan")
         lines.append(
-            f"| {r['plant']} | {r['pusher']} | {r['node_mean_mm']:.3f} / {r['node_max_mm']:.3f} | "
+            f"| {r['plant']} | {r['pusher']} | {r['controller']} | {r['node_mean_mm']:.3f} / {r['node_max_mm']:.3f} | "
             f"{r['sim_mean_mm']:.3f} / {r['sim_max_mm']:.3f} | {ratio:.2f} | {r['misses']} of {r['steps']} "
             f"({100 * r['miss_share']:.2f} %) | {_ms(r['jitter_p99_ms'])} | {_ms(r['step_p50_ms'])} / "
             f"{_ms(r['step_p99_ms'])} | {r['round_trip_p50_ms']:.3f} / {r['round_trip_p99_ms']:.3f} | "
-            f"{_ms(r['tick_to_sent_p99_ms'])} | {r['stale_events']} |"
+            f"{_ms(r['tick_to_sent_p99_ms'])} | {r['stale_events']} | {_share(r['certified_share'])} / "
+            f"{_share(r['sim_certified_share'])} |"
         )
     return "\n".join(lines)
 
@@ -175,6 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--pusher", nargs="+", default=["point", "line"], choices=["point", "line"])
     p.add_argument("--laps", type=float, default=2.0)
     p.add_argument("--sensing", default="ideal", choices=["ideal", "realistic", "noisy"])
+    p.add_argument("--controller", default="learned", choices=["learned", "miqp", "fom", "stick"])
     p.add_argument("--jitter", action="store_true", help="measure the period jitter with the other cores busy")
     p.add_argument("--no-realtime", dest="realtime", action="store_false",
                    help="run the node's control thread without SCHED_FIFO")  # fmt: skip
@@ -188,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
             for r in jitter(out):
                 print(json.dumps(r))
         else:
-            rows = compare(a.plant, a.pusher, a.laps, a.sensing, out, realtime=a.realtime, reuse=a.reuse)
+            rows = compare(a.plant, a.pusher, a.laps, a.sensing, out, realtime=a.realtime, reuse=a.reuse,
+                           controller=a.controller)  # fmt: skip
             print(table(rows))
             (out / "node_bench.json").write_text(json.dumps(rows, indent=2) + "\n")
         print(f"({time.monotonic() - t0:.0f} s; 2 shared cores: timings are noisy)")
