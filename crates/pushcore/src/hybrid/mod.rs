@@ -377,13 +377,18 @@ impl HybridMpc {
                 }
             }
         };
-        if warm_cfg.previous {
-            add(self.shifted_previous(t));
-        }
+        // The classifier's guess first: it is made from this state, while the previous label
+        // is only shifted in whole MPC steps; a budget that leaves time for one warm QP
+        // then applies the learned controller's schedule (or better), never a stale one.
+        // Measured before (previous label first), point, 250 Hz, budget 2.4 ms on 2 loaded
+        // cores: one QP per step, the first step's label kept, 127 mm off the track.
         if warm_cfg.classifier {
             if let Some(c) = &self.classifier {
                 add(Some(Schedule::from_modes(c.predict(self.mpc.model(), self.mpc.track(), t, x))));
             }
+        }
+        if warm_cfg.previous {
+            add(self.shifted_previous(t));
         }
         if warm_cfg.family {
             for s in self.mpc.settings().family.clone() {

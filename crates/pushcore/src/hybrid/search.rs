@@ -41,6 +41,11 @@
 //! A compute budget ([`SearchSettings::budget`]) turns the search into an anytime algorithm:
 //! when it runs out, the result is the best schedule found so far, not certified, with a
 //! lower bound (the smallest bound of any unexplored subtree) that bounds the optimality gap.
+//! The budget starts to apply once a warm schedule has a value: the first warm start (the
+//! previous label shifted, the classifier's guess) is always solved, so a budgeted search
+//! with a warm start is never without a schedule. Measured before this rule, on 2 loaded
+//! cores: the real-time search at 250 Hz ran out of its 2.4 ms before its first QP on most
+//! steps, applied sticking-only, and lost the track (144 mm).
 
 use crate::error::SettingsError;
 use crate::model::Mode;
@@ -468,7 +473,11 @@ impl Search {
             if warm[..i].contains(w) {
                 continue;
             }
-            if out_of_time(Instant::now()) || nodes >= s.max_nodes {
+            // Until one warm schedule has a value the budget does not apply: a budgeted search
+            // always returns a schedule at least as good as its first warm start (the previous
+            // label shifted, the classifier's guess), never none.
+            let have = inc.best.is_finite();
+            if (have && out_of_time(Instant::now())) || nodes >= s.max_nodes {
                 break;
             }
             for (p, md) in self.partial.iter_mut().zip(w.iter()) {
@@ -479,7 +488,11 @@ impl Search {
             let fixed_cost = cost_of(w);
             let mut full = [Mode::Stick; MAX_SEGMENTS];
             full[..m].copy_from_slice(w);
-            let value = oracle.qp(&self.partial[..m], ask(inc.best, fixed_cost));
+            let mut a = ask(inc.best, fixed_cost);
+            if !have {
+                a.deadline = None;
+            }
+            let value = oracle.qp(&self.partial[..m], a);
             if n_warm_values < warm_values.len() {
                 warm_values[n_warm_values] = (full, value);
                 n_warm_values += 1;
