@@ -382,6 +382,8 @@ def test_bad_configurations_fail_with_a_message(node_env: dict[str, str]) -> Non
         r = subprocess.run([node, "--config-json", json.dumps(doc), "--check"], capture_output=True, text=True,
                            timeout=60)  # fmt: skip
         assert r.returncode == 0 and "checked" in r.stdout, (args, r.stderr)
+    r = subprocess.run(cli("serve", "--rate", "-5", "--print-config"), capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "rate" in r.stderr, r.stderr
     r = subprocess.run(cli("serve", "--model", "/nonexistent.safetensors", "--print-config"), capture_output=True,
                        text=True, timeout=60)  # fmt: skip
     assert r.returncode != 0 and "nonexistent" in r.stderr

@@ -10,6 +10,7 @@ estimator's noise from the sensing it expects.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 from collections.abc import Mapping
@@ -87,6 +88,12 @@ def node_config(
     gives ``miqp`` no hint. ``search_budget=None`` gives ``miqp`` the real-time budget of
     ``pushpy laps`` (``SEARCH_BUDGET_SHARE`` of a period).
     """
+    if not (isinstance(rate, (int, float)) and math.isfinite(rate) and 1.0 <= rate <= 2000.0):
+        raise ValueError(f"rate = {rate!r}: must be in [1, 2000] Hz")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration = {duration!r}: must be > 0 s")
+    if not (math.isfinite(view_rate) and view_rate > 0):
+        raise ValueError(f"view_rate = {view_rate!r}: must be > 0")
     p = make_pusher(pusher, slider)
     path: str | None = None
     if model is None and controller in ("learned", "miqp"):
