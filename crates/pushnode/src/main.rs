@@ -439,6 +439,13 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
         })
         .map_err(|e| format!("control thread: {e}"))?;
 
+    let port = view.port();
+    let snapshot = || -> Result<serde_json::Value, String> {
+        let ib = inbox.lock().map_err(|_| "inbox poisoned")?;
+        let s = stats.lock().map_err(|_| "stats poisoned")?;
+        let rf = refused.lock().map(|v| v.clone()).unwrap_or_default();
+        Ok(status_json(&cfg, &ib, &s, &rf, port))
+    };
     // Main thread: live view at its rate, status at 2 Hz, until the loop ends.
     let view_period = 1.0 / cfg.view.rate;
     let mut next_status = clock.now();
@@ -475,30 +482,16 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
         }
         if now >= next_status || done {
             next_status = now + 0.5;
-            let status = {
-                let ib = inbox.lock().map_err(|_| "inbox poisoned")?;
-                let s = stats.lock().map_err(|_| "stats poisoned")?;
-                let rf = refused.lock().map(|v| v.clone()).unwrap_or_default();
-                status_json(&cfg, &ib, &s, &rf, view.port())
-            };
+            let status = snapshot()?;
             let _ = status_pub.put(status.to_string()).wait();
             view.log_status(&status);
             if done {
                 break;
             }
         }
-        if control.is_finished() {
-            // The loop ended: one more status with `done` set.
-            continue;
-        }
     }
     control.join().map_err(|_| "the control thread panicked".to_string())?;
-    let status = {
-        let ib = inbox.lock().map_err(|_| "inbox poisoned")?;
-        let s = stats.lock().map_err(|_| "stats poisoned")?;
-        let rf = refused.lock().map(|v| v.clone()).unwrap_or_default();
-        status_json(&cfg, &ib, &s, &rf, view.port())
-    };
+    let status = snapshot()?;
     view.close()?;
     drop(session);
     if let Some(p) = &cfg.summary {

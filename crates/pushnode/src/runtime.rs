@@ -264,7 +264,7 @@ impl Node {
             self.counters.used += 1;
         }
         let Some(cur) = self.last else {
-            return self.record(now, Vector3::zeros(), PHASE_WAITING, 0, None, f64::NAN, f64::NAN);
+            return self.record(Vector3::zeros(), PHASE_WAITING, 0, None, f64::NAN, f64::NAN);
         };
         if fresh.is_some() && reacquire {
             let slider = cur.m.slider;
@@ -296,7 +296,7 @@ impl Node {
             if self.stale_steps == n + 1 && !finished {
                 self.counters.stop_reaction_max = self.counters.stop_reaction_max.max(age);
             }
-            let mut r = self.record(now, cmd, phase, 0, None, t, fresh.map_or(f64::NAN, |i| i.arrival));
+            let mut r = self.record(cmd, phase, 0, None, t, fresh.map_or(f64::NAN, |i| i.arrival));
             r.finished = finished && k > n;
             return r;
         }
@@ -322,7 +322,6 @@ impl Node {
             }
         }
         let mut r = self.record(
-            now,
             out.command,
             u32::from(out.phase.code()),
             u32::from(out.limited),
@@ -339,7 +338,6 @@ impl Node {
 
     fn record(
         &mut self,
-        _now: f64,
         cmd: Vector3<f64>,
         phase: u32,
         limited: u32,

@@ -6,6 +6,7 @@ use crate::error::{input_err, settings_err, PushErr};
 use crate::track::PyTrack;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pushcore::classifier::{features, mirror_features, mirrors_at, Classifier};
+use pushcore::controller::ControllerSpec;
 use pushcore::estimator::EstimatorSettings;
 use pushcore::hybrid::{HybridMpc, HybridSolution, SearchSettings};
 use pushcore::mlp::{Expect, Mlp};
@@ -65,15 +66,9 @@ pub(crate) fn estimator_arg(model: &Model, v: Option<&Bound<'_, PyAny>>) -> PyRe
     }
     let d =
         v.cast::<PyDict>().map_err(|_| settings_err("estimator must be None, True, False or a dict of settings"))?;
-    let mut base =
-        serde_json::to_value(EstimatorSettings::default_for(model.kind())).map_err(|e| settings_err(e.to_string()))?;
-    if let (Some(b), serde_json::Value::Object(o)) = (base.as_object_mut(), to_json(d.as_any())?) {
-        for (k, val) in o {
-            b.insert(k, val);
-        }
-    }
-    let s = EstimatorSettings::from_json(&base.to_string()).map_err(|e| settings_err(e.to_string()))?;
-    Ok(Some(s))
+    // One parser for every entry point: the controller spec's (the node uses it too).
+    let spec = ControllerSpec { estimator: to_json(d.as_any())?, ..ControllerSpec::default() };
+    spec.estimator_settings(model).map_err(|e| settings_err(e.to_string()))
 }
 
 /// `kwargs` without its `estimator` key, and that key's settings.
@@ -94,26 +89,16 @@ pub(crate) fn split_estimator<'py>(
 }
 
 pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<MpcSettings> {
-    let mut obj = match kwargs {
+    let obj = match kwargs {
         Some(k) => to_json(k.as_any())?,
         None => serde_json::json!({}),
     };
-    let map = obj.as_object_mut().ok_or_else(|| settings_err("settings must be keyword arguments"))?;
-    if map.contains_key("pusher") {
+    if obj.get("pusher").is_some() {
         return Err(settings_err("pusher is given as the first argument"));
     }
-    let paper = match map.remove("paper") {
-        None => false,
-        Some(serde_json::Value::Bool(b)) => b,
-        Some(v) => return Err(settings_err(format!("paper must be true or false, got {v}"))),
-    };
-    // A partial `offset_free` fills in from the pusher's default (`MpcSettings::from_json`).
-    if !paper && !map.contains_key("offset_free") {
-        let d = MpcSettings::default_for(model.kind()).offset_free;
-        map.insert("offset_free".into(), serde_json::to_value(d).map_err(|e| settings_err(e.to_string()))?);
-    }
-    map.insert("pusher".into(), serde_json::Value::String(model.kind().name().into()));
-    MpcSettings::from_json(&obj.to_string()).map_err(|e| settings_err(e.to_string()))
+    // One parser for every entry point: the controller spec's (the node uses it too).
+    let spec = ControllerSpec { mpc: obj, ..ControllerSpec::default() };
+    spec.mpc_settings(model).map_err(|e| settings_err(e.to_string()))
 }
 
 /// A learned model for a controller of `model` and `settings`: loaded, and checked against
