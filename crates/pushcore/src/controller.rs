@@ -248,7 +248,8 @@ impl Controller {
             }
             Controller::Miqp(h) => {
                 let (r, sol) = h.step(t, x)?;
-                let nodes = sol.search.nodes as u32 + r.qp_solves;
+                // Every QP the step solved: the search's nodes, their re-solves, the MPC's own.
+                let nodes = (sol.search.nodes + sol.resolves) as u32 + r.qp_solves;
                 let mut out = output(r, nodes, start.elapsed().as_secs_f64());
                 let s = &sol.search;
                 out.certified = Some(s.certified);

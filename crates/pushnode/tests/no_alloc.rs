@@ -86,7 +86,11 @@ fn the_step_allocates_nothing() {
             let (n, solves) = count_run(kind, pusher);
             println!("{} / {}: {n} allocations, {solves} QP solves in 151 steps", kind.name(), pusher.name());
             assert!(solves > 0, "{} / {}: the controller never solved", kind.name(), pusher.name());
-            assert!(n <= solves, "{} / {}: {n} allocations for {solves} QP solves", kind.name(), pusher.name());
+            // Clarabel allocates in its timers once per solve, and once more in a solve its
+            // termination callback stops (the budgeted search's deadline and cutoffs): with
+            // backtraces on, every allocation counted here was in `clarabel::timers`.
+            let share = if kind == ControllerKind::Miqp { 2 } else { 1 };
+            assert!(n <= share * solves, "{} / {}: {n} allocations for {solves} QP solves", kind.name(), pusher.name());
         }
     }
 }
