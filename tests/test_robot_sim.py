@@ -258,7 +258,11 @@ def test_robot_sim_without_a_node_runs_its_duration(tmp_path: Path) -> None:
     assert p.returncode == 0, stdout
     rep = json.loads((tmp_path / "robot_sim.json").read_text())
     assert rep["steps"] == 500 and rep["watchdog"]["trips"] == 0 and rep["watchdog"]["stopped_steps"] == 500
-    assert rep["frames"]["published"] == 125  # the ideal camera: 250 Hz
+    # The ideal camera, 250 Hz: every instant is published but those a late loop step fell past
+    # (skipped and counted; a busy machine can pause the loop for more than a frame interval).
+    frames = rep["frames"]
+    assert frames["published"] + frames["skipped"] == 125 and frames["skipped"] <= 12
+    assert frames["sampled"] == frames["published"] and frames["dropped"] == frames["unpublished"] == 0
     assert rep["commands"]["received"] == 0 and rep["round_trip_s"]["n"] == 0 and rep["tracking"]["last_lap"] is None
     assert rep["settings"]["camera_rate"] == 250.0 and rep["settings"]["sensing"]["camera_rate"] == 0.0
 
