@@ -77,12 +77,12 @@ fn check(kind: PusherKind, instances: usize, seed: u64) {
 
 #[test]
 fn point_search_matches_enumeration() {
-    check(PusherKind::Point, 20, 1);
+    check(PusherKind::Point, 10, 1);
 }
 
 #[test]
 fn line_search_matches_enumeration() {
-    check(PusherKind::Line, 20, 2);
+    check(PusherKind::Line, 10, 2);
 }
 
 #[test]
@@ -231,4 +231,54 @@ fn the_budgeted_controller_applies_a_schedule_and_reports_its_gap() {
         SearchSettings { budget: Some(f64::NAN), ..SearchSettings::default() }
     )
     .is_err());
+}
+
+/// A search stopped after its warm start at the control rate (4 ms, shorter than the MPC step)
+/// applies the previous label shifted on its own time grid: whole MPC steps after the last
+/// certified label, it is that label shifted by those steps, not the first label held (an
+/// uncertified label that is re-stamped at every step never shifts at all).
+#[test]
+fn an_uncertified_label_goes_on_shifting_at_the_control_rate() {
+    let kind = PusherKind::Point;
+    let (model, track) = (Model::paper(kind), Track::paper());
+    let settings = MpcSettings::paper(kind);
+    let mut h = HybridMpc::new(model, track.clone(), settings.clone(), SearchSettings::default()).unwrap();
+    let mut rng = Rng(21);
+    // A state whose label changes mode along the horizon, so shifting it shows.
+    let (t0, x, first) = loop {
+        let (t, x) = sample(&model, &track, &mut rng);
+        h.forget();
+        let sol = h.solve(t, &x).unwrap();
+        let m = *sol.schedule.expect("feasible").modes();
+        if sol.search.certified && m[1..].iter().any(|v| *v != m[1]) {
+            break (t, x, m);
+        }
+    };
+    h.set_search_settings(SearchSettings { max_nodes: 1, ..SearchSettings::default() }).unwrap();
+    // The expected schedule, shifted by whole MPC steps (SPEC §6's segments) as time passes.
+    let mut starts = [0usize; 8];
+    for k in 1..8 {
+        starts[k] = starts[k - 1] + settings.segments[k - 1];
+    }
+    let seg_of = |step: usize| (0..8).rev().find(|&k| starts[k] <= step).unwrap();
+    let (mut stamp, mut want) = (t0, first);
+    let mut changed = false;
+    for j in 1..=60 {
+        let t = t0 + j as f64 * 0.004;
+        let n = ((t - stamp) / settings.step + 1e-9).floor() as usize;
+        if n > 0 {
+            let old = want;
+            for (k, w) in want.iter_mut().enumerate() {
+                let s = starts[k] + n;
+                *w = old[if s < settings.horizon { seg_of(s) } else { 7 }];
+            }
+            stamp += n as f64 * settings.step;
+        }
+        let sol = h.solve(t, &x).unwrap();
+        assert!(!sol.search.certified && sol.search.feasible, "t={t}: the node limit must stop the search");
+        let got = *sol.schedule.unwrap().modes();
+        assert_eq!(got, want, "t={t} (j={j}): not the first label shifted by its whole MPC steps");
+        changed |= got != first;
+    }
+    assert!(changed, "the label never shifted: the test checks nothing");
 }

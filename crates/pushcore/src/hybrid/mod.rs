@@ -333,6 +333,12 @@ impl HybridMpc {
     /// mode past the old horizon). `None` if there is no previous label or `t` lies before it
     /// or beyond its horizon.
     pub fn shifted_previous(&self, t: f64) -> Option<Schedule> {
+        self.shifted_previous_stamped(t).map(|(s, _)| s)
+    }
+
+    /// [`HybridMpc::shifted_previous`] with the time its first segment starts on the
+    /// previous label's grid (its stamp plus the whole MPC steps shifted).
+    fn shifted_previous_stamped(&self, t: f64) -> Option<(Schedule, f64)> {
         let (t0, prev) = self.memory.previous?;
         let s = self.mpc.settings();
         let dt = t - t0;
@@ -353,7 +359,7 @@ impl HybridMpc {
             let old = seg_start[k] + shift;
             *o = prev.segment(if old < s.horizon { seg_of(old) } else { N_SEGMENTS - 1 });
         }
-        Some(Schedule::new(out))
+        Some((Schedule::new(out), t0 + steps * s.step))
     }
 
     /// Exact optimal schedule at `(t, x)`. Warm incumbents, as [`SearchSettings::warm`]
@@ -376,19 +382,21 @@ impl HybridMpc {
                     n_warm += 1;
                 }
             }
+            n_warm
         };
-        // The classifier's guess first: it is made from this state, while the previous label
-        // is only shifted in whole MPC steps; a budget that leaves time for one warm QP
-        // then applies the learned controller's schedule (or better), never a stale one.
-        // Measured before (previous label first), point, 250 Hz, budget 2.4 ms on 2 loaded
-        // cores: one QP per step, the first step's label kept, 127 mm off the track.
+        // The previous label shifted first (at the control rate it is most often the label
+        // again), then the classifier's guess, made from this state. Both are solved whatever
+        // the budget (unless a prior bound rules the guess out), so a budgeted search applies
+        // the learned controller's schedule or better, never a stale one. Measured before
+        // with only the first warm start exempt (previous label first), point, 250 Hz,
+        // budget 2.4 ms on 2 loaded cores: one QP per step, the first label kept, 127 mm off
+        // the track; with the guess first, the guess was solved in vain on most steps.
+        let shifted = if warm_cfg.previous { self.shifted_previous_stamped(t) } else { None };
+        let mut exempt = add(shifted.map(|(s, _)| s));
         if warm_cfg.classifier {
             if let Some(c) = &self.classifier {
-                add(Some(Schedule::from_modes(c.predict(self.mpc.model(), self.mpc.track(), t, x))));
+                exempt = add(Some(Schedule::from_modes(c.predict(self.mpc.model(), self.mpc.track(), t, x))));
             }
-        }
-        if warm_cfg.previous {
-            add(self.shifted_previous(t));
         }
         if warm_cfg.family {
             for s in self.mpc.settings().family.clone() {
@@ -420,7 +428,7 @@ impl HybridMpc {
             prior: &mem.duals,
             next: reuse.then_some(&mut mem.duals_next),
         };
-        let result = self.search.solve(&weights, &warm[..n_warm], &mut oracle);
+        let result = self.search.solve_warm(&weights, &warm[..n_warm], exempt, &mut oracle);
         let resolves = oracle.resolves;
         if reuse {
             mem.duals_next.best = result.objective;
@@ -432,7 +440,15 @@ impl HybridMpc {
             Schedule::from_modes(m)
         });
         if let Some(s) = schedule {
-            mem.previous = Some((t, s));
+            // A certified label is the optimum at `t`. An uncertified one that is the shifted
+            // previous label keeps that label's time grid (its stamp advanced by the whole
+            // MPC steps it was shifted), so it goes on shifting at the control rate instead
+            // of being re-stamped at `t` and held for ever.
+            let stamp = match shifted {
+                Some((p, t_p)) if !result.certified && p == s => t_p,
+                _ => t,
+            };
+            mem.previous = Some((stamp, s));
         }
         Ok(HybridSolution { schedule, search: result, resolves, seconds: start.elapsed().as_secs_f64() })
     }

@@ -41,11 +41,13 @@
 //! A compute budget ([`SearchSettings::budget`]) turns the search into an anytime algorithm:
 //! when it runs out, the result is the best schedule found so far, not certified, with a
 //! lower bound (the smallest bound of any unexplored subtree) that bounds the optimality gap.
-//! The budget starts to apply once a warm schedule has a value: the first warm start (the
-//! previous label shifted, the classifier's guess) is always solved, so a budgeted search
-//! with a warm start is never without a schedule. Measured before this rule, on 2 loaded
-//! cores: the real-time search at 250 Hz ran out of its 2.4 ms before its first QP on most
-//! steps, applied sticking-only, and lost the track (144 mm).
+//! The budget starts to apply once a warm schedule has a value, and not before the warm
+//! starts the caller exempts ([`Search::solve_warm`]; `HybridMpc` exempts the previous label
+//! shifted and the classifier's guess), so a budgeted search with a warm start is never
+//! without a schedule. A later warm start whose prior bound already lies above the incumbent
+//! is not solved. Measured before this rule, on 2 loaded cores: the real-time search at
+//! 250 Hz ran out of its 2.4 ms before its first QP on most steps, applied sticking-only, and
+//! lost the track (144 mm).
 
 use crate::error::SettingsError;
 use crate::model::Mode;
@@ -166,8 +168,8 @@ pub struct SearchSettings {
     pub warm: WarmStart,
 }
 
-/// Warm incumbents tried before the search (each one QP). They change the work, never the
-/// result.
+/// Warm incumbents tried before the search, in this order (each one QP, unless a prior bound
+/// rules a later one out). They change the work, never the result.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct WarmStart {
     /// The previous label shifted by the time since it was computed.
@@ -435,6 +437,19 @@ impl Search {
     /// label, the classifier's prediction); they change how much work the search does,
     /// never its result.
     pub fn solve<O: Oracle + ?Sized>(&mut self, mode_cost: &[f64], warm: &[&[Mode]], oracle: &mut O) -> SearchResult {
+        self.solve_warm(mode_cost, warm, 1, oracle)
+    }
+
+    /// As [`Search::solve`], with the first `exempt` warm starts solved whatever the budget
+    /// (unless a prior bound proves they cannot be the incumbent); the budget applies to the
+    /// rest once a warm start has a value.
+    pub fn solve_warm<O: Oracle + ?Sized>(
+        &mut self,
+        mode_cost: &[f64],
+        warm: &[&[Mode]],
+        exempt: usize,
+        oracle: &mut O,
+    ) -> SearchResult {
         let start = Instant::now();
         let m = mode_cost.len().min(MAX_SEGMENTS);
         let s = self.settings;
@@ -477,19 +492,30 @@ impl Search {
             // always returns a schedule at least as good as its first warm start (the previous
             // label shifted, the classifier's guess), never none.
             let have = inc.best.is_finite();
-            if (have && out_of_time(Instant::now())) || nodes >= s.max_nodes {
+            let timed = have && i >= exempt;
+            if (timed && out_of_time(Instant::now())) || nodes >= s.max_nodes {
                 break;
             }
             for (p, md) in self.partial.iter_mut().zip(w.iter()) {
                 *p = Some(*md);
             }
+            let fixed_cost = cost_of(w);
+            // A later warm start whose prior bound already lies above the prune level cannot
+            // become the incumbent: no QP (the tree prunes its leaf the same way).
+            if have && s.prior {
+                if let Some(p) = oracle.prior(&self.partial[..m]) {
+                    if p.bound + fixed_cost > prune_level(inc.best) {
+                        prior_pruned += 1;
+                        continue;
+                    }
+                }
+            }
             nodes += 1;
             warm_nodes += 1;
-            let fixed_cost = cost_of(w);
             let mut full = [Mode::Stick; MAX_SEGMENTS];
             full[..m].copy_from_slice(w);
             let mut a = ask(inc.best, fixed_cost);
-            if !have {
+            if !timed {
                 a.deadline = None;
             }
             let value = oracle.qp(&self.partial[..m], a);
