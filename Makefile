@@ -55,10 +55,12 @@ develop: $(VENV)/.native
 node:
 	cargo build --release -p pushnode
 
-# The tests run the debug build: `cargo test` has built its dependencies already, and its
-# own code is small (the core is optimised in every profile).
+# The tests run the debug build that `cargo test` makes for the node's integration tests
+# (target/debug/pushpy-node), with the same command: a plain `cargo build -p pushnode`
+# resolves other features (no dev-dependencies) and rebuilt the network stack, 5 min on
+# 2 cores. After `make test-rust` this is a no-op.
 node-debug:
-	cargo build -q -p pushnode
+	cargo test -q --workspace --exclude pushpy --no-run
 
 demo: $(VENV)/.native
 	$(PY) -m pushpy.cli demo --out out

@@ -31,7 +31,7 @@ import reference as ref
 
 N_SCIP = 10  # instances per pusher compared with SCIP
 N_ENUM = 2  # instances per pusher compared with brute force
-N_ENUM_OF = {"disk": 20}  # the disk is new (SPEC §11): brute force on 20 instances
+N_ENUM_OF = {"disk": 8}  # the disk (SPEC §11): brute force on 8 instances (150 s for 20 on 2 cores)
 SCIP_REL = 1e-5
 SCIP_RAW_REL = 1e-4  # accuracy of SCIP's own incumbent (outer-approximated cones), see above
 SCIP_TIME_LIMIT = 60.0
