@@ -282,3 +282,44 @@ fn an_uncertified_label_goes_on_shifting_at_the_control_rate() {
     }
     assert!(changed, "the label never shifted: the test checks nothing");
 }
+
+/// A search stopped early keeps the old duals of the nodes it did not reach, so the search
+/// after it still has their prior bounds: on closed-loop states it does about the work of a
+/// search that follows a complete one (before, it lost them and searched nearly cold).
+#[test]
+fn a_stopped_search_keeps_the_priors_it_did_not_reach() {
+    let kind = PusherKind::Point;
+    let states = closed_loop_states(kind, 2.5);
+    let new = |s: SearchSettings| {
+        let mut h = HybridMpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind), s).unwrap();
+        h.set_classifier(classifier(kind)).unwrap();
+        h
+    };
+    let limited = SearchSettings { max_nodes: 1, ..SearchSettings::default() };
+    let (mut after_stop, mut after_full, mut cold) = (0, 0, 0);
+    for w in states.windows(3).step_by(10).take(20) {
+        let [(t0, x0), (t1, x1), (t2, x2)] = [w[0], w[1], w[2]];
+        // The same first and last search; in between, one stopped at its warm start or not.
+        let mut a = new(SearchSettings::default());
+        let mut b = new(SearchSettings::default());
+        assert!(a.solve(t0, &x0).unwrap().search.certified && b.solve(t0, &x0).unwrap().search.certified);
+        a.set_search_settings(limited).unwrap();
+        assert!(!a.solve(t1, &x1).unwrap().search.certified);
+        a.set_search_settings(SearchSettings::default()).unwrap();
+        b.solve(t1, &x1).unwrap();
+        let (ra, rb) = (a.solve(t2, &x2).unwrap(), b.solve(t2, &x2).unwrap());
+        assert_eq!(ra.schedule, rb.schedule);
+        after_stop += ra.search.nodes;
+        after_full += rb.search.nodes;
+        let mut c = new(SearchSettings::default());
+        cold += c.solve(t2, &x2).unwrap().search.nodes;
+    }
+    println!(
+        "QPs over 20 searches: after a stopped search {after_stop}, after a complete one {after_full}, cold {cold}"
+    );
+    assert!(cold > 2 * after_full, "the warm start must matter on these states for the test to check anything");
+    assert!(
+        after_stop <= after_full + 20,
+        "after a stopped search {after_stop} QPs, after a complete one {after_full}"
+    );
+}

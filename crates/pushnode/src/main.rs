@@ -13,7 +13,7 @@
 
 use pushnode::clock::{self, ClockKind};
 use pushnode::config::NodeConfig;
-use pushnode::runtime::{self, Incoming, Node, StepRecord, PHASE_NAMES};
+use pushnode::runtime::{self, Incoming, Node, Order, StepRecord, PHASE_NAMES};
 use pushnode::stats::Histogram;
 use pushnode::wire::{Measurement, WireError};
 use pushnode::{alloc, view};
@@ -305,6 +305,7 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
     let prefix = &cfg.transport.prefix;
     let inbox = Arc::new(Mutex::new(Inbox::default()));
     let sub_inbox = Arc::clone(&inbox);
+    let reacquire_after = cfg.watchdog.reacquire_after;
     let _sub = session
         .declare_subscriber(format!("{prefix}/measurement"))
         .callback(move |sample| {
@@ -314,13 +315,15 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
             let Ok(mut ib) = sub_inbox.lock() else { return };
             ib.received += 1;
             match decoded {
-                Ok(m) => match ib.newest {
-                    // The newest by stamp stays; a late, older one is counted and dropped
-                    // (after a long silence any is taken: the sender may have restarted).
-                    Some(o) if o.m.seq == m.seq && o.m.stamp.to_bits() == m.stamp.to_bits() => ib.duplicates += 1,
-                    Some(o) if m.stamp <= o.m.stamp && arrival - o.arrival < 0.25 => ib.out_of_order += 1,
-                    _ => ib.newest = Some(Incoming { m, arrival }),
-                },
+                Ok(m) => {
+                    // The newest by stamp stays; a late, older one is counted and dropped.
+                    let inc = Incoming { m, arrival };
+                    match ib.newest.map_or(Order::New, |o| inc.order_after(&o, reacquire_after)) {
+                        Order::New => ib.newest = Some(inc),
+                        Order::Duplicate => ib.duplicates += 1,
+                        Order::Old => ib.out_of_order += 1,
+                    }
+                }
                 Err(WireError::Size { .. }) => ib.wrong_size += 1,
                 Err(WireError::Header) => ib.wrong_header += 1,
                 Err(WireError::Version(_)) => ib.wrong_version += 1,

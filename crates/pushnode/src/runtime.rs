@@ -73,6 +73,32 @@ pub struct Incoming {
     pub arrival: f64,
 }
 
+/// How a measurement relates to the one before it (one rule for the transport's inbox,
+/// between arrivals within a period, and for the step, against the one it used last).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Order {
+    /// Newer by stamp, or any after a silence longer than `reacquire_after` (the sender may
+    /// have restarted its clock).
+    New,
+    /// The same sequence number and stamp.
+    Duplicate,
+    /// Not newer by stamp, within `reacquire_after` of the previous arrival.
+    Old,
+}
+
+impl Incoming {
+    /// How `self` relates to `prev` (see [`Order`]).
+    pub fn order_after(&self, prev: &Incoming, reacquire_after: f64) -> Order {
+        if self.m.seq == prev.m.seq && self.m.stamp.to_bits() == prev.m.stamp.to_bits() {
+            Order::Duplicate
+        } else if self.m.stamp <= prev.m.stamp && self.arrival - prev.arrival <= reacquire_after {
+            Order::Old
+        } else {
+            Order::New
+        }
+    }
+}
+
 /// Counters of the measurement stream and of what the node did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct Counters {
@@ -229,17 +255,20 @@ impl Node {
     fn accept(&mut self, newest: Option<Incoming>) -> Option<Incoming> {
         let inc = newest?;
         if let Some(prev) = self.last {
-            if inc.m.seq == prev.m.seq && inc.m.stamp.to_bits() == prev.m.stamp.to_bits() {
-                if inc.arrival != prev.arrival {
-                    self.counters.duplicates += 1;
+            match inc.order_after(&prev, self.watchdog.reacquire_after) {
+                Order::New => {}
+                Order::Duplicate => {
+                    // The inbox holds its newest until a newer one comes: the same arrival
+                    // read again next period is not a duplicate message.
+                    if inc.arrival != prev.arrival {
+                        self.counters.duplicates += 1;
+                    }
+                    return None;
                 }
-                return None;
-            }
-            // After a long gap the sender may have restarted: take it whatever its stamp.
-            let gap = inc.arrival - prev.arrival;
-            if inc.m.stamp <= prev.m.stamp && gap <= self.watchdog.reacquire_after {
-                self.counters.out_of_order += 1;
-                return None;
+                Order::Old => {
+                    self.counters.out_of_order += 1;
+                    return None;
+                }
             }
         }
         Some(inc)

@@ -100,6 +100,15 @@ impl Duals {
         self.pool[k].extend_from_slice(y);
     }
 
+    /// Copies the entries of `older` this one does not hold.
+    fn keep_missing(&mut self, older: &Duals) {
+        for (s, &(k, v)) in &older.index {
+            if !self.index.contains_key(s) {
+                self.insert(*s, v, &older.pool[k]);
+            }
+        }
+    }
+
     fn get(&self, s: &Schedule) -> Option<(&[f64], f64)> {
         self.index.get(s).map(|&(k, v)| (self.pool[k].as_slice(), v))
     }
@@ -432,6 +441,14 @@ impl HybridMpc {
         let resolves = oracle.resolves;
         if reuse {
             mem.duals_next.best = result.objective;
+            if !result.certified {
+                // A search stopped early has not visited every node whose old dual it could
+                // use: those duals go on (any dual vector is a valid bound on any data). Before,
+                // one stopped search lost the duals of the tree it did not reach, so the next
+                // one had no priors and stopped as well: measured at 250 Hz, line pusher,
+                // 3.4 ms budget, 0 % certified after the first steps.
+                mem.duals_next.keep_missing(&mem.duals);
+            }
             std::mem::swap(&mut mem.duals, &mut mem.duals_next);
         }
         let schedule = result.feasible.then(|| {
