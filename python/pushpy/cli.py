@@ -426,7 +426,7 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--duration", type=float, default=None, help="simulated time [s] (overrides --laps)")
     lp.add_argument("--rate", type=float, default=None, help="control rate [Hz] (default: 250; miqp --search plain: 20)")
     lp.add_argument("--search", choices=["realtime", "plain"], default=None,
-                    help="miqp: realtime (default: warm, the classifier's hint, a budget of one period) or plain "
+                    help="miqp: realtime (default: warm, the classifier's hint, a budget of 0.85 of the period) or plain "
                          "(the paper's search, to the certificate, 20 Hz)")  # fmt: skip
     lp.add_argument("--plant-mu-p", type=float, default=None, help="plant's pusher friction (mismatch default: 0.2)")
     lp.add_argument("--plant-c", type=float, default=None, help="scale of the plant's c (mismatch default: 1.1)")

@@ -34,7 +34,7 @@ MISMATCH_C_SCALE = 1.1
 #: the slider, so a noisy corner moves about as much as the noisy centre.
 NOISE_THETA_PER_M = 1 / 0.045
 #: The exact search's two ways: "realtime" (250 Hz, warm-started, the classifier's hint, a
-#: budget of one control period) and "plain" (the paper's MIQP: 20 Hz, run to the certificate).
+#: budget of SEARCH_BUDGET_SHARE of the period) and "plain" (the paper's MIQP: 20 Hz, run to the certificate).
 SEARCHES = ("realtime", "plain")
 DEFAULT_RATE = {"miqp": 250.0}
 PLAIN_SEARCH_RATE = 20.0
@@ -79,7 +79,7 @@ class LapsConfig:
     sensing: str | Mapping[str, Any] | None = None
     compute_charge: str | float | None = None  # "measured", seconds per step, or None (not charged)
     estimator: bool | Mapping[str, Any] | None = None  # state estimator (EKF) settings, True: defaults; None: observer
-    search: str = "realtime"  # miqp: realtime (budget of one period, hint) or plain (the paper's 20 Hz search)
+    search: str = "realtime"  # miqp: realtime (budget within the period, hint) or plain (the paper's 20 Hz search)
     pusher_start_gap: float | None = None  # [m], default 0 (builtin) / 0.02 (mujoco)
     allow_model_mismatch: bool = False  # run a learned model labelled with other settings
     video: str | None = None  # MP4 of a MuJoCo run
