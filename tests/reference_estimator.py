@@ -91,7 +91,8 @@ class Settings:
     sigma_pusher_pos: float = 2e-4
     rate: float = 250.0
     time_constant: float = 1.0
-    position_noise: float = 1e-4
+    position_noise: float = 1e-2
+    contact_noise: float = 1e-4
     angle_noise: float = 2e-3
     initial_disturbance_std: tuple = (2e-3, 2e-3, 2e-2, 2e-3)
     max_velocity: float = 0.02
@@ -121,7 +122,7 @@ class ReferenceEstimator:
         qd = [
             sig * w2 / math.sqrt(s.rate) for sig in (s.sigma_slider_pos, s.sigma_slider_pos, s.sigma_slider_angle, sigma_c)
         ]
-        base = [s.position_noise**2, s.position_noise**2, s.angle_noise**2, s.position_noise**2]
+        base = [s.position_noise**2, s.position_noise**2, s.angle_noise**2, s.contact_noise**2]
         self.q_contact = np.array(base + [q * q for q in qd])
         self.q_free = np.array(base + [0.0] * 4)
         sd = s.initial_disturbance_std

@@ -31,19 +31,40 @@ def _sim(controller: str, steps: int, **kw) -> np.ndarray:
     return sim
 
 
-def test_learned_step_in_a_users_loop_equals_sim_step_for_step():
+@pytest.mark.parametrize("estimator", [True, False], ids=["estimator", "observer"])
+def test_learned_step_in_a_users_loop_equals_sim_step_for_step(estimator):
     steps = 500
     track = pushpy.Track.eight()
     model = shipped.model_path("point")
     x0 = np.asarray(track.nominal(0.0, pushpy.PointPusher())[0]) + np.array([0.0, 0.02, 0.1, 0.0])
-    own = _users_loop(pushpy.LearnedMpc(model, pushpy.PointPusher(), track), pushpy.Plant(x0), steps)
-    sim = _sim("learned", steps, model_path=model)
+    ctrl = pushpy.LearnedMpc(model, pushpy.PointPusher(), track, estimator=estimator)
+    own = _users_loop(ctrl, pushpy.Plant(x0), steps)
+    sim = _sim("learned", steps, model_path=model, estimator=estimator)
     tr = sim.trace()
     # Sim's row k is the state before step k's command; the user's loop records after it.
     err = np.abs(own[:-1, :3] - tr["x"][1:, :3]).max()
     assert err < 1e-7, f"user's loop and Sim differ by {err}"
     # The offset-free MPC ran in both: its disturbance estimate is the same, and not zero.
     assert np.abs(tr["disturbance"]).max() > 0
+
+
+def test_the_default_estimator_follows_the_camera_and_the_settings():
+    # Sim knows its camera: the observer with the ideal one, the estimator with any other.
+    def has_estimate(**kw) -> bool:
+        sim = pushpy.Sim(controller="fom", pusher=pushpy.PointPusher(), duration=0.1, **kw)
+        sim.advance(0.1)
+        return bool(np.isfinite(sim.trace()["estimate"]).any())
+
+    assert not has_estimate()
+    assert has_estimate(sensing="realistic")
+    assert not has_estimate(sensing="realistic", mpc_settings={"paper": True})
+    assert not has_estimate(sensing="noisy", estimator=False)
+    assert has_estimate(estimator=True)
+    # A controller object or a robot does not know its camera: the estimator, but for paper.
+    track = pushpy.Track.eight()
+    assert pushpy.Mpc(pushpy.PointPusher(), track).estimator_settings is not None
+    assert pushpy.Mpc(pushpy.PointPusher(), track, paper=True).estimator_settings is None
+    assert pushpy.Mpc(pushpy.PointPusher(), track, estimator=False).estimator_settings is None
 
 
 def test_solve_is_stateless_and_step_remembers():

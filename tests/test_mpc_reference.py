@@ -64,7 +64,9 @@ def kind(request) -> str:
 
 @pytest.fixture(scope="module")
 def mpc(kind):
-    return pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
+    # The cases are unrelated states: a state estimator would take them for one robot's
+    # measurements and plan around the disturbance they imply; the reference has none.
+    return pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), estimator=False)
 
 
 @pytest.fixture(scope="module")

@@ -269,7 +269,8 @@ def _serve_parser(sub: Any) -> None:
     sv.add_argument("--mcap", default=None, help="also write the live view's channels to this MCAP file")
     sv.add_argument("--view-rate", type=float, default=50.0, help="live view messages per second")
     sv.add_argument("--summary", default=None, help="write the run's summary (JSON) here at exit")
-    sv.add_argument("--estimator", default=None, metavar="on|off|JSON", help="the state estimator (default off)")
+    sv.add_argument("--estimator", default=None, metavar="on|off|JSON",
+                    help="the state estimator (default: on, off with paper MPC settings; off: the observer)")  # fmt: skip
     sv.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings overrides")
     sv.add_argument("--robot", type=_json_object, default=None, metavar="JSON", help="robot layer settings (SPEC §12)")
     sv.add_argument("--tip-radius", type=float, default=None,
@@ -329,7 +330,8 @@ def _sensing_flags(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("sensing (SPEC §13) and compute")
     _camera_flags(g)
     g.add_argument("--estimator", type=_estimator_arg, default=None, metavar="on|off|JSON",
-                   help="the state estimator (an EKF on pose and disturbance) instead of the observer; "
+                   help="the state estimator (an EKF on pose and disturbance, told the camera; default: on "
+                        "with any camera but the ideal one, off with paper MPC settings); off: the observer; "
                         "JSON: its settings")  # fmt: skip
     g.add_argument("--compute-charge", default=None, metavar="measured|SECONDS",
                    help="a command takes effect only once computed: the measured time or a fixed charge")  # fmt: skip

@@ -281,9 +281,10 @@ impl Controller {
 /// settings overrides. Missing keys take the project's defaults.
 ///
 /// `mpc` holds overrides of [`MpcSettings::default_for`] the pusher (`{"paper": true}`
-/// starts from SPEC §5's settings instead, offset-free off); `estimator` is `null` / `false`
-/// (off), `true` (the pusher's defaults) or an object of overrides of
-/// [`EstimatorSettings::default_for`].
+/// starts from SPEC §5's settings instead, offset-free off); `estimator` is `null` (the
+/// project's default, [`EstimatorSettings::project_default`]: on when the MPC is offset-free,
+/// off with `paper`), `false` (off: the observer), `true` (the pusher's defaults) or an
+/// object of overrides of [`EstimatorSettings::default_for`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ControllerSpec {
@@ -362,11 +363,13 @@ impl ControllerSpec {
     /// The estimator settings (`None`: off).
     ///
     /// # Errors
-    /// Unknown or invalid settings, or a value that is neither null, a boolean nor an object.
+    /// Unknown or invalid settings (the estimator's, or for `null` the MPC's), or a value
+    /// that is neither null, a boolean nor an object.
     pub fn estimator_settings(&self, model: &Model) -> Result<Option<EstimatorSettings>, SettingsError> {
         let base = EstimatorSettings::default_for(model.kind());
         match &self.estimator {
-            serde_json::Value::Null | serde_json::Value::Bool(false) => Ok(None),
+            serde_json::Value::Null => Ok(EstimatorSettings::project_default(&self.mpc_settings(model)?)),
+            serde_json::Value::Bool(false) => Ok(None),
             serde_json::Value::Bool(true) => Ok(Some(base)),
             serde_json::Value::Object(o) => {
                 let mut b = serde_json::to_value(base).map_err(|e| SettingsError::Parse(e.to_string()))?;

@@ -144,8 +144,10 @@ pub struct EstimatorSettings {
     /// Time constant of the disturbance estimate `τ` \[s\] (see
     /// [`EstimatorSettings::disturbance_noise`]).
     pub time_constant: f64,
-    /// Process noise density on `x, y` (and `p`), `q_s` \[m/√s\].
+    /// Process noise density on `x, y`, `q_s` \[m/√s\].
     pub position_noise: f64,
+    /// Process noise density on the contact coordinate `p`, `q_p` \[m/√s\].
+    pub contact_noise: f64,
     /// Process noise density on `θ`, `q_θ` \[rad/√s\].
     pub angle_noise: f64,
     /// Initial standard deviation of `d` (`d_x, d_y, d_ω, d_p`) \[m/s, m/s, rad/s, m/s\].
@@ -179,7 +181,8 @@ impl Default for EstimatorSettings {
             sigma_pusher_pos: 2e-4,
             rate: 250.0,
             time_constant: 1.0,
-            position_noise: 1e-4,
+            position_noise: 1e-2,
+            contact_noise: 1e-4,
             angle_noise: 2e-3,
             initial_disturbance_std: [2e-3, 2e-3, 2e-2, 2e-3],
             max_velocity: 0.02,
@@ -196,11 +199,59 @@ impl Default for EstimatorSettings {
 
 impl EstimatorSettings {
     /// The default for `pusher`: `time_constant` 1 s (point) or 0.3 s (line), as the
-    /// observer's.
+    /// observer's; the point pusher lets the slider's position follow its frames
+    /// (`position_noise` 1e-2) and keeps the contact point on the model (`contact_noise`
+    /// 1e-4), the line pusher the other way round (1e-4, 3e-3). Chosen by measurement on both
+    /// plants and the three sensing cases of SPEC §13 (docs/realtime.md, "Observer or
+    /// estimator"): with the former `1e-4` everywhere the estimator lost the noisy point
+    /// pusher (0.72 mm against the observer's 0.42, built-in) and the noiseless MuJoCo line
+    /// pusher (0.63 against 0.46); a large `position_noise` on the line pusher, or a large
+    /// `contact_noise` on the point pusher, cost more on MuJoCo than it gave on the built-in
+    /// plant.
     pub fn default_for(pusher: PusherKind) -> Self {
         match pusher {
             PusherKind::Point => Self::default(),
-            PusherKind::Line => Self { time_constant: 0.3, ..Self::default() },
+            PusherKind::Line => {
+                Self { time_constant: 0.3, position_noise: 1e-4, contact_noise: 3e-3, ..Self::default() }
+            }
+        }
+    }
+
+    /// The project's estimator for a controller planning with `mpc`: the pusher's default
+    /// ([`EstimatorSettings::default_for`]) when the MPC is offset-free (the project's
+    /// default), none (the raw measurement, SPEC §5) when it is not, as with `paper`
+    /// settings. Every entry point that is given no estimator setting uses this.
+    pub fn project_default(mpc: &crate::mpc::MpcSettings) -> Option<Self> {
+        mpc.offset_free.enabled.then(|| Self::default_for(mpc.pusher))
+    }
+
+    /// The project's estimator for a simulated run whose controller reads `camera` at
+    /// `control_rate` (`Sim`, `pushpy laps`): none with the `ideal` camera (the measurement is
+    /// the plant's state at every control instant, and the observer tracks it better over 7
+    /// laps on two of the four plant-pusher pairs: docs/realtime.md), else
+    /// [`EstimatorSettings::project_default`] told the camera
+    /// ([`EstimatorSettings::told_camera`]).
+    pub fn for_camera(
+        mpc: &crate::mpc::MpcSettings,
+        camera: &crate::sensing::SensingSettings,
+        control_rate: f64,
+    ) -> Option<Self> {
+        if camera.is_ideal() {
+            return None;
+        }
+        Self::project_default(mpc).map(|e| e.told_camera(camera, control_rate))
+    }
+
+    /// These settings with the measurement model of `camera`: its noise, with a floor (1e-4
+    /// m, 2e-3 rad) so an ideal camera still gives a well-posed filter, and its frame rate
+    /// (`control_rate` for a camera that gives a frame every control period).
+    pub fn told_camera(self, camera: &crate::sensing::SensingSettings, control_rate: f64) -> Self {
+        Self {
+            sigma_slider_pos: camera.slider_position_std.max(1e-4),
+            sigma_slider_angle: camera.slider_angle().max(2e-3),
+            sigma_pusher_pos: camera.pusher_position_std.max(1e-4),
+            rate: if camera.camera_rate > 0.0 { camera.camera_rate } else { control_rate },
+            ..self
         }
     }
 
@@ -242,6 +293,7 @@ impl EstimatorSettings {
         pos("estimator.reset_jump", self.reset_jump)?;
         pos("estimator.gate", self.gate)?;
         nonneg("estimator.position_noise", self.position_noise)?;
+        nonneg("estimator.contact_noise", self.contact_noise)?;
         nonneg("estimator.angle_noise", self.angle_noise)?;
         nonneg("estimator.tip_radius", self.tip_radius)?;
         for v in self.initial_disturbance_std {
@@ -561,8 +613,8 @@ impl Estimator {
         let dq = (fr.dr[0] - s.tip_radius * fr.dn[0]).hypot(fr.dr[1] - s.tip_radius * fr.dn[1]);
         let sigma_c = s.sigma_slider_pos.hypot(s.sigma_pusher_pos) / dq;
         let qd = s.disturbance_noise(sigma_c);
-        let (qs, qt) = (s.position_noise, s.angle_noise);
-        let base = [qs * qs, qs * qs, qt * qt, qs * qs];
+        let (qs, qt, qp) = (s.position_noise, s.angle_noise, s.contact_noise);
+        let base = [qs * qs, qs * qs, qt * qt, qp * qp];
         for i in 0..NX {
             self.q_contact[i] = base[i];
             self.q_free[i] = base[i];

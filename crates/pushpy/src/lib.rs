@@ -29,6 +29,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<estimator::PyEstimator>()?;
     m.add_function(wrap_pyfunction!(sim::write_mcap, m)?)?;
     m.add_function(wrap_pyfunction!(sim::sensing_settings, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::estimator_for_camera, m)?)?;
     m.add_function(wrap_pyfunction!(plant::resolve_velocity, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -53,14 +53,19 @@ pub fn schedule_arg(obj: &Bound<'_, PyAny>) -> PyResult<Schedule> {
 /// `kwargs` (unknown keys and non-finite values are errors; a partial `offset_free` fills
 /// in from the pusher's default). `{"paper": true}` starts from the paper's settings instead
 /// (offset-free off).
-/// The `estimator` keyword of a controller: `None`/`False` (none: the observer of the
-/// offset-free MPC), `True` (the pusher's defaults) or a dict over them
-/// (`pushcore::estimator::EstimatorSettings`).
-pub(crate) fn estimator_arg(model: &Model, v: Option<&Bound<'_, PyAny>>) -> PyResult<Option<EstimatorSettings>> {
-    let Some(v) = v else { return Ok(None) };
-    if v.is_none() {
-        return Ok(None);
-    }
+/// The `estimator` keyword of a controller planning with `settings`: `None` (the project's
+/// default, `EstimatorSettings::project_default`: on when the MPC is offset-free, off with
+/// `paper`), `False` (off: the observer of the offset-free MPC), `True` (the pusher's
+/// defaults) or a dict over them (`pushcore::estimator::EstimatorSettings`).
+pub(crate) fn estimator_arg(
+    model: &Model,
+    settings: &MpcSettings,
+    v: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Option<EstimatorSettings>> {
+    let v = match v {
+        Some(v) if !v.is_none() => v,
+        _ => return Ok(EstimatorSettings::project_default(settings)),
+    };
     if let Ok(b) = v.extract::<bool>() {
         return Ok(b.then(|| EstimatorSettings::default_for(model.kind())));
     }
@@ -71,20 +76,16 @@ pub(crate) fn estimator_arg(model: &Model, v: Option<&Bound<'_, PyAny>>) -> PyRe
     spec.estimator_settings(model).map_err(|e| settings_err(e.to_string()))
 }
 
-/// `kwargs` without its `estimator` key, and that key's settings.
+/// `kwargs` without its `estimator` key, and that key's value.
 pub(crate) fn split_estimator<'py>(
-    model: &Model,
     kwargs: Option<&Bound<'py, PyDict>>,
-) -> PyResult<(Option<Bound<'py, PyDict>>, Option<EstimatorSettings>)> {
+) -> PyResult<(Option<Bound<'py, PyDict>>, Option<Bound<'py, PyAny>>)> {
     let Some(k) = kwargs else { return Ok((None, None)) };
     let k = k.copy()?;
-    let est = match k.get_item("estimator")? {
-        Some(v) => {
-            k.del_item("estimator")?;
-            estimator_arg(model, Some(&v))?
-        }
-        None => None,
-    };
+    let est = k.get_item("estimator")?;
+    if est.is_some() {
+        k.del_item("estimator")?;
+    }
     Ok((Some(k), est))
 }
 
@@ -248,8 +249,9 @@ impl PyMpc {
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let model = crate::model::model_or_point(pusher)?;
-        let (kwargs, est) = split_estimator(&model, kwargs)?;
+        let (kwargs, est) = split_estimator(kwargs)?;
         let settings = settings_arg(&model, kwargs.as_ref())?;
+        let est = estimator_arg(&model, &settings, est.as_ref())?;
         let mut inner = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
         inner.set_estimator(est).map_err(|e| PushErr(e.into()))?;
         Ok(Self { inner })
@@ -351,6 +353,20 @@ impl PyMpc {
     fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         crate::convert::to_py(py, self.inner.settings())
     }
+
+    /// The state estimator's settings as a dict, or None (the observer).
+    #[getter]
+    fn estimator_settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        estimator_settings_py(py, &self.inner)
+    }
+}
+
+/// The estimator settings of `mpc` as a dict, or None.
+fn estimator_settings_py<'py>(py: Python<'py>, mpc: &Mpc) -> PyResult<Bound<'py, PyAny>> {
+    match mpc.estimator() {
+        Some(e) => crate::convert::to_py(py, e.settings()),
+        None => Ok(py.None().into_bound(py)),
+    }
 }
 
 /// A 4-vector disturbance argument, finite.
@@ -367,6 +383,10 @@ fn stateful(
     }
     let r = plan(mpc)?.clone();
     mpc.remember(t, x, &r.u0);
+    // The estimator predicts with the command the user applies, as a robot's (Robot::finish).
+    if t.is_finite() && r.command.iter().all(|v| v.is_finite()) {
+        mpc.record_sent(t, &r.command, true);
+    }
     Ok(r)
 }
 
@@ -429,7 +449,7 @@ fn search_arg(search: Option<&str>, budget: Option<f64>) -> PyResult<SearchSetti
 }
 
 /// The exact hybrid MPC (SPEC §6): `HybridMpc(pusher="point", track=Track.eight(),
-/// budget=None, search="default", model_path=None, **settings)`.
+/// budget=None, search="default", model_path=None, estimator=None, **settings)`.
 #[pyclass(name = "HybridMpc", module = "pushpy")]
 pub struct PyHybridMpc {
     inner: HybridMpc,
@@ -450,7 +470,9 @@ impl PyHybridMpc {
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let model = crate::model::model_or_point(pusher)?;
-        let settings = settings_arg(&model, kwargs)?;
+        let (kwargs, est) = split_estimator(kwargs)?;
+        let settings = settings_arg(&model, kwargs.as_ref())?;
+        let est = estimator_arg(&model, &settings, est.as_ref())?;
         let track = track_arg(track);
         let search = search_arg(search, budget)?;
         let classifier = match model_path {
@@ -461,6 +483,7 @@ impl PyHybridMpc {
         };
         let mut inner = HybridMpc::new(model, track.clone(), settings, search).map_err(PushErr)?;
         inner.set_classifier(classifier).map_err(|e| PushErr(e.into()))?;
+        inner.mpc().set_estimator(est).map_err(|e| PushErr(e.into()))?;
         Ok(Self { inner, model, track })
     }
 
@@ -655,8 +678,9 @@ impl PyLearnedMpc {
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let model = crate::model::model_or_point(pusher)?;
-        let (kwargs, est) = split_estimator(&model, kwargs)?;
+        let (kwargs, est) = split_estimator(kwargs)?;
         let settings = settings_arg(&model, kwargs.as_ref())?;
+        let est = estimator_arg(&model, &settings, est.as_ref())?;
         let mut mpc = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
         mpc.set_estimator(est).map_err(|e| PushErr(e.into()))?;
         let (classifier, mismatch, labelled_with) =
@@ -669,6 +693,12 @@ impl PyLearnedMpc {
     #[getter]
     fn model_mismatch(&self) -> Vec<String> {
         self.mismatch.clone()
+    }
+
+    /// The state estimator's settings as a dict, or None (the observer).
+    #[getter]
+    fn estimator_settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        estimator_settings_py(py, &self.mpc)
     }
 
     /// What the model's labels were made with: `{"mpc": .., "slider": .., "pusher": ..}`,

@@ -6,6 +6,7 @@ use crate::model::model_arg;
 use crate::track::PyTrack;
 use numpy::{PyArray1, PyArrayMethods};
 use pushcore::classifier::Classifier;
+use pushcore::estimator::EstimatorSettings;
 use pushcore::hybrid::{HybridMpc, SearchSettings};
 use pushcore::mlp::{Expect, Mlp};
 use pushcore::mpc::{Mpc, MpcSettings};
@@ -159,6 +160,26 @@ pub fn sensing_settings<'py>(
     d.set_item("slider_angle_std", s.slider_angle())?;
     d.set_item("pusher_angle_std", s.pusher_angle())?;
     Ok(d)
+}
+
+/// The estimator's measurement model for a run's camera (`spec` as `Sim(sensing=...)`, at
+/// control rate `rate`): `EstimatorSettings::told_camera`'s noise and frame rate, the keys
+/// `sigma_slider_pos`, `sigma_slider_angle`, `sigma_pusher_pos` and `rate`.
+#[pyfunction]
+#[pyo3(signature = (spec = None, rate = 250.0))]
+pub fn estimator_for_camera<'py>(
+    py: Python<'py>,
+    spec: Option<&Bound<'py, PyAny>>,
+    rate: f64,
+) -> PyResult<Bound<'py, PyAny>> {
+    let cam = sensing_arg(spec, rate)?;
+    let e = EstimatorSettings::default().told_camera(&cam, rate);
+    let d = PyDict::new(py);
+    d.set_item("sigma_slider_pos", e.sigma_slider_pos)?;
+    d.set_item("sigma_slider_angle", e.sigma_slider_angle)?;
+    d.set_item("sigma_pusher_pos", e.sigma_pusher_pos)?;
+    d.set_item("rate", e.rate)?;
+    Ok(d.into_any())
 }
 
 /// SPEC §13's sensing model: a case name (`"ideal"`, `"realistic"`, `"noisy"`) or a dict of
@@ -342,8 +363,12 @@ impl PySim {
         s.pusher_start_gap = pusher_start_gap;
         s.sensing = sensing;
         s.compute = compute_arg(compute_charge)?;
-        s.estimator = crate::mpc::estimator_arg(&model, estimator)?;
         let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
+        // The Sim knows its camera: without an estimator setting it takes the project's for it.
+        s.estimator = match estimator {
+            Some(e) if !e.is_none() => crate::mpc::estimator_arg(&model, &settings, Some(e))?,
+            _ => EstimatorSettings::for_camera(&settings, &s.sensing, s.rate),
+        };
         let (ctrl, mismatch) = make_controller(
             py,
             kind,
@@ -524,6 +549,7 @@ impl PyRobot {
         let model = crate::model::model_or_point(pusher)?;
         let track = track.map(|t| t.inner.clone()).unwrap_or_else(Track::paper);
         let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
+        let estimator = crate::mpc::estimator_arg(&model, &settings, estimator)?;
         let (mut ctrl, mismatch) = make_controller(
             py,
             kind,
@@ -534,7 +560,7 @@ impl PyRobot {
             allow_model_mismatch,
             search_budget,
         )?;
-        ctrl.set_estimator(crate::mpc::estimator_arg(&model, estimator)?).map_err(|e| settings_err(e.to_string()))?;
+        ctrl.set_estimator(estimator).map_err(|e| settings_err(e.to_string()))?;
         let rs: RobotSettings = crate::convert::settings_from_kwargs(robot_settings)?;
         let rs = RobotSettings { period: 1.0 / rate, ..rs };
         Ok(Self { inner: Robot::new(ctrl, rs).map_err(PushErr)?, nu: model.nu(), mismatch })

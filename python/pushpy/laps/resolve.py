@@ -213,6 +213,8 @@ def resolve(cfg: LapsConfig) -> Resolved:
         ms.validate(sl.c, 0.09, 0.09, radius=float(sl.params["radius"]) if slider == "disk" else None)
     sensing = sensing_dict(cfg.sensing, cfg.seed)
     estimator: dict[str, Any] | bool | None = None
+    # None: the Sim's default for its camera (EstimatorSettings::for_camera: the estimator
+    # told the camera, but with the ideal camera or the paper's settings).
     if cfg.estimator is True:
         estimator = estimator_for(sensing, rate)
     elif isinstance(cfg.estimator, bool):
@@ -259,17 +261,12 @@ def sensing_dict(v: Any, seed: int = 0) -> dict[str, Any]:
 
 def estimator_for(sensing: Mapping[str, Any], rate: float) -> dict[str, Any]:
     """The estimator's measurement model for a run's camera: its noise (with a floor, so an
-    ideal camera still gives a well-posed filter) and its frame rate. A robot sets these
-    from its own sensors; the simulated run knows its camera."""
+    ideal camera still gives a well-posed filter) and its frame rate
+    (``EstimatorSettings::told_camera``). A robot sets these from its own sensors; the
+    simulated run knows its camera."""
     from pushpy import _native
 
-    cam = _native.sensing_settings(dict(sensing), rate)
-    return {
-        "sigma_slider_pos": max(float(cam["slider_position_std"]), 1e-4),
-        "sigma_slider_angle": max(float(cam["slider_angle_std"]), 2e-3),
-        "sigma_pusher_pos": max(float(cam["pusher_position_std"]), 1e-4),
-        "rate": float(cam["camera_rate"]) or rate,
-    }
+    return dict(_native.estimator_for_camera(dict(sensing), rate))
 
 
 def compute_charge(v: Any) -> str | float | None:
