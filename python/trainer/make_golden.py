@@ -25,7 +25,7 @@ SKIP = {"compute_time", "iterations"}
 def cases() -> dict[str, dict]:
     """The runs: every controller kind, both pushers, a mismatched plant, pushes. The first
     ones run the observer (``estimator=False``; their digests go back to before the estimator
-    existed), the ``-estimator`` ones the default for a camera (``EstimatorSettings::for_camera``)."""
+    existed), the ``-estimator`` ones the default for a camera (``MpcSettings::estimator_for_camera``)."""
     mism = {"mu_p": 0.2}
     observer = {name: {**c, "estimator": False} for name, c in _observer_cases(mism).items()}
     return {

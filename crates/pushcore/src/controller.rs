@@ -282,7 +282,7 @@ impl Controller {
 ///
 /// `mpc` holds overrides of [`MpcSettings::default_for`] the pusher (`{"paper": true}`
 /// starts from SPEC §5's settings instead, offset-free off); `estimator` is `null` (the
-/// project's default, [`EstimatorSettings::project_default`]: on when the MPC is offset-free,
+/// project's default, [`crate::mpc::MpcSettings::default_estimator`]: on when the MPC is offset-free,
 /// off with `paper`), `false` (off: the observer), `true` (the pusher's defaults) or an
 /// object of overrides of [`EstimatorSettings::default_for`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -368,7 +368,7 @@ impl ControllerSpec {
     pub fn estimator_settings(&self, model: &Model) -> Result<Option<EstimatorSettings>, SettingsError> {
         let base = EstimatorSettings::default_for(model.kind());
         match &self.estimator {
-            serde_json::Value::Null => Ok(EstimatorSettings::project_default(&self.mpc_settings(model)?)),
+            serde_json::Value::Null => Ok(self.mpc_settings(model)?.default_estimator()),
             serde_json::Value::Bool(false) => Ok(None),
             serde_json::Value::Bool(true) => Ok(Some(base)),
             serde_json::Value::Object(o) => {

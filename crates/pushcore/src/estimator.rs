@@ -217,31 +217,6 @@ impl EstimatorSettings {
         }
     }
 
-    /// The project's estimator for a controller planning with `mpc`: the pusher's default
-    /// ([`EstimatorSettings::default_for`]) when the MPC is offset-free (the project's
-    /// default), none (the raw measurement, SPEC §5) when it is not, as with `paper`
-    /// settings. Every entry point that is given no estimator setting uses this.
-    pub fn project_default(mpc: &crate::mpc::MpcSettings) -> Option<Self> {
-        mpc.offset_free.enabled.then(|| Self::default_for(mpc.pusher))
-    }
-
-    /// The project's estimator for a simulated run whose controller reads `camera` at
-    /// `control_rate` (`Sim`, `pushpy laps`): none with the `ideal` camera (the measurement is
-    /// the plant's state at every control instant, and the observer tracks it better over 7
-    /// laps on two of the four plant-pusher pairs: docs/realtime.md), else
-    /// [`EstimatorSettings::project_default`] told the camera
-    /// ([`EstimatorSettings::told_camera`]).
-    pub fn for_camera(
-        mpc: &crate::mpc::MpcSettings,
-        camera: &crate::sensing::SensingSettings,
-        control_rate: f64,
-    ) -> Option<Self> {
-        if camera.is_ideal() {
-            return None;
-        }
-        Self::project_default(mpc).map(|e| e.told_camera(camera, control_rate))
-    }
-
     /// These settings with the measurement model of `camera`: its noise, with a floor (1e-4
     /// m, 2e-3 rad) so an ideal camera still gives a well-posed filter, and its frame rate
     /// (`control_rate` for a camera that gives a frame every control period).

@@ -108,6 +108,18 @@ impl SensingSettings {
             && self.pusher_angle_std.unwrap_or(0.0) == 0.0
     }
 
+    /// This camera with a plant's own measurement noise (`pose_std`: slider x, y [m], θ
+    /// [rad], SPEC §9's pose noise) and latency [s] folded in, as the controller sees both:
+    /// the noise adds in quadrature, the latencies add.
+    pub fn with_plant_noise(&self, pose_std: [f64; 3], latency: f64) -> Self {
+        Self {
+            slider_position_std: self.slider_position_std.hypot(pose_std[0].max(pose_std[1])),
+            slider_angle_std: Some(self.slider_angle().hypot(pose_std[2])),
+            latency: self.latency + latency,
+            ..*self
+        }
+    }
+
     /// The slider angle noise in effect [rad].
     pub fn slider_angle(&self) -> f64 {
         self.slider_angle_std.unwrap_or(self.slider_position_std / 0.045)

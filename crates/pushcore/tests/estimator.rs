@@ -156,12 +156,27 @@ fn run(kind: PusherKind, settings: EstimatorSettings, noise: [f64; 3], delay: us
 
 #[test]
 fn disturbance_converges_noiseless_and_under_noise() {
+    // With the pose's process noise small (the filter trusts the model), every component of
+    // `d` is recovered; the point pusher's default lets the slider position follow its frames
+    // (`position_noise` 1e-2, chosen in closed loop: docs/realtime.md), so a translational
+    // offset is only partly taken as `d` (the integral action of the MPC takes the rest), while
+    // `d_ω` is still recovered.
     for kind in [PusherKind::Point, PusherKind::Line] {
-        let s = EstimatorSettings::default_for(kind);
+        let default = EstimatorSettings::default_for(kind);
+        let trusting = EstimatorSettings { position_noise: 1e-4, contact_noise: 1e-4, ..default };
+        for s in [trusting, default] {
+            check_convergence(kind, s, s.position_noise <= 1e-4);
+        }
+    }
+}
+
+fn check_convergence(kind: PusherKind, s: EstimatorSettings, full: bool) {
+    {
         let clean = run(kind, s, [0.0; 3], 0, 20.0);
         let noisy = run(kind, s, [1e-3, 0.022, 2e-4], 0, 20.0);
         println!(
-            "{kind:?}: noiseless d = {:?} (t63 {:.2} s), 1 mm d = {:?}, counters {:?}",
+            "{kind:?} (position_noise {}): noiseless d = {:?} (t63 {:.2} s), 1 mm d = {:?}, counters {:?}",
+            s.position_noise,
             clean.d_mean,
             clean.t63,
             noisy.d_mean,
@@ -171,7 +186,15 @@ fn disturbance_converges_noiseless_and_under_noise() {
         assert!((clean.d_mean[2] - TRUE_D[2]).abs() < 0.05 * TRUE_D[2].abs(), "{:?}", clean.d_mean);
         for j in 0..4 {
             let tol = if j == 2 { 5e-4 } else { 1e-4 };
-            assert!((clean.d_mean[j] - TRUE_D[j]).abs() < tol, "{kind:?} noiseless d = {:?}", clean.d_mean);
+            if full || j == 2 {
+                assert!((clean.d_mean[j] - TRUE_D[j]).abs() < tol, "{kind:?} noiseless d = {:?}", clean.d_mean);
+            }
+        }
+        if !full {
+            // The part of the translational offset it takes, with the right sign.
+            for j in 0..2 {
+                assert!(clean.d_mean[j] * TRUE_D[j] > 0.0, "{kind:?} noiseless d = {:?}", clean.d_mean);
+            }
         }
         assert!(clean.t63 > 0.1 && clean.t63 < 3.0, "t63 = {}", clean.t63);
         // Under 1 mm noise: active (never switched off), and its steady value within 30 %.
@@ -248,7 +271,10 @@ fn frame(t: f64, x: [f64; 4]) -> Frame {
 #[test]
 fn bad_frames_each_have_a_documented_behaviour() {
     let model = Model::paper(PusherKind::Point);
-    let mut est = Estimator::new(model, EstimatorSettings::default()).unwrap();
+    // A filter that trusts its model (small process noise on the pose), so that an 8 mm frame
+    // lies outside the gate.
+    let s = EstimatorSettings { position_noise: 1e-4, ..EstimatorSettings::default() };
+    let mut est = Estimator::new(model, s).unwrap();
     assert!(est.estimate(0.0).is_none());
     let v = Vector3::new(0.05, 0.0, 0.0);
     assert_eq!(est.record_command(0.0, &v, true), CommandStatus::Recorded);
@@ -438,4 +464,32 @@ fn no_allocation_after_construction() {
     ON.with(|c| c.set(false));
     assert_eq!(n, 0, "{n} allocations");
     assert!(est.counters().updated > 50);
+}
+
+#[test]
+fn the_default_estimator_follows_the_camera_and_the_mpc() {
+    use pushcore::mpc::MpcSettings;
+    use pushcore::sensing::SensingSettings;
+    for kind in [PusherKind::Point, PusherKind::Line] {
+        let of = MpcSettings::default_for(kind);
+        let paper = MpcSettings::paper(kind);
+        // A controller that does not know its camera: on with the offset-free MPC, off for paper.
+        assert_eq!(of.default_estimator(), Some(EstimatorSettings::default_for(kind)));
+        assert_eq!(paper.default_estimator(), None);
+        // A simulated run: none with the ideal camera, told the camera otherwise.
+        assert_eq!(of.estimator_for_camera(&SensingSettings::ideal(), 250.0), None);
+        assert_eq!(paper.estimator_for_camera(&SensingSettings::realistic(), 250.0), None);
+        let e = of.estimator_for_camera(&SensingSettings::realistic(), 250.0).expect("on");
+        assert_eq!((e.sigma_slider_pos, e.sigma_slider_angle, e.sigma_pusher_pos, e.rate), (5e-4, 0.01, 2e-4, 120.0));
+        assert_eq!(e.time_constant, EstimatorSettings::default_for(kind).time_constant);
+        // The plant's own pose noise makes an ideal camera a noisy one.
+        let cam = SensingSettings::ideal().with_plant_noise([1e-3, 0.0, 0.02], 0.0);
+        assert!(!cam.is_ideal());
+        let e = of.estimator_for_camera(&cam, 250.0).expect("on");
+        assert_eq!((e.sigma_slider_pos, e.sigma_slider_angle, e.rate), (1e-3, 0.02, 250.0));
+        // The floors keep an almost perfect camera's filter well posed.
+        let e = EstimatorSettings::default()
+            .told_camera(&SensingSettings { latency: 0.01, ..SensingSettings::ideal() }, 100.0);
+        assert_eq!((e.sigma_slider_pos, e.sigma_slider_angle, e.sigma_pusher_pos, e.rate), (1e-4, 2e-3, 1e-4, 100.0));
+    }
 }

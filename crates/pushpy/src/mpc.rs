@@ -54,7 +54,7 @@ pub fn schedule_arg(obj: &Bound<'_, PyAny>) -> PyResult<Schedule> {
 /// in from the pusher's default). `{"paper": true}` starts from the paper's settings instead
 /// (offset-free off).
 /// The `estimator` keyword of a controller planning with `settings`: `None` (the project's
-/// default, `EstimatorSettings::project_default`: on when the MPC is offset-free, off with
+/// default, `MpcSettings::default_estimator`: on when the MPC is offset-free, off with
 /// `paper`), `False` (off: the observer of the offset-free MPC), `True` (the pusher's
 /// defaults) or a dict over them (`pushcore::estimator::EstimatorSettings`).
 pub(crate) fn estimator_arg(
@@ -64,7 +64,7 @@ pub(crate) fn estimator_arg(
 ) -> PyResult<Option<EstimatorSettings>> {
     let v = match v {
         Some(v) if !v.is_none() => v,
-        _ => return Ok(EstimatorSettings::project_default(settings)),
+        _ => return Ok(settings.default_estimator()),
     };
     if let Ok(b) = v.extract::<bool>() {
         return Ok(b.then(|| EstimatorSettings::default_for(model.kind())));

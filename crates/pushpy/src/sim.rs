@@ -163,16 +163,24 @@ pub fn sensing_settings<'py>(
 }
 
 /// The estimator's measurement model for a run's camera (`spec` as `Sim(sensing=...)`, at
-/// control rate `rate`): `EstimatorSettings::told_camera`'s noise and frame rate, the keys
+/// control rate `rate`, with a plant's own pose noise and latency folded in:
+/// `SensingSettings::with_plant_noise`): `EstimatorSettings::told_camera`'s noise and frame
+/// rate, the keys
 /// `sigma_slider_pos`, `sigma_slider_angle`, `sigma_pusher_pos` and `rate`.
 #[pyfunction]
-#[pyo3(signature = (spec = None, rate = 250.0))]
+#[pyo3(signature = (spec = None, rate = 250.0, pose_noise_std = (0.0, 0.0, 0.0), latency = 0.0))]
 pub fn estimator_for_camera<'py>(
     py: Python<'py>,
     spec: Option<&Bound<'py, PyAny>>,
     rate: f64,
+    pose_noise_std: (f64, f64, f64),
+    latency: f64,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let cam = sensing_arg(spec, rate)?;
+    let n = [pose_noise_std.0, pose_noise_std.1, pose_noise_std.2];
+    if !(n.iter().all(|v| v.is_finite() && *v >= 0.0) && latency.is_finite() && latency >= 0.0) {
+        return Err(settings_err("pose_noise_std and latency must be finite and >= 0"));
+    }
+    let cam = sensing_arg(spec, rate)?.with_plant_noise(n, latency);
     let e = EstimatorSettings::default().told_camera(&cam, rate);
     let d = PyDict::new(py);
     d.set_item("sigma_slider_pos", e.sigma_slider_pos)?;
@@ -364,10 +372,14 @@ impl PySim {
         s.sensing = sensing;
         s.compute = compute_arg(compute_charge)?;
         let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
-        // The Sim knows its camera: without an estimator setting it takes the project's for it.
+        // The Sim knows its camera (and the built-in plant's own pose noise and latency):
+        // without an estimator setting it takes the project's for it.
         s.estimator = match estimator {
             Some(e) if !e.is_none() => crate::mpc::estimator_arg(&model, &settings, Some(e))?,
-            _ => EstimatorSettings::for_camera(&settings, &s.sensing, s.rate),
+            _ => {
+                let camera = s.sensing.with_plant_noise(s.plant.pose_noise_std, s.plant.latency);
+                settings.estimator_for_camera(&camera, s.rate)
+            }
         };
         let (ctrl, mismatch) = make_controller(
             py,

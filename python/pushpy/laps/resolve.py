@@ -213,14 +213,21 @@ def resolve(cfg: LapsConfig) -> Resolved:
         ms.validate(sl.c, 0.09, 0.09, radius=float(sl.params["radius"]) if slider == "disk" else None)
     sensing = sensing_dict(cfg.sensing, cfg.seed)
     estimator: dict[str, Any] | bool | None = None
-    # None: the Sim's default for its camera (EstimatorSettings::for_camera: the estimator
-    # told the camera, but with the ideal camera or the paper's settings).
-    if cfg.estimator is True:
-        estimator = estimator_for(sensing, rate)
+    plant_noise = {"pose_noise_std": (noise, noise, noise_theta), "latency": latency}
+    if cfg.estimator is None:
+        # The Sim's default for its camera (MpcSettings::estimator_for_camera: the estimator told
+        # the camera, none with the ideal one or the paper's settings); the plant's own pose
+        # noise and latency count as the camera's (the built-in plant's Sim folds them in
+        # itself, MuJoCo's is an engine the Sim does not see into).
+        if plant == "mujoco" and (noise > 0 or noise_theta > 0 or latency > 0):
+            offset_free = Mpc(model_obj, track, **(mpc or {})).settings["offset_free"]["enabled"]
+            estimator = estimator_for(sensing, rate, **plant_noise) if offset_free else False
+    elif cfg.estimator is True:
+        estimator = estimator_for(sensing, rate, **plant_noise)
     elif isinstance(cfg.estimator, bool):
         estimator = cfg.estimator
-    elif cfg.estimator is not None:
-        estimator = {**estimator_for(sensing, rate), **(settings_dict("estimator", cfg.estimator) or {})}
+    else:
+        estimator = {**estimator_for(sensing, rate, **plant_noise), **(settings_dict("estimator", cfg.estimator) or {})}
     charge = compute_charge(cfg.compute_charge)
     try:  # the Rust core validates both, before anything runs
         Sim(controller="stick", pusher=model_obj, track=track, duration=1.0 / rate, rate=rate, sensing=sensing,
@@ -259,14 +266,19 @@ def sensing_dict(v: Any, seed: int = 0) -> dict[str, Any]:
     return d
 
 
-def estimator_for(sensing: Mapping[str, Any], rate: float) -> dict[str, Any]:
-    """The estimator's measurement model for a run's camera: its noise (with a floor, so an
-    ideal camera still gives a well-posed filter) and its frame rate
-    (``EstimatorSettings::told_camera``). A robot sets these from its own sensors; the
-    simulated run knows its camera."""
+def estimator_for(
+    sensing: Mapping[str, Any],
+    rate: float,
+    pose_noise_std: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    latency: float = 0.0,
+) -> dict[str, Any]:
+    """The estimator's measurement model for a run's camera, with the plant's own pose noise
+    and latency folded in: its noise (with a floor, so an ideal camera still gives a
+    well-posed filter) and its frame rate (``EstimatorSettings::told_camera``). A robot sets
+    these from its own sensors; the simulated run knows its camera."""
     from pushpy import _native
 
-    return dict(_native.estimator_for_camera(dict(sensing), rate))
+    return dict(_native.estimator_for_camera(dict(sensing), rate, tuple(pose_noise_std), latency))
 
 
 def compute_charge(v: Any) -> str | float | None:
