@@ -60,16 +60,17 @@ def test_the_default_estimator_follows_the_camera_and_the_settings():
     assert not has_estimate(sensing="realistic", mpc_settings={"paper": True})
     assert not has_estimate(sensing="noisy", estimator=False)
     assert has_estimate(estimator=True)
-    # The built-in plant's own pose noise is a camera's noise too.
+    # The built-in plant's own pose noise is a camera's noise too; its latency is not.
     assert has_estimate(pose_noise_std=(1e-3, 1e-3, 0.022))
-    # So is MuJoCo's, which the runner tells the Sim (it does not see into the engine).
+    assert not has_estimate(latency=0.004)
+    # So is MuJoCo's noise, which the runner tells the Sim (it does not see into the engine).
     from pushpy.laps.config import config_from
     from pushpy.laps.resolve import resolve
 
     r = resolve(config_from({"plant": "mujoco", "noise": 1e-3, "laps": 1}))
     assert isinstance(r.estimator, dict) and r.estimator["sigma_slider_pos"] == pytest.approx(1e-3)
     assert resolve(config_from({"plant": "mujoco", "noise": 1e-3, "mpc": {"paper": True}})).estimator is False
-    assert resolve(config_from({"plant": "mujoco"})).estimator is None
+    assert resolve(config_from({"plant": "mujoco", "latency_periods": 1})).estimator is None
     # A controller object or a robot does not know its camera: the estimator, but for paper.
     track = pushpy.Track.eight()
     assert pushpy.Mpc(pushpy.PointPusher(), track).estimator_settings is not None

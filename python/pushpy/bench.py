@@ -14,9 +14,9 @@ Measured side by side in one run, single-threaded, and printed as markdown table
 3. Labelling throughput of ``pushpy dataset`` (``trainer.dataset.label_shard``) in a pool of
    2 worker processes, plain search and now, alternating shard batches in one run.
 
-4. The offset-free overhead: default settings against ``paper`` settings in lockstep closed
-   loops (``--only overhead``); ``--only step`` prints ``Mpc.step`` p50 / p99 as JSON with
-   APIs every build has, for A/B runs of two builds (``PYTHONPATH`` to the other build).
+4. The offset-free overhead: default settings (the state estimator) against the observer and
+   ``paper`` settings in lockstep closed loops (``--only overhead``); ``--only step`` prints
+   ``Mpc.step`` p50 / p99 as JSON with APIs every build has, for A/B runs of two builds (``PYTHONPATH`` to the other build).
 
 Warm-started and budgeted search in closed loop: ``cargo run --release -p pushcore --example
 hybrid_bench`` (also run by ``make bench``).
@@ -172,8 +172,8 @@ def latency_table(ref, kinds, schedule, steps, n_ref):
     return head + rows + [""] + [f"* {n}" for n in notes]
 
 
-def _controller(ctrl: str, kind: str, track, model: Path, paper: bool):
-    extra = {"paper": True} if paper else {}
+def _controller(ctrl: str, kind: str, track, model: Path, variant: str):
+    extra = {"paper": {"paper": True}, "observer": {"estimator": False}, "default": {}}[variant]
     if ctrl == "Mpc.step":
         mpc = pushpy.Mpc(pusher=kind, track=track, **extra)
         return lambda t, x: mpc.step(t, x, "00000000")
@@ -181,10 +181,11 @@ def _controller(ctrl: str, kind: str, track, model: Path, paper: bool):
 
 
 def overhead_table(kinds, steps: int, models: Path):
-    """Default settings (observer, steady-state target, integral action) against ``paper``
-    settings, side by side.
+    """Default settings (the state estimator, steady-state target, integral action) against
+    the offset-free observer (``estimator=False``, the default with the ideal camera and
+    before session 9) and ``paper`` settings, side by side.
 
-    Two closed loops on the plant advance in lockstep, one step each in turn, so both see
+    Three closed loops on the plant advance in lockstep, one step each in turn, so all see
     the same machine load: the fixed-schedule ``Mpc.step`` (the quantity of the 0.72 / 0.81 ms
     reference) and the learned controller ``LearnedMpc.step`` (the control step).
     """
@@ -199,9 +200,9 @@ def overhead_table(kinds, steps: int, models: Path):
 
             x0, _ = track.nominal(0.0, pusher)
             loops: dict[str, tuple[Any, pushpy.Plant, list[float]]] = {}
-            for name, paper in (("paper", True), ("default", False)):
+            for name in ("paper", "observer", "default"):
                 plant = pushpy.Plant(np.asarray(x0) + START_OFFSET, pusher)
-                loops[name] = (_controller(ctrl, kind, track, model, paper), plant, [])
+                loops[name] = (_controller(ctrl, kind, track, model, name), plant, [])
             dt = 1.0 / RATE
             for k in range(-20, steps):  # 20 warm-up steps (fresh memory), not timed
                 t = max(k, 0) * dt
@@ -213,17 +214,18 @@ def overhead_table(kinds, steps: int, models: Path):
                     if k >= 0:
                         wall.append(el)
                         plant.step(r.command, dt)
-            pw, dw = loops["paper"][2], loops["default"][2]
+            pw, ow, dw = loops["paper"][2], loops["observer"][2], loops["default"][2]
             rows.append(
                 f"| {kind} | `{ctrl}` | {len(dw)} | {ms(pct(pw, 50))} / {ms(pct(pw, 99))} | "
-                f"{ms(pct(dw, 50))} / {ms(pct(dw, 99))} | {pct(dw, 50) / pct(pw, 50):.2f}x | "
-                f"{pct(dw, 99) / pct(pw, 99):.2f}x |"
+                f"{ms(pct(ow, 50))} / {ms(pct(ow, 99))} | {ms(pct(dw, 50))} / {ms(pct(dw, 99))} | "
+                f"{pct(ow, 99) / pct(pw, 99):.2f}x | {pct(dw, 99) / pct(ow, 99):.2f}x |"
             )
     return [
-        "### Offset-free overhead: default settings vs `paper` settings, same run (250 Hz, plant)",
+        "### Offset-free overhead: default (estimator) vs observer vs `paper` settings, same run (250 Hz, plant)",
         "",
-        "| pusher | step | n | paper p50 / p99 [ms] | default p50 / p99 [ms] | p50 ratio | p99 ratio |",
-        "|---|---|---|---|---|---|---|",
+        "| pusher | step | n | paper p50 / p99 [ms] | observer p50 / p99 [ms] | default p50 / p99 [ms] "
+        "| p99 observer / paper | p99 default / observer |",
+        "|---|---|---|---|---|---|---|---|",
         *rows,
     ]
 

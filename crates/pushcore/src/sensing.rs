@@ -108,14 +108,13 @@ impl SensingSettings {
             && self.pusher_angle_std.unwrap_or(0.0) == 0.0
     }
 
-    /// This camera with a plant's own measurement noise (`pose_std`: slider x, y [m], θ
-    /// [rad], SPEC §9's pose noise) and latency [s] folded in, as the controller sees both:
-    /// the noise adds in quadrature, the latencies add.
-    pub fn with_plant_noise(&self, pose_std: [f64; 3], latency: f64) -> Self {
+    /// This camera with a plant's own slider pose noise folded in (`pose_std`: x, y [m], θ
+    /// [rad]; SPEC §9's pose noise, which like this camera's noise perturbs the measured
+    /// slider pose and leaves the pusher's exact): the two add in quadrature.
+    pub fn with_plant_noise(&self, pose_std: [f64; 3]) -> Self {
         Self {
             slider_position_std: self.slider_position_std.hypot(pose_std[0].max(pose_std[1])),
             slider_angle_std: Some(self.slider_angle().hypot(pose_std[2])),
-            latency: self.latency + latency,
             ..*self
         }
     }

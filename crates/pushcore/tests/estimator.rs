@@ -483,7 +483,7 @@ fn the_default_estimator_follows_the_camera_and_the_mpc() {
         assert_eq!((e.sigma_slider_pos, e.sigma_slider_angle, e.sigma_pusher_pos, e.rate), (5e-4, 0.01, 2e-4, 120.0));
         assert_eq!(e.time_constant, EstimatorSettings::default_for(kind).time_constant);
         // The plant's own pose noise makes an ideal camera a noisy one.
-        let cam = SensingSettings::ideal().with_plant_noise([1e-3, 0.0, 0.02], 0.0);
+        let cam = SensingSettings::ideal().with_plant_noise([1e-3, 0.0, 0.02]);
         assert!(!cam.is_ideal());
         let e = of.estimator_for_camera(&cam, 250.0).expect("on");
         assert_eq!((e.sigma_slider_pos, e.sigma_slider_angle, e.rate), (1e-3, 0.02, 250.0));

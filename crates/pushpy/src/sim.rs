@@ -163,24 +163,23 @@ pub fn sensing_settings<'py>(
 }
 
 /// The estimator's measurement model for a run's camera (`spec` as `Sim(sensing=...)`, at
-/// control rate `rate`, with a plant's own pose noise and latency folded in:
+/// control rate `rate`, with a plant's own pose noise folded in:
 /// `SensingSettings::with_plant_noise`): `EstimatorSettings::told_camera`'s noise and frame
 /// rate, the keys
 /// `sigma_slider_pos`, `sigma_slider_angle`, `sigma_pusher_pos` and `rate`.
 #[pyfunction]
-#[pyo3(signature = (spec = None, rate = 250.0, pose_noise_std = (0.0, 0.0, 0.0), latency = 0.0))]
+#[pyo3(signature = (spec = None, rate = 250.0, pose_noise_std = (0.0, 0.0, 0.0)))]
 pub fn estimator_for_camera<'py>(
     py: Python<'py>,
     spec: Option<&Bound<'py, PyAny>>,
     rate: f64,
     pose_noise_std: (f64, f64, f64),
-    latency: f64,
 ) -> PyResult<Bound<'py, PyAny>> {
     let n = [pose_noise_std.0, pose_noise_std.1, pose_noise_std.2];
-    if !(n.iter().all(|v| v.is_finite() && *v >= 0.0) && latency.is_finite() && latency >= 0.0) {
-        return Err(settings_err("pose_noise_std and latency must be finite and >= 0"));
+    if !n.iter().all(|v| v.is_finite() && *v >= 0.0) {
+        return Err(settings_err("pose_noise_std must be finite and >= 0"));
     }
-    let cam = sensing_arg(spec, rate)?.with_plant_noise(n, latency);
+    let cam = sensing_arg(spec, rate)?.with_plant_noise(n);
     let e = EstimatorSettings::default().told_camera(&cam, rate);
     let d = PyDict::new(py);
     d.set_item("sigma_slider_pos", e.sigma_slider_pos)?;
@@ -372,14 +371,12 @@ impl PySim {
         s.sensing = sensing;
         s.compute = compute_arg(compute_charge)?;
         let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
-        // The Sim knows its camera (and the built-in plant's own pose noise and latency):
-        // without an estimator setting it takes the project's for it.
+        // The Sim knows its camera, and the built-in plant's own pose noise is a camera's
+        // noise (its latency, SPEC §9's, delays commands, not frames): without an estimator
+        // setting it takes the project's for that camera.
         s.estimator = match estimator {
             Some(e) if !e.is_none() => crate::mpc::estimator_arg(&model, &settings, Some(e))?,
-            _ => {
-                let camera = s.sensing.with_plant_noise(s.plant.pose_noise_std, s.plant.latency);
-                settings.estimator_for_camera(&camera, s.rate)
-            }
+            _ => settings.estimator_for_camera(&s.sensing.with_plant_noise(s.plant.pose_noise_std), s.rate),
         };
         let (ctrl, mismatch) = make_controller(
             py,

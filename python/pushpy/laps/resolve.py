@@ -213,21 +213,22 @@ def resolve(cfg: LapsConfig) -> Resolved:
         ms.validate(sl.c, 0.09, 0.09, radius=float(sl.params["radius"]) if slider == "disk" else None)
     sensing = sensing_dict(cfg.sensing, cfg.seed)
     estimator: dict[str, Any] | bool | None = None
-    plant_noise = {"pose_noise_std": (noise, noise, noise_theta), "latency": latency}
+    plant_noise = (noise, noise, noise_theta)
     if cfg.estimator is None:
-        # The Sim's default for its camera (MpcSettings::estimator_for_camera: the estimator told
-        # the camera, none with the ideal one or the paper's settings); the plant's own pose
-        # noise and latency count as the camera's (the built-in plant's Sim folds them in
-        # itself, MuJoCo's is an engine the Sim does not see into).
-        if plant == "mujoco" and (noise > 0 or noise_theta > 0 or latency > 0):
+        # The Sim's default for its camera (MpcSettings::estimator_for_camera: the estimator
+        # told the camera, none with the ideal one or the paper's settings). The plant's own
+        # pose noise (SPEC §9, --noise) is a camera's noise (the built-in plant's Sim folds it
+        # in itself; MuJoCo's is an engine the Sim does not see into); its latency (--latency)
+        # delays commands, not frames, and is not.
+        if plant == "mujoco" and (noise > 0 or noise_theta > 0):
             offset_free = Mpc(model_obj, track, **(mpc or {})).settings["offset_free"]["enabled"]
-            estimator = estimator_for(sensing, rate, **plant_noise) if offset_free else False
+            estimator = estimator_for(sensing, rate, plant_noise) if offset_free else False
     elif cfg.estimator is True:
-        estimator = estimator_for(sensing, rate, **plant_noise)
+        estimator = estimator_for(sensing, rate, plant_noise)
     elif isinstance(cfg.estimator, bool):
         estimator = cfg.estimator
     else:
-        estimator = {**estimator_for(sensing, rate, **plant_noise), **(settings_dict("estimator", cfg.estimator) or {})}
+        estimator = {**estimator_for(sensing, rate, plant_noise), **(settings_dict("estimator", cfg.estimator) or {})}
     charge = compute_charge(cfg.compute_charge)
     try:  # the Rust core validates both, before anything runs
         Sim(controller="stick", pusher=model_obj, track=track, duration=1.0 / rate, rate=rate, sensing=sensing,
@@ -267,18 +268,15 @@ def sensing_dict(v: Any, seed: int = 0) -> dict[str, Any]:
 
 
 def estimator_for(
-    sensing: Mapping[str, Any],
-    rate: float,
-    pose_noise_std: tuple[float, float, float] = (0.0, 0.0, 0.0),
-    latency: float = 0.0,
+    sensing: Mapping[str, Any], rate: float, pose_noise_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
 ) -> dict[str, Any]:
     """The estimator's measurement model for a run's camera, with the plant's own pose noise
-    and latency folded in: its noise (with a floor, so an ideal camera still gives a
-    well-posed filter) and its frame rate (``EstimatorSettings::told_camera``). A robot sets
-    these from its own sensors; the simulated run knows its camera."""
+    folded in: its noise (with a floor, so an ideal camera still gives a well-posed filter)
+    and its frame rate (``EstimatorSettings::told_camera``). A robot sets these from its own
+    sensors; the simulated run knows its camera."""
     from pushpy import _native
 
-    return dict(_native.estimator_for_camera(dict(sensing), rate, tuple(pose_noise_std), latency))
+    return dict(_native.estimator_for_camera(dict(sensing), rate, tuple(pose_noise_std)))
 
 
 def compute_charge(v: Any) -> str | float | None:

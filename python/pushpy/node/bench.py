@@ -52,6 +52,12 @@ def node_run(
         node_args += ["--tip-radius", "0.005"]
     if not realtime:
         node_args.append("--no-realtime")
+    # The estimator told the camera, as Sim's (MpcSettings::estimator_for_camera): the node's
+    # own default assumes SPEC §13's realistic camera, and Sim sees a camera even for `ideal`
+    # (the transport's latency).
+    from pushpy.laps.resolve import estimator_for, sensing_dict
+
+    node_args += ["--estimator", json.dumps(estimator_for(sensing_dict(sensing), 250.0))]
     if sensing != "ideal":
         # A camera slower than the control rate: stale after 2.5 frame intervals (the default
         # adapts once frames arrive; stated here so the first ones do not trip it).
