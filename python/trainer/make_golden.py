@@ -26,29 +26,12 @@ def cases() -> dict[str, dict]:
     """The runs: every controller kind, both pushers, a mismatched plant, pushes. The first
     ones run the observer (``estimator=False``; their digests go back to before the estimator
     existed), the ``-estimator`` ones the default for a camera (``MpcSettings::estimator_for_camera``)."""
-    mism = {"mu_p": 0.2}
-    observer = {name: {**c, "estimator": False} for name, c in _observer_cases(mism).items()}
+    base = _observer_cases({"mu_p": 0.2})
+    # The same runs, seen by a camera (the estimator's default): "name-estimator".
+    cameras = {"point-learned": "realistic", "line-learned": "noisy", "point-miqp": "realistic"}
     return {
-        **observer,
-        "point-learned-estimator": dict(
-            controller="learned",
-            pusher=pushpy.PointPusher(),
-            model_path=shipped.model_path("point"),
-            duration=3.0,
-            pushes=[[1.0, 0.01, 0.0, 0.05]],
-            sensing="realistic",
-        ),
-        "line-learned-estimator": dict(
-            controller="learned",
-            pusher=pushpy.LinePusher(),
-            model_path=shipped.model_path("line"),
-            duration=3.0,
-            plant=pushpy.LinePusher(**mism),
-            sensing="noisy",
-        ),
-        "point-miqp-estimator": dict(
-            controller="miqp", pusher=pushpy.PointPusher(), duration=0.3, rate=20.0, sensing="realistic"
-        ),
+        **{name: {**c, "estimator": False} for name, c in base.items()},
+        **{f"{name}-estimator": {**base[name], "sensing": cam} for name, cam in cameras.items()},
     }
 
 
