@@ -53,18 +53,18 @@ pub fn schedule_arg(obj: &Bound<'_, PyAny>) -> PyResult<Schedule> {
 /// `kwargs` (unknown keys and non-finite values are errors; a partial `offset_free` fills
 /// in from the pusher's default). `{"paper": true}` starts from the paper's settings instead
 /// (offset-free off).
-/// The `estimator` keyword of a controller planning with `settings`: `None` (the project's
-/// default, `MpcSettings::default_estimator`: on when the MPC is offset-free, off with
-/// `paper`), `False` (off: the observer of the offset-free MPC), `True` (the pusher's
+/// The `estimator` keyword of a controller: `None` (`default`, the caller's project default:
+/// `MpcSettings::default_estimator` for a controller, `MpcSettings::estimator_for_camera` for
+/// a `Sim`), `False` (off: the observer of the offset-free MPC), `True` (the pusher's
 /// defaults) or a dict over them (`pushcore::estimator::EstimatorSettings`).
 pub(crate) fn estimator_arg(
     model: &Model,
-    settings: &MpcSettings,
+    default: Option<EstimatorSettings>,
     v: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Option<EstimatorSettings>> {
     let v = match v {
         Some(v) if !v.is_none() => v,
-        _ => return Ok(settings.default_estimator()),
+        _ => return Ok(default),
     };
     if let Ok(b) = v.extract::<bool>() {
         return Ok(b.then(|| EstimatorSettings::default_for(model.kind())));
@@ -251,7 +251,7 @@ impl PyMpc {
         let model = crate::model::model_or_point(pusher)?;
         let (kwargs, est) = split_estimator(kwargs)?;
         let settings = settings_arg(&model, kwargs.as_ref())?;
-        let est = estimator_arg(&model, &settings, est.as_ref())?;
+        let est = estimator_arg(&model, settings.default_estimator(), est.as_ref())?;
         let mut inner = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
         inner.set_estimator(est).map_err(|e| PushErr(e.into()))?;
         Ok(Self { inner })
@@ -472,7 +472,7 @@ impl PyHybridMpc {
         let model = crate::model::model_or_point(pusher)?;
         let (kwargs, est) = split_estimator(kwargs)?;
         let settings = settings_arg(&model, kwargs.as_ref())?;
-        let est = estimator_arg(&model, &settings, est.as_ref())?;
+        let est = estimator_arg(&model, settings.default_estimator(), est.as_ref())?;
         let track = track_arg(track);
         let search = search_arg(search, budget)?;
         let classifier = match model_path {
@@ -680,7 +680,7 @@ impl PyLearnedMpc {
         let model = crate::model::model_or_point(pusher)?;
         let (kwargs, est) = split_estimator(kwargs)?;
         let settings = settings_arg(&model, kwargs.as_ref())?;
-        let est = estimator_arg(&model, &settings, est.as_ref())?;
+        let est = estimator_arg(&model, settings.default_estimator(), est.as_ref())?;
         let mut mpc = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
         mpc.set_estimator(est).map_err(|e| PushErr(e.into()))?;
         let (classifier, mismatch, labelled_with) =

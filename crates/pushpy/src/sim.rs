@@ -374,10 +374,8 @@ impl PySim {
         // The Sim knows its camera, and the built-in plant's own pose noise is a camera's
         // noise (its latency, SPEC §9's, delays commands, not frames): without an estimator
         // setting it takes the project's for that camera.
-        s.estimator = match estimator {
-            Some(e) if !e.is_none() => crate::mpc::estimator_arg(&model, &settings, Some(e))?,
-            _ => settings.estimator_for_camera(&s.sensing.with_plant_noise(s.plant.pose_noise_std), s.rate),
-        };
+        let camera = s.sensing.with_plant_noise(s.plant.pose_noise_std);
+        s.estimator = crate::mpc::estimator_arg(&model, settings.estimator_for_camera(&camera, s.rate), estimator)?;
         let (ctrl, mismatch) = make_controller(
             py,
             kind,
@@ -558,7 +556,7 @@ impl PyRobot {
         let model = crate::model::model_or_point(pusher)?;
         let track = track.map(|t| t.inner.clone()).unwrap_or_else(Track::paper);
         let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
-        let estimator = crate::mpc::estimator_arg(&model, &settings, estimator)?;
+        let estimator = crate::mpc::estimator_arg(&model, settings.default_estimator(), estimator)?;
         let (mut ctrl, mismatch) = make_controller(
             py,
             kind,
