@@ -110,7 +110,7 @@ fn header(title: &str) {
 /// objectives with the first configuration.
 fn compare(
     kind: PusherKind,
-    configs: &[(&str, SearchSettings)],
+    configs: &[(&str, SearchSettings, bool)],
     instances: &[(f64, State)],
     brute: bool,
     sequential: bool,
@@ -119,7 +119,13 @@ fn compare(
     let track = Track::paper();
     let mut hs: Vec<HybridMpc> = configs
         .iter()
-        .map(|(_, s)| HybridMpc::new(model, track.clone(), MpcSettings::paper(kind), *s).unwrap())
+        .map(|(_, s, hint)| {
+            let mut h = HybridMpc::new(model, track.clone(), MpcSettings::paper(kind), *s).unwrap();
+            if *hint {
+                h.set_classifier(classifier(kind)).unwrap();
+            }
+            h
+        })
         .collect();
     let mut stats: Vec<Stats> = configs.iter().map(|_| Stats::default()).collect();
     for (k, (t, x)) in instances.iter().enumerate() {
@@ -147,7 +153,7 @@ fn compare(
             println!("  brute: {} {:.9} vs search {:?} {:.9}", lab, j, first.unwrap().0, first.unwrap().1);
         }
     }
-    for ((name, _), s) in configs.iter().zip(&stats) {
+    for ((name, ..), s) in configs.iter().zip(&stats) {
         row(kind, name, s);
     }
 }
@@ -361,24 +367,32 @@ fn main() {
     let ablation = args.iter().any(|a| a == "ablation");
     let plain = SearchSettings::plain();
     let cold = SearchSettings::default();
-    let configs: Vec<(&str, SearchSettings)> = if ablation {
+    let configs: Vec<(&str, SearchSettings, bool)> = if ablation {
         let a = SearchSettings { inherit: true, ..plain };
         let plain = SearchSettings { prior: false, ..plain };
         let b = SearchSettings { lex_prune: true, ..a };
         let c = SearchSettings { dual_bound: true, bound_tol: 0.0, ..b };
         let d = SearchSettings { warm: WarmStart { family: false, ..c.warm }, ..c };
         let e = SearchSettings { cutoff: true, bound_tol: 0.0, prior: false, ..d };
+        let f = SearchSettings { bound_tol: 1e-8, ..e };
         vec![
-            ("plain (before)", plain),
-            ("+ inherited bounds", a),
-            ("+ tie pruning", b),
-            ("+ dual bounds", c),
-            ("- family warm start", d),
-            ("+ cutoffs", e),
-            ("+ relaxations to 1e-8 (= default)", SearchSettings { bound_tol: 1e-8, ..e }),
+            ("plain (before)", plain, false),
+            ("+ inherited bounds", a, false),
+            ("+ tie pruning", b, false),
+            ("+ dual bounds", c, false),
+            ("- family warm start", d, false),
+            ("+ cutoffs", e, false),
+            ("+ relaxations to 1e-8", f, false),
+            ("+ relaxations to 1e-5 (= default)", SearchSettings { bound_tol: 1e-5, ..f }, false),
+            ("+ the classifier's hint", SearchSettings { bound_tol: 1e-5, ..f }, true),
         ]
     } else {
-        vec![("plain (before)", plain), ("default (cold)", cold)]
+        vec![
+            ("plain (before)", plain, false),
+            ("session 9 (relaxations to 1e-8)", SearchSettings { bound_tol: 1e-8, ..cold }, false),
+            ("default (cold)", cold, false),
+            ("default with the classifier's hint", cold, true),
+        ]
     };
     let cold_n = if args.iter().any(|a| a == "loops") { 0 } else { n };
     let sequential = args.iter().any(|a| a == "sequential");

@@ -163,6 +163,10 @@ pub struct SearchSettings {
     /// With `dual_bound`: relaxations stop once Clarabel's relative gap and residuals are
     /// below this (`0` = full tolerances); the dual bound is then about this much short of
     /// the relaxation's optimum, never above it. Leaves are always solved in full.
+    /// Default `1e-5` (`1e-8` before): on 200 SPEC §7 states per pusher, cold, side by side
+    /// in one run on 2 loaded cores, the median search went 13.8 -> 12.7 ms (point) and
+    /// 23.5 -> 20.9 ms (line) for about one more QP a search, with the same labels and
+    /// objectives (`cargo run --release -p pushcore --example hybrid_bench -- 200 noloop`).
     pub bound_tol: f64,
     /// Which warm incumbents `HybridMpc` tries before the search.
     pub warm: WarmStart,
@@ -200,7 +204,7 @@ impl Default for SearchSettings {
             cutoff: true,
             prior: true,
             dual_bound: true,
-            bound_tol: 1e-8,
+            bound_tol: 1e-5,
             warm: WarmStart::default(),
         }
     }
