@@ -71,3 +71,39 @@ def test_other_settings_in_the_same_directory_are_refused(tmp_path):
     with pytest.raises(ValueError, match="other settings"):
         ds.generate(ds.DatasetConfig(pusher="point", n_train=24, n_val=8, shard_size=8, seed=12), tmp_path,
                     workers=1, progress=False)  # fmt: skip
+
+
+def test_the_hint_changes_the_work_never_a_label(tmp_path):
+    """The shipped model's prediction as each search's first incumbent (``--hint auto``, the
+    default) gives the labels and objectives of ``--hint none``; the manifest records it, and
+    a resume with another hint is refused."""
+    hint = ds.resolve_hint(CFG, "auto")
+    assert hint is not None and hint.endswith("point.safetensors")
+    assert ds.resolve_hint(CFG, "none") is None and ds.resolve_hint(CFG, None) is None
+    with_hint = ds.generate(CFG, tmp_path / "hint", workers=1, progress=False)
+    without = ds.generate(CFG, tmp_path / "none", workers=1, progress=False, hint="none")
+    assert with_hint["hint"]["file"] == "point.safetensors" and len(with_hint["hint"]["sha256"]) == 64
+    assert without["hint"] is None
+    for split in ("train", "val"):
+        a, b = ds.load(tmp_path / "hint", split), ds.load(tmp_path / "none", split)
+        np.testing.assert_array_equal(a["label"], b["label"])
+        np.testing.assert_allclose(a["objective"], b["objective"], rtol=1e-9, atol=1e-12)
+        assert list(a["status"]) == list(b["status"])
+    with pytest.raises(ValueError, match="hint"):
+        ds.generate(CFG, tmp_path / "hint", workers=1, progress=False, hint="none")
+
+
+def test_a_hint_that_does_not_load_is_an_error(tmp_path):
+    import pushpy
+
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(pushpy.WeightsError):
+        ds.resolve_hint(CFG, bad)
+    line = ds.DatasetConfig(pusher="line", n_train=8, n_val=0, shard_size=8)
+    # The point pusher's model is no hint for the line pusher's searches.
+    with pytest.raises(pushpy.WeightsError):
+        ds.resolve_hint(line, ds.resolve_hint(CFG, "auto"))
+    # Each slider takes its own shipped model; one that does not load is no hint.
+    disk = ds.DatasetConfig(pusher="point", slider="disk", n_train=8, n_val=0, shard_size=8)
+    assert ds.resolve_hint(disk, "auto").endswith("point-disk.safetensors")

@@ -304,39 +304,50 @@ def search_table(ref, kinds, n_search, n_scip, seed=7):
     return head + rows + [""] + [f"* {n}" for n in notes]
 
 
-def _label(cfg, index: int, search: str) -> int:
+def _label(cfg, index: int, search: str, hint: str | None = None) -> int:
     from trainer.dataset import label_shard
 
-    return len(label_shard(cfg, "train", index, search).columns["t"])
+    return len(label_shard(cfg, "train", index, search, hint).columns["t"])
 
 
 def dataset_table(kinds, n_labels: int, workers: int = 2, shard: int = 100):
-    """Labels per second of the dataset pipeline's workers, plain search against now, on the
-    same shards, in rounds that alternate the two (machine noise hits both alike)."""
+    """Labels per second of the dataset pipeline's workers: the plain search, the search
+    without a hint (``--hint none``) and what ``pushpy dataset`` runs (the shipped model's
+    hint), on the same shards, in rounds that rotate their order (machine noise hits all
+    alike)."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from trainer.dataset import DatasetConfig
+    from trainer.dataset import DatasetConfig, resolve_hint
 
     rows = []
     for kind in kinds:
         cfg = DatasetConfig(pusher=kind, n_train=n_labels, n_val=0, shard_size=shard)
         shards = list(range(cfg.shards("train")))
-        spent = {"plain": 0.0, "default": 0.0}
-        count = {"plain": 0, "default": 0}
+        hint = resolve_hint(cfg, "auto")
+        variants = {
+            'before (`search="plain"`)': ("plain", None),
+            "now, `--hint none`": ("default", None),
+            f"now, `--hint auto` ({Path(hint).name if hint else 'no shipped model'})": ("default", hint),
+        }
+        spent = dict.fromkeys(variants, 0.0)
+        count = dict.fromkeys(variants, 0)
+        names = list(variants)
         with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-            for search in spent:  # warm up both workers' solvers (construction, imports)
-                list(ex.map(_label, [cfg] * workers, [0] * workers, [search] * workers))
-            for r in range(0, len(shards), 2 * workers):
+            for search, h in variants.values():  # warm up the workers' solvers (construction, imports)
+                list(ex.map(_label, [cfg] * workers, [0] * workers, [search] * workers, [h] * workers))
+            for k, r in enumerate(range(0, len(shards), 2 * workers)):
                 batch = shards[r : r + 2 * workers]
-                for search in ("plain", "default") if (r // (2 * workers)) % 2 == 0 else ("default", "plain"):
+                for name in names[k % 3 :] + names[: k % 3]:
+                    search, h = variants[name]
                     t0 = time.perf_counter()
-                    count[search] += sum(ex.map(_label, [cfg] * len(batch), batch, [search] * len(batch)))
-                    spent[search] += time.perf_counter() - t0
-        for search, name in (("plain", 'before (`search="plain"`)'), ("default", "now")):
-            rows.append(f"| {kind} | {name} | {count[search]} | {count[search] / spent[search]:.0f} |")
-        rows.append(f"| {kind} | ratio now / before | | {spent['plain'] / spent['default']:.2f}x |")
+                    n = len(batch)
+                    count[name] += sum(ex.map(_label, [cfg] * n, batch, [search] * n, [h] * n))
+                    spent[name] += time.perf_counter() - t0
+        for name in names:
+            rows.append(f"| {kind} | {name} | {count[name]} | {count[name] / spent[name]:.0f} |")
+        rows.append(f"| {kind} | ratio now (hint) / before | | {spent[names[0]] / spent[names[2]]:.2f}x |")
     head = [
         f"### Labelling throughput (`pushpy dataset` workers, {workers} processes)",
         "",

@@ -153,7 +153,7 @@ def _dataset(args: argparse.Namespace) -> int:
                            slider_params=args.slider_params, pusher_params=args.pusher_params)  # fmt: skip
     executor = "ray" if (args.ray or args.ray_address) else "pool"
     m = ds.generate(cfg, args.out, executor=executor, workers=args.workers, ray_address=args.ray_address,
-                    progress=not args.quiet)  # fmt: skip
+                    progress=not args.quiet, hint=args.hint)  # fmt: skip
     print(json.dumps({"out": args.out, "complete": m["complete"], "digest": m["digest"], "counts": m["counts"]}))
     return 0
 
@@ -486,6 +486,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--pusher-params", type=_json_object, default=None, metavar="JSON",
                    help='pusher parameters over the paper\'s, e.g. \'{"mu_p": 0.25}\'')  # fmt: skip
     g.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    g.add_argument("--hint", default="auto", metavar="auto|none|PATH",
+                   help="classifier each search starts from: fewer QPs, the same labels (default auto: "
+                        "the shipped model of the pusher and slider, if any; recorded in the manifest)")  # fmt: skip
     g.add_argument("--ray", action="store_true", help="run on a local Ray cluster")
     g.add_argument("--ray-address", default=None, help="connect to this Ray cluster")
     g.add_argument("--quiet", action="store_true")

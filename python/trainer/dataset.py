@@ -16,13 +16,20 @@ Layout of an output directory::
     train-00000.parquet ...    one shard per `shard_size` samples, written atomically
     val-00000.parquet ...
 
-Every shard is a pure function of ``(config, split, shard index)``, so the process pool and
-Ray give byte-identical labels, and a killed run resumes by skipping the shards that exist
+Every shard is a pure function of ``(config, hint, split, shard index)``, so the process pool
+and Ray give byte-identical labels, and a killed run resumes by skipping the shards that exist
 and verify (a shard is written to a temporary name and renamed, so none is ever half
 written). The manifest's ``settings`` are the full effective label settings
 (``trainer.settings``: ``{"mpc": .., "slider": .., "pusher": ..}``, read back through the
 bindings, which parse the overrides exactly as for the labeller); resuming with a config
 or settings that differ in any key is refused, naming each differing key.
+
+The hint is a classifier whose prediction each search solves first as its incumbent (by
+default the shipped model of the pusher and slider, when there is one for the labeller's
+segments; ``--hint none`` labels without). A better incumbent lets more QPs stop at their
+cutoff: it changes the work (the ``nodes`` column), never a label or an objective
+(``tests/test_dataset.py``). The manifest records it (file name and SHA-256), and a resume
+with another hint is refused like one with other settings.
 """
 
 from __future__ import annotations
@@ -138,21 +145,62 @@ def sample_states(cfg: DatasetConfig, split: str, index: int) -> tuple[np.ndarra
     return ts, xs
 
 
-_HYBRID: dict[tuple[str, str], Any] = {}
+_HYBRID: dict[tuple[str, str, str | None], Any] = {}
 
 
-def label_shard(cfg: DatasetConfig, split: str, index: int, search: str = "default") -> ShardResult:
+def _labeller(cfg: DatasetConfig, search: str = "default", hint: str | None = None) -> Any:
+    import pushpy
+
+    track = pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed)
+    return pushpy.HybridMpc(pusher=cfg.make_pusher(), track=track, search=search, model_path=hint, **(cfg.mpc or {}))
+
+
+def resolve_hint(cfg: DatasetConfig, hint: str | os.PathLike[str] | None = "auto") -> str | None:
+    """The classifier the searches of ``cfg`` start from (module docs), as a path, or None.
+
+    ``"auto"``: the shipped model of the pusher and slider if it loads for the labeller's
+    pusher and segments, else none. ``None`` or ``"none"``: none. A path must load
+    (``pushpy.WeightsError`` otherwise); its training settings may differ from the
+    labeller's, as a hint only changes the work."""
+    if hint is None or str(hint) == "none":
+        return None
+    if str(hint) == "auto":
+        import pushpy
+        from pushpy.shipped import model_path
+
+        path = model_path(cfg.pusher, cfg.slider)
+        if not path.is_file():
+            return None
+        try:
+            _labeller(cfg, hint=str(path))
+        except pushpy.WeightsError:
+            return None
+        return str(path)
+    _labeller(cfg, hint=str(hint))
+    return str(hint)
+
+
+def _hint_record(hint: str | None) -> dict[str, str] | None:
+    if hint is None:
+        return None
+    return {"file": Path(hint).name, "sha256": hashlib.sha256(Path(hint).read_bytes()).hexdigest()}
+
+
+def label_shard(
+    cfg: DatasetConfig, split: str, index: int, search: str = "default", hint: str | None = None
+) -> ShardResult:
     """Labels one shard with the exact search (runs in a worker process or a Ray task).
 
     ``search="plain"`` labels with the search as it was before its refinements: the same
-    labels, more QPs (for throughput comparisons; ``pushpy.bench``)."""
+    labels, more QPs (for throughput comparisons; ``pushpy.bench``). ``hint``: the path of
+    a classifier whose prediction each search tries first (``resolve_hint``); same labels,
+    fewer QPs stopped in full."""
     import pushpy
 
     start = time.perf_counter()
-    key = (json.dumps(_config_json(cfg), sort_keys=True), search)
+    key = (json.dumps(_config_json(cfg), sort_keys=True), search, hint)
     if key not in _HYBRID:
-        track = pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed)
-        _HYBRID[key] = pushpy.HybridMpc(pusher=cfg.make_pusher(), track=track, search=search, **(cfg.mpc or {}))
+        _HYBRID[key] = _labeller(cfg, search, hint)
     hybrid = _HYBRID[key]
     ts, xs = sample_states(cfg, split, index)
     out = hybrid.label_batch(ts, xs)
@@ -225,20 +273,22 @@ def existing_digest(out: Path, split: str, index: int) -> str | None:
     return d if d == side.read_text().strip() else None
 
 
-def _run_pool(cfg: DatasetConfig, todo: list[tuple[str, int]], workers: int) -> Iterable[ShardResult]:
+def _run_pool(cfg: DatasetConfig, todo: list[tuple[str, int]], workers: int, hint: str | None) -> Iterable[ShardResult]:
     if workers <= 1:
         for split, i in todo:
-            yield label_shard(cfg, split, i)
+            yield label_shard(cfg, split, i, hint=hint)
         return
     import multiprocessing as mp
 
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-        futures = [ex.submit(label_shard, cfg, split, i) for split, i in todo]
+        futures = [ex.submit(label_shard, cfg, split, i, "default", hint) for split, i in todo]
         for f in futures:
             yield f.result()
 
 
-def _run_ray(cfg: DatasetConfig, todo: list[tuple[str, int]], address: str | None, workers: int) -> Iterable[ShardResult]:
+def _run_ray(
+    cfg: DatasetConfig, todo: list[tuple[str, int]], address: str | None, workers: int, hint: str | None
+) -> Iterable[ShardResult]:
     import ray
 
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
@@ -251,7 +301,7 @@ def _run_ray(cfg: DatasetConfig, todo: list[tuple[str, int]], address: str | Non
         started = True
     try:
         task = ray.remote(num_cpus=1)(label_shard)
-        refs = [task.remote(cfg, split, i) for split, i in todo]
+        refs = [task.remote(cfg, split, i, "default", hint) for split, i in todo]
         for r in refs:
             yield ray.get(r)
     finally:
@@ -268,21 +318,28 @@ def generate(
     ray_address: str | None = None,
     progress: bool = True,
     on_shard: Callable[[ShardResult], None] | None = None,
+    hint: str | os.PathLike[str] | None = "auto",
 ) -> dict[str, Any]:
-    """Generates (or resumes) a dataset; returns the manifest.
+    """Generates (or resumes) a dataset; returns the manifest. ``hint``: as ``resolve_hint``.
 
     Raises:
         SettingsError: invalid label settings in ``cfg``.
-        ValueError: ``out`` holds a dataset of another config or other label settings
-            (the message names every differing key).
+        WeightsError: a ``hint`` path that does not load for the labeller.
+        ValueError: ``out`` holds a dataset of another config, other label settings or
+            another hint (the message names every differing key).
     """
     out = Path(out)
     settings = cfg.label_settings()
+    hint = resolve_hint(cfg, hint)
+    hint_rec = _hint_record(hint)
     manifest_path = out / "manifest.json"
     if manifest_path.exists():
         old = json.loads(manifest_path.read_text())
         found = {k: old[k] for k in ("config", "settings") if k in old}
         diffs = label_settings.differences(found, {"config": _config_json(cfg), "settings": settings})
+        if old.get("hint") != hint_rec and any(old.get("shards", {})):
+            was, now = (f"{r['file']} ({r['sha256'][:12]})" if r else "none" for r in (old.get("hint"), hint_rec))
+            diffs.append(f"hint: labelled with {was}, now {now} (pass the same --hint)")
         if diffs:
             legacy = old.get("format_version") == 1
             note = " (a format 1 manifest: made before label settings were recorded)" if legacy else ""
@@ -298,7 +355,7 @@ def generate(
                 todo.append((split, i))
             else:
                 digests[f"{split}-{i:05d}"] = d
-    _write_manifest(manifest_path, cfg, settings, digests, complete=False)
+    _write_manifest(manifest_path, cfg, settings, digests, hint_rec, complete=False)
     total = sum(cfg.shard_count(s, i) for s, i in todo)
     bar = None
     if progress and total:
@@ -306,21 +363,21 @@ def generate(
 
         bar = tqdm(total=total, unit="label", desc=f"labelling {cfg.pusher}", smoothing=0.05)
     if executor == "pool":
-        results = _run_pool(cfg, todo, workers)
+        results = _run_pool(cfg, todo, workers, hint)
     elif executor == "ray":
-        results = _run_ray(cfg, todo, ray_address, workers)
+        results = _run_ray(cfg, todo, ray_address, workers, hint)
     else:
         raise ValueError(f"unknown executor {executor!r}: use 'pool' or 'ray'")
     for res in results:
         digests[f"{res.split}-{res.index:05d}"] = write_shard(out, res)
-        _write_manifest(manifest_path, cfg, settings, digests, complete=False)
+        _write_manifest(manifest_path, cfg, settings, digests, hint_rec, complete=False)
         if bar is not None:
             bar.update(len(res.columns["t"]))
         if on_shard is not None:
             on_shard(res)
     if bar is not None:
         bar.close()
-    return _write_manifest(manifest_path, cfg, settings, digests, complete=True)
+    return _write_manifest(manifest_path, cfg, settings, digests, hint_rec, complete=True)
 
 
 def _config_json(cfg: DatasetConfig) -> dict[str, Any]:
@@ -329,7 +386,13 @@ def _config_json(cfg: DatasetConfig) -> dict[str, Any]:
 
 
 def _write_manifest(
-    path: Path, cfg: DatasetConfig, settings: dict[str, Any], digests: dict[str, str], *, complete: bool
+    path: Path,
+    cfg: DatasetConfig,
+    settings: dict[str, Any],
+    digests: dict[str, str],
+    hint: dict[str, str] | None,
+    *,
+    complete: bool,
 ) -> dict[str, Any]:
     names = sorted(digests)
     h = hashlib.sha256()
@@ -339,6 +402,7 @@ def _write_manifest(
         "format_version": FORMAT_VERSION,
         "config": _config_json(cfg),
         "settings": settings,
+        "hint": hint,
         "counts": {"train": cfg.n_train, "val": cfg.n_val},
         "shards": {n: digests[n] for n in names},
         "complete": complete and len(names) == cfg.shards("train") + cfg.shards("val"),
