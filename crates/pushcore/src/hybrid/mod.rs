@@ -61,9 +61,6 @@ struct Memory {
     /// Dual vectors of the last search's QPs (for prior bounds) and of the running one.
     duals: Duals,
     duals_next: Duals,
-    /// Running mean of the wall time of one QP [s] (0 = none measured yet), which the
-    /// budgeted step reserves for the QP that may follow the search.
-    qp_seconds: f64,
 }
 
 /// Dual vectors by schedule, in a pool of buffers reused from search to search.
@@ -503,25 +500,15 @@ impl HybridMpc {
     /// With a budget ([`SearchSettings::budget`]) the search stops when it runs out and the
     /// best schedule found so far is applied; [`SearchResult::certified`] and
     /// [`SearchResult::gap`] say whether it is optimal and by how much it may not be.
-    /// The label's QP is not solved again when the search's last solve of it is at hand.
+    /// The label's QP is not solved again when the search's last solve of it is at hand,
+    /// which it is after every search that solved a leaf: the label is a leaf the search
+    /// solved, and it keeps the best one by the label's rule. So the whole budget goes to
+    /// the search. (Until session 12 the step held back 1.5 QPs of it for a solve after the
+    /// search; measured: that solve was needed on 0 of 18 850 steps, MuJoCo line pusher,
+    /// 250 Hz, 2 laps, and without the reserve the search certified 91.0 / 91.7 % of the
+    /// steps against 59.6 / 74.1 % with it, alternating runs, MuJoCo line pusher.)
     pub fn step(&mut self, t: f64, x: &State) -> Result<(&StepResult, HybridSolution), InputError> {
-        let settings = *self.search.settings();
-        let sol = match settings.budget {
-            None => self.solve(t, x)?,
-            Some(b) => {
-                // The label's QP may have to be solved after the search: keep room for it.
-                let reserve = (1.5 * self.memory.qp_seconds).clamp(0.0, 0.5 * b);
-                self.search.set_budget(Some(b - reserve));
-                let sol = self.solve(t, x);
-                self.search.set_budget(settings.budget);
-                sol?
-            }
-        };
-        if sol.search.nodes > 0 {
-            let per_qp = sol.seconds / sol.search.nodes as f64;
-            let m = &mut self.memory.qp_seconds;
-            *m = if *m == 0.0 { per_qp } else { 0.9 * *m + 0.1 * per_qp };
-        }
+        let sol = self.solve(t, x)?;
         let sched = sol.schedule.unwrap_or(Schedule::STICK);
         let res = match self.memory.leaf {
             Some((s, o)) if s == sched => self.mpc.step_solved(t, x, &sched, &o, &self.memory.leaf_z)?,

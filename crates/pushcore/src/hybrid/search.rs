@@ -428,12 +428,6 @@ impl Search {
         Ok(())
     }
 
-    /// Replaces the budget only; `budget` must be valid (`> 0`, finite) or `None`.
-    pub(crate) fn set_budget(&mut self, budget: Option<f64>) {
-        debug_assert!(budget.is_none_or(|b| b.is_finite() && b > 0.0));
-        self.settings.budget = budget;
-    }
-
     /// Finds the exact optimum over all `3^M` schedules, `M = mode_cost.len()`.
     ///
     /// `oracle` solves the QP of a schedule in which `None` marks a relaxed segment. `warm`
