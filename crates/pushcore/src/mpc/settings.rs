@@ -305,6 +305,30 @@ impl TryFrom<PartialMpcSettings> for MpcSettings {
     }
 }
 
+impl MpcSettings {
+    /// The project's state estimator for a controller planning with these settings, when it
+    /// is not told its camera (`Robot`, the controller node, the controller objects): the
+    /// pusher's default ([`EstimatorSettings::default_for`]) when the MPC is offset-free (the
+    /// project's default), none (the raw measurement, SPEC §5) when it is not, as with `paper`
+    /// settings. Every entry point that is given no estimator setting uses this or
+    /// [`MpcSettings::estimator_for_camera`].
+    pub fn default_estimator(&self) -> Option<EstimatorSettings> {
+        self.offset_free.enabled.then(|| EstimatorSettings::default_for(self.pusher))
+    }
+
+    /// The project's state estimator for a simulated run whose controller reads `camera` at
+    /// `control_rate` (`Sim`, `pushpy laps`): none with the ideal camera (the measurement is
+    /// the plant's state at every control instant, and the observer tracks it better over 7
+    /// laps on two of the four plant-pusher pairs: docs/realtime.md), else
+    /// [`MpcSettings::default_estimator`] told the camera ([`EstimatorSettings::told_camera`]).
+    pub fn estimator_for_camera(&self, camera: &SensingSettings, control_rate: f64) -> Option<EstimatorSettings> {
+        if camera.is_ideal() {
+            return None;
+        }
+        self.default_estimator().map(|e| e.told_camera(camera, control_rate))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -355,29 +379,5 @@ mod tests {
         assert_eq!(c.validate_as_update(&a), Err(SettingsError::Fixed("mpc.segments")));
         let line = MpcSettings::paper(PusherKind::Line);
         assert!(line.validate_as_update(&a).is_err());
-    }
-}
-
-impl MpcSettings {
-    /// The project's state estimator for a controller planning with these settings, when it
-    /// is not told its camera (`Robot`, the controller node, the controller objects): the
-    /// pusher's default ([`EstimatorSettings::default_for`]) when the MPC is offset-free (the
-    /// project's default), none (the raw measurement, SPEC §5) when it is not, as with `paper`
-    /// settings. Every entry point that is given no estimator setting uses this or
-    /// [`MpcSettings::estimator_for_camera`].
-    pub fn default_estimator(&self) -> Option<EstimatorSettings> {
-        self.offset_free.enabled.then(|| EstimatorSettings::default_for(self.pusher))
-    }
-
-    /// The project's state estimator for a simulated run whose controller reads `camera` at
-    /// `control_rate` (`Sim`, `pushpy laps`): none with the ideal camera (the measurement is
-    /// the plant's state at every control instant, and the observer tracks it better over 7
-    /// laps on two of the four plant-pusher pairs: docs/realtime.md), else
-    /// [`MpcSettings::default_estimator`] told the camera ([`EstimatorSettings::told_camera`]).
-    pub fn estimator_for_camera(&self, camera: &SensingSettings, control_rate: f64) -> Option<EstimatorSettings> {
-        if camera.is_ideal() {
-            return None;
-        }
-        self.default_estimator().map(|e| e.told_camera(camera, control_rate))
     }
 }
