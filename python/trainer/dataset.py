@@ -186,9 +186,7 @@ def _hint_record(hint: str | None) -> dict[str, str] | None:
     return {"file": Path(hint).name, "sha256": hashlib.sha256(Path(hint).read_bytes()).hexdigest()}
 
 
-def label_shard(
-    cfg: DatasetConfig, split: str, index: int, search: str = "default", hint: str | None = None
-) -> ShardResult:
+def label_shard(cfg: DatasetConfig, split: str, index: int, search: str = "default", hint: str | None = None) -> ShardResult:
     """Labels one shard with the exact search (runs in a worker process or a Ray task).
 
     ``search="plain"`` labels with the search as it was before its refinements: the same
