@@ -105,9 +105,14 @@ def procs() -> Iterator[list[Proc]]:
             p.kill()
 
 
-def late_share(summary: dict[str, Any]) -> float:
-    """The share of the node's steps that missed their deadline (from its summary)."""
-    return float(summary["deadline_misses"]) / max(1, int(summary["steps"]))
+#: Above this share of missed deadlines the machine does not keep the node's period, and the
+#: tracking bounds of the real-time tests are those such a machine allows.
+KEEPS_PERIOD = 0.02
+
+
+def keeps_period(summary: dict[str, Any]) -> bool:
+    """Whether the node missed under ``KEEPS_PERIOD`` of its deadlines (from its summary)."""
+    return float(summary["deadline_misses"]) / max(1, int(summary["steps"])) < KEEPS_PERIOD
 
 
 def serve(procs: list[Proc], env: dict[str, str], port: int, *args: str) -> tuple[Proc, dict[str, Any]]:
@@ -146,10 +151,10 @@ def test_loopback_tracks(pusher: str, node_env: dict[str, str], procs: list[Proc
     # cores adds latency and the odd late step. A machine that cannot keep the period is held
     # to what its late steps allow: on session 13's (a line QP took 1.8 ms there) this debug
     # node missed 8 % (point) and 27 % (line) of its deadlines and tracked at 2.3 / 4.3 mm.
-    late = late_share(s)
-    assert track["last_lap"]["mean_m"] < (2e-3 if late < 0.02 else 6e-3), (late, track)
+    on_time = keeps_period(s)
+    assert track["last_lap"]["mean_m"] < (2e-3 if on_time else 6e-3), (on_time, track)
     assert s["phases"]["stop"] == 0 and s["phases"]["contact"] > 1500, s["phases"]
-    assert s["steps"] >= (2000 if late < 0.02 else 1750), (late, s["steps"])
+    assert s["steps"] >= (2000 if on_time else 1750), (on_time, s["steps"])
     assert s["measurements"]["used"] > 1500
     # After the solvers' warm-up the step allocates only Clarabel's one per QP solve.
     a = s["allocations"]
@@ -417,5 +422,5 @@ def test_a_restarted_plant_is_picked_up(node_env: dict[str, str], procs: list[Pr
     print(b["commands"], b["tracking"])
     assert b["commands"]["per_phase"].get("contact", 0) > 500, b["commands"]
     # As in test_loopback_tracks: 5.6 mm on session 13's machine, which could not keep the period.
-    late = late_share(s)
-    assert b["tracking"]["last_lap"]["mean_m"] < (3e-3 if late < 0.02 else 8e-3), (late, b["tracking"])
+    on_time = keeps_period(s)
+    assert b["tracking"]["last_lap"]["mean_m"] < (3e-3 if on_time else 8e-3), (on_time, b["tracking"])
