@@ -1,17 +1,17 @@
-"""Independent references for the optimisation problems of SPEC §5 and §6.
+"""Independent references for the optimisation problems of model §5 and §6.
 
 Nothing here uses the Rust MPC: the only things taken from pushpy are the model (the nominal
 ``Track.nominal`` and the Jacobians ``pusher.jacobians``, which ``test_model.py`` checks
 against closed forms and finite differences). Everything else -- horizon, segments, weights,
-constraints, mode cost, angle wrapping, the MIQP -- is written out again from the SPEC text.
+constraints, mode cost, angle wrapping, the MIQP -- is written out again from docs/model.md.
 
 Three formulations of the same problem:
 
-* :func:`solve_schedule` -- SPEC §5 for a given schedule in cvxpy, solved by Clarabel
+* :func:`solve_schedule` -- model §5 for a given schedule in cvxpy, solved by Clarabel
   (tight tolerances, so it is the more accurate side of every comparison).
 * :func:`clarabel_data` -- the same QP assembled by hand with ``scipy.sparse`` for the
   clarabel Python API (used by the benchmark; cross-checked against cvxpy in the tests).
-* :func:`solve_miqp` -- SPEC §6 as a big-M MIQP (one binary per segment and mode) in cvxpy,
+* :func:`solve_miqp` -- model §6 as a big-M MIQP (one binary per segment and mode) in cvxpy,
   solved by SCIP. Every big-M is derived from explicit variable bounds, see
   :func:`input_bounds` and :func:`_mode_constraints_bigm`.
 
@@ -33,7 +33,7 @@ import scipy.sparse as sp
 
 import pushpy
 
-# --- SPEC §5-6 constants -------------------------------------------------------------------
+# --- model §5-6 constants -------------------------------------------------------------------
 N = 35
 H = 0.03
 SEGMENTS = (1, 5, 5, 5, 5, 5, 5, 4)
@@ -55,14 +55,14 @@ WEIGHTS = {
     ),
 }
 
-# SPEC §11: the disk takes the point pusher's weights.
+# The disk takes the point pusher's weights (model §11).
 WEIGHTS["disk"] = WEIGHTS["point"]
 
-# Input layout (task brief / SPEC §2): point u = [fn, ft, pdot]; line u = [fn1, fn2, ft1, ft2, pdot];
+# Input layout (model §2): point u = [fn, ft, pdot]; line u = [fn1, fn2, ft1, ft2, pdot];
 # the disk's point pusher u = [fn, ft, phidot].
 LAYOUT = {"point": ((0,), (1,), 2), "line": ((0, 1), (2, 3), 4), "disk": ((0,), (1,), 2)}
 
-# SPEC §7 sampling of errors in the nominal body frame (§11: the disk's e_phi in rad).
+# model §7 sampling of errors in the nominal body frame (§11: the disk's e_phi in rad).
 ERROR_STD = np.array([0.03, 0.03, 0.4, 0.025])
 ERROR_STD_OF = {"point": ERROR_STD, "line": ERROR_STD, "disk": np.array([0.03, 0.03, 0.4, 0.55])}
 
@@ -87,7 +87,7 @@ def wrap(a):
 
 
 def make_pusher(kind: str):
-    """``"point"``, ``"line"`` (square) or ``"disk"`` (the point pusher on SPEC §11's disk)."""
+    """``"point"``, ``"line"`` (square) or ``"disk"`` (the point pusher on model §11's disk)."""
     if kind == "disk":
         return pushpy.PointPusher(slider=pushpy.Slider.disk())
     return pushpy.PointPusher() if kind == "point" else pushpy.LinePusher()
@@ -110,7 +110,7 @@ def schedule_str(modes: Sequence) -> str:
 
 
 def mode_cost(schedule) -> float:
-    """SPEC §6 mode cost; relaxed segments cost 0 (a lower bound over their completions)."""
+    """The mode cost of model §6; relaxed segments cost 0 (a lower bound over their completions)."""
     modes = parse_schedule(schedule)
     return float(sum(w for m, w in zip(modes, MODE_COST) if m in (1, 2)))
 
@@ -118,7 +118,7 @@ def mode_cost(schedule) -> float:
 # --- Problem data ---------------------------------------------------------------------------
 @dataclass
 class Horizon:
-    """Everything SPEC §5 needs at one (t, x): nominal, Jacobians, weights, bounds."""
+    """Everything model §5 needs at one (t, x): nominal, Jacobians, weights, bounds."""
 
     kind: str
     t: float
@@ -226,7 +226,7 @@ def _cost_offsets(hz: Horizon) -> tuple[np.ndarray | float, np.ndarray | float]:
 
 
 def sample_state(rng: np.random.Generator, kind: str, t: float, track=None) -> np.ndarray:
-    """x = nominal + e with e ~ N(0, diag(ERROR_STD)^2) in the nominal body frame (SPEC §7),
+    """x = nominal + e with e ~ N(0, diag(ERROR_STD)^2) in the nominal body frame (model §7),
     redrawn while the pusher would be off the face."""
     pusher = make_pusher(kind)
     track = track if track is not None else pushpy.Track.eight()
@@ -243,7 +243,7 @@ def sample_state(rng: np.random.Generator, kind: str, t: float, track=None) -> n
 
 # --- cvxpy building blocks ------------------------------------------------------------------
 def _common(hz: Horizon):
-    """Variables, dynamics, friction cone, p bounds and the cost of SPEC §5.
+    """Variables, dynamics, friction cone, p bounds and the cost of model §5.
 
     X[i] = xbar_{i+1} (i = 0..N-1), U[i] = ubar_i. The absolute input is u_i = u*_i + ubar_i,
     the absolute p is p_{i+1} = p*_{i+1} + xbar_{i+1,p}.
@@ -273,7 +273,7 @@ def _steps_of(seg: int) -> np.ndarray:
 
 
 def _mode_constraints(hz: Horizon, u_abs, modes) -> list:
-    """SPEC §3 table, on the absolute input of every step of each segment."""
+    """The table of model §3, on the absolute input of every step of each segment."""
     cons = []
     for seg, m in enumerate(modes):
         if m is None:
@@ -324,7 +324,7 @@ def _predicted(hz: Horizon, xbar: np.ndarray, ubar: np.ndarray):
 
 
 def solve_schedule(hz: Horizon, schedule, **clarabel_opts) -> QpResult:
-    """SPEC §5 for ``schedule`` in cvxpy + Clarabel.
+    """The QP of model §5 for ``schedule`` in cvxpy + Clarabel.
 
     With the default (reference) tolerances, a solve that ends ``almost_solved`` (Clarabel
     could not reach 1e-12) is repeated at 1e-11 and then 1e-10, and the first fully solved
@@ -366,7 +366,7 @@ def _tols(v: float) -> dict:
 
 # --- The same QP for the clarabel Python API ------------------------------------------------
 def clarabel_data(hz: Horizon, schedule):
-    """``(P, q, A, b, cones)`` of SPEC §5 in Clarabel's form ``min 1/2 z'Pz + q'z,
+    """``(P, q, A, b, cones)`` of model §5 in Clarabel's form ``min 1/2 z'Pz + q'z,
     Az + s = b, s in K``, assembled with scipy.sparse.
 
     z = [xbar_1 .. xbar_N | ubar_0 .. ubar_{N-1}] (row-major per step). Cost
@@ -465,7 +465,7 @@ def clarabel_solver(hz: Horizon, schedule, **settings):
     return solver, read
 
 
-# --- Big-M MIQP (SPEC §6) -------------------------------------------------------------------
+# --- Big-M MIQP (model §6) -------------------------------------------------------------------
 FAMILY = ("00000000", "10000000", "20000000", "11000000", "22000000", "11111111", "22222222")
 
 
@@ -522,7 +522,7 @@ def input_bounds(hz: Horizon, j_feasible: float) -> Bounds:
 
 
 def _mode_constraints_bigm(hz: Horizon, u_abs, z, bd: Bounds) -> list:
-    """Big-M form of the SPEC §3 table; z[seg, mode] binary, sum_mode z = 1.
+    """Big-M form of the model §3 table; z[seg, mode] binary, sum_mode z = 1.
 
     Each mode constraint is ``expr == 0`` or ``expr >= 0`` (``<= 0``) on an expression whose
     range over the bounded set is known (see :func:`input_bounds`), relaxed by

@@ -7,7 +7,7 @@ derivative of the midpoint map for the covariance, a five-row measurement (slide
 pusher reference point), Joseph-form update, chi-square gate, resets.
 
 The resolution of a commanded velocity is written here in closed form for the point pusher
-on the rectangle (the motion cone of the ellipsoidal limit surface, SPEC §1-3); for other
+on the rectangle (the motion cone of the ellipsoidal limit surface, model §1-3); for other
 pushers a resolution function can be passed in (e.g. ``pushpy.resolve_velocity``), which
 then checks only the filter, not the mechanics.
 """
@@ -33,7 +33,7 @@ def wrap(a: float) -> float:
 
 @dataclass
 class Square:
-    """The paper's square slider with the point pusher (SPEC §1-2)."""
+    """The paper's square slider with the point pusher (model §1-2)."""
 
     a: float = 0.09
     b: float = 0.09

@@ -1,6 +1,6 @@
 """One controller contract: every controller object's ``step`` does what ``Sim`` and ``Robot``
 do with it (estimate, plan, remember the command); ``solve`` is the stateless plan for one
-state. And the state estimator on what a robot measures (SPEC §13)."""
+state. And the state estimator on what a robot measures (model §13)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Dataset generation: determinism across executors, resumability (SPEC §7)."""
+"""Dataset generation: determinism across executors, resumability (model §7)."""
 
 import json
 import os

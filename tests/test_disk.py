@@ -1,4 +1,4 @@
-"""The disk slider of SPEC §11 through every layer: closed forms, an independent model, the
+"""The disk slider of model §11 through every layer: closed forms, an independent model, the
 invariance, the robot layer on a measured angle, bad parameters, laps on both plants, and
 the log.
 
@@ -28,7 +28,7 @@ def disk() -> pushpy.PointPusher:
 
 
 def independent_f(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """SPEC §11 written out again: contact point, normal, tangent, wrench, limit surface."""
+    """The disk of model §11 written out again: contact point, normal, tangent, wrench, limit surface."""
     f_max = MU_G * MASS * G
     m_max = (2 / 3) * MU_G * MASS * G * R
     a11, a33 = 2 / f_max**2, 2 / m_max**2
@@ -55,7 +55,7 @@ def test_closed_forms(disk) -> None:
     for t, sign in ((5.0, 1.0), (25.0, -1.0)):  # ccw lobe, cw lobe
         xs, us = track.nominal(t, disk)
         assert xs[3] == 0.0
-        # f_t*/|F*| = c^2/(R_track r) = 0.1333 (SPEC: "0.133"); tan(beta) = f_t*/f_n*.
+        # f_t*/|F*| = c^2/(R_track r) = 0.1333 (model §11); tan(beta) = f_t*/f_n* = 0.1345.
         assert us[1] / math.hypot(us[0], us[1]) == pytest.approx(-sign * 0.03**2 / (0.15 * R), rel=1e-12)
         assert abs(us[1] / us[0]) < disk.mu_p
         beta = math.atan2(us[1], us[0])
@@ -83,7 +83,7 @@ def test_model_matches_an_independent_formulation(disk) -> None:
 
 
 def test_theta_phi_invariance(disk) -> None:
-    """SPEC §11: (theta + delta, phi + delta) is the same physical configuration."""
+    """(theta + delta, phi + delta) is the same physical configuration (model §11)."""
     rng = np.random.default_rng(8)
     for _ in range(50):
         x = rng.uniform(-1, 1, 4)
@@ -120,7 +120,7 @@ def test_mujoco_ring_outside_the_disk_is_refused() -> None:
 
 
 def test_robot_handles_phi_beyond_its_bound(disk) -> None:
-    """SPEC §12 as for the square's p: a measured phi past 1 rad (+ the face tolerance as an
+    """The robot layer (model §12) as for the square's p: a measured phi past 1 rad (+ the face tolerance as an
     angle) is no contact: the robot approaches the nominal contact point; NaN holds."""
     track = pushpy.Track.eight()
     robot = pushpy.Robot("fom", disk, track)

@@ -1,4 +1,4 @@
-"""The exact hybrid MPC (SPEC §6) against an independent big-M MIQP solved by SCIP.
+"""The exact hybrid MPC (model §6) against an independent big-M MIQP solved by SCIP.
 
 * ``HybridMpc.solve``: the optimum agrees with cvxpy + SCIP (big-M from derived bounds, see
   ``reference.input_bounds``) to 1e-5 relative; SCIP's dual bound does not exceed it; the
@@ -31,7 +31,7 @@ import reference as ref
 
 N_SCIP = 10  # instances per pusher compared with SCIP
 N_ENUM = 2  # instances per pusher compared with brute force
-N_ENUM_OF = {"disk": 8}  # the disk (SPEC §11): brute force on 8 instances (150 s for 20 on 2 cores)
+N_ENUM_OF = {"disk": 8}  # the disk (model §11): brute force on 8 instances (150 s for 20 on 2 cores)
 SCIP_REL = 1e-5
 SCIP_RAW_REL = 1e-4  # accuracy of SCIP's own incumbent (outer-approximated cones), see above
 SCIP_TIME_LIMIT = 60.0

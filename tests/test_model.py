@@ -1,4 +1,4 @@
-"""Model and track: closed forms of SPEC §1-4, Jacobians, bad input."""
+"""Model and track: closed forms of model §1-4, Jacobians, bad input."""
 
 import math
 
@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import pushpy
 from pushpy import LinePusher, PointPusher, Slider, Track
 
-C_SPEC = 0.0344338
+C_SQUARE = 0.0344338
 
 
 def test_limit_surface_closed_forms():
@@ -20,7 +20,7 @@ def test_limit_surface_closed_forms():
     assert s.f_max == pytest.approx(f_max, rel=1e-14)
     assert s.m_max == pytest.approx(m_max, rel=1e-12)
     assert s.m_max == pytest.approx(0.0977750, abs=5e-8)
-    assert s.c == pytest.approx(C_SPEC, abs=5e-8)
+    assert s.c == pytest.approx(C_SQUARE, abs=5e-8)
     np.testing.assert_allclose(s.limit_surface, [2 / f_max**2, 2 / f_max**2, 2 / m_max**2], rtol=1e-12)
 
 

@@ -1,4 +1,4 @@
-"""The Rust convex MPC (SPEC §5) against the independent cvxpy + Clarabel reference.
+"""The Rust convex MPC (model §5) against the independent cvxpy + Clarabel reference.
 
 * ``Mpc.solve_qp``: objective to 1e-6 relative and ``u0`` to 1e-6 absolute, or both
   infeasible, on random (t, error, schedule) cases of both pushers; also relaxed ("*")
@@ -195,7 +195,7 @@ def test_all_relaxed_is_a_lower_bound(kind, mpc, cases):
 
 
 def constraint_violations(kind: str, t: float, x, schedule: str, res) -> dict[str, float]:
-    """Largest violation of each SPEC §5 constraint group by a step's predicted trajectory."""
+    """Largest violation of each model §5 constraint group by a step's predicted trajectory."""
     hz = ref.horizon(kind, t, x)
     states = np.asarray(res.states)
     inputs = np.asarray(res.inputs)

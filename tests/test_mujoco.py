@@ -1,4 +1,4 @@
-"""MuJoCo as a plant (SPEC §10) and the robot layer (SPEC §12): calibration of the scene,
+"""MuJoCo as a plant (model §10) and the robot layer (model §12): calibration of the scene,
 short closed loops on both pushers, the approach, limits, bad settings, video."""
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ SLIDER = pushpy.Slider()
 
 
 # ---------------------------------------------------------------------------------------
-# Calibration: measured on the scene, compared with SPEC §1
+# Calibration: measured on the scene, compared with model §1
 
 
 @pytest.mark.parametrize("direction", [0.0, math.pi / 4, 2.0])

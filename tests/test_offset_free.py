@@ -63,7 +63,7 @@ def test_offset_free_settings_are_checked():
 
 
 def test_per_pusher_defaults_and_partial_overrides():
-    """The line pusher's observer is faster (README, "Offset-free tracking"); a partial
+    """The line pusher's observer is faster (docs/offset-free.md); a partial
     ``offset_free`` keeps the pusher's other defaults; the target's bound is checked."""
     line = pushpy.Mpc("line").settings["offset_free"]
     point = pushpy.Mpc("point").settings["offset_free"]

@@ -1,4 +1,4 @@
-"""Plant against model (SPEC §8), through the Python API."""
+"""Plant against model (model §8), through the Python API."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""The runner's clock from Python: SPEC §13's sensing model (camera rate, noise, latency, loss)
+"""The runner's clock from Python: the sensing model of model §13 (camera rate, noise, latency, loss)
 and the compute charge, through LapsConfig and the CLI, on both plants."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The square slider's results are unchanged, bit for bit, by refactors that leave its maths
-alone (the shape abstraction of SPEC §11 in particular). Regenerate the fixture with
+alone (the shape abstraction of model §11 in particular). Regenerate the fixture with
 ``python -m trainer.make_golden`` only when a change is meant to alter the square's results."""
 
 import json

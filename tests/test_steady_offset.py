@@ -1,6 +1,6 @@
 """The closed loop's steady offset is the MPC's, not the plant's.
 
-With SPEC §5's weights the convex MPC has a nonzero closed-loop fixed point whenever the
+With model §5's weights the convex MPC has a nonzero closed-loop fixed point whenever the
 pusher sits off its nominal face coordinate (`p != p*`) and sticks: `p` cannot change
 without sliding, and tracking exactly with `p` off needs a persistent input (and, for the
 point pusher, a crabbing angle) that the cost weighs against a ~1 mm position error. The
@@ -36,7 +36,7 @@ def _loop(kind: str, hold: str) -> float:
     """Mean position error over the last 2 s [m] of a sticking-only MPC on the circle."""
     pusher = pushpy.PointPusher() if kind == "point" else pushpy.LinePusher()
     track = pushpy.Track.circle()
-    # SPEC §5's MPC: its own fixed point, with no offset-free memory across steps.
+    # model §5's MPC: its own fixed point, with no offset-free memory across steps.
     mpc = pushpy.Mpc(pusher, track, paper=True)
     x = track.nominal(0.0, pusher)[0] + np.array([0.0, 0.0, 0.0, DP])
     plant = pushpy.Plant(x, pusher) if hold == "plant" else None

@@ -4,6 +4,9 @@ A Rust core (``pushpy._native``) implements the quasi-static pusher-slider model
 nominal tracks, the velocity-driven plant, the convex MPC, the exact mode-schedule search
 and the learned schedule classifier of Hogan, Romo Grau and Rodriguez (ICRA 2018); this
 package adds the command line, lap drivers and plots.
+
+A citation "model §N" in this package's docstrings and comments means section N of
+``docs/model.md``, which states the equations, parameters and conventions the code implements.
 """
 
 from pushpy import _native

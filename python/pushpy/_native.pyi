@@ -38,17 +38,17 @@ class ModelMismatchWarning(UserWarning):
     ``allow_model_mismatch=True`` said so; the message names what was accepted."""
 
 class Slider:
-    """A slider (SPEC §1, §11): ``Slider(shape="rectangle", a=0.09, b=0.09, radius=0.045,
+    """A slider (model §1, §11): ``Slider(shape="rectangle", a=0.09, b=0.09, radius=0.045,
     mass=0.827, gravity=9.81, mu_g=0.35, pressure_scale=1.0)``; ``Slider.disk()`` and
     ``Slider.square()`` for the paper's two objects."""
 
     def __init__(self, **params: float | str) -> None: ...
     @staticmethod
     def disk(radius: float = 0.045, **params: float) -> Slider:
-        """The disk of SPEC §11 (the point pusher's experiment A object)."""
+        """The disk of model §11 (the point pusher's experiment A object)."""
     @staticmethod
     def square(side: float = 0.09, **params: float) -> Slider:
-        """The square of SPEC §1."""
+        """The square of model §1."""
     @property
     def shape(self) -> str:
         """``"rectangle"`` or ``"disk"``."""
@@ -112,7 +112,7 @@ class LinePusher(_Pusher):
 PusherLike = PointPusher | LinePusher | str
 
 class Track:
-    """A nominal trajectory (SPEC §4)."""
+    """A nominal trajectory (model §4)."""
 
     @staticmethod
     def eight(radius: float = 0.15, speed: float = 0.05) -> Track: ...
@@ -135,7 +135,7 @@ class Track:
         """``(x*(t), u*(t))``; t may be an array (rows stacked)."""
 
 class Plant:
-    """The velocity-driven quasi-static plant (SPEC §8)."""
+    """The velocity-driven quasi-static plant (model §8)."""
 
     def __init__(self, x0: ArrayLike, pusher: PusherLike | None = None, **settings: Any) -> None: ...
     def step(self, cmd: ArrayLike, duration: float) -> dict[str, Any]:
@@ -179,7 +179,7 @@ class MpcResult:
     def inputs(self) -> FloatArray: ...
 
 class Mpc:
-    """Convex MPC for a given schedule (SPEC §5)."""
+    """Convex MPC for a given schedule (model §5)."""
 
     def __init__(
         self,
@@ -206,7 +206,7 @@ class Mpc:
     def settings(self) -> dict[str, Any]: ...
 
 class HybridMpc:
-    """Exact hybrid MPC (SPEC §6).
+    """Exact hybrid MPC (model §6).
 
     ``budget`` [s] makes each search anytime (best schedule so far, not certified, with its
     ``gap``); ``search="plain"`` is the search before its refinements (for comparisons);
@@ -281,7 +281,7 @@ class LearnedMpc:
     def settings(self) -> dict[str, Any]: ...
 
 class Sim:
-    """A closed-loop run (SPEC §9), advanced in chunks."""
+    """A closed-loop run (model §9), advanced in chunks."""
 
     def __init__(
         self,
@@ -307,7 +307,7 @@ class Sim:
         search_budget: float | None = None,
         estimator: bool | dict[str, Any] | None = None,
     ) -> None:
-        """``sensing``: SPEC §13's camera (``"ideal"``, ``"realistic"``, ``"noisy"`` or a dict);
+        """``sensing``: model §13's camera (``"ideal"``, ``"realistic"``, ``"noisy"`` or a dict);
         ``compute_charge``: ``None``, ``"measured"`` or seconds per step; ``search_budget``:
         seconds per exact search (``miqp``; ``model_path`` gives it the classifier's hint);
         ``estimator``: the state estimator (``True`` or its settings)."""
@@ -328,7 +328,7 @@ class Sim:
         nis; push_rows."""
 
 class Robot:
-    """A controller a robot can run (SPEC §12): measured poses in, a limited command out."""
+    """A controller a robot can run (model §12): measured poses in, a limited command out."""
 
     def __init__(
         self,
@@ -358,7 +358,7 @@ class Robot:
 
 def sensing_settings(spec: str | dict[str, Any] | None = None, rate: float = 250.0) -> dict[str, Any]:
     """The full sensing settings of ``spec`` (a case name or a dict, as ``Sim(sensing=...)``)
-    at control rate ``rate``, every default filled in (SPEC §13): ``camera_rate``,
+    at control rate ``rate``, every default filled in (model §13): ``camera_rate``,
     ``slider_position_std``, ``slider_angle_std``, ``pusher_position_std``,
     ``pusher_angle_std``, ``latency``, ``drop_rate``, ``seed``."""
 

@@ -3,11 +3,11 @@
 Measured side by side in one run, single-threaded, and printed as markdown tables:
 
 1. Per-step latency of ``Mpc.step`` through the bindings along the 8-track (closed loop on
-   the quasi-static plant at 250 Hz from the SPEC §9 start offset, one fixed schedule), then
+   the quasi-static plant at 250 Hz from the model §9 start offset, one fixed schedule), then
    the same QPs (a subset) solved by cvxpy + Clarabel and by the clarabel Python API directly
    (problem data assembled once with scipy.sparse; only ``solve()`` is timed). All solvers
    use the Rust core's tolerances (1e-8).
-2. The exact schedule search (``HybridMpc.solve``) on random states (SPEC §7 error
+2. The exact schedule search (``HybridMpc.solve``) on random states (model §7 error
    distribution), cold, as it was before its refinements (``search="plain"``) and now,
    interleaved instance by instance, next to the big-M MIQP of ``tests/reference.py`` in
    cvxpy + SCIP on a small subset.
@@ -296,7 +296,7 @@ def search_table(ref, kinds, n_search, n_scip, seed=7):
                 f"{max(pdiffs):.1e} (SCIP's schedule re-solved by the reference QP)"
             )
     head = [
-        "### Exact mode-schedule search (SPEC §6) on random states",
+        "### Exact mode-schedule search (model §6) on random states",
         "",
         "| pusher | method | n | median [ms] | p95 [ms] | max [ms] | median nodes | p95 nodes |",
         "|---|---|---|---|---|---|---|---|",

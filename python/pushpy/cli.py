@@ -31,7 +31,7 @@ def _openloop(args: argparse.Namespace) -> int:
 
 #: What ``pushpy demo`` runs: 3 laps of the point pusher on the square (the quick first look,
 #: about 2 minutes on two cores) or, with ``--full`` (``make experiments``), 7 laps of both
-#: pushers on the square and of the point pusher on the disk (SPEC §11). Each runs on the
+#: pushers on the square and of the point pusher on the disk (model §11). Each runs on the
 #: built-in plant and on MuJoCo.
 DEMO_QUICK = (("point", "square"),)
 DEMO_FULL = (("point", "square"), ("line", "square"), ("point", "disk"))
@@ -272,7 +272,7 @@ def _serve_parser(sub: Any) -> None:
     sv.add_argument("--estimator", default=None, metavar="on|off|JSON",
                     help="the state estimator (default: on, off with paper MPC settings; off: the observer)")  # fmt: skip
     sv.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings overrides")
-    sv.add_argument("--robot", type=_json_object, default=None, metavar="JSON", help="robot layer settings (SPEC §12)")
+    sv.add_argument("--robot", type=_json_object, default=None, metavar="JSON", help="robot layer settings (model §12)")
     sv.add_argument("--tip-radius", type=float, default=None,
                     help="the pusher tip's radius [m] (robot setting; robot-sim --plant mujoco: 0.005)")  # fmt: skip
     sv.add_argument("--stale-after", type=float, default=None,
@@ -290,9 +290,9 @@ def _serve_parser(sub: Any) -> None:
 def _robot_sim_parser(sub: Any) -> None:
     rs = sub.add_parser("robot-sim", help="a plant in real time behind the node's transport: publishes camera frames, "
                         "applies the newest command, stops the pusher when commands stop")  # fmt: skip
-    rs.add_argument("--plant", choices=["builtin", "mujoco"], default="builtin", help="SPEC §8 (default) or §10")
+    rs.add_argument("--plant", choices=["builtin", "mujoco"], default="builtin", help="model §8 (default) or §10")
     rs.add_argument("--pusher", choices=["point", "line"], default="point")
-    rs.add_argument("--slider", choices=["square", "disk"], default="square", help="SPEC §1 / §11 (point pusher)")
+    rs.add_argument("--slider", choices=["square", "disk"], default="square", help="model §1 / §11 (point pusher)")
     rs.add_argument("--duration", type=float, default=20.0, help="run time [s] (0: until SIGINT / SIGTERM)")
     rs.add_argument("--endpoint", default="tcp/127.0.0.1:7447", help="the node's Zenoh endpoint (its --listen)")
     rs.add_argument("--prefix", default="pushpy", help="key prefix (the node's --prefix)")
@@ -304,15 +304,15 @@ def _robot_sim_parser(sub: Any) -> None:
                     help="start with the pusher this far behind the face [m] (mujoco only; default 0.02)")  # fmt: skip
     rs.add_argument("--mujoco", type=_json_object, default=None, metavar="JSON", help="MuJoCo scene settings")
     rs.add_argument("--out", default="out/robot-sim", help="output directory: robot_sim.json, trace.npz")
-    _camera_flags(rs.add_argument_group("camera (SPEC §13; rate 0: 250 Hz)"))
+    _camera_flags(rs.add_argument_group("camera (model §13; rate 0: 250 Hz)"))
     rs.set_defaults(func=_robot_sim)
 
 
 def _batch_flags(p: argparse.ArgumentParser) -> None:
     """The flags that compare and sweep pass on to each of their runs."""
     p.add_argument("--model", default=None, help="learned weights (default: the shipped pushpy/models/{pusher}.safetensors)")
-    p.add_argument("--slider", choices=["square", "disk"], default="square", help="SPEC §1 square or §11 disk")
-    p.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings over SPEC §5, as for laps")
+    p.add_argument("--slider", choices=["square", "disk"], default="square", help="model §1 square or §11 disk")
+    p.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings over model §5, as for laps")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     _mismatch_flag(p)
     _plant_flags(p)
@@ -326,8 +326,8 @@ def _mismatch_flag(p: argparse.ArgumentParser) -> None:
 
 
 def _sensing_flags(p: argparse.ArgumentParser) -> None:
-    """SPEC §13's sensing model and the compute charge; the flags override the case's values."""
-    g = p.add_argument_group("sensing (SPEC §13) and compute")
+    """The sensing model (model §13) and the compute charge; the flags override the case's values."""
+    g = p.add_argument_group("sensing (model §13) and compute")
     _camera_flags(g)
     g.add_argument("--estimator", type=_estimator_arg, default=None, metavar="on|off|JSON",
                    help="the state estimator (an EKF on pose and disturbance, told the camera; default: on "
@@ -338,7 +338,7 @@ def _sensing_flags(p: argparse.ArgumentParser) -> None:
 
 
 def _camera_flags(g: argparse._ArgumentGroup) -> None:
-    """SPEC §13's camera: a case or settings, and the single flags over them (:func:`_sensing_arg`)."""
+    """The camera of model §13: a case or settings, and the single flags over them (:func:`_sensing_arg`)."""
     g.add_argument("--sensing", default=None, metavar="CASE|JSON",
                    help="ideal (default), realistic, noisy, or a JSON object of sensing settings")  # fmt: skip
     g.add_argument("--camera-rate", type=float, default=None, help="camera frames per second (0: every control period)")
@@ -385,11 +385,11 @@ def _sensing_arg(args: argparse.Namespace, base: Any = None) -> Any:
 
 def _plant_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plant", choices=["builtin", "mujoco"], default=None,
-                   help="plant: the built-in quasi-static one (default) or MuJoCo (SPEC §10)")  # fmt: skip
+                   help="plant: the built-in quasi-static one (default) or MuJoCo (model §10)")  # fmt: skip
     p.add_argument("--mujoco", type=_json_object, default=None, metavar="JSON",
                    help='MuJoCo scene settings, e.g. \'{"ring_scale": 0.9, "servo_omega": 120}\'')  # fmt: skip
     p.add_argument("--robot", type=_json_object, default=None, metavar="JSON",
-                   help='robot-layer settings (SPEC §12), e.g. \'{"speed_limit": 0.1, "accel_limit": 2}\'')  # fmt: skip
+                   help='robot-layer settings (model §12), e.g. \'{"speed_limit": 0.1, "accel_limit": 2}\'')  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -411,11 +411,11 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--out", default="out/openloop", help="output directory")
     o.set_defaults(func=_openloop)
 
-    lp = sub.add_parser("laps", help="closed-loop laps of the 8-track: metrics, plots, MCAP log (SPEC §9)")
+    lp = sub.add_parser("laps", help="closed-loop laps of the 8-track: metrics, plots, MCAP log (model §9)")
     lp.add_argument("--pusher", choices=["point", "line"], default=None, help="default: point")
     lp.add_argument("--controller", choices=["learned", "miqp", "fom", "stick"], default=None, help="default: learned")
     lp.add_argument("--slider", choices=["square", "disk"], default=None,
-                    help="square (SPEC §1, default) or disk (SPEC §11, point pusher)")  # fmt: skip
+                    help="square (model §1, default) or disk (model §11, point pusher)")  # fmt: skip
     lp.add_argument(
         "--model",
         default=None,
@@ -439,7 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
     lp.add_argument("--pushes", default=None, help='impulsive pushes "t:dx:dy:dtheta,..." [s, m, m, rad]')
     lp.add_argument("--seed", type=int, default=None, help="noise seed")
     lp.add_argument("--mpc", type=_json_object, default=None, metavar="JSON",
-                    help="MPC settings over SPEC §5 (inline JSON or a file), e.g. '{\"q\": [30, 30, 1, 3000]}'")  # fmt: skip
+                    help="MPC settings (model §5; inline JSON or a file), e.g. '{\"q\": [30, 30, 1, 3000]}'")  # fmt: skip
     _plant_flags(lp)
     _mismatch_flag(lp)
     _sensing_flags(lp)
@@ -471,9 +471,9 @@ def build_parser() -> argparse.ArgumentParser:
     _batch_flags(sw)
     sw.set_defaults(func=_sweep)
 
-    g = sub.add_parser("dataset", help="label states with the exact hybrid MPC (SPEC §7)")
+    g = sub.add_parser("dataset", help="label states with the exact hybrid MPC (model §7)")
     g.add_argument("--pusher", choices=["point", "line"], default="point")
-    g.add_argument("--slider", choices=["square", "disk"], default="square", help="SPEC §1 / §11")
+    g.add_argument("--slider", choices=["square", "disk"], default="square", help="model §1 / §11")
     g.add_argument("--n-train", type=int, default=None, help="default: the paper's size")
     g.add_argument("--n-val", type=int, default=None, help="default: the paper's size (line: half of n-train)")
     g.add_argument("--seed", type=int, default=0)

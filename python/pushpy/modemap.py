@@ -1,7 +1,7 @@
 """The paper's "clusters" figure: the first-segment mode over a grid of body-frame errors.
 
 At a time ``t`` on the track, states ``x = x*(t) ⊕ (e_x, e_y, e_theta, e_p)`` with
-``e_theta = 5 deg`` and ``e_p = 0`` (SPEC §7 body frame; on the disk ``e_phi = 0``) over a
+``e_theta = 5 deg`` and ``e_p = 0`` (model §7 body frame; on the disk ``e_phi = 0``) over a
 grid of ``(e_x, e_y)``; the first segment's mode from the exact search and from the
 classifier, side by side.
 """

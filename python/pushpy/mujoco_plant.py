@@ -1,4 +1,4 @@
-"""MuJoCo as an independent plant (SPEC §10): rigid bodies, soft contacts, a servoed pusher.
+"""MuJoCo as an independent plant (model §10): rigid bodies, soft contacts, a servoed pusher.
 
 The built-in plant shares the controller's assumptions (ellipsoidal limit surface, perfect
 velocity tracking, no inertia); this one does not. :class:`MujocoPlant` builds the scene
@@ -6,9 +6,9 @@ from the same slider and pusher parameters and implements the plant protocol of
 :class:`pushpy.Sim` (``measure``, ``step``, ``push``, ``truth``), so the same closed-loop
 runner, trace, metrics, plots and MCAP log serve both plants.
 
-Scene (SPEC §10):
+Scene (model §10):
 
-* **Slider.** A free box of sides ``a x b x height`` (or, for the disk of SPEC §11, a cylinder
+* **Slider.** A free box of sides ``a x b x height`` (or, for the disk of model §11, a cylinder
   of radius ``r``) and mass ``m`` that touches the table
   only through ``n_support`` small spheres (radius ``support_radius``) on a ring of radius
   ``r_eq = ring_scale * c`` (``c = m_max / f_max`` of the uniform pressure), each carrying
@@ -29,7 +29,7 @@ Scene (SPEC §10):
   position when it would lead it by more than ``max_lead`` (no wind-up against an obstacle).
 * **Measurement.** Slider pose from its free joint (yaw from the quaternion, Gaussian noise
   ``pose_noise_std``), pusher pose from its joints; ``p`` and the gap are computed by the
-  controller (SPEC §12). Commands take effect after ``latency`` seconds.
+  controller (model §12). Commands take effect after ``latency`` seconds.
 """
 
 from __future__ import annotations
@@ -163,7 +163,7 @@ def _wrap(a: float) -> float:
 
 
 class MujocoPlant:
-    """The MuJoCo scene of SPEC §10 behind the plant protocol of :class:`pushpy.Sim`.
+    """The MuJoCo scene of model §10 behind the plant protocol of :class:`pushpy.Sim`.
 
     Args:
         pusher: ``"point"`` or ``"line"``.
@@ -182,7 +182,7 @@ class MujocoPlant:
     @property
     def timestep(self) -> float:
         """MuJoCo advances by whole steps of this length [s]; the runner puts the instants it
-        splits a control period at (camera frames, SPEC §13) on this grid."""
+        splits a control period at (camera frames, model §13) on this grid."""
         return self.settings.timestep
 
     def __init__(
@@ -422,7 +422,7 @@ class MujocoPlant:
     def geometry(self) -> tuple[float, float]:
         """``(p, gap)`` from the true poses: the reference point's contact coordinate (body y,
         or the disk's angle ``atan2(q.y, -q.x)``) and the smallest tip gap (as the built-in
-        plant's ``gap`` and the controller's contact test, SPEC §12)."""
+        plant's ``gap`` and the controller's contact test, model §12)."""
         qx, qy = self._body(self.pusher_pose()[:2])
         p = math.atan2(qy, -qx) if self.shape == "disk" else qy
         return p, min(self.gaps())
@@ -649,7 +649,7 @@ def start_poses(
 
 
 # ---------------------------------------------------------------------------------------
-# Calibration: measurements of the scene (tests/test_mujoco.py compares them with SPEC §1)
+# Calibration: measurements of the scene (tests/test_mujoco.py compares them with model §1)
 
 
 def _free_slider(settings: MujocoSettings | Mapping[str, Any] | None = None) -> MujocoPlant:

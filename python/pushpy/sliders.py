@@ -8,7 +8,7 @@ SLIDERS = ("square", "disk")
 
 
 def make_slider(name: str = "square") -> Slider:
-    """The paper's square (SPEC §1) or disk (SPEC §11)."""
+    """The paper's square (model §1) or disk (model §11)."""
     if name == "square":
         return Slider.square()
     if name == "disk":

@@ -1,4 +1,4 @@
-"""`pushpy dataset`: labelled mode schedules from the exact hybrid MPC (SPEC §7).
+"""`pushpy dataset`: labelled mode schedules from the exact hybrid MPC (model §7).
 
 Samples: ``t ~ U[0, T)`` along the 8-track, body-frame error
 ``e ~ N(0, diag(0.03, 0.03, 0.4, 0.025)^2)`` (redrawn while the pusher would leave the face),
@@ -49,7 +49,7 @@ import numpy as np
 from trainer import settings as label_settings
 
 ERROR_STD = (0.03, 0.03, 0.4, 0.025)
-# SPEC §11: the disk's contact angle error, the square's 0.025 m as arc length.
+# The disk's contact angle error (model §11): the square's 0.025 m as arc length.
 DISK_ERROR_STD = (0.03, 0.03, 0.4, 0.55)
 #: 2: the manifest records the label settings (``settings``) and the config the overrides.
 FORMAT_VERSION = 2
@@ -89,7 +89,7 @@ class DatasetConfig:
         if self.slider == "disk" and self.pusher != "point":
             raise ValueError("the disk takes the point pusher only")
         if self.error_std is None:
-            # The slider's own sampling (SPEC §7, §11), recorded resolved in the manifest.
+            # The slider's own sampling (model §7, §11), recorded resolved in the manifest.
             object.__setattr__(self, "error_std", DISK_ERROR_STD if self.slider == "disk" else ERROR_STD)
 
     def shards(self, split: str) -> int:

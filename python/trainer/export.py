@@ -516,7 +516,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--settings", required=True, metavar="paper|default|MANIFEST",
                    help="the label settings to record: a preset, or a dataset's manifest.json")  # fmt: skip
     p.add_argument("--slider", choices=["square", "disk"], default="square",
-                   help="the paper slider of a preset (SPEC §1 / §11)")  # fmt: skip
+                   help="the paper slider of a preset (model §1 / §11)")  # fmt: skip
     args = p.parse_args(argv)
     for model in args.retag:
         pusher = load_numpy(model)[1].pusher

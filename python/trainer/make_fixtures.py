@@ -26,7 +26,7 @@ from trainer.export import export, serialize
 from trainer.model import ModeNet
 
 N_INPUTS = 1000
-# The data distribution of SPEC §7: e ~ N(0, diag(0.03, 0.03, 0.4, 0.025)^2).
+# The data distribution of model §7: e ~ N(0, diag(0.03, 0.03, 0.4, 0.025)^2).
 SIGMA = np.array([0.03, 0.03, 0.4, 0.025])
 CASES = (("point_shared", "point", "shared", 1), ("line_per_segment", "line", "per_segment", 2))
 OUT = Path(__file__).resolve().parents[2] / "crates" / "pushcore" / "tests" / "fixtures"

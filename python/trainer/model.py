@@ -1,4 +1,4 @@
-"""The mode-schedule network (SPEC §7, paper Table 1) as a Torch module.
+"""The mode-schedule network (model §7, paper Table 1) as a Torch module.
 
 Input ``e`` [B, 4] is normalised with the buffers ``norm_mean``/``norm_std``, then
 4 -> 32 -> 50 -> 50 with ReLU, then the heads. ``forward`` returns logits [B, 8, 3]

@@ -1,6 +1,6 @@
 """Where the closed loop goes: the classifier on the states its own closed loop visits.
 
-The validation set of SPEC §7 is Gaussian around the nominal; a controller in closed loop
+The validation set of model §7 is Gaussian around the nominal; a controller in closed loop
 lives in a much smaller neighbourhood (sub-centimetre, pusher near ``p*``), and with the
 offset-free MPC it plans with a disturbance estimate ``d`` that the labels of the dataset
 (made at ``d = 0``) never saw. This module runs the learned controller (default settings:

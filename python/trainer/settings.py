@@ -70,8 +70,8 @@ def build(
 
 
 def preset(kind: str, name: str, slider: str = "square") -> dict[str, Any]:
-    """``paper``: SPEC §5-6 settings (offset-free off), the paper's pusher on the named
-    paper slider (``square``, SPEC §1, or ``disk``, SPEC §11). ``default``: the project's
+    """``paper``: model §5-6 settings (offset-free off), the paper's pusher on the named
+    paper slider (``square``, model §1, or ``disk``, model §11). ``default``: the project's
     default settings (``paper`` with the offset-free observer on)."""
     if name not in PRESETS:
         raise ValueError(f"unknown settings preset {name!r} (choose from {', '.join(PRESETS)})")

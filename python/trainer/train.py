@@ -1,4 +1,4 @@
-"""`pushpy train`: the mode-schedule classifier (SPEC §7) from a labelled dataset.
+"""`pushpy train`: the mode-schedule classifier (model §7) from a labelled dataset.
 
 Cross-entropy over the 8 segment heads, input normalisation from the training set, Adam,
 early stopping on the validation loss, seeded. With symmetry on, inputs in the dataset are
@@ -150,7 +150,7 @@ def train(
     )
     out.mkdir(parents=True, exist_ok=True)
     slider = dcfg.get("slider", "square")
-    # The file stem: point, line, point-disk (SPEC §11; pushpy.shipped.model_stem).
+    # The file stem: point, line, point-disk (model §11; pushpy.shipped.model_stem).
     pusher = dcfg["pusher"] if slider == "square" else f"{dcfg['pusher']}-{slider}"
     model_path = out / f"{pusher}.safetensors"
     summary = {k: report[k] for k in ("segment_accuracy", "schedule_accuracy", "regret")}

@@ -1,5 +1,5 @@
-//! One control step of the convex MPC (SPEC §5), point and line pusher on the square and the
-//! point pusher on the disk (SPEC §11): the in-place update path against a freshly
+//! One control step of the convex MPC (model §5), point and line pusher on the square and the
+//! point pusher on the disk (model §11): the in-place update path against a freshly
 //! constructed solver, plus a closed-loop latency report (p50 / p99 / max over 2000 steps
 //! along the 8-track, and the disk's p99 over the square's measured in the same run) printed
 //! before the criterion runs.
@@ -36,7 +36,7 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 }
 
 /// Latency along a closed loop on the controller's own model (Euler) at 50 Hz: 2000 steps
-/// = 40 s, more than a lap, so the lobe switch is included; start offset of SPEC §9.
+/// = 40 s, more than a lap, so the lobe switch is included; start offset of model §9.
 /// The loop is driven by the family-of-modes controller, whose chosen schedule stands in
 /// for a learned prediction: per step the given-schedule step is timed with that schedule
 /// (what the learned-mode controller costs), and so are the family step itself and a

@@ -1,4 +1,4 @@
-//! Times the exact mode search on instances drawn as in SPEC §7 and prints tables.
+//! Times the exact mode search on instances drawn as in model §7 and prints tables.
 //!
 //! `cargo run --release -p pushcore --example hybrid_bench -- [instances] [brute] [ablation]
 //! [laps=L] [states=S] [charge=period] [noplain] [noloop | loops] [sequential]`
@@ -43,7 +43,7 @@ impl Rng {
     }
 }
 
-/// A state drawn as in SPEC §7: body-frame error, redrawn while the pusher is off the face.
+/// A state drawn as in model §7: body-frame error, redrawn while the pusher is off the face.
 fn sample(model: &Model, track: &Track, rng: &mut Rng) -> (f64, State) {
     let t = rng.next() * track.period().unwrap_or(10.0);
     let (xs, _) = nominal(model, track, t);
@@ -399,7 +399,7 @@ fn main() {
     header(if sequential {
         "Random states in sequence, each search warm-started from the last (unrelated) one"
     } else {
-        "Cold search, SPEC §7 random states (no previous label)"
+        "Cold search, model §7 random states (no previous label)"
     });
     for kind in [PusherKind::Point, PusherKind::Line].into_iter().filter(|_| cold_n > 0) {
         let model = Model::paper(kind);

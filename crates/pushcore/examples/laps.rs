@@ -8,7 +8,7 @@
 //!
 //! Options: `--pusher point|line`, `--controller learned|miqp|fom|stick`, `--laps N`,
 //! `--rate HZ`, `--model PATH` (default: the shipped model of the pusher). It runs what
-//! `pushpy laps` runs (SPEC §9: start offset 2 cm / 0.1 rad, 250 Hz, default MPC settings)
+//! `pushpy laps` runs (model §9: start offset 2 cm / 0.1 rad, 250 Hz, default MPC settings)
 //! and prints the metrics of the last lap.
 
 use pushcore::classifier::Classifier;

@@ -1,4 +1,4 @@
-//! The learned mode-schedule classifier (SPEC §7): features, symmetry, prediction.
+//! The learned mode-schedule classifier (model §7): features, symmetry, prediction.
 //!
 //! The input is the tracking error in the nominal body frame,
 //!

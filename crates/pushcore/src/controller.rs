@@ -1,4 +1,4 @@
-//! The controllers a robot or the runner can step (SPEC §9): learned modes, the exact
+//! The controllers a robot or the runner can step (model §9): learned modes, the exact
 //! search, the family of modes and sticking only, behind one enum.
 //!
 //! Every kind takes the same call, [`Controller::step`]: the offset-free MPC observes the
@@ -16,7 +16,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
-/// Which controller (SPEC §9).
+/// Which controller (model §9).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ControllerKind {
@@ -281,7 +281,7 @@ impl Controller {
 /// settings overrides. Missing keys take the project's defaults.
 ///
 /// `mpc` holds overrides of [`MpcSettings::default_for`] the pusher (`{"paper": true}`
-/// starts from SPEC §5's settings instead, offset-free off); `estimator` is `null` (the
+/// starts from model §5's settings instead, offset-free off); `estimator` is `null` (the
 /// project's default, [`crate::mpc::MpcSettings::default_estimator`]: on when the MPC is offset-free,
 /// off with `paper`), `false` (off: the observer), `true` (the pusher's defaults) or an
 /// object of overrides of [`EstimatorSettings::default_for`].

@@ -47,7 +47,7 @@
 //! # Measurement
 //!
 //! A frame at sample time `t_s` holds the slider pose `(x, y, θ)` and the pusher pose
-//! (reference point and, line pusher, bar angle; SPEC §13). Its model, five rows:
+//! (reference point and, line pusher, bar angle; model §13). Its model, five rows:
 //!
 //! ```text
 //! h(z) = [x, y, θ, (x, y) + R(θ) q(p)],     q(p) = r(p) - r_tip n(p)
@@ -202,7 +202,7 @@ impl EstimatorSettings {
     /// observer's; the point pusher lets the slider's position follow its frames
     /// (`position_noise` 1e-2) and keeps the contact point on the model (`contact_noise`
     /// 1e-4), the line pusher the other way round (1e-4, 3e-3). Chosen by measurement on both
-    /// plants and the three sensing cases of SPEC §13 (docs/realtime.md, "Observer or
+    /// plants and the three sensing cases of model §13 (docs/realtime.md, "Observer or
     /// estimator"): with the former `1e-4` everywhere the estimator lost the noisy point
     /// pusher (0.72 mm against the observer's 0.42, built-in) and the noiseless MuJoCo line
     /// pusher (0.63 against 0.46); a large `position_noise` on the line pusher, or a large

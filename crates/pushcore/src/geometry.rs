@@ -1,4 +1,4 @@
-//! Slider geometry and its ellipsoidal limit surface (SPEC §1, §11).
+//! Slider geometry and its ellipsoidal limit surface (model §1, §11).
 //!
 //! A slider is a convex [`Shape`] pressing uniformly on the table. With table friction `mu_g`:
 //!
@@ -25,7 +25,7 @@
 use crate::error::SettingsError;
 use serde::{Deserialize, Serialize};
 
-/// The outline of a slider (SPEC §1, §11).
+/// The outline of a slider (model §1, §11).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Shape {
@@ -46,11 +46,11 @@ impl Shape {
     }
 }
 
-/// The disk's contact-angle bound `|φ| <= 1.0` rad (SPEC §11: the square's half face as arc
+/// The disk's contact-angle bound `|φ| <= 1.0` rad (model §11: the square's half face as arc
 /// length on the paper's disk).
 pub const DISK_PHI_MAX: f64 = 1.0;
 
-/// Physical parameters of a slider. Defaults are the paper's square (SPEC §1).
+/// Physical parameters of a slider. Defaults are the paper's square (model §1).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SliderParams {
@@ -90,7 +90,7 @@ impl Default for SliderParams {
 }
 
 impl SliderParams {
-    /// The paper's disk (SPEC §11): radius 0.045 m, the square's mass and friction.
+    /// The paper's disk (model §11): radius 0.045 m, the square's mass and friction.
     pub fn disk() -> Self {
         Self { shape: Shape::Disk, ..Default::default() }
     }
@@ -259,7 +259,7 @@ impl Slider {
         Ok(Self { params, ls })
     }
 
-    /// The paper's disk (SPEC §11).
+    /// The paper's disk (model §11).
     pub fn disk() -> Self {
         Self::new(SliderParams::disk()).expect("the paper's disk is valid")
     }
@@ -360,7 +360,7 @@ impl Slider {
         }
     }
 
-    /// The sampling standard deviation of the contact coordinate's error (SPEC §7, §11):
+    /// The sampling standard deviation of the contact coordinate's error (model §7, §11):
     /// 0.025 m on the rectangle, 0.55 rad on the disk (the same arc length).
     pub fn contact_error_std(&self) -> f64 {
         match self.params.shape {
@@ -391,7 +391,7 @@ impl Slider {
     }
 
     /// The sticking nominal of a point pusher at forward speed `vx` on a path of curvature
-    /// `kappa` (changing at `dkappa_dt`), SPEC §4 and §11: `(s*, f_n*, f_t*, ṡ*, Δθ*)` with
+    /// `kappa` (changing at `dkappa_dt`), model §4 and §11: `(s*, f_n*, f_t*, ṡ*, Δθ*)` with
     /// `Δθ*` the slider's heading relative to the path tangent.
     ///
     /// * Rectangle: `f_t* = 0`, the contact moves to `p* = -(A_11/A_33) kappa` to make the
@@ -487,8 +487,8 @@ mod tests {
         for sign in [1.0, -1.0] {
             let (s, fnn, ft, sd, dth) = d.point_nominal(0.05, sign / 0.15, 0.0);
             assert_eq!((s, sd), (0.0, 0.0));
-            // SPEC §11's "f_t*/f_n* = -+0.133" is f_t*/|F| = sin β = c²/(R r) = 0.1333; its own
-            // formulas give f_t*/f_n* = tan β = 0.1345.
+            // The ratio 0.133 of model §11 is f_t*/|F| = sin β = c²/(R r) = 0.1333; the tangent
+            // f_t*/f_n* = tan β is 0.1345.
             let sb = (0.03f64 * 0.03) / (0.15 * 0.045);
             assert_relative_eq!(ft / fnn.hypot(ft), -sign * sb, epsilon = 1e-12);
             assert_relative_eq!(ft / fnn.hypot(ft), -sign * 0.133, epsilon = 5e-4);

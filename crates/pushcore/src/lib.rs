@@ -13,7 +13,8 @@
 //!
 //! `tests/architecture.rs` reads every `crate::` path and fails on one that runs back up;
 //! `docs/architecture.md` says what each layer may know. The equations live in each
-//! module's docs; `SPEC.md` §n references point to the project's specification.
+//! module's docs and, collected in numbered sections, in `docs/model.md`: a citation
+//! "model §N" in this crate means section N of `docs/model.md`.
 #![deny(missing_docs)]
 
 pub mod classifier;

@@ -1,4 +1,4 @@
-//! Weights loading and allocation-free inference for the mode-schedule network (SPEC §7).
+//! Weights loading and allocation-free inference for the mode-schedule network (model §7).
 //!
 //! # Network
 //!

@@ -1,6 +1,6 @@
 //! What a learned model's labels were made with, and whether a controller may use it.
 //!
-//! A network predicts the exact search's labels (SPEC §6-7), and a label is a function of the
+//! A network predicts the exact search's labels (model §6-7), and a label is a function of the
 //! MPC settings and of the model (slider and pusher) it was computed with. A weights file
 //! therefore records them ([`LabelSettings`], `format_version = "2"` of [`crate::mlp`]), and
 //! a learned controller compares them with its own before it runs ([`check`]).
@@ -15,7 +15,7 @@
 //!   action's settings do not enter them (labels at a *given* disturbance,
 //!   `HybridMpc.label_batch(disturbances=..)`, are a study outside `pushpy dataset`: the
 //!   disturbance is then an input, like the state, not a setting);
-//! * `mpc.family`: the label is the minimum over all `3^8` schedules (SPEC §6), whatever
+//! * `mpc.family`: the label is the minimum over all `3^8` schedules (model §6), whatever
 //!   incumbents the search is seeded with; the family only seeds the plain search and is
 //!   the controller's fallback.
 //!
@@ -57,7 +57,7 @@ const REL_TOL: f64 = 1e-12;
 /// The settings a model's labels were made with.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LabelSettings {
-    /// The MPC settings of the exact search (SPEC §5-6).
+    /// The MPC settings of the exact search (model §5-6).
     pub mpc: MpcSettings,
     /// The slider.
     pub slider: SliderParams,

@@ -1,4 +1,4 @@
-//! A controller a robot can run (SPEC §12): measured poses in, a limited pusher velocity out,
+//! A controller a robot can run (model §12): measured poses in, a limited pusher velocity out,
 //! and no finite measurement that raises.
 //!
 //! # Measurement to state
@@ -43,7 +43,7 @@
 //! With `limit_in_mpc` (off by default) the MPC also knows the acceleration limit: its first
 //! command is bounded to `v_prev ± accel_limit * period / √2` per axis (soft rows of the QP),
 //! and the learned controller re-plans with a relaxed first segment when its predicted
-//! first mode is out of reach. Measured at SPEC's 2 m/s² (point, learned, built-in plant,
+//! first mode is out of reach. Measured at 2 m/s² (point, learned, built-in plant,
 //! half a lap from the nominal start): clipping alone 3.8 mm, with the MPC rows 2.1 mm,
 //! unlimited 0.6 mm; the paper's MPC asks for velocity steps the limit forbids either way.
 //!
@@ -70,12 +70,13 @@ pub const LIMIT_ACCEL: u8 = 2;
 /// Bit of [`RobotOutput::limited`]: the turn-rate limit was active.
 pub const LIMIT_TURN: u8 = 4;
 
-/// Settings of the robot layer. Defaults: SPEC §12, but for the acceleration limit: SPEC's
-/// 2 m/s² puts the paper's MPC into a limit cycle between schedules (its sliding corrections
-/// are velocity steps of up to 0.1 m/s within one 4 ms period), measured at 7 laps' start:
+/// Settings of the robot layer. Defaults: model §12. The acceleration limit is 25 m/s², not
+/// 2 m/s²: 2 m/s² puts the paper's MPC into a limit cycle between
+/// schedules (its sliding corrections are velocity steps of up to 0.1 m/s within one 4 ms
+/// period), measured at 7 laps' start:
 /// built-in plant 3.8 mm instead of 0.65 mm (point, learned), MuJoCo 4.3 mm instead of
 /// 1.9 mm; 25 m/s² (0.1 m/s per period at 250 Hz) leaves both unchanged and still bounds
-/// what the robot is asked for. `{"accel_limit": 2}` restores SPEC's value.
+/// what the robot is asked for. `{"accel_limit": 2}` sets the stricter value.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotSettings {
@@ -383,7 +384,7 @@ impl Robot {
         self.step(t, &slider, &pusher)
     }
 
-    /// One step from what a camera delivered (SPEC §13): a new frame, or `None` when none
+    /// One step from what a camera delivered (model §13): a new frame, or `None` when none
     /// arrived since the last step, when the newest frame is used again (a controller that
     /// ignores a frame's sample time treats an old frame as new). Before the first frame
     /// the step is a bad measurement (hold, then ramp down). Never fails.

@@ -1,4 +1,4 @@
-//! What a robot's sensors give (SPEC §13): camera frames of the slider and pusher poses,
+//! What a robot's sensors give (model §13): camera frames of the slider and pusher poses,
 //! taken at the camera's rate, with noise, delivered late or not at all.
 //!
 //! A [`Camera`] takes frame `k` at `t_k = k / f_cam` (every control period when
@@ -66,7 +66,7 @@ impl SensingSettings {
         }
     }
 
-    /// Motion capture as a lab has it (SPEC §13).
+    /// Motion capture as a lab has it (model §13).
     pub fn realistic() -> Self {
         Self {
             camera_rate: 120.0,
@@ -109,7 +109,7 @@ impl SensingSettings {
     }
 
     /// This camera with a plant's own slider pose noise folded in (`pose_std`: x, y [m], θ
-    /// [rad]; SPEC §9's pose noise, which like this camera's noise perturbs the measured
+    /// [rad]; model §9's pose noise, which like this camera's noise perturbs the measured
     /// slider pose and leaves the pusher's exact): the two add in quadrature.
     pub fn with_plant_noise(&self, pose_std: [f64; 3]) -> Self {
         Self {

@@ -1,10 +1,10 @@
-//! Closed-loop simulation (SPEC §8-9): a controller at its rate, the plant at `<= 1 ms`
+//! Closed-loop simulation (model §8-9): a controller at its rate, the plant at `<= 1 ms`
 //! substeps, zero-order hold of the commanded pusher velocity, optional latency and noise
 //! (the plant's), impulsive pushes at given times.
 //!
 //! Each control period: measure the plant's poses ([`PlantBackend::measure`]: the slider
 //! pose, with the plant's noise, and the pusher pose), run the controller behind the robot
-//! layer of SPEC §12 ([`crate::robot::Robot`]: poses to state, approach, limits), hold its
+//! layer of model §12 ([`crate::robot::Robot`]: poses to state, approach, limits), hold its
 //! command for one period ([`PlantBackend::step`]), record one row of the [`Trace`]. The
 //! plant is the built-in quasi-static [`Plant`] or any other engine behind
 //! [`PlantBackend`] (the Python bindings put MuJoCo there). The trace is allocated for the
@@ -33,7 +33,7 @@ pub struct Push {
     pub offset: [f64; 3],
 }
 
-/// How the time a controller takes is charged (SPEC §13, "Compute"): its command takes effect
+/// How the time a controller takes is charged (model §13, "Compute"): its command takes effect
 /// only once computed, and the previous one holds until then.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -48,7 +48,7 @@ pub enum ComputeCharge {
     Measured,
 }
 
-/// Closed-loop settings. Defaults: the paper's nominal run (SPEC §9) without its length.
+/// Closed-loop settings. Defaults: the paper's nominal run (model §9) without its length.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimSettings {
@@ -66,7 +66,7 @@ pub struct SimSettings {
     pub robot: RobotSettings,
     /// Start with the pusher this far from the face, centred on `p` [m] (0: touching).
     pub pusher_start_gap: f64,
-    /// What the controller is given to measure (SPEC §13; default `ideal`: the plant's
+    /// What the controller is given to measure (model §13; default `ideal`: the plant's
     /// measurement at every control instant).
     pub sensing: SensingSettings,
     /// How compute time is charged (default: not at all).

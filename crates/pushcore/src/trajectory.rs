@@ -1,4 +1,4 @@
-//! Nominal trajectories (SPEC §4), evaluated exactly as functions of time.
+//! Nominal trajectories (model §4), evaluated exactly as functions of time.
 //!
 //! A [`Track`] gives the slider's nominal pose, forward speed and path curvature at time
 //! `t`; [`nominal`] combines it with a [`Model`] into `(x*(t), u*(t))`: sticking, `f_t = 0`,
@@ -397,7 +397,7 @@ pub fn nominal(model: &Model, track: &Track, t: f64) -> (State, Input) {
     let (p, u) = model.nominal_input(tp.speed, tp.curvature, tp.curvature_rate);
     let mut theta = tp.pose[2];
     if model.slider().curved() {
-        // The disk's nominal slides sideways at β from its body x (SPEC §11).
+        // The disk's nominal slides sideways at β from its body x (model §11).
         theta = wrap_angle(theta + model.nominal_heading_offset(tp.speed, tp.curvature));
     }
     (State::new(tp.pose[0], tp.pose[1], theta, p), u)

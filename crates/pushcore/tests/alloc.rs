@@ -168,7 +168,7 @@ fn control_steps_do_not_allocate() {
     }
 }
 
-/// The robot layer (SPEC §12) around the MPC: measured poses in, limited commands out,
+/// The robot layer (model §12) around the MPC: measured poses in, limited commands out,
 /// through contact, approach (off the face, separated) and bad measurements.
 #[test]
 fn robot_steps_do_not_allocate() {

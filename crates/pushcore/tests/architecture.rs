@@ -16,7 +16,7 @@ const LAYERS: [&str; 16] = [
     "model",      // point and line pusher: dynamics, Jacobians, pusher velocity
     "trajectory", // nominal trajectories
     "plant",      // the built-in velocity-driven quasi-static plant
-    "sensing",    // camera frames: rate, noise, latency, loss (SPEC §13)
+    "sensing",    // camera frames: rate, noise, latency, loss (model §13)
     "estimator",  // offset-free EKF: frames and commands to state and disturbance
     "mpc",        // convex MPC: QP assembly and solve, schedules, offset-free observer
     "provenance", // which settings a model's labels were made with
@@ -24,7 +24,7 @@ const LAYERS: [&str; 16] = [
     "classifier", // the learned mode schedule
     "hybrid",     // exact mode-schedule search (the MIQP)
     "controller", // the controller kinds behind one step
-    "robot",      // measurements to state, approach, limits (SPEC §12)
+    "robot",      // measurements to state, approach, limits (model §12)
     "sim",        // closed-loop runner
     "log",        // MCAP writer of a run
 ];

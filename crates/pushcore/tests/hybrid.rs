@@ -1,5 +1,5 @@
-//! The exact search against brute-force enumeration of all 6561 schedules (SPEC §6), on
-//! instances drawn as in SPEC §7, both pushers.
+//! The exact search against brute-force enumeration of all 6561 schedules (model §6), on
+//! instances drawn as in model §7, both pushers.
 
 use pushcore::hybrid::{HybridMpc, SearchSettings};
 use pushcore::model::{wrap_angle, Model, PusherKind};
@@ -255,7 +255,7 @@ fn an_uncertified_label_goes_on_shifting_at_the_control_rate() {
         }
     };
     h.set_search_settings(SearchSettings { max_nodes: 1, ..SearchSettings::default() }).unwrap();
-    // The expected schedule, shifted by whole MPC steps (SPEC §6's segments) as time passes.
+    // The expected schedule, shifted by whole MPC steps (model §6's segments) as time passes.
     let mut starts = [0usize; 8];
     for k in 1..8 {
         starts[k] = starts[k - 1] + settings.segments[k - 1];

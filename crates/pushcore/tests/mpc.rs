@@ -1,4 +1,4 @@
-//! The convex MPC of SPEC §5: constraint satisfaction, agreement of the in-place update path
+//! The convex MPC of model §5: constraint satisfaction, agreement of the in-place update path
 //! with a fresh solver, infeasibility and fallbacks, and the three controllers.
 
 mod common;
@@ -47,7 +47,7 @@ fn sample_strategy() -> impl Strategy<Value = (f64, [f64; 8], [u8; 8])> {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
 
-    /// Every returned solution satisfies every constraint of SPEC §5, and the reported
+    /// Every returned solution satisfies every constraint of model §5, and the reported
     /// objective is the cost of the returned trajectory plus the mode cost.
     #[test]
     fn solutions_satisfy_every_constraint((tf, u, labels) in sample_strategy()) {
@@ -299,7 +299,7 @@ fn mpc_model() -> &'static pushcore::Model {
 }
 
 /// Closed loop on the controller's own model plus a constant body-frame velocity offset
-/// (SPEC §2's `f` integrated at 250 Hz, sticking schedule, first lobe), planning with the
+/// (model §2's `f` integrated at 250 Hz, sticking schedule, first lobe), planning with the
 /// true offset and no integral action: returns the position error after 10 s [m].
 fn error_under_known_offset(kind: PusherKind, target: bool, d: [f64; 4]) -> f64 {
     let mut s = MpcSettings::default_for(kind);

@@ -1,4 +1,4 @@
-//! The velocity-driven quasi-static plant (SPEC §8): agreement with the model where the model
+//! The velocity-driven quasi-static plant (model §8): agreement with the model where the model
 //! holds, separation, mismatch, disturbances, bad input and allocation-free stepping.
 
 use approx::assert_relative_eq;
@@ -544,7 +544,7 @@ fn stepping_does_not_allocate() {
 }
 
 // ---------------------------------------------------------------------------------------
-// The disk of SPEC §11.
+// The disk of model §11.
 
 fn disk_settings() -> PlantSettings {
     PlantSettings { slider: SliderParams::disk(), pusher: PusherParams::default(), ..Default::default() }

@@ -1,4 +1,4 @@
-//! The closed-loop runner's clock: the sensing model of SPEC §13 (frames at the camera's
+//! The closed-loop runner's clock: the sensing model (model §13: frames at the camera's
 //! rate, late, lost) and the compute charge (a command takes effect once computed).
 
 use pushcore::controller::Controller;

@@ -1,5 +1,6 @@
 //! Python bindings of `pushcore`. This crate only converts types, maps errors and releases
-//! the GIL; every computation lives in `pushcore`.
+//! the GIL; every computation lives in `pushcore`. A citation "model §N" here (and in the
+//! docstrings it gives Python) means section N of `docs/model.md`.
 
 mod convert;
 mod error;

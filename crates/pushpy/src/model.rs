@@ -25,7 +25,7 @@ impl PySlider {
         Ok(Self { inner: Slider::new(params).map_err(|e| settings_err(e.to_string()))? })
     }
 
-    /// The paper's disk of experiment A (SPEC §11): `radius` 0.045 m; other keywords as for
+    /// The paper's disk of experiment A (model §11): `radius` 0.045 m; other keywords as for
     /// `Slider(...)` (mass, gravity, mu_g, pressure_scale).
     #[staticmethod]
     #[pyo3(signature = (radius = 0.045, **kwargs))]
@@ -39,7 +39,7 @@ impl PySlider {
         Ok(Self { inner: Slider::new(params).map_err(|e| settings_err(e.to_string()))? })
     }
 
-    /// The paper's square (SPEC §1), `side` 0.09 m.
+    /// The paper's square (model §1), `side` 0.09 m.
     #[staticmethod]
     #[pyo3(signature = (side = 0.09, **kwargs))]
     fn square(side: f64, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
@@ -62,7 +62,7 @@ impl PySlider {
         self.inner.s_max()
     }
 
-    /// Sampling standard deviation of the contact coordinate's error (SPEC §7, §11).
+    /// Sampling standard deviation of the contact coordinate's error (model §7, §11).
     #[getter]
     fn contact_error_std(&self) -> f64 {
         self.inner.contact_error_std()
@@ -332,12 +332,12 @@ macro_rules! pusher_class {
     };
 }
 
-pusher_class!(PyPointPusher, "PointPusher", PusherKind::Point, "A point pusher on a slider (SPEC case A).");
+pusher_class!(PyPointPusher, "PointPusher", PusherKind::Point, "A point pusher on a slider (the paper's case A).");
 pusher_class!(
     PyLinePusher,
     "LinePusher",
     PusherKind::Line,
-    "A line pusher (two rigid contacts) on a slider (SPEC case B)."
+    "A line pusher (two rigid contacts) on a slider (the paper's case B)."
 );
 
 /// Extracts the model of a `PointPusher` or `LinePusher` argument.

@@ -49,7 +49,7 @@ pub fn schedule_arg(obj: &Bound<'_, PyAny>) -> PyResult<Schedule> {
 }
 
 /// The controller's settings: the project's default for `model`'s pusher (the paper's,
-/// SPEC §5, with offset-free tracking on: `MpcSettings::default_for`), overridden by
+/// model §5, with offset-free tracking on: `MpcSettings::default_for`), overridden by
 /// `kwargs` (unknown keys and non-finite values are errors; a partial `offset_free` fills
 /// in from the pusher's default). `{"paper": true}` starts from the paper's settings instead
 /// (offset-free off).
@@ -233,7 +233,7 @@ impl PyMpcResult {
     }
 }
 
-/// The convex MPC of SPEC §5: `Mpc(pusher="point", track=Track.eight(), **settings)`.
+/// The convex MPC of model §5: `Mpc(pusher="point", track=Track.eight(), **settings)`.
 #[pyclass(name = "Mpc", module = "pushpy")]
 pub struct PyMpc {
     inner: Mpc,
@@ -448,7 +448,7 @@ fn search_arg(search: Option<&str>, budget: Option<f64>) -> PyResult<SearchSetti
     Ok(s)
 }
 
-/// The exact hybrid MPC (SPEC §6): `HybridMpc(pusher="point", track=Track.eight(),
+/// The exact hybrid MPC (model §6): `HybridMpc(pusher="point", track=Track.eight(),
 /// budget=None, search="default", model_path=None, estimator=None, **settings)`.
 #[pyclass(name = "HybridMpc", module = "pushpy")]
 pub struct PyHybridMpc {
@@ -604,7 +604,7 @@ impl PyHybridMpc {
     }
 
     /// Classifier inputs for states: `(features n x 4, mirrored n)`; with `symmetry`,
-    /// features on counter-clockwise lobes are mirrored (SPEC §7).
+    /// features on counter-clockwise lobes are mirrored (model §7).
     #[pyo3(signature = (times_, states, symmetry = true))]
     fn features<'py>(
         &self,

@@ -189,7 +189,7 @@ pub fn estimator_for_camera<'py>(
     Ok(d.into_any())
 }
 
-/// SPEC §13's sensing model: a case name (`"ideal"`, `"realistic"`, `"noisy"`) or a dict of
+/// The sensing model (model §13): a case name (`"ideal"`, `"realistic"`, `"noisy"`) or a dict of
 /// `SensingSettings` fields (`"case"` picks the case the others override).
 fn sensing_arg(obj: Option<&Bound<'_, PyAny>>, rate: f64) -> PyResult<SensingSettings> {
     let Some(obj) = obj else { return Ok(SensingSettings::ideal()) };
@@ -240,7 +240,7 @@ pub fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDic
     Ok(d)
 }
 
-/// A closed-loop run (SPEC §9), advanced in chunks so a progress bar can follow it.
+/// A closed-loop run (model §9), advanced in chunks so a progress bar can follow it.
 ///
 /// `Sim(controller="fom", pusher="point", track=Track.eight(), model_path=None,
 /// duration=10.0, rate=250.0, start_offset=(0, 0.02, 0.1, 0), pushes=(), plant=None,
@@ -372,7 +372,7 @@ impl PySim {
         s.compute = compute_arg(compute_charge)?;
         let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
         // The Sim knows its camera, and the built-in plant's own pose noise is a camera's
-        // noise (its latency, SPEC §9's, delays commands, not frames): without an estimator
+        // noise (its latency, model §9's, delays commands, not frames): without an estimator
         // setting it takes the project's for that camera.
         let camera = s.sensing.with_plant_noise(s.plant.pose_noise_std);
         s.estimator = crate::mpc::estimator_arg(&model, settings.estimator_for_camera(&camera, s.rate), estimator)?;
@@ -514,7 +514,7 @@ fn robot_output<'py>(py: Python<'py>, o: &RobotOutput, nu: usize) -> PyResult<Bo
     Ok(d)
 }
 
-/// A controller a robot can run (SPEC §12): any controller kind behind the robot layer.
+/// A controller a robot can run (model §12): any controller kind behind the robot layer.
 ///
 /// `Robot(controller="learned", pusher=None, track=None, model_path=None, rate=250.0,
 /// mpc_settings=None, robot_settings=None, allow_model_mismatch=False, search_budget=None)`

@@ -1,4 +1,4 @@
-"""Closed-loop laps of the 8-track (SPEC §9): scenarios, metrics, outputs.
+"""Closed-loop laps of the 8-track (model §9): scenarios, metrics, outputs.
 
 One concern per module, each importing only those above it in this list:
 :mod:`~pushpy.laps.config` (what a run is), :mod:`~pushpy.laps.resolve` (validation and
@@ -15,7 +15,7 @@ failed run leaves neither half-written files nor temporaries behind.
 
 Scenarios:
 
-* ``nominal``: the SPEC §9 start offset ``(0, 20 mm, 0.1 rad, 0)``, no pushes, 7 laps.
+* ``nominal``: the model §9 start offset ``(0, 20 mm, 0.1 rad, 0)``, no pushes, 7 laps.
 * ``perturbed``: starts on the track (zero offset, so every error is a push's), one lap by
   default, and four pushes per lap at 1/8, 3/8, 5/8 and 7/8 of it. Each push moves the
   slider 15 mm sideways (perpendicular to the nominal heading at that instant) and turns it
@@ -25,9 +25,9 @@ Scenarios:
   1.1 (the controller keeps the paper's 0.3 and 1.0) unless ``plant_mu_p`` / ``plant_c``
   say otherwise. The plant overrides apply in any scenario.
 
-Plants (``plant``): ``builtin`` (SPEC §8, the pusher starts touching the face) or ``mujoco``
-(SPEC §10, :mod:`pushpy.mujoco_plant`; the pusher starts ``pusher_start_gap`` = 2 cm behind
-the face, so every run exercises the approach of SPEC §12). On MuJoCo, ``plant_c`` scales
+Plants (``plant``): ``builtin`` (model §8, the pusher starts touching the face) or ``mujoco``
+(model §10, :mod:`pushpy.mujoco_plant`; the pusher starts ``pusher_start_gap`` = 2 cm behind
+the face, so every run exercises the approach of model §12). On MuJoCo, ``plant_c`` scales
 the support ring's radius (a pressure mismatch), ``plant_mu_p`` sets the pusher-slider
 friction, and ``mujoco`` holds any other :class:`pushpy.mujoco_plant.MujocoSettings` field.
 Every controller runs behind the robot layer (``robot``: limits, contact detection,

@@ -43,7 +43,7 @@ PLAIN_SEARCH_RATE = 20.0
 #: MuJoCo point / line) against 94 / 0 / 41 / 0 % at 0.6, with at most one deadline miss per
 #: run either way (step p99 2.1-2.6 ms of the 4 ms period).
 SEARCH_BUDGET_SHARE = 0.85
-#: SPEC §13's named sensing cases (``ideal`` is the paper's experiment and the default).
+#: The named sensing cases of model §13 (``ideal`` is the paper's experiment and the default).
 SENSING_CASES = ("ideal", "realistic", "noisy")
 #: The keys of a sensing mapping: SensingSettings' fields, and ``case`` to start from a named case.
 SENSING_KEYS = ("case", "camera_rate", "slider_position_std", "slider_angle_std", "pusher_position_std",
@@ -56,7 +56,7 @@ class LapsConfig:
 
     pusher: str = "point"
     controller: str = "learned"
-    slider: str = "square"  # square (SPEC §1) or disk (SPEC §11, point pusher only)
+    slider: str = "square"  # square (model §1) or disk (model §11, point pusher only)
     model: str | None = None  # weights file; default: the shipped one (pushpy.shipped)
     laps: float | None = None  # default 7 (nominal, mismatch) or 1 (perturbed)
     duration: float | None = None  # [s], overrides laps
@@ -74,7 +74,7 @@ class LapsConfig:
     plant: str = "builtin"  # builtin or mujoco
     mujoco: Mapping[str, Any] | None = None  # MujocoSettings overrides
     robot: Mapping[str, Any] | None = None  # RobotSettings overrides (limits, approach)
-    # What the controller measures (SPEC §13): a case name (ideal, realistic, noisy) or a mapping
+    # What the controller measures (model §13): a case name (ideal, realistic, noisy) or a mapping
     # of SENSING_KEYS, e.g. {"case": "realistic", "camera_rate": 100}; default ideal.
     sensing: str | Mapping[str, Any] | None = None
     compute_charge: str | float | None = None  # "measured", seconds per step, or None (not charged)

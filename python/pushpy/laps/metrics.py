@@ -1,4 +1,4 @@
-"""Run metrics (SPEC §9): pure functions of ``Sim.trace()``, and their Markdown table."""
+"""Run metrics (model §9): pure functions of ``Sim.trace()``, and their Markdown table."""
 
 from __future__ import annotations
 
@@ -58,7 +58,7 @@ def recovery_times(
 
 
 def metrics(trace: Mapping[str, Any], period: float) -> dict[str, Any]:
-    """Run metrics (SPEC §9), a pure function of ``Sim.trace()`` and the lap period [s].
+    """Run metrics (model §9), a pure function of ``Sim.trace()`` and the lap period [s].
 
     Position and orientation errors are taken over the last lap; a run shorter than a lap
     uses its last quarter instead, and ``window`` says which.
@@ -128,7 +128,7 @@ def _search_metrics(trace: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _frame_age_ms(trace: Mapping[str, Any], t: np.ndarray) -> float | None:
-    """Mean age of the frame the controller had [ms] (SPEC §13), ``None`` without one."""
+    """Mean age of the frame the controller had [ms] (model §13), ``None`` without one."""
     if "frame_time" not in trace:
         return None
     age = t - np.asarray(trace["frame_time"], dtype=float)

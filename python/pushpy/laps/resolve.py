@@ -218,7 +218,7 @@ def resolve(cfg: LapsConfig) -> Resolved:
     if cfg.estimator is None:
         # The Sim's default for its camera (MpcSettings::estimator_for_camera: the estimator
         # told the camera, none with the ideal one or the paper's settings). The plant's own
-        # pose noise (SPEC §9, --noise) is a camera's noise (the built-in plant's Sim folds it
+        # pose noise (model §9, --noise) is a camera's noise (the built-in plant's Sim folds it
         # in itself; MuJoCo's is an engine the Sim does not see into); its latency (--latency)
         # delays commands, not frames, and is not.
         if plant == "mujoco" and (noise > 0 or noise_theta > 0):
@@ -248,7 +248,7 @@ def resolve(cfg: LapsConfig) -> Resolved:
 
 
 def sensing_dict(v: Any, seed: int = 0) -> dict[str, Any]:
-    """SPEC §13's sensing of a run as a mapping of :data:`SENSING_KEYS`: a case name, a mapping
+    """The sensing (model §13) of a run as a mapping of :data:`SENSING_KEYS`: a case name, a mapping
     (``case`` picks the case its other keys override), or ``None`` (ideal). The noise seed is
     the run's unless the mapping sets one."""
     if v is None:

@@ -1,4 +1,4 @@
-//! The exact hybrid MPC ("MPC (MIQP)", SPEC §6): the optimal contact-mode schedule by an
+//! The exact hybrid MPC ("MPC (MIQP)", model §6): the optimal contact-mode schedule by an
 //! exact search over all `3^8` schedules, and the controller that applies it.
 //!
 //! [`search`] holds the branch and bound; [`HybridMpc`] runs it on the convex MPC of

@@ -1,4 +1,4 @@
-//! Exact best-first branch and bound over contact-mode schedules (SPEC §6).
+//! Exact best-first branch and bound over contact-mode schedules (model §6).
 //!
 //! The optimum is defined solver-independently as
 //! `J* = min_{m ∈ {0,1,2}^M} QP(m) + Σ_k W_k [m_k ≠ 0]` (infeasible schedules count `+∞`);
@@ -127,9 +127,9 @@ impl<F: FnMut(&[Option<Mode>]) -> QpValue> Oracle for F {
 /// Search settings. `Default` is the exact search used for labels (no budget).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SearchSettings {
-    /// Relative tie tolerance (SPEC §6: `1e-6`).
+    /// Relative tie tolerance (model §6: `1e-6`).
     pub tie_rel: f64,
-    /// Absolute tie tolerance (SPEC §6: `1e-9`).
+    /// Absolute tie tolerance (model §6: `1e-9`).
     pub tie_abs: f64,
     /// Extra relative margin before pruning, covering the QP solver's accuracy.
     pub prune_margin_rel: f64,
@@ -163,7 +163,7 @@ pub struct SearchSettings {
     /// With `dual_bound`: relaxations stop once Clarabel's relative gap and residuals are
     /// below this (`0` = full tolerances); the dual bound is then about this much short of
     /// the relaxation's optimum, never above it. Leaves are always solved in full.
-    /// Default `1e-5` (`1e-8` before): on 200 SPEC §7 states per pusher, cold, side by side
+    /// Default `1e-5` (`1e-8` before): on 200 model §7 states per pusher, cold, side by side
     /// in one run on 2 loaded cores, the median search went 13.8 -> 12.7 ms (point) and
     /// 23.5 -> 20.9 ms (line) for about one more QP a search, with the same labels and
     /// objectives (`cargo run --release -p pushcore --example hybrid_bench -- 200 noloop`).

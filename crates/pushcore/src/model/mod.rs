@@ -1,9 +1,9 @@
-//! Quasi-static pusher-slider model (SPEC §2-3).
+//! Quasi-static pusher-slider model (model §2-3).
 //!
 //! Body frame: origin at the slider's centre. The slider's outline is seen only through the
 //! contact frames of `geometry.rs`: at contact coordinate `s` the boundary point `r(s)`, the
 //! inward normal `n(s)` and the tangent `d(s)` (rectangle: `r = (-a/2, p)`, `n = (1, 0)`,
-//! `d = (0, 1)`, `s = p`; disk: `s = φ`, SPEC §11).
+//! `d = (0, 1)`, `s = p`; disk: `s = φ`, model §11).
 //!
 //! State `x = [x, y, θ, s]` (slider pose in the world, the contact coordinate; `p` on the
 //! rectangle). Contacts `c` sit at `r_c = r(s + o_c)`: `o = [0]` for the point pusher and
@@ -19,7 +19,7 @@
 //! v_pusher = R(θ) [t_xy + t_ω (-r_y, r_x) + ṡ dr/ds]   at r = r(s), turning at t_ω
 //! ```
 //!
-//! Contact modes (SPEC §3), on top of `f_nc >= 0`, `|f_tc| <= mu_p f_nc`:
+//! Contact modes (model §3), on top of `f_nc >= 0`, `|f_tc| <= mu_p f_nc`:
 //! sticking `ṗ = 0`; sliding left `ṗ >= 0, f_tc = +mu_p f_nc`; sliding right
 //! `ṗ <= 0, f_tc = -mu_p f_nc`. Both contacts of the line pusher share one mode.
 
@@ -86,7 +86,7 @@ impl PusherKind {
     }
 }
 
-/// A contact mode, shared by all contacts of a pusher (SPEC §3).
+/// A contact mode, shared by all contacts of a pusher (model §3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum Mode {
@@ -117,7 +117,7 @@ impl Mode {
     }
 }
 
-/// Pusher parameters. Defaults are the paper's (SPEC §1-2).
+/// Pusher parameters. Defaults are the paper's (model §1-2).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PusherParams {
@@ -177,7 +177,7 @@ impl Model {
             .expect("paper parameters are valid")
     }
 
-    /// The paper's disk with the point pusher (SPEC §11).
+    /// The paper's disk with the point pusher (model §11).
     pub fn disk() -> Self {
         Self::new(SliderParams::disk(), PusherParams::default()).expect("the paper's disk is valid")
     }
@@ -325,7 +325,7 @@ impl Model {
         Vector3::new(c * vb.0 - s * vb.1, s * vb.0 + c * vb.1, t[2])
     }
 
-    /// The slider's heading relative to the path tangent on the nominal (SPEC §11: `-β` on
+    /// The slider's heading relative to the path tangent on the nominal (model §11: `-β` on
     /// the disk, 0 on the rectangle).
     pub fn nominal_heading_offset(&self, vx: f64, kappa: f64) -> f64 {
         match self.kind() {
@@ -334,7 +334,7 @@ impl Model {
         }
     }
 
-    /// The nominal sticking input (SPEC §4, §11) for forward speed `vx` along a path of
+    /// The nominal sticking input (model §4, §11) for forward speed `vx` along a path of
     /// curvature `kappa` changing at `dkappa_dt`. Returns `(s*, u*)`. Point pusher on a
     /// rectangle: `f_t = 0`, body twist `(vx, 0, vx kappa)`, `p* = -(A_11/A_33) kappa`
     /// (`= -c²/R` on a circle) and `u*[ṗ] = dp*/dt`, zero on constant-curvature tracks; on a
@@ -474,7 +474,7 @@ mod tests {
             u in prop::array::uniform3(-1.0f64..1.0),
             delta in -1.0f64..1.0,
         ) {
-            // SPEC §11: (θ + δ, φ + δ) is the same physical configuration.
+            // (θ + δ, φ + δ) is the same physical configuration (model §11).
             let m = Model::disk();
             let x = State::from(x);
             let xd = x + Vector4::new(0.0, 0.0, delta, delta);

@@ -1,4 +1,4 @@
-//! Convex MPC for a given contact-mode schedule (SPEC §5), and the controllers built on it.
+//! Convex MPC for a given contact-mode schedule (model §5), and the controllers built on it.
 //!
 //! Given time `t` and state `x`, with `x̄_0 = x - x*(t)` (angle wrapped) and the nominal
 //! `(x*_i, u*_i) = (x*(t + i h), u*(t + i h))`:
@@ -12,7 +12,7 @@
 //!
 //! A segment may also be relaxed (friction cone only, `ṗ` free; see [`Schedule`]). The
 //! objective reported for a schedule is the QP optimum plus the mode cost
-//! `Σ_m W_m [m_m ≠ stick]` (SPEC §6). The applied input is `u_0 = ū_0 + u*(t)` and the
+//! `Σ_m W_m [m_m ≠ stick]` (model §6). The applied input is `u_0 = ū_0 + u*(t)` and the
 //! command is [`Model::pusher_velocity`] at the **measured** state `x` (the robot pushes
 //! from where the pusher actually is; at the nominal the contact point would be wrong by
 //! `p̄_0`).
@@ -367,7 +367,7 @@ impl Mpc {
     }
 
     /// `-1` on clockwise stretches when `integral_mirror` is on, else `+1`: the MPC's fixed
-    /// point is mirrored with the path's turn (the symmetry the classifier uses, SPEC §7), so
+    /// point is mirrored with the path's turn (the symmetry the classifier uses, model §7), so
     /// the lateral integral carries over from one lobe of the 8-track to the next.
     fn integral_sign(&self, t: f64) -> f64 {
         if self.settings.offset_free.integral_mirror && self.track.point(t).curvature < 0.0 {

@@ -1,6 +1,6 @@
 //! Offset-free MPC: a constant-disturbance model and its observer.
 //!
-//! The model of SPEC §2 is only as good as its limit surface, `mu_p` and the plant's
+//! The dynamics of model §2 are only as good as its limit surface, `mu_p` and the plant's
 //! velocity tracking. What it gets wrong persistently shows up as a bias between measured
 //! and predicted motion. The disturbance model adds a constant velocity offset expressed in
 //! the slider's body frame, `d = (d_x, d_y, d_ω, d_p)`:
@@ -36,7 +36,7 @@
 //! position error: the offset stays (for a known `d` on the model itself, ~0.1-1 mm). With
 //! `target` (the textbook offset-free MPC), each step of the horizon is planned around the
 //! steady state of the disturbed model instead: the heading offset `δθ` and force offsets
-//! `δf` of least weighted norm `Q_θ δθ² + δfᵀ R δf` (SPEC §5's weights) with
+//! `δf` of least weighted norm `Q_θ δθ² + δfᵀ R δf` (model §5's weights) with
 //!
 //! ```text
 //! J_θ δθ + B_f δf + D(θ*) d = 0      (rows ẋ, ẏ, ω of the step's Jacobians)
@@ -47,14 +47,14 @@
 //! absolute terms (they are written on `u* + ū`), and what the target leaves of `h D d` (the
 //! `d_p` row, a target that changes along the horizon) stays on the dynamics' right-hand
 //! side. Only `b` and the nominal change: the QP's structure and the number of solves are
-//! those of SPEC §5. `|δθ|` is bounded by `target_max_angle` (the whole offset is scaled
+//! those of model §5. `|δθ|` is bounded by `target_max_angle` (the whole offset is scaled
 //! back). At `d = 0` the target is zero, so labels made at `d = 0` are unchanged.
 //!
 //! # Integral action
 //!
 //! A disturbance the model can express is removed by the observer; the MPC's *own* closed-
 //! loop fixed point is not a model error (the plant may follow the model exactly) and leaves
-//! a steady offset of ~0.6 mm with SPEC §5's weights (docs/offset-free.md). With
+//! a steady offset of ~0.6 mm with model §5's weights (docs/offset-free.md). With
 //! `integral_gain > 0` the MPC also integrates the position error in the nominal's body frame,
 //! `z ← clamp(z + k Δ e_xy, ±integral_limit)` (only while `|e_xy| <= integral_window`, so a
 //! push does not wind it up), and plans from the shifted state `x + (R(θ*) z, 0, 0)`: its
@@ -63,14 +63,14 @@
 //! stay valid. `z` is reset with the estimate. The fixed point is mirrored with the path's
 //! turn (on the 8-track's clockwise lobe the lateral offset changes sign), so with
 //! `integral_mirror` the lateral component is integrated and applied mirrored on clockwise
-//! stretches, the symmetry the classifier uses (SPEC §7); the integral then carries over from
+//! stretches, the symmetry the classifier uses (model §7); the integral then carries over from
 //! lobe to lobe instead of unwinding at every switch.
 
 use crate::error::SettingsError;
 use crate::model::{wrap_angle, Input, Model, State, NX};
 use serde::{Deserialize, Serialize};
 
-/// Settings of the disturbance observer (module docs). `OffsetFree::off()` is SPEC §5's MPC.
+/// Settings of the disturbance observer (module docs). `OffsetFree::off()` is model §5's MPC.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OffsetFree {

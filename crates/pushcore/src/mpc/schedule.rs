@@ -1,4 +1,4 @@
-//! Mode schedules: one contact mode per horizon segment (SPEC §5-6).
+//! Mode schedules: one contact mode per horizon segment (model §5-6).
 
 use crate::error::InputError;
 use crate::model::Mode;
@@ -6,7 +6,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
 use std::str::FromStr;
 
-/// Number of horizon segments `M` (SPEC §5).
+/// Number of horizon segments `M` (model §5).
 pub const N_SEGMENTS: usize = 8;
 
 /// Number of schedules without relaxed segments, `3^M = 6561`.
@@ -19,7 +19,7 @@ pub const N_SCHEDULES: usize = 6561;
 /// Text form: 8 characters, `'0'` stick, `'1'` slide left, `'2'` slide right, `'*'`
 /// relaxed, first segment first (`"00120000"`). The derived order is lexicographic in
 /// that text with sticking first and relaxed segments before all modes, so for schedules
-/// without relaxed segments it is the label order of SPEC §6.
+/// without relaxed segments it is the label order of model §6.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct Schedule([Option<Mode>; N_SEGMENTS]);
 
@@ -39,7 +39,7 @@ impl Schedule {
         Schedule(modes.map(Some))
     }
 
-    /// From labels `0`, `1`, `2` (SPEC §3 mode indices).
+    /// From labels `0`, `1`, `2` (model §3 mode indices).
     pub fn from_labels(labels: [u8; N_SEGMENTS]) -> Result<Self, InputError> {
         let mut out = [None; N_SEGMENTS];
         for (o, &l) in out.iter_mut().zip(&labels) {
@@ -117,12 +117,12 @@ impl Schedule {
         self.0.iter().any(Option::is_none)
     }
 
-    /// Left and right sliding swapped (SPEC §7 symmetry).
+    /// Left and right sliding swapped (model §7 symmetry).
     pub fn mirrored(&self) -> Self {
         Schedule(self.0.map(|m| m.map(Mode::mirrored)))
     }
 
-    /// Mode cost `Σ_m W_m [m_m ≠ stick]` (SPEC §6). Relaxed segments cost 0, which keeps
+    /// Mode cost `Σ_m W_m [m_m ≠ stick]` (model §6). Relaxed segments cost 0, which keeps
     /// the cost of a partly relaxed schedule a lower bound over its completions.
     pub fn mode_cost(&self, weights: &[f64; N_SEGMENTS]) -> f64 {
         self.0

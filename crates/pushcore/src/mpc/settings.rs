@@ -1,4 +1,4 @@
-//! Settings of the convex MPC (SPEC §5-6 weights, horizon, solver tolerances).
+//! Settings of the convex MPC (model §5-6 weights, horizon, solver tolerances).
 
 use super::observer::OffsetFree;
 use super::schedule::{Schedule, N_SEGMENTS};
@@ -9,7 +9,7 @@ use crate::sensing::SensingSettings;
 use serde::{Deserialize, Serialize};
 
 /// Settings of [`Mpc`](super::Mpc). `Default` and [`MpcSettings::paper`] give the paper's
-/// values (SPEC §5-6). A partial JSON/TOML document fills the missing fields from
+/// values (model §5-6). A partial JSON/TOML document fills the missing fields from
 /// `MpcSettings::paper(pusher)` of the document's `pusher` (point if absent), so a line
 /// pusher document does not silently get the point pusher's weights; unknown keys are errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -29,7 +29,7 @@ pub struct MpcSettings {
     pub q_terminal: [f64; NX],
     /// Diagonal of the input weight `R`; length `nu` (3 point, 5 line), all `> 0`.
     pub r: Vec<f64>,
-    /// Mode cost `W_m` of a non-sticking segment `m` (SPEC §6), `>= 0`.
+    /// Mode cost `W_m` of a non-sticking segment `m` (model §6), `>= 0`.
     pub mode_cost: [f64; N_SEGMENTS],
     /// The family-of-modes schedules, tried in order (no relaxed segments). The
     /// family-of-modes controller takes the best of them; every controller falls back to
@@ -84,12 +84,12 @@ pub fn default_family() -> Vec<Schedule> {
 }
 
 impl MpcSettings {
-    /// The paper's settings for `pusher` (SPEC §5): `N = 35`, `h = 0.03`, segments
-    /// `{1,5,5,5,5,5,5,4}`, the weights of SPEC §5, `W = 0.1 (0,3,1,1,1,0,0,0)`, the
+    /// The paper's settings for `pusher` (model §5): `N = 35`, `h = 0.03`, segments
+    /// `{1,5,5,5,5,5,5,4}`, the weights of model §5, `W = 0.1 (0,3,1,1,1,0,0,0)`, the
     /// [`default_family`], and solver tolerances of 1e-10 (gap, feasibility). The objective
     /// is flat in `u_0` (an error `δu` costs only `R δu²`), so a 1e-8 gap left `u_0` up to 7e-6
     /// off the exact optimum in 1-2 % of cases; 1e-10 brings it under 1e-7 for about 12 %
-    /// more iterations. The exact search (SPEC §6) resolves ties at `1e-6 |opt| + 1e-9`.
+    /// more iterations. The exact search (model §6) resolves ties at `1e-6 |opt| + 1e-9`.
     pub fn paper(pusher: PusherKind) -> Self {
         let (q, q_terminal, r) = match pusher {
             PusherKind::Point => ([30.0, 30.0, 1.0, 0.0], [6000.0, 6000.0, 200.0, 0.0], vec![0.5, 0.5, 0.005]),
@@ -309,7 +309,7 @@ impl MpcSettings {
     /// The project's state estimator for a controller planning with these settings, when it
     /// is not told its camera (`Robot`, the controller node, the controller objects): the
     /// pusher's default ([`EstimatorSettings::default_for`]) when the MPC is offset-free (the
-    /// project's default), none (the raw measurement, SPEC §5) when it is not, as with `paper`
+    /// project's default), none (the raw measurement, model §5) when it is not, as with `paper`
     /// settings. Every entry point that is given no estimator setting uses this or
     /// [`MpcSettings::estimator_for_camera`].
     pub fn default_estimator(&self) -> Option<EstimatorSettings> {

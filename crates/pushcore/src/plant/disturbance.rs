@@ -1,5 +1,5 @@
 //! What happens to the plant besides the command: impulsive pushes, measurement noise and
-//! the latency queue of commands in flight (SPEC §8's disturbances).
+//! the latency queue of commands in flight (model §8's disturbances).
 
 use super::*;
 

@@ -1,5 +1,5 @@
 //! Velocity-driven quasi-static plant: what a robot pushing a slider on a table does
-//! (SPEC §8).
+//! (model §8).
 //!
 //! The plant receives a commanded pusher velocity in the world (zero-order hold) and moves
 //! the slider by quasi-static mechanics with **its own** [`Model`] (its own `mu_p` and limit
@@ -34,7 +34,7 @@
 //!
 //! a Stewart-Trinkle style linear complementarity problem of size 4 (point) or 8 (line),
 //! solved by Lemke's method (`lcp.rs`). A pusher sliding towards `+d` relative to the slider
-//! (`v_rel.y > 0`, `ṗ > 0`) gets `f_t = +mu_p f_n`: SPEC §3's "sliding left". The slider
+//! (`v_rel.y > 0`, `ṗ > 0`) gets `f_t = +mu_p f_n`: model §3's "sliding left". The slider
 //! pose then follows the exact SE(2) exponential of the body twist `t` over `h`, and the
 //! pusher moves kinematically (`P += v h`, `θ_p += ω_p h`).
 //!
@@ -73,7 +73,7 @@ use lcp::{Mat, Vec8, MAX_N};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-/// Largest integration substep \[s\] (SPEC §8).
+/// Largest integration substep \[s\] (model §8).
 pub const MAX_DT: f64 = 1e-3;
 /// Largest supported latency \[s\].
 pub const MAX_LATENCY: f64 = 1.0;
@@ -177,7 +177,7 @@ pub enum ContactMode {
 }
 
 impl ContactMode {
-    /// The SPEC §3 mode of a loaded contact; `None` when separated.
+    /// The model §3 mode of a loaded contact; `None` when separated.
     pub fn mode(self) -> Option<Mode> {
         match self {
             ContactMode::Separated => None,

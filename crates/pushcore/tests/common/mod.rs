@@ -5,7 +5,7 @@ use pushcore::model::{wrap_angle, Mode};
 use pushcore::mpc::{Mpc, Schedule, StepResult, N_SEGMENTS};
 use pushcore::{nominal, State};
 
-/// Standard deviations of the sampled error `(x, y, θ, p)` (SPEC §7).
+/// Standard deviations of the sampled error `(x, y, θ, p)` (model §7).
 pub const ERROR_STD: [f64; 4] = [0.03, 0.03, 0.4, 0.025];
 
 /// Standard normal from two uniforms in `(0, 1]` (Box-Muller).
@@ -38,7 +38,7 @@ pub fn step_modes(mpc: &Mpc, s: &Schedule) -> Vec<Option<Mode>> {
     out
 }
 
-/// Largest violation of any constraint of SPEC §5 by the predicted trajectory of `r`
+/// Largest violation of any constraint of model §5 by the predicted trajectory of `r`
 /// (dynamics, friction cone, modes, face bounds, `x̄_0`), and the cost recomputed from it.
 pub fn check_solution(mpc: &Mpc, t: f64, x: &State, r: &StepResult) -> (f64, f64) {
     let m = mpc.model();

@@ -26,16 +26,16 @@
 //! two bounds `±(x̄_{i+1,p} + p*_{i+1}) <= p_max`. The dynamics rows, in the zero cone, are
 //! `x̄_{i+1} - (I + h A_i) x̄_i - h B_i ū_i = 0` (the `x̄_0` term moves to `b` for `i = 0`).
 //!
-//! **Command rate rows.** A robot cannot change the pusher's velocity at once (SPEC §12's
+//! **Command rate rows.** A robot cannot change the pusher's velocity at once (model §12's
 //! acceleration limit). When the caller sets a limit ([`Session::set_command_limit`]: the
 //! previous command `v_prev` and the largest change `Δ` per control period), four rows
-//! bound the first command `v_0 = G(x_0) u_0` (the pusher velocity of SPEC §2 at the measured
+//! bound the first command `v_0 = G(x_0) u_0` (the pusher velocity of model §2 at the measured
 //! state, exactly linear in `u_0`):
 //! `±(G_k ū_0 + G_k u*_0 - v_prev,k) - s <= Δ` for the world axes `k = x, y`, with one
 //! slack `s` weighted by [`RATE_SLACK_WEIGHT`] in `P` (soft, so no schedule becomes
 //! infeasible because of it; its cost is part of the reported objective, so a schedule
 //! whose first mode the robot cannot reach in one period ranks worse). Without a
-//! limit the rows are `-s <= 1` and `s = 0`: the problem of SPEC §5 exactly.
+//! limit the rows are `-s <= 1` and `s = 0`: the problem of model §5 exactly.
 //!
 //! **Offset-free model.** A disturbance estimate `d` (`observer.rs`) adds `h D(θ*_i) d` to
 //! the right-hand side of every step's dynamics rows, and its steady-state target moves the
@@ -140,9 +140,9 @@ impl SolveStatus {
 pub struct QpOutcome {
     /// Solver status.
     pub status: SolveStatus,
-    /// QP optimum (the cost of SPEC §5, not halved); `+∞` unless `status.is_ok()`.
+    /// QP optimum (the cost of model §5, not halved); `+∞` unless `status.is_ok()`.
     pub qp_objective: f64,
-    /// `qp_objective` plus the schedule's mode cost (SPEC §6); `+∞` unless `status.is_ok()`.
+    /// `qp_objective` plus the schedule's mode cost (model §6); `+∞` unless `status.is_ok()`.
     pub objective: f64,
     /// First input `u_0 = ū_0 + u*(t)`, padded; zero unless `status.is_ok()`.
     pub u0: Input,

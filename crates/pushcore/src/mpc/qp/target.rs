@@ -92,7 +92,7 @@ pub(super) fn forces(m: &Model) -> impl Iterator<Item = usize> + '_ {
 }
 
 /// Weights of the steady-state target's minimum-norm solution: `Q_θ` (at least 1e-6), then
-/// `R` per input (SPEC §5's weights, so the target trades heading against force as the MPC
+/// `R` per input (model §5's weights, so the target trades heading against force as the MPC
 /// does).
 pub(super) fn target_weights(s: &MpcSettings) -> [f64; 1 + MAX_NU] {
     let mut w = [1.0; 1 + MAX_NU];
