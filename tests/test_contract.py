@@ -136,9 +136,9 @@ def _circle(sensing: str, estimator) -> dict:
 
 
 def test_the_estimate_under_noise_is_near_the_noiseless_one():
-    # Issue 19's check: a constant model error (c x1.1, mu_p 0.2) on a circle; the steady
+    # A constant model error (c x1.1, mu_p 0.2) on a circle; the steady
     # disturbance estimate with 1 mm / 0.022 rad of pose noise is within 30 % of the noiseless
-    # one (the estimator told its camera's noise, as the runner does: laps.estimator_for).
+    # one (the estimator told its camera's noise, as the runner does: pushpy.laps.resolve.estimator_for).
     from pushpy.laps.resolve import estimator_for
 
     steady = {}

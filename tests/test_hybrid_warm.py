@@ -1,4 +1,4 @@
-"""The exact search's warm starts and budget through the bindings (issue 11).
+"""The exact search's warm starts and budget through the bindings.
 
 Labels never depend on how the search is run: cold, warm (previous label and dual vectors
 kept between calls), or as it was before its refinements (``search="plain"``). A budget makes

@@ -182,8 +182,8 @@ def _controller(ctrl: str, kind: str, track, model: Path, variant: str):
 
 def overhead_table(kinds, steps: int, models: Path):
     """Default settings (the state estimator, steady-state target, integral action) against
-    the offset-free observer (``estimator=False``, the default with the ideal camera and
-    before session 9) and ``paper`` settings, side by side.
+    the offset-free observer (``estimator=False``, the default with the ideal camera) and
+    ``paper`` settings, side by side.
 
     Three closed loops on the plant advance in lockstep, one step each in turn, so all see
     the same machine load: the fixed-schedule ``Mpc.step`` (the quantity of the 0.72 / 0.81 ms

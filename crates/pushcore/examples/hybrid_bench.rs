@@ -389,7 +389,7 @@ fn main() {
     } else {
         vec![
             ("plain (before)", plain, false),
-            ("session 9 (relaxations to 1e-8)", SearchSettings { bound_tol: 1e-8, ..cold }, false),
+            ("relaxations to 1e-8 (the former default)", SearchSettings { bound_tol: 1e-8, ..cold }, false),
             ("default (cold)", cold, false),
             ("default with the classifier's hint", cold, true),
         ]

@@ -164,7 +164,7 @@ def resolve(cfg: LapsConfig) -> Resolved:
     if controller == "miqp" and search == "realtime":
         # Warm-started, budgeted within one period (applying the label, the robot layer and
         # the solver's last iteration past the deadline need the rest: with the whole period
-        # as budget every step overran it, measured in session 8); the classifier's
+        # as budget every step overran it, measured); the classifier's
         # prediction (the shipped one unless --model says otherwise) is a warm incumbent,
         # which changes the work only.
         search_budget = SEARCH_BUDGET_SHARE / rate

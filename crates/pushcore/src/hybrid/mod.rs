@@ -503,8 +503,8 @@ impl HybridMpc {
     /// The label's QP is not solved again when the search's last solve of it is at hand,
     /// which it is after every search that solved a leaf: the label is a leaf the search
     /// solved, and it keeps the best one by the label's rule. So the whole budget goes to
-    /// the search. (Until session 12 the step held back 1.5 QPs of it for a solve after the
-    /// search; measured: that solve was needed on 0 of 18 850 steps, MuJoCo line pusher,
+    /// the search. (An earlier step held back 1.5 QPs of it for a solve after the search;
+    /// measured: that solve was needed on 0 of 18 850 steps, MuJoCo line pusher,
     /// 250 Hz, 2 laps, and without the reserve the search certified 91.0 / 91.7 % of the
     /// steps against 59.6 / 74.1 % with it, alternating runs, MuJoCo line pusher.)
     pub fn step(&mut self, t: f64, x: &State) -> Result<(&StepResult, HybridSolution), InputError> {
