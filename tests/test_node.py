@@ -1,9 +1,15 @@
-"""The controller node across a process boundary (issue 21, docs/node.md): ``pushpy serve``
-(the Rust ``pushpy-node``) against ``pushpy robot-sim`` or a robot written in the test, on
-loopback. Every process is started with a bounded wait and killed in a ``finally``.
+"""The controller node across a process boundary (docs/node.md): ``pushpy serve`` (the Rust
+``pushpy-node``) against ``pushpy robot-sim`` or a robot written in the test, on loopback.
+Every process is started with a bounded wait and killed in a ``finally``.
 
 The node binary is ``$PUSHPY_NODE`` or this tree's ``target/{release,debug}/pushpy-node``
-(``make test`` builds the debug one first).
+(``make test`` builds the release one first).
+
+The tests check the node, not the machine: the tracking runs measure the node's step on this
+machine first (``pushpy-node --measure-step``) and run it at the fastest rate where the step's
+p99 takes at most 40 % of a period (:func:`pushpy.node.serve.pick_rate`), then hold it to the
+same bounds at whatever rate that is. Whether a machine keeps 250 Hz is the benchmark's
+figure (``make bench-node``), not a test's.
 """
 
 from __future__ import annotations
@@ -28,9 +34,7 @@ from mcap.reader import make_reader
 
 from pushpy import PointPusher, Track
 from pushpy.node import Client, Command, Measurement, zenoh_config
-from pushpy.node.serve import find_node
-
-PERIOD = 0.004
+from pushpy.node.serve import find_node, node_config, pick_rate
 
 pytestmark = pytest.mark.realtime
 
@@ -105,14 +109,30 @@ def procs() -> Iterator[list[Proc]]:
             p.kill()
 
 
-#: Above this share of missed deadlines the machine does not keep the node's period, and the
-#: tracking bounds of the real-time tests are those such a machine allows.
-KEEPS_PERIOD = 0.02
+#: The share of deadlines a node at the rate :func:`pick_rate` chose may miss.
+MAX_MISSES = 0.01
+
+_RATES: dict[str, tuple[float, dict[str, Any]]] = {}
 
 
-def keeps_period(summary: dict[str, Any]) -> bool:
-    """Whether the node missed under ``KEEPS_PERIOD`` of its deadlines (from its summary)."""
-    return float(summary["deadline_misses"]) / max(1, int(summary["steps"])) < KEEPS_PERIOD
+def rate_for(pusher: str) -> float:
+    """The rate this machine keeps for the learned controller with ``pusher`` (measured once)."""
+    if pusher not in _RATES:
+        _RATES[pusher] = pick_rate(node_config(pusher=pusher, foxglove=None))
+        print(pusher, "rate", _RATES[pusher])
+    return _RATES[pusher][0]
+
+
+def robot_sim_timeout(rate: float) -> str:
+    """robot-sim's command watchdog for a node at ``rate``: its 20 ms default, or 3 periods."""
+    return repr(max(0.02, 3.0 / rate))
+
+
+def check_period(s: dict[str, Any], rate: float, duration: float) -> None:
+    """A node at ``rate`` kept it over a run of ``duration`` s of track time (its summary ``s``)."""
+    assert s["rate"] == rate, s["rate"]
+    assert s["steps"] >= 0.95 * rate * duration, (rate, s["steps"])
+    assert s["deadline_misses"] <= MAX_MISSES * s["steps"], (rate, s["deadline_misses"], s["steps"], s["step_ms"])
 
 
 def serve(procs: list[Proc], env: dict[str, str], port: int, *args: str) -> tuple[Proc, dict[str, Any]]:
@@ -137,25 +157,27 @@ PUSHER = (SLIDER[0] - 0.045 * math.cos(SLIDER[2]), SLIDER[1] - 0.045 * math.sin(
 def test_loopback_tracks(pusher: str, node_env: dict[str, str], procs: list[Proc], tmp_path: Path) -> None:
     """10 s of the 8-track: node and robot-sim as separate processes, the built-in plant."""
     port = free_port()
-    node, ready = serve(procs, node_env, port, "--pusher", pusher, "--duration", "10",
+    rate = rate_for(pusher)
+    node, ready = serve(procs, node_env, port, "--pusher", pusher, "--duration", "10", "--rate", repr(rate),
                         "--summary", str(tmp_path / "node.json"), "--mcap", str(tmp_path / "view.mcap"))  # fmt: skip
-    assert ready["rate"] == 250.0
-    sim = robot_sim(procs, node_env, port, tmp_path / "rs", "--pusher", pusher, "--duration", "10.5")
+    assert ready["rate"] == rate
+    sim = robot_sim(procs, node_env, port, tmp_path / "rs", "--pusher", pusher, "--duration", "10.5",
+                    "--command-timeout", robot_sim_timeout(rate))  # fmt: skip
     assert sim.wait(60) == 0, sim.err[-5:]
     assert node.wait(30) == 0, node.err[-5:]
     rs = json.loads((tmp_path / "rs" / "robot_sim.json").read_text())
     s = json.loads((tmp_path / "node.json").read_text())
     track = rs["tracking"]
-    print(pusher, "true error", track, "node", {k: s[k] for k in ("steps", "deadline_misses", "jitter_ms", "phases")})
-    # It tracks: the built-in plant in `Sim` gives 0.3-0.4 mm here; real time on two shared
-    # cores adds latency and the odd late step. A machine that cannot keep the period is held
-    # to what its late steps allow: on session 13's (a line QP took 1.8 ms there) this debug
-    # node missed 8 % (point) and 27 % (line) of its deadlines and tracked at 2.3 / 4.3 mm.
-    on_time = keeps_period(s)
-    assert track["last_lap"]["mean_m"] < (2e-3 if on_time else 6e-3), (on_time, track)
-    assert s["phases"]["stop"] == 0 and s["phases"]["contact"] > 1500, s["phases"]
-    assert s["steps"] >= (2000 if on_time else 1750), (on_time, s["steps"])
-    assert s["measurements"]["used"] > 1500
+    print(pusher, rate, "Hz, true error", track, "node",
+          {k: s[k] for k in ("steps", "deadline_misses", "jitter_ms", "step_ms", "phases")})  # fmt: skip
+    # It keeps its rate and tracks: the built-in plant in `Sim` gives 0.3-0.4 mm at 250 Hz;
+    # real time adds the transport's latency and the camera's hold.
+    check_period(s, rate, 10.0)
+    assert track["last_lap"]["mean_m"] < 2e-3, track
+    # Commands came every period: robot-sim's watchdog trips only when the node has finished.
+    assert all(t > 9.0 for t in rs["watchdog"]["trip_at_s"]), rs["watchdog"]
+    assert s["phases"]["stop"] == 0 and s["phases"]["contact"] > 6.0 * rate, s["phases"]
+    assert s["measurements"]["used"] > 6.0 * rate
     # After the solvers' warm-up the step allocates only Clarabel's one per QP solve.
     a = s["allocations"]
     assert a["step"] <= a["qp_solves"] - 20 and a["warmup"] < 100, a
@@ -173,14 +195,15 @@ def test_killed_node_stops_the_pusher_and_a_new_node_takes_over(
     node_env: dict[str, str], procs: list[Proc], tmp_path: Path
 ) -> None:
     port = free_port()
-    node, _ = serve(procs, node_env, port)
-    sim = robot_sim(procs, node_env, port, tmp_path / "rs", "--duration", "7")
+    rate = rate_for("point")
+    node, _ = serve(procs, node_env, port, "--rate", repr(rate))
+    sim = robot_sim(procs, node_env, port, tmp_path / "rs", "--duration", "7", "--command-timeout", robot_sim_timeout(rate))
     time.sleep(3.0)
     node.p.send_signal(signal.SIGKILL)
     node.wait(5)
     t_kill = time.monotonic()
     time.sleep(1.0)
-    node2, _ = serve(procs, node_env, port)
+    node2, _ = serve(procs, node_env, port, "--rate", repr(rate))
     assert sim.wait(60) == 0, sim.err[-5:]
     node2.p.send_signal(signal.SIGTERM)
     assert node2.wait(10) == 0
@@ -210,7 +233,9 @@ def test_frozen_plant_node_ramps_down_and_stops_then_resumes(
     node_env: dict[str, str], procs: list[Proc], tmp_path: Path
 ) -> None:
     port = free_port()
-    node, _ = serve(procs, node_env, port, "--controller", "stick")
+    rate = rate_for("point")
+    period = 1.0 / rate
+    node, _ = serve(procs, node_env, port, "--controller", "stick", "--rate", repr(rate))
     commands: list[tuple[Command, float]] = []
     lock = threading.Lock()
 
@@ -230,7 +255,7 @@ def test_frozen_plant_node_ramps_down_and_stops_then_resumes(
         with lock:
             seen = list(commands)
         answered = [cmd for cmd, _ in seen if cmd.phase_name in ("contact", "approach")]
-        assert len(answered) > 100, [cmd.phase_name for cmd, _ in seen[-5:]]
+        assert len(answered) > 0.5 * rate, [cmd.phase_name for cmd, _ in seen[-5:]]
         last_stamp = max(cmd.stamp for cmd in answered)
         stale = [(cmd, r) for cmd, r in seen if r > t_last - 0.01 and cmd.phase_name in ("stale", "stopped")]
         assert stale, "the node never said the measurements were stale"
@@ -240,8 +265,8 @@ def test_frozen_plant_node_ramps_down_and_stops_then_resumes(
         print(f"last measurement -> first stale command {1e3 * first_stale:.2f} ms, -> zero {1e3 * first_zero:.2f} ms")
         # Stops commanding the controller's velocity within 3 periods, zero one period later
         # (slack: this test's own publisher is a Python thread on shared cores).
-        assert first_stale <= 3 * PERIOD + 0.008, first_stale
-        assert first_zero <= 4 * PERIOD + 0.008, first_zero
+        assert first_stale <= 3 * period + 0.008, first_stale
+        assert first_zero <= 4 * period + 0.008, first_zero
         assert seen[-1][0].phase_name == "stopped" and seen[-1][0].velocity == (0.0, 0.0, 0.0)
         # The plant comes back: the node resumes by itself.
         stop.clear()
@@ -257,8 +282,8 @@ def test_frozen_plant_node_ramps_down_and_stops_then_resumes(
         assert status is not None and status["stale_events"] >= 1 and status["acquisitions"] >= 2, status
         # The node's own clock: last arrival to the stale and the zero command.
         print("node: stale after", status["stale_reaction_max_ms"], "ms, zero after", status["stop_reaction_max_ms"], "ms")
-        assert status["stale_reaction_max_ms"] <= 3e3 * PERIOD + 1.0, status
-        assert status["stop_reaction_max_ms"] <= 4e3 * PERIOD + 1.0, status
+        assert status["stale_reaction_max_ms"] <= 3e3 * period + 1.0, status
+        assert status["stop_reaction_max_ms"] <= 4e3 * period + 1.0, status
     # And it said so, on stdout.
     events = [json.loads(x)["event"] for x in node.lines if x.startswith("{")]
     assert "stale" in events and events.count("acquired") >= 2, events
@@ -275,7 +300,8 @@ def raw_session(port: int) -> Any:
 
 def test_bad_messages_are_ignored_and_counted(node_env: dict[str, str], procs: list[Proc]) -> None:
     port = free_port()
-    node, _ = serve(procs, node_env, port, "--controller", "stick")
+    rate = rate_for("point")
+    node, _ = serve(procs, node_env, port, "--controller", "stick", "--rate", repr(rate))
     with Client(f"tcp/127.0.0.1:{port}") as c:
         z = raw_session(port)
         try:
@@ -297,9 +323,9 @@ def test_bad_messages_are_ignored_and_counted(node_env: dict[str, str], procs: l
             nan = Measurement(seq=2, stamp=time.monotonic(), slider=(math.nan, 0.0, 0.0), pusher=PUSHER, flags=3)
             pub.put(nan.encode())  # non-finite: the robot layer holds, then ramps down
             time.sleep(0.02)  # the node steps with it before a newer one replaces it
-            for _ in range(50):
+            for _ in range(50):  # one a period: the node uses each
                 c.publish_measurement(time.monotonic(), SLIDER, PUSHER)
-                time.sleep(PERIOD)
+                time.sleep(1.0 / rate)
             time.sleep(1.2)
             status = c.status()
         finally:
@@ -326,36 +352,51 @@ def test_foxglove_client_decodes_the_live_channels(node_env: dict[str, str], pro
     _, ready = serve(procs, node_env, port, "--controller", "stick")
     fox = ready["foxglove_port"]
 
-    async def listen() -> tuple[dict[str, Any], Any]:
+    # What the test waits for on each channel (bounded): a state with the controller's phase
+    # (before the first measurement the node says "waiting") and a scene holding the slider.
+    phases = ("contact", "approach", "stale", "stopped")
+
+    async def listen() -> dict[str, Any]:
         async with websockets.connect(f"ws://127.0.0.1:{fox}", subprotocols=["foxglove.sdk.v1"]) as ws:
             channels: dict[str, dict[str, Any]] = {}
-            deadline = time.monotonic() + 10
-            while ("/pushpy/state" not in channels or "/scene" not in channels) and time.monotonic() < deadline:
-                msg = json.loads(await asyncio.wait_for(ws.recv(), 5))
-                if msg.get("op") == "advertise":
-                    channels.update({ch["topic"]: ch for ch in msg["channels"]})
+            deadline = time.monotonic() + 20
+            while "/pushpy/state" not in channels or "/scene" not in channels:
+                assert time.monotonic() < deadline, f"channels advertised: {sorted(channels)}"
+                msg = await asyncio.wait_for(ws.recv(), deadline - time.monotonic())
+                if isinstance(msg, str) and json.loads(msg).get("op") == "advertise":
+                    channels.update({ch["topic"]: ch for ch in json.loads(msg)["channels"]})
             subs = {1: channels["/pushpy/state"], 2: channels["/scene"]}
             await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                 {"id": k, "channelId": ch["id"]} for k, ch in subs.items()]}))  # fmt: skip
-            got: dict[int, bytes] = {}
-            while len(got) < 2 and time.monotonic() < deadline + 10:
-                data = await asyncio.wait_for(ws.recv(), 5)
-                if isinstance(data, bytes) and data[0] == 1:
-                    sub = int.from_bytes(data[1:5], "little")
-                    got.setdefault(sub, data[13:])
-            return {"state": json.loads(got[1]), "scene_raw": got[2], "scene_channel": subs[2]}, None
+            state: dict[str, Any] | None = None
+            scene: bytes | None = None
+            seen: list[str] = []
+            while state is None or scene is None:
+                assert time.monotonic() < deadline, f"state {state is not None}, scene {scene is not None}: {seen[-5:]}"
+                data = await asyncio.wait_for(ws.recv(), deadline - time.monotonic())
+                if not (isinstance(data, bytes) and data[0] == 1):
+                    continue
+                sub, payload = int.from_bytes(data[1:5], "little"), data[13:]
+                if sub == 1:
+                    doc = json.loads(payload)
+                    seen.append(doc.get("phase"))
+                    if doc.get("phase") in phases:
+                        state = doc
+                elif sub == 2 and b"slider" in payload and b"pusher" in payload:
+                    scene = payload
+            return {"state": state, "scene_raw": scene, "scene_channel": subs[2]}
 
     with Client(f"tcp/127.0.0.1:{port}") as c:
         stop = threading.Event()
         th = threading.Thread(target=measure_loop, args=(c, stop), daemon=True)
         th.start()
         try:
-            got, _ = asyncio.run(asyncio.wait_for(listen(), 30))
+            got = asyncio.run(asyncio.wait_for(listen(), 30))
         finally:
             stop.set()
             th.join(2)
     state = got["state"]
-    assert state["phase"] in ("contact", "approach", "stale", "stopped"), state
+    assert state["phase"] in phases, state
     assert set(state) >= {"t", "error_mm", "schedule", "command", "compute_ms", "misses", "jitter_ms"}
     ch = got["scene_channel"]
     assert ch["encoding"] == "protobuf" and ch["schemaName"] == "foxglove.SceneUpdate"
@@ -406,13 +447,16 @@ def test_a_restarted_plant_is_picked_up(node_env: dict[str, str], procs: list[Pr
     """The plant process is killed mid-run and a new one starts from the start pose: the node
     goes stale, stops, then re-acquires the track's origin and pushes the new run."""
     port = free_port()
-    node, _ = serve(procs, node_env, port, "--summary", str(tmp_path / "node.json"))
-    first = robot_sim(procs, node_env, port, tmp_path / "a", "--duration", "20")
+    rate = rate_for("point")
+    timeout = robot_sim_timeout(rate)
+    node, _ = serve(procs, node_env, port, "--rate", repr(rate), "--summary", str(tmp_path / "node.json"))
+    first = robot_sim(procs, node_env, port, tmp_path / "a", "--duration", "20", "--command-timeout", timeout)
     time.sleep(3.5)
     first.p.send_signal(signal.SIGKILL)
     first.wait(10)
     time.sleep(0.5)
-    second = robot_sim(procs, node_env, port, tmp_path / "b", "--duration", "4")
+    # 8 s: the start's 2 cm offset has settled in the last quarter at every rate pick_rate chooses.
+    second = robot_sim(procs, node_env, port, tmp_path / "b", "--duration", "8", "--command-timeout", timeout)
     assert second.wait(60) == 0, second.err[-5:]
     node.p.send_signal(signal.SIGTERM)
     assert node.wait(10) == 0
@@ -420,7 +464,6 @@ def test_a_restarted_plant_is_picked_up(node_env: dict[str, str], procs: list[Pr
     assert s["acquisitions"] >= 2 and s["stale_events"] >= 1, s
     b = json.loads((tmp_path / "b" / "robot_sim.json").read_text())
     print(b["commands"], b["tracking"])
-    assert b["commands"]["per_phase"].get("contact", 0) > 500, b["commands"]
-    # As in test_loopback_tracks: 5.6 mm on session 13's machine, which could not keep the period.
-    on_time = keeps_period(s)
-    assert b["tracking"]["last_lap"]["mean_m"] < (3e-3 if on_time else 8e-3), (on_time, b["tracking"])
+    assert b["commands"]["per_phase"].get("contact", 0) > 5.0 * rate, b["commands"]
+    assert s["deadline_misses"] <= MAX_MISSES * s["steps"], (rate, s["deadline_misses"], s["steps"], s["step_ms"])
+    assert b["tracking"]["last_lap"]["mean_m"] < 2e-3, b["tracking"]

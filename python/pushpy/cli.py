@@ -232,14 +232,35 @@ def _serve(args: argparse.Namespace) -> int:
         from pushpy import Track
 
         duration = args.laps * float(Track.eight().period or 0.0)
-    cfg = serve.node_config(
-        pusher=args.pusher, slider=args.slider, controller=args.controller, model=args.model, rate=args.rate,
+    auto = args.rate == "auto"
+    if not auto:
+        try:
+            rate = float(args.rate)
+        except ValueError:
+            print(f"pushpy serve: error: --rate {args.rate!r}: a rate in Hz or 'auto'", file=sys.stderr)
+            return 2
+    else:
+        rate = serve.RATES[0]
+    kw: dict[str, Any] = dict(
+        pusher=args.pusher, slider=args.slider, controller=args.controller, model=args.model,
         duration=duration, listen=args.listen, connect=args.connect, prefix=args.prefix,
         foxglove=None if args.foxglove == "off" else args.foxglove, mcap=args.mcap, view_rate=args.view_rate,
         summary=args.summary, estimator=estimator, mpc=args.mpc, robot=robot, watchdog=watchdog,
         search_budget=args.search_budget, allow_model_mismatch=bool(args.allow_model_mismatch),
         realtime=args.realtime, clock=args.clock,
     )  # fmt: skip
+    cfg = serve.node_config(rate=rate, **kw)
+    if args.measure_step is not None:
+        print(json.dumps(serve.measure_step(cfg, args.measure_step)))
+        return 0
+    if auto:
+        if args.controller == "miqp":
+            print("pushpy serve: error: --rate auto: the search's budget is a share of the period; give a rate",
+                  file=sys.stderr)  # fmt: skip
+            return 2
+        rate, m = serve.pick_rate(cfg)
+        print(json.dumps({"event": "rate", "rate": rate, "step_p99_ms": m["p99_ms"], "share": serve.STEP_SHARE}))
+        cfg = serve.node_config(rate=rate, **kw)
     if args.print_config:
         print(json.dumps(cfg, indent=2))
         return 0
@@ -257,7 +278,12 @@ def _serve_parser(sub: Any) -> None:
     sv.add_argument("--controller", choices=["learned", "miqp", "fom", "stick"], default="learned")
     sv.add_argument("--model", default=None,
                     help="classifier weights (default: the shipped model; a hint for miqp; 'none': no hint)")  # fmt: skip
-    sv.add_argument("--rate", type=float, default=250.0, help="control rate [Hz]")
+    sv.add_argument("--rate", default="250",
+                    help="control rate [Hz], or 'auto': the fastest of 250, 200, 160, 125, 100, 80, 50, 40, 25 Hz "
+                    "at which the step's measured p99 takes at most 40 %% of a period (not for miqp)")  # fmt: skip
+    sv.add_argument("--measure-step", type=float, default=None, metavar="SECONDS",
+                    help="measure the node's step on this machine (SECONDS of track time against the built-in "
+                    "plant, unpaced), print it as JSON and exit")  # fmt: skip
     sv.add_argument(
         "--duration", type=float, default=None, help="track time after which the node stops [s] (default: never)"
     )

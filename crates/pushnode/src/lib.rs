@@ -1,6 +1,7 @@
-//! pushpy's controller node (docs/node.md): the robot layer of SPEC §12 at a fixed rate
+//! pushpy's controller node (docs/node.md): the robot layer of model §12 at a fixed rate
 //! behind Zenoh, with watchdogs and a Foxglove live view. The binary `pushpy-node`
-//! (`main.rs`) runs it; the modules are a library so the tests reach them.
+//! (`main.rs`) runs it; the modules are a library so the tests reach them. "model §N" is
+//! section N of `docs/model.md`, the equations and conventions the code implements.
 //!
 //! Layers, bottom to top (a module uses only those before it): `wire`, `clock`, `stats`,
 //! `alloc` -> `runtime` -> `config` -> `view` -> the binary.

@@ -199,7 +199,9 @@ fn say(v: &serde_json::Value) {
 }
 
 fn usage() -> ExitCode {
-    eprintln!("usage: pushpy-node (--config FILE|- | --config-json JSON) [--check] | --print-config");
+    eprintln!(
+        "usage: pushpy-node (--config FILE|- | --config-json JSON) [--check | --measure-step SECONDS] | --print-config"
+    );
     ExitCode::from(2)
 }
 
@@ -208,6 +210,7 @@ fn main() -> ExitCode {
     let mut config_path = None;
     let mut config_json: Option<String> = None;
     let mut check_only = false;
+    let mut measure: Option<f64> = None;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -230,6 +233,13 @@ fn main() -> ExitCode {
                 None => return usage(),
             },
             "--check" => check_only = true,
+            "--measure-step" => match it.next().and_then(|v| v.parse::<f64>().ok()) {
+                Some(v) if v.is_finite() && v > 0.0 && v <= 600.0 => measure = Some(v),
+                _ => {
+                    eprintln!("error: --measure-step needs a duration in (0, 600] s of track time");
+                    return usage();
+                }
+            },
             "-h" | "--help" => return usage(),
             other => {
                 eprintln!("error: unknown option {other}");
@@ -267,6 +277,18 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    if let Some(seconds) = measure {
+        return match measure_step(&cfg, seconds) {
+            Ok(v) => {
+                say(&v);
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        };
+    }
     match run(cfg, check_only) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -287,6 +309,69 @@ fn build_node(cfg: &NodeConfig) -> Result<Node, String> {
     let robot = pushcore::robot::Robot::new(ctrl, robot_settings).map_err(|e| e.to_string())?;
     let duration = cfg.duration.unwrap_or(f64::INFINITY);
     Ok(Node::new(robot, track, 1.0 / cfg.rate, duration, cfg.watchdog))
+}
+
+/// The step's compute time on this machine: the node's own step (the configured controller,
+/// robot layer and watchdog) against the built-in plant, `seconds` of track time, one step a
+/// period as the loop runs it (a step after a sleep is slower than one after another: colder
+/// caches) and at the loop's priority (`SCHED_FIFO` when configured and granted), without
+/// the transport. `pushpy serve --measure-step` and the real-time tests use it to pick a
+/// control rate the machine keeps.
+fn measure_step(cfg: &NodeConfig, seconds: f64) -> Result<serde_json::Value, String> {
+    use pushcore::nalgebra::Vector3;
+    let mut node = build_node(cfg)?;
+    let refused = clock::tune_thread(cfg.realtime, cfg.priority);
+    let track =
+        cfg.controller.track.clone().unwrap_or_else(pushcore::Track::paper).prepared().map_err(|e| e.to_string())?;
+    let model = *node.model();
+    let (x0, _) = pushcore::nominal(&model, &track, 0.0);
+    let settings =
+        pushcore::PlantSettings { slider: cfg.controller.slider, pusher: cfg.controller.pusher, ..Default::default() };
+    let mut plant = pushcore::Plant::new(settings, &x0).map_err(|e| e.to_string())?;
+    let period = 1.0 / cfg.rate;
+    let n = (seconds / period).ceil() as usize;
+    let mut times = Vec::with_capacity(n);
+    let mut in_contact = 0usize;
+    for k in 0..n {
+        let now = k as f64 * period;
+        let (s, p) = (plant.slider_pose(), plant.pusher_pose());
+        let m = Measurement {
+            seq: k as u32,
+            stamp: now,
+            slider: [s[0], s[1], s[2]],
+            pusher: [p[0], p[1], p[2]],
+            flags: pushnode::wire::SLIDER_VALID | pushnode::wire::PUSHER_VALID,
+        };
+        let t0 = std::time::Instant::now();
+        let rec = node.step(now, Some(Incoming { m, arrival: now }));
+        let took = t0.elapsed().as_secs_f64();
+        times.push(took);
+        if took < period {
+            std::thread::sleep(std::time::Duration::from_secs_f64(period - took));
+        }
+        in_contact += usize::from(rec.command.phase == 0);
+        let v = rec.command.velocity;
+        plant.step(&Vector3::new(v[0], v[1], v[2]), period).map_err(|e| e.to_string())?;
+        if rec.finished {
+            break;
+        }
+    }
+    let steps = times.len();
+    times.sort_by(f64::total_cmp);
+    let q = |f: f64| 1e3 * times[((f * (steps - 1) as f64).round() as usize).min(steps - 1)];
+    Ok(serde_json::json!({
+        "event": "step_time",
+        "controller": cfg.controller.kind.name(),
+        "pusher": cfg.controller.pusher.kind.name(),
+        "rate": cfg.rate,
+        "steps": steps,
+        "in_contact": in_contact,
+        "p50_ms": q(0.5),
+        "p90_ms": q(0.9),
+        "p99_ms": q(0.99),
+        "max_ms": q(1.0),
+        "thread_settings_refused": refused,
+    }))
 }
 
 fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {

@@ -11,7 +11,7 @@
 //! heading so the 8-track's crossing is told apart), searched over the first lap: a fresh
 //! node starts a run from where the slider is, a restarted node picks the run up where the
 //! slider is, a restarted plant starts over. The measurement's stamp maps to track time the
-//! same way, so the estimator compensates the latency (SPEC §13).
+//! same way, so the estimator compensates the latency (model §13).
 //!
 //! # Watchdog
 //!
@@ -25,7 +25,7 @@
 //!
 //! Duplicated (same sequence number and stamp) and out-of-order (older stamp) measurements
 //! are ignored and counted; a measurement with an invalid flag carries NaN poses, which the
-//! robot layer holds and then ramps down (SPEC §12). Nothing here allocates after `new`
+//! robot layer holds and then ramps down (model §12). Nothing here allocates after `new`
 //! but Clarabel, once per QP solve (`crates/pushcore/tests/alloc.rs` measures its share).
 
 use crate::wire::{Command, Measurement, NO_MODE, PUSHER_VALID, SCHEDULE_LEN, SLIDER_VALID};

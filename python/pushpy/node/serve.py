@@ -134,3 +134,51 @@ def node_config(
 def node_argv(config: Mapping[str, Any]) -> list[str]:
     """The command line that runs the node with ``config``."""
     return [str(find_node()), "--config-json", json.dumps(config)]
+
+
+#: The control rates :func:`pick_rate` chooses from [Hz], fastest first.
+RATES = (250.0, 200.0, 160.0, 125.0, 100.0, 80.0, 50.0, 40.0, 25.0)
+#: The share of a period the measured step's p99 may take at the rate :func:`pick_rate` picks:
+#: the rest is the margin for the transport, the other processes on the machine and a step
+#: slower than the ones measured.
+STEP_SHARE = 0.4
+
+
+def measure_step(config: Mapping[str, Any], seconds: float = 4.0, timeout: float = 120.0) -> dict[str, Any]:
+    """The node's step time on this machine: ``pushpy-node --measure-step`` runs ``seconds``
+    of track time of the configured controller against the built-in plant, as fast as it
+    goes (no transport, no pacing), and reports ``p50_ms``, ``p90_ms``, ``p99_ms``, ``max_ms``.
+
+    Raises:
+        RuntimeError: the node refused the configuration or did not answer in ``timeout``.
+    """
+    import subprocess
+
+    argv = [*node_argv(config), "--measure-step", repr(float(seconds))]
+    try:
+        r = subprocess.run(argv, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        raise RuntimeError(f"pushpy-node --measure-step did not finish in {timeout} s") from None
+    if r.returncode != 0:
+        raise RuntimeError(f"pushpy-node --measure-step failed: {r.stderr.strip()}")
+    doc: dict[str, Any] = json.loads(r.stdout.strip().splitlines()[-1])
+    return doc
+
+
+def pick_rate(
+    config: Mapping[str, Any], rates: tuple[float, ...] = RATES, share: float = STEP_SHARE, seconds: float = 4.0
+) -> tuple[float, dict[str, Any]]:
+    """The fastest of ``rates`` at which the measured step's p99 takes at most ``share`` of a
+    period, and the measurement (:func:`measure_step`, at the configuration's own rate).
+
+    Raises:
+        RuntimeError: not even the slowest rate leaves that margin (the message has the numbers).
+    """
+    m = measure_step(config, seconds)
+    p99 = float(m["p99_ms"]) * 1e-3
+    for rate in sorted(rates, reverse=True):
+        if p99 <= share / rate:
+            return rate, m
+    raise RuntimeError(
+        f"the step's p99 is {1e3 * p99:.2f} ms: above {share:.0%} of the period at every rate of {sorted(rates)} Hz"
+    )
