@@ -192,14 +192,14 @@ def test_robot_sim_camera_watchdog_and_sigterm(tmp_path: Path) -> None:
     trace = dict(np.load(tmp_path / "trace.npz"))
     assert not list(tmp_path.glob("*.tmp"))
 
-    # -- camera: rate, loss, latency, noise (SPEC §13)
+    # -- camera: rate, loss, latency, noise (model §13)
     t_recv = np.array([t for t, _ in node.received])
     stamps = np.array([m.stamp for _, m in node.received])
     seqs = [m.seq for _, m in node.received]
     assert seqs == list(range(len(seqs))), "the client counts seq from 0, +1 per message, in order"
     frames = rep["frames"]
     assert frames["published"] == len(node.received) == frames["sampled"] - frames["dropped"] - frames["unpublished"]
-    # A loaded machine may fall past an instant or two (2 of 352 on session 13's).
+    # A loaded machine may fall past an instant or two (2 of 352 seen on a slow 2-core machine).
     assert frames["skipped"] <= max(2, 0.01 * frames["sampled"]), frames
     assert frames["unpublished"] <= round(latency * rate) + 1, frames
     gaps = np.diff(stamps)
@@ -240,7 +240,7 @@ def test_robot_sim_camera_watchdog_and_sigterm(tmp_path: Path) -> None:
 
     # -- commands and round trips
     cmds = rep["commands"]
-    # A loaded machine may lose a command or two on the way (2 of 341 on session 13's).
+    # A loaded machine may lose a command or two on the way (2 of 341 seen on a slow 2-core machine).
     lost = len(node.sent) - cmds["received"]
     assert 0 <= lost <= max(2, 0.01 * len(node.sent)), (cmds, len(node.sent))
     assert cmds["ignored"] == 0 and cmds["per_phase"] == {"contact": cmds["received"]}
