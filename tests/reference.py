@@ -112,7 +112,7 @@ def schedule_str(modes: Sequence) -> str:
 def mode_cost(schedule) -> float:
     """The mode cost of model §6; relaxed segments cost 0 (a lower bound over their completions)."""
     modes = parse_schedule(schedule)
-    return float(sum(w for m, w in zip(modes, MODE_COST) if m in (1, 2)))
+    return float(sum(w for m, w in zip(modes, MODE_COST, strict=False) if m in (1, 2)))
 
 
 # --- Problem data ---------------------------------------------------------------------------
@@ -176,7 +176,7 @@ def steady_target(hz: Horizon, d) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     uses the normal equations). Returns ``(dw, S, V)``: the world-frame offset rates, and the
     target's state and input offsets (step N repeats step N-1)."""
     d = np.asarray(d, dtype=float)
-    forces = [j for pair in zip(hz.fn_idx, hz.ft_idx) for j in pair]
+    forces = [j for pair in zip(hz.fn_idx, hz.ft_idx, strict=False) for j in pair]
     dw = np.zeros((N, 4))
     S = np.zeros((N + 1, 4))
     V = np.zeros((N + 1, hz.nu))
@@ -256,7 +256,7 @@ def _common(hz: Horizon):
         rhs = prev + H * (hz.A[i] @ prev + hz.B[i] @ U[i])
         cons.append(X[i] == (rhs if hz.dw is None else rhs + H * hz.dw[i]))
     u_abs = hz.us[:N] + U
-    for fi, ti in zip(hz.fn_idx, hz.ft_idx):
+    for fi, ti in zip(hz.fn_idx, hz.ft_idx, strict=False):
         fn, ft = u_abs[:, fi], u_abs[:, ti]
         cons += [fn >= 0, ft <= hz.mu * fn, -ft <= hz.mu * fn]
     p_abs = hz.xs[1:, 3] + X[:, 3]
@@ -284,7 +284,7 @@ def _mode_constraints(hz: Horizon, u_abs, modes) -> list:
             cons.append(pdot == 0)
         else:
             sign = 1.0 if m == 1 else -1.0
-            for fi, ti in zip(hz.fn_idx, hz.ft_idx):
+            for fi, ti in zip(hz.fn_idx, hz.ft_idx, strict=False):
                 cons.append(u_abs[st, ti] == sign * hz.mu * u_abs[st, fi])
             cons.append(sign * pdot >= 0)
     return cons
@@ -421,7 +421,7 @@ def clarabel_data(hz: Horizon, schedule):
         us = hz.us[i]
         m = modes[SEG_OF_STEP[i]]
         pd = hz.pd_idx
-        for fi, ti in zip(hz.fn_idx, hz.ft_idx):
+        for fi, ti in zip(hz.fn_idx, hz.ft_idx, strict=False):
             le([uc(i, fi)], [-1.0], us[fi])  # fn >= 0
             le([uc(i, ti), uc(i, fi)], [1.0, -mu], mu * us[fi] - us[ti])  # ft <= mu fn
             le([uc(i, ti), uc(i, fi)], [-1.0, -mu], mu * us[fi] + us[ti])  # -ft <= mu fn
@@ -542,7 +542,7 @@ def _mode_constraints_bigm(hz: Horizon, u_abs, z, bd: Bounds) -> list:
         mp = bd.m_pdot[st]
         cons += [pdot <= cp.multiply(mp, 1 - z[seg, 0]), -pdot <= cp.multiply(mp, 1 - z[seg, 0])]
         cons += [-pdot <= cp.multiply(mp, 1 - z[seg, 1]), pdot <= cp.multiply(mp, 1 - z[seg, 2])]
-        for c, (fi, ti) in enumerate(zip(hz.fn_idx, hz.ft_idx)):
+        for c, (fi, ti) in enumerate(zip(hz.fn_idx, hz.ft_idx, strict=False)):
             fn, ft = u_abs[st, fi], u_abs[st, ti]
             mc = bd.m_cone[st, c]
             cons += [hz.mu * fn - ft <= cp.multiply(mc, 1 - z[seg, 1])]

@@ -20,7 +20,7 @@ def _closed_loop_states(kind: str, n: int) -> list[tuple[float, np.ndarray]]:
     p_max = (pushpy.PointPusher() if kind == "point" else pushpy.LinePusher()).p_max
     xs = np.asarray(tr["x_meas"], dtype=float).copy()
     xs[:, 3] = np.clip(xs[:, 3], -p_max, p_max)
-    return list(zip(np.asarray(tr["t"], dtype=float), xs))
+    return list(zip(np.asarray(tr["t"], dtype=float), xs, strict=False))
 
 
 @pytest.mark.parametrize("kind", ["point", "line"])

@@ -153,7 +153,7 @@ def test_offset_free_qp_matches_cvxpy(kind, cases, target):
         plain = pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), offset_free={"target": False})
         moved = [
             abs(mpc.solve_qp(t, x, s, disturbance=dk)["objective"] - plain.solve_qp(t, x, s, disturbance=dk)["objective"])
-            for (t, x, s), dk in zip(sub, d)
+            for (t, x, s), dk in zip(sub, d, strict=False)
         ]
         assert max(m for m in moved if math.isfinite(m)) > 1e-3
 

@@ -156,7 +156,7 @@ def latency_table(ref, kinds, schedule, steps, n_ref):
         for name, v in entries:
             p50 = pct(v, 50)
             rows.append(f"| {kind} | {name} | {len(v)} | {ms(p50)} | {ms(pct(v, 99))} | {ms(max(v))} | {p50 / base:.1f}x |")
-        rel = lambda a, b: max(abs(p - q) / max(abs(q), 1e-12) for p, q in zip(a, b))  # noqa: E731
+        rel = lambda a, b: max(abs(p - q) / max(abs(q), 1e-12) for p, q in zip(a, b, strict=False))  # noqa: E731
         notes.append(
             f"{kind}: {len(tr['wall'])} steps, {tr['fallbacks']} fallbacks, final position error "
             f"{tr['final_error'] * 1e3:.2f} mm; on the {len(pts)} shared QPs max rel objective diff "
@@ -272,7 +272,7 @@ def search_table(ref, kinds, n_search, n_scip, seed=7):
         s_secs, s_wall, s_nodes, diffs, pdiffs = [], [], [], [], []
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", "Solution may be inaccurate", UserWarning)
-            for (t, x), obj in zip(inst[:n_scip], objs[:n_scip]):
+            for (t, x), obj in zip(inst[:n_scip], objs[:n_scip], strict=False):
                 t0 = time.perf_counter()
                 mi = ref.solve_miqp(ref.horizon(kind, t, x), time_limit=60.0)
                 s_wall.append(time.perf_counter() - t0)
@@ -357,6 +357,18 @@ def dataset_table(kinds, n_labels: int, workers: int = 2, shard: int = 100):
     return head + rows
 
 
+def machine() -> str:
+    """The CPU model and core count (Linux: ``/proc/cpuinfo``), so a reader can tell a slower
+    machine from a slower build."""
+    model = "unknown CPU"
+    try:
+        with open("/proc/cpuinfo") as f:
+            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), model)
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} cores"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer instances (< 5 min)")
@@ -382,7 +394,7 @@ def main(argv=None) -> int:
     kinds = ["point", "line"] if a.pusher == "both" else [a.pusher]
     n_labels = a.labels or (400 if a.quick else 2000)
     if a.only == "step":
-        res = {}
+        res: dict[str, Any] = {"machine": machine()}
         for kind in kinds:
             wall = run_track(kind, a.schedule, steps)["wall"]
             res[kind] = [pct(wall, 50) * 1e3, pct(wall, 99) * 1e3]
@@ -392,6 +404,8 @@ def main(argv=None) -> int:
     out = [
         f"## pushpy bench ({'quick' if a.quick else 'full'}; pushpy {pushpy.__version__}, "
         f"numpy {np.__version__}, single thread)",
+        "",
+        f"Machine: {machine()}.",
         "",
     ]
     if a.only == "all":

@@ -29,7 +29,7 @@ ARCHITECTURES = ("shared", "per_segment")
 
 def _trunk(hidden: Sequence[int]) -> nn.ModuleList:
     widths = (N_INPUT, *hidden)
-    return nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
+    return nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:], strict=False))
 
 
 class _Net(nn.Module):

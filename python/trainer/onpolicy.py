@@ -62,7 +62,7 @@ def evaluate(model: str, pusher: str, slider: str, states: dict[str, np.ndarray]
     lab0 = hyb.label_batch(t, x)
     labd = hyb.label_batch(t, x, disturbances=d)
     lm = pushpy.LearnedMpc(model, obj, track)
-    pred = np.array([[int(c) for c in lm.predict(float(ti), xi)] for ti, xi in zip(t, x)], dtype=np.uint8)
+    pred = np.array([[int(c) for c in lm.predict(float(ti), xi)] for ti, xi in zip(t, x, strict=False)], dtype=np.uint8)
     mpc = pushpy.Mpc(obj, track)
     ok = (labd["labels"][:, 0] != 255) & (lab0["labels"][:, 0] != 255)
     regrets, infeasible = [], 0

@@ -103,7 +103,7 @@ def differences(old: Any, new: Any, path: str = "") -> list[str]:
                 out += differences(old[k], new[k], p)
         return out
     if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
-        return [d for i, (a, b) in enumerate(zip(old, new)) for d in differences(a, b, f"{path}[{i}]")]
+        return [d for i, (a, b) in enumerate(zip(old, new, strict=False)) for d in differences(a, b, f"{path}[{i}]")]
     if old != new:
         return [f"{path}: {_json(old)} in the manifest, {_json(new)} now"]
     return []

@@ -39,9 +39,9 @@ SEARCHES = ("realtime", "plain")
 DEFAULT_RATE = {"miqp": 250.0}
 PLAIN_SEARCH_RATE = 20.0
 #: The real-time search's budget as a share of the control period. Measured (2 laps, compute
-#: charged, ``pushpy compare``, with the search of that time): 0.85 certified 90 / 61 / 74 / 4 % of the steps (built-in point / line,
-#: MuJoCo point / line) against 94 / 0 / 41 / 0 % at 0.6, with at most one deadline miss per
-#: run either way (step p99 2.1-2.6 ms of the 4 ms period).
+#: charged, ``pushpy compare``, with the search of that time): 0.85 certified 90 / 61 / 74 / 4 %
+#: of the steps (built-in point / line, MuJoCo point / line) against 94 / 0 / 41 / 0 % at 0.6,
+#: with at most one deadline miss per run either way (step p99 2.1-2.6 ms of the 4 ms period).
 SEARCH_BUDGET_SHARE = 0.85
 #: The named sensing cases of model §13 (``ideal`` is the paper's experiment and the default).
 SENSING_CASES = ("ideal", "realistic", "noisy")

@@ -150,7 +150,9 @@ class Client:
             raise
         self._threads = [
             threading.Thread(target=self._drain, args=(sub, fn), name=f"pushpy-node-{name}", daemon=True)
-            for sub, fn, name in zip(self._subs, (self._command_arrived, self._status_arrived), ("commands", "status"))
+            for sub, fn, name in zip(
+                self._subs, (self._command_arrived, self._status_arrived), ("commands", "status"), strict=False
+            )
         ]
         for t in self._threads:
             t.start()
