@@ -23,13 +23,21 @@ NATIVE_SRC := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml p
 
 DEMO_EXTRAS := mujoco
 TEST_EXTRAS := mujoco train ref node test dev
-# The requirement lines of pyproject.toml's dependencies and of the extras given as arguments.
-PYPROJECT_DEPS := $(PY) -c 'import sys, tomllib; p = tomllib.load(open("pyproject.toml", "rb"))["project"]; \
+# The requirement lines of pyproject.toml's dependencies and of the extras given as arguments
+# (tomllib from Python 3.11, pip's own tomli before).
+PYPROJECT_DEPS := $(PY) -c 'import sys; \
+	exec("try: import tomllib\nexcept ImportError: from pip._vendor import tomli as tomllib"); \
+	p = tomllib.load(open("pyproject.toml", "rb"))["project"]; \
 	print("\n".join(p["dependencies"] + [d for e in sys.argv[1:] for d in p["optional-dependencies"][e]]))'
+# The interpreter must satisfy pyproject.toml's requires-python (checked before the venv exists).
+REQUIRES_PYTHON := $(shell sed -n 's/^requires-python = ">=\([0-9.]*\)"/\1/p' pyproject.toml)
 
-.PHONY: demo experiments test test-rust test-python lint-imports lint fmt bench develop node node-debug bench-node clean
+.PHONY: demo experiments test test-rust test-python lint-imports lint fmt bench develop node node-test bench-node clean
 
 $(VENV)/.venv:
+	@$(PYTHON) -c 'import sys; need = tuple(map(int, "$(REQUIRES_PYTHON)".split("."))); \
+		sys.exit(0 if sys.version_info[:2] >= need else \
+		f"pushpy needs Python >= $(REQUIRES_PYTHON) (pyproject.toml), $(PYTHON) is {sys.version.split()[0]}: make PYTHON=python3.X")'
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip 'maturin>=1.5,<2'
 	touch $@
@@ -51,16 +59,10 @@ $(VENV)/.native: $(VENV)/.demo-deps $(NATIVE_SRC)
 
 develop: $(VENV)/.native
 
-# The controller node (`pushpy serve`, docs/node.md): target/release/pushpy-node.
+# The controller node (`pushpy serve`, docs/node.md): target/release/pushpy-node. The Python
+# tests run this build too.
 node:
 	cargo build --release -p pushnode
-
-# The tests run the debug build that `cargo test` makes for the node's integration tests
-# (target/debug/pushpy-node), with the same command: a plain `cargo build -p pushnode`
-# resolves other features (no dev-dependencies) and rebuilt the network stack, 5 min on
-# 2 cores. After `make test-rust` this is a no-op.
-node-debug:
-	cargo test -q --workspace --exclude pushpy --no-run
 
 demo: $(VENV)/.native
 	$(PY) -m pushpy.cli demo --out out
@@ -68,20 +70,33 @@ demo: $(VENV)/.native
 experiments: $(VENV)/.native
 	$(PY) -m pushpy.cli demo --full --out out
 
-test: test-rust test-python
+# The virtual environment's install (network and disk) runs beside the Rust suites (CPU).
+test:
+	$(MAKE) -j2 test-rust $(VENV)/.test-deps
+	$(MAKE) test-python
 
+# Every Rust suite in the release profile: one build of the dependencies (the network stack
+# included) serves the core's tests, the node's tests and the node binary the Python tests run
+# (target/release/pushpy-node, built by this command for the node's integration tests).
 test-rust:
-	cargo test --workspace --exclude pushpy
+	cargo test --release --workspace --exclude pushpy
+
+# The node as `make test-rust` builds it (a no-op after it): `cargo build -p pushnode` alone
+# resolves the features without the core's dev-dependencies and would build the network
+# stack a second time.
+node-test:
+	cargo test -q --release --workspace --exclude pushpy --no-run
 
 # The Python import layers of pyproject.toml's [tool.importlinter] (one-way: no module imports
 # one above it).
 lint-imports: $(VENV)/.test-deps $(VENV)/.native
 	$(VENV)/bin/lint-imports --no-cache
 
-# On every core (pytest-xdist), then the tests that keep real-time deadlines alone.
-test-python: lint-imports node-debug
-	PUSHPY_NODE=$(abspath target/debug/pushpy-node) $(PY) -m pytest -q -n auto -m "not realtime"
-	PUSHPY_NODE=$(abspath target/debug/pushpy-node) $(PY) -m pytest -q -p no:xdist -m realtime
+# On every core (pytest-xdist), then the tests that keep real-time deadlines alone, with the
+# release node.
+test-python: lint-imports node-test
+	PUSHPY_NODE=$(abspath target/release/pushpy-node) $(PY) -m pytest -q -n auto -m "not realtime"
+	PUSHPY_NODE=$(abspath target/release/pushpy-node) $(PY) -m pytest -q -p no:xdist -m realtime
 
 lint: $(VENV)/.test-deps
 	cargo fmt --all --check
@@ -95,13 +110,16 @@ fmt: $(VENV)/.test-deps
 	$(VENV)/bin/ruff format python tests
 	$(VENV)/bin/ruff check --fix python tests
 
+# Each benchmark prints the machine it ran on (CPU model, cores) beside its numbers.
 bench: $(VENV)/.test-deps $(VENV)/.native
+	@echo "machine: $$(sed -n 's/^model name\s*: //p' /proc/cpuinfo | head -1), $$(nproc) cores"
 	cargo bench -p pushcore
 	cargo run --release -q -p pushcore --example hybrid_bench -- 200
 	$(PY) python/pushpy/bench.py
 
 # The node against robot-sim on loopback, side by side with Sim (docs/node.md; ~10 min).
 bench-node: $(VENV)/.test-deps $(VENV)/.native node
+	@echo "machine: $$(sed -n 's/^model name\s*: //p' /proc/cpuinfo | head -1), $$(nproc) cores"
 	PUSHPY_NODE=$(abspath target/release/pushpy-node) $(PY) -m pushpy.node.bench --laps 2
 	PUSHPY_NODE=$(abspath target/release/pushpy-node) $(PY) -m pushpy.node.bench --jitter
 

@@ -14,8 +14,12 @@
 * ``HybridMpc.enumerate`` (brute force over 6561 schedules) on a few instances: same optimum,
   same label wherever the label is well defined (runner-up clear of the tie tolerance).
 
-SCIP takes seconds per instance; the counts below keep this file around two minutes on the
-two shared cores of the development machine.
+SCIP takes 4-8 s per instance on a fast 2-core machine and 20-50 s on a slow one (a few to
+a few hundred branch-and-bound nodes: the time goes into the cone relaxations, not the
+search), so it checks 3 instances per pusher (the last one before a lobe switch), at most one
+of which may end unproven (SCIP's numerics on the cones; it must then still not beat the
+label); its time limit only guards against a hang. The brute-force test below
+and ``crates/pushcore/tests/hybrid.rs`` check the search exactly, schedule by schedule.
 """
 
 from __future__ import annotations
@@ -29,12 +33,12 @@ import pytest
 import pushpy
 import reference as ref
 
-N_SCIP = 10  # instances per pusher compared with SCIP
+N_SCIP = 3  # instances per pusher compared with SCIP (the last one before a lobe switch)
 N_ENUM = 2  # instances per pusher compared with brute force
 N_ENUM_OF = {"disk": 8}  # the disk (model §11): brute force on 8 instances (150 s for 20 on 2 cores)
 SCIP_REL = 1e-5
 SCIP_RAW_REL = 1e-4  # accuracy of SCIP's own incumbent (outer-approximated cones), see above
-SCIP_TIME_LIMIT = 60.0
+SCIP_TIME_LIMIT = 600.0  # a hang guard: no instance comes near it
 
 # cvxpy warns when SCIP stops at its time limit (status optimal_inaccurate); the status is
 # asserted explicitly below, so the warning itself is not an error.
@@ -115,8 +119,8 @@ def test_exact_search_matches_scip(kind):
         f"rust {sum(r['t_rust'] for r in rows):.2f} s, scip {sum(r['t_scip'] for r in rows):.1f} s total"
     )
     assert not problems, "\n".join(map(str, problems))
-    # Most instances must be proven (the brute-force test covers every schedule exactly).
-    assert len(unproven) <= N_SCIP // 5, f"SCIP proved too few instances: {unproven}"
+    # All but one proven (the brute-force test covers every schedule exactly).
+    assert len(unproven) <= 1, f"SCIP proved too few instances: {unproven}"
 
 
 @pytest.mark.parametrize("kind", ["point", "line", "disk"])

@@ -241,7 +241,9 @@ class HybridMpc:
         """The full effective MPC settings the search labels with."""
 
 class LearnedMpc:
-    """MPC (learned modes): classifier + convex MPC.
+    """MPC (learned modes): classifier + convex MPC. ``model_path=None`` loads the shipped model
+    of the pusher and slider (:func:`pushpy.shipped.model_path`), as ``Sim`` and ``Robot`` do
+    for the ``learned`` controller; an explicit path wins.
 
     The model must have been labelled with this controller's MPC settings, slider and pusher
     (the label-relevant fields; the observer ``offset_free`` and ``family`` cannot change a
@@ -252,7 +254,7 @@ class LearnedMpc:
 
     def __init__(
         self,
-        model_path: str | PathLike[str],
+        model_path: str | PathLike[str] | None = None,
         pusher: PusherLike | None = None,
         track: Track | None = None,
         allow_model_mismatch: bool = False,

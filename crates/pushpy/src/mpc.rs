@@ -102,6 +102,13 @@ pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) ->
     spec.mpc_settings(model).map_err(|e| settings_err(e.to_string()))
 }
 
+/// The shipped weights for `model`'s pusher and slider (`pushpy.shipped.model_path`): the
+/// default model of every learned controller (an explicit `model_path` wins).
+pub(crate) fn shipped_model(py: Python<'_>, model: &Model) -> PyResult<std::path::PathBuf> {
+    let slider = if model.slider().curved() { "disk" } else { "square" };
+    py.import("pushpy.shipped")?.call_method1("model_path", (model.kind().name(), slider))?.extract()
+}
+
 /// A learned model for a controller of `model` and `settings`: loaded, and checked against
 /// the settings its labels were made with (`pushcore::provenance`). A mismatch is a
 /// `ModelMismatchError` naming the file and each differing field, unless `allow_mismatch`;
@@ -653,7 +660,7 @@ impl PyHybridMpc {
 }
 
 /// "MPC (learned modes)": the classifier predicts the schedule, the convex MPC solves it.
-/// `LearnedMpc(model_path, pusher="point", track=Track.eight(), allow_model_mismatch=False,
+/// `LearnedMpc(model_path=None, pusher="point", track=Track.eight(), allow_model_mismatch=False,
 /// **settings)`. The model must have been labelled with this controller's settings, slider
 /// and pusher (`pushcore::provenance`); `allow_model_mismatch=True` accepts any mismatch,
 /// with a `ModelMismatchWarning`, and `model_mismatch` lists what was accepted.
@@ -668,10 +675,10 @@ pub struct PyLearnedMpc {
 #[pymethods]
 impl PyLearnedMpc {
     #[new]
-    #[pyo3(signature = (model_path, pusher = None, track = None, allow_model_mismatch = false, **kwargs))]
+    #[pyo3(signature = (model_path = None, pusher = None, track = None, allow_model_mismatch = false, **kwargs))]
     fn new(
         py: Python<'_>,
-        model_path: std::path::PathBuf,
+        model_path: Option<std::path::PathBuf>,
         pusher: Option<&Bound<'_, PyAny>>,
         track: Option<PyRef<'_, PyTrack>>,
         allow_model_mismatch: bool,
@@ -683,6 +690,10 @@ impl PyLearnedMpc {
         let est = estimator_arg(&model, settings.default_estimator(), est.as_ref())?;
         let mut mpc = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
         mpc.set_estimator(est).map_err(|e| PushErr(e.into()))?;
+        let model_path = match model_path {
+            Some(p) => p,
+            None => shipped_model(py, &model)?,
+        };
         let (classifier, mismatch, labelled_with) =
             learned_classifier(py, &model_path, &model, mpc.settings(), allow_model_mismatch)?;
         Ok(Self { mpc, classifier, mismatch, labelled_with })

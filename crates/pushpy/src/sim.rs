@@ -272,7 +272,14 @@ fn make_controller(
     let mpc = || Mpc::new(model, track.clone(), settings.clone()).map_err(|e| PyErr::from(PushErr(e)));
     Ok(match kind {
         ControllerKind::Learned => {
-            let path = model_path.ok_or_else(|| settings_err("controller 'learned' needs model_path"))?;
+            let shipped;
+            let path = match model_path {
+                Some(p) => p,
+                None => {
+                    shipped = crate::mpc::shipped_model(py, &model)?;
+                    shipped.as_path()
+                }
+            };
             let mpc = mpc()?;
             let (classifier, mismatch, _) =
                 crate::mpc::learned_classifier(py, path, &model, mpc.settings(), allow_model_mismatch)?;
