@@ -364,6 +364,13 @@ def sensing_settings(spec: str | dict[str, Any] | None = None, rate: float = 250
     ``slider_position_std``, ``slider_angle_std``, ``pusher_position_std``,
     ``pusher_angle_std``, ``latency``, ``drop_rate``, ``seed``."""
 
+def estimator_for_camera(
+    spec: str | dict[str, Any] | None = None, rate: float = 250.0, pose_noise_std: Sequence[float] = (0.0, 0.0, 0.0)
+) -> dict[str, float]:
+    """The state estimator's measurement model for a run's camera (``spec`` as
+    ``Sim(sensing=...)``, at control rate ``rate``, a plant's own pose noise folded in):
+    ``sigma_slider_pos``, ``sigma_slider_angle``, ``sigma_pusher_pos``, ``rate``."""
+
 def write_mcap(path: str | PathLike[str], sim: Sim, scenario: str = "nominal") -> dict[str, Any]:
     """Writes the run to an MCAP file (Foxglove schemas), atomically."""
 
