@@ -5,7 +5,7 @@
 * :mod:`~pushpy.node.client`: :class:`Client`, a Zenoh peer that publishes measurements and
   reads commands (the ``node`` extra: ``pip install 'pushpy[node]'``).
 * :mod:`~pushpy.node.robot_sim`: ``pushpy robot-sim``, a plant in real time behind a
-  :class:`Client`, with the sensing model of SPEC §13 and a command watchdog.
+  :class:`Client`, with the sensing model of model §13 and a command watchdog.
 
 The node itself is the Rust binary ``pushpy-node`` (``pushpy serve``).
 """

@@ -53,7 +53,7 @@ def node_run(
     if not realtime:
         node_args.append("--no-realtime")
     # The estimator told the camera, as Sim's (MpcSettings::estimator_for_camera): the node's
-    # own default assumes SPEC §13's realistic camera, and Sim sees a camera even for `ideal`
+    # own default assumes model §13's realistic camera, and Sim sees a camera even for `ideal`
     # (the transport's latency).
     from pushpy.laps.resolve import estimator_for, sensing_dict
 

@@ -1,20 +1,20 @@
 """``pushpy robot-sim``: a plant in real time, as a robot would be, behind a :class:`~pushpy.node.Client`.
 
-The plant (the built-in one of SPEC §8 or MuJoCo's of SPEC §10) steps every ``plant_step``
+The plant (the built-in one of model §8 or MuJoCo's of model §10) steps every ``plant_step``
 seconds of the monotonic clock (sleep, then a short spin to the instant) and holds the
 newest command's velocity. Its **watchdog**, as a robot driver's: when no command has
 arrived for ``command_timeout`` seconds, the pusher is commanded zero until one arrives; each
 such trip is counted with its reaction time (its instant less the last command's receipt,
 ideally ``command_timeout`` plus at most one plant step).
 
-A **camera** (SPEC §13, the settings of ``pushpy._native.sensing_settings`` so cases and names
+A **camera** (model §13, the settings of ``pushpy._native.sensing_settings`` so cases and names
 are the runner's) samples the true poses every ``1 / camera_rate`` seconds (rate 0, "every
 control period", is :data:`IDEAL_CAMERA_RATE` here), adds Gaussian noise to the slider's and
 the pusher's poses, loses a frame with probability ``drop_rate`` and publishes the rest
 ``latency`` seconds after sampling, each stamped with its sample time (``time.monotonic()``).
 Noise and losses come from one numpy generator seeded with the sensing seed.
 
-The start is the laps runner's nominal one: the slider at ``x*(0)`` plus SPEC §9's offset
+The start is the laps runner's nominal one: the slider at ``x*(0)`` plus model §9's offset
 ``(0, 0.02, 0.1, 0)`` on :meth:`pushpy.Track.eight`, the pusher on the face at ``p``
 (built-in plant) or 2 cm behind it (MuJoCo, so the node's approach runs), as ``Sim`` places it.
 
@@ -51,7 +51,7 @@ from pushpy.laps.resolve import check_choice, check_number, sensing_dict, settin
 from pushpy.node.client import DEFAULT_ENDPOINT, Client
 from pushpy.node.wire import DEFAULT_PREFIX, PHASE_NAMES, Command
 
-#: The camera rate of SPEC §13's "a frame every control period" (rate 0) against the node's 250 Hz.
+#: The camera rate of model §13's "a frame every control period" (rate 0) against the node's 250 Hz.
 IDEAL_CAMERA_RATE = 250.0
 #: Sleep until this long before a step's instant, then spin (time.sleep overshoots by ~0.1 ms).
 SPIN = 3e-4
@@ -71,7 +71,7 @@ class RobotSimConfig:
     prefix: str = DEFAULT_PREFIX
     plant_step: float = 0.001  # [s]
     command_timeout: float = 0.02  # [s] the plant's watchdog
-    sensing: str | Mapping[str, Any] | None = None  # a SPEC §13 case or settings (pushpy laps --sensing)
+    sensing: str | Mapping[str, Any] | None = None  # a model §13 case or settings (pushpy laps --sensing)
     seed: int = 0  # the sensing seed unless the sensing settings give one
     pusher_start_gap: float | None = None  # [m] default: 0 builtin, 0.02 mujoco
     mujoco: Mapping[str, Any] | None = None  # MujocoSettings fields
@@ -132,7 +132,7 @@ def resolve(cfg: RobotSimConfig) -> Resolved:
         check_number("duration", cfg.duration, positive=True)
     check_number("plant_step", cfg.plant_step, positive=True)
     if cfg.plant_step > 0.01:
-        raise ValueError(f"plant_step must be <= 0.01 s (SPEC §8: <= 1 ms is the plant's own), got {cfg.plant_step}")
+        raise ValueError(f"plant_step must be <= 0.01 s (model §8: <= 1 ms is the plant's own), got {cfg.plant_step}")
     check_number("command_timeout", cfg.command_timeout, positive=True)
     if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or cfg.seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {cfg.seed!r}")
@@ -165,7 +165,7 @@ def make_plant(r: Resolved) -> _Plant:
 
 
 class Camera:
-    """SPEC §13's camera on the monotonic clock: :meth:`sample` at the frame instants,
+    """model §13's camera on the monotonic clock: :meth:`sample` at the frame instants,
     :meth:`due` the frames whose latency has passed."""
 
     def __init__(self, sensing: Mapping[str, Any], rate: float) -> None:
@@ -399,7 +399,7 @@ def report(
     * ``settings``: the config with the camera's full settings and the rate used;
     * ``steps``, ``elapsed_s``, ``loop_lateness_s`` (n, p50, p99, max of each step's start
       past its instant);
-    * ``frames``: sampled, dropped (SPEC §13's loss), skipped (instants the loop fell past),
+    * ``frames``: sampled, dropped (model §13's loss), skipped (instants the loop fell past),
       published, unpublished (still in their latency at the end);
     * ``commands``: received, ignored (malformed), ``per_phase`` counts;
     * ``watchdog``: timeout, ``trips``, ``trip_at_s`` (since the start), ``reaction_s`` (each
