@@ -150,3 +150,26 @@ def test_the_estimate_under_noise_is_near_the_noiseless_one():
     print(f"steady d: noiseless {ref}, noisy {noisy}")
     big = np.abs(ref) > 0.2 * np.abs(ref).max()
     assert np.all(np.abs(noisy[big] - ref[big]) <= 0.3 * np.abs(ref[big]))
+
+
+def test_robot_step_takes_the_frames_sample_time():
+    """``Robot.step(..., t_sample=)`` as the Rust ``Robot::step_at``: ``t_sample = t`` is the
+    default, a late frame is predicted forward by the state estimator, a bad one is refused."""
+    track = pushpy.Track.eight()
+    x0 = np.asarray(track.nominal(0.0, pushpy.PointPusher())[0]) + np.array([0.0, 0.005, 0.05, 0.0])
+    plant = pushpy.Plant(x0)
+    robots = [pushpy.Robot("learned", "point", track, rate=250.0, estimator=True) for _ in range(3)]
+    late = []
+    for k in range(100):
+        t = k * PERIOD
+        slider, pusher = plant.slider_pose, plant.pusher_pose
+        a = robots[0].step(t, slider, pusher)
+        b = robots[1].step(t, slider, pusher, t_sample=t)
+        c = robots[2].step(t, slider, pusher, t_sample=t - 0.01)
+        np.testing.assert_array_equal(a["command"], b["command"])
+        late.append(np.max(np.abs(np.asarray(c["command"]) - np.asarray(a["command"]))))
+        plant.step(a["command"], PERIOD)
+    assert max(late) > 1e-6, "a frame 10 ms old was taken as new"
+    for bad in (float("nan"), 1.0):
+        with pytest.raises(pushpy.InputError, match="t_sample"):
+            robots[0].step(0.5, slider, pusher, t_sample=bad)

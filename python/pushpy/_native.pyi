@@ -348,9 +348,13 @@ class Robot:
     @property
     def model_mismatch(self) -> list[str]:
         """As :attr:`LearnedMpc.model_mismatch` (learned controller only)."""
-    def step(self, t: float, slider_pose: ArrayLike, pusher_pose: ArrayLike) -> dict[str, Any]:
-        """command, raw_command, phase (contact / approach / bad_measurement / stop), limited,
-        state, p, gap, contact_made, compute_time, schedule, objective, u0, fallback."""
+    def step(
+        self, t: float, slider_pose: ArrayLike, pusher_pose: ArrayLike, t_sample: float | None = None
+    ) -> dict[str, Any]:
+        """One period from poses sampled at ``t_sample <= t`` (default ``t``; the state
+        estimator predicts a late frame forward to ``t``): command, raw_command, phase
+        (contact / approach / bad_measurement / stop), limited, state, p, gap, contact_made,
+        compute_time, schedule, objective, u0, fallback."""
     def step_state(self, t: float, x: ArrayLike) -> dict[str, Any]: ...
     def reset(self) -> None: ...
     @property

@@ -587,18 +587,26 @@ impl PyRobot {
         self.mismatch.clone()
     }
 
-    /// One step from measured poses `(x, y, θ)` of the slider and the pusher.
+    /// One step from measured poses `(x, y, θ)` of the slider and the pusher, sampled at
+    /// `t_sample <= t` (default `t`: the poses are of now). With the state estimator the
+    /// controller predicts a late frame forward to `t` (`Robot::step_at`).
+    #[pyo3(signature = (t, slider_pose, pusher_pose, t_sample = None))]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         t: f64,
         slider_pose: &Bound<'py, PyAny>,
         pusher_pose: &Bound<'py, PyAny>,
+        t_sample: Option<f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let s = raw3(slider_pose, "slider_pose")?;
         let p = raw3(pusher_pose, "pusher_pose")?;
+        let ts = t_sample.unwrap_or(t);
+        if t_sample.is_some() && !(ts.is_finite() && (!t.is_finite() || ts <= t)) {
+            return Err(input_err(format!("t_sample = {ts}: must be finite and <= t = {t}")));
+        }
         let r = &mut self.inner;
-        let o = py.detach(|| r.step(t, &s, &p));
+        let o = py.detach(|| r.step_at(t, ts, &s, &p));
         robot_output(py, &o, self.nu)
     }
 
