@@ -283,7 +283,7 @@ def _serve_parser(sub: Any) -> None:
                     "at which the step's measured p99 takes at most 40 %% of a period (not for miqp)")  # fmt: skip
     sv.add_argument("--measure-step", type=float, default=None, metavar="SECONDS",
                     help="measure the node's step on this machine (SECONDS of track time against the built-in "
-                    "plant, unpaced), print it as JSON and exit")  # fmt: skip
+                    "plant, one step a period), print it as JSON and exit")  # fmt: skip
     sv.add_argument(
         "--duration", type=float, default=None, help="track time after which the node stops [s] (default: never)"
     )

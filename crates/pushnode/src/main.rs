@@ -298,13 +298,17 @@ fn main() -> ExitCode {
     }
 }
 
+/// The configured track (default: the paper's 8-track), prepared.
+fn track_of(cfg: &NodeConfig) -> Result<pushcore::Track, String> {
+    cfg.controller.track.clone().unwrap_or_else(pushcore::Track::paper).prepared().map_err(|e| e.to_string())
+}
+
 fn build_node(cfg: &NodeConfig) -> Result<Node, String> {
     let (ctrl, accepted) = cfg.controller.build().map_err(|e| e.to_string())?;
     if !accepted.is_empty() {
         eprintln!("warning: using a model that does not match the controller: {}", accepted.join("; "));
     }
-    let track =
-        cfg.controller.track.clone().unwrap_or_else(pushcore::Track::paper).prepared().map_err(|e| e.to_string())?;
+    let track = track_of(cfg)?;
     let robot_settings = pushcore::robot::RobotSettings { period: 1.0 / cfg.rate, ..cfg.robot };
     let robot = pushcore::robot::Robot::new(ctrl, robot_settings).map_err(|e| e.to_string())?;
     let duration = cfg.duration.unwrap_or(f64::INFINITY);
@@ -321,8 +325,7 @@ fn measure_step(cfg: &NodeConfig, seconds: f64) -> Result<serde_json::Value, Str
     use pushcore::nalgebra::Vector3;
     let mut node = build_node(cfg)?;
     let refused = clock::tune_thread(cfg.realtime, cfg.priority);
-    let track =
-        cfg.controller.track.clone().unwrap_or_else(pushcore::Track::paper).prepared().map_err(|e| e.to_string())?;
+    let track = track_of(cfg)?;
     let model = *node.model();
     let (x0, _) = pushcore::nominal(&model, &track, 0.0);
     let settings =
@@ -330,7 +333,7 @@ fn measure_step(cfg: &NodeConfig, seconds: f64) -> Result<serde_json::Value, Str
     let mut plant = pushcore::Plant::new(settings, &x0).map_err(|e| e.to_string())?;
     let period = 1.0 / cfg.rate;
     let n = (seconds / period).ceil() as usize;
-    let mut times = Vec::with_capacity(n);
+    let mut times = Histogram::new(1e-5, 20_000);
     let mut in_contact = 0usize;
     for k in 0..n {
         let now = k as f64 * period;
@@ -345,7 +348,7 @@ fn measure_step(cfg: &NodeConfig, seconds: f64) -> Result<serde_json::Value, Str
         let t0 = std::time::Instant::now();
         let rec = node.step(now, Some(Incoming { m, arrival: now }));
         let took = t0.elapsed().as_secs_f64();
-        times.push(took);
+        times.add(took);
         if took < period {
             std::thread::sleep(std::time::Duration::from_secs_f64(period - took));
         }
@@ -356,20 +359,18 @@ fn measure_step(cfg: &NodeConfig, seconds: f64) -> Result<serde_json::Value, Str
             break;
         }
     }
-    let steps = times.len();
-    times.sort_by(f64::total_cmp);
-    let q = |f: f64| 1e3 * times[((f * (steps - 1) as f64).round() as usize).min(steps - 1)];
+    let q = |f: f64| 1e3 * times.quantile(f);
     Ok(serde_json::json!({
         "event": "step_time",
         "controller": cfg.controller.kind.name(),
         "pusher": cfg.controller.pusher.kind.name(),
         "rate": cfg.rate,
-        "steps": steps,
+        "steps": times.count(),
         "in_contact": in_contact,
         "p50_ms": q(0.5),
         "p90_ms": q(0.9),
         "p99_ms": q(0.99),
-        "max_ms": q(1.0),
+        "max_ms": 1e3 * times.max(),
         "thread_settings_refused": refused,
     }))
 }

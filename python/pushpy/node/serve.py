@@ -146,8 +146,9 @@ STEP_SHARE = 0.4
 
 def measure_step(config: Mapping[str, Any], seconds: float = 4.0, timeout: float = 120.0) -> dict[str, Any]:
     """The node's step time on this machine: ``pushpy-node --measure-step`` runs ``seconds``
-    of track time of the configured controller against the built-in plant, as fast as it
-    goes (no transport, no pacing), and reports ``p50_ms``, ``p90_ms``, ``p99_ms``, ``max_ms``.
+    of track time of the configured controller against the built-in plant, one step a period
+    at the loop's priority, without the transport, and reports ``p50_ms``, ``p90_ms``,
+    ``p99_ms``, ``max_ms`` (10 µs bins).
 
     Raises:
         RuntimeError: the node refused the configuration or did not answer in ``timeout``.
