@@ -18,6 +18,9 @@ import pushpy
 from pushpy import laps
 from pushpy.shipped import MODELS_DIR as MODELS
 
+# One worker computes the module's fixture once (`make test` runs `--dist loadgroup`).
+pytestmark = pytest.mark.xdist_group("disk")
+
 R = 0.045
 MU_G, MASS, G = 0.35, 0.827, 9.81
 

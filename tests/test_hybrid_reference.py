@@ -34,8 +34,8 @@ import pushpy
 import reference as ref
 
 N_SCIP = 3  # instances per pusher compared with SCIP (the last one before a lobe switch)
-N_ENUM = 2  # instances per pusher compared with brute force
-N_ENUM_OF = {"disk": 8}  # the disk (model §11): brute force on 8 instances (150 s for 20 on 2 cores)
+N_ENUM = 1  # instances per pusher compared with brute force (the Rust suite checks many more)
+N_ENUM_OF = {"disk": 3}  # the disk (model §11), which the Rust brute force does not cover
 SCIP_REL = 1e-5
 SCIP_RAW_REL = 1e-4  # accuracy of SCIP's own incumbent (outer-approximated cones), see above
 SCIP_TIME_LIMIT = 600.0  # a hang guard: no instance comes near it
@@ -68,7 +68,8 @@ def test_exact_search_matches_scip(kind):
     rows, problems, unproven = [], [], []
     for t, x in instances(kind, {"point": 11, "line": 22, "disk": 55}[kind], N_SCIP):
         t0 = time.perf_counter()
-        label, obj, stats = hyb.solve(t, x)
+        r = hyb.search(t, x)
+        label, obj, stats = r.schedule, r.objective, r.stats
         t_rust = time.perf_counter() - t0
         assert label is not None and stats["certified"] and stats["feasible"]
         hz = ref.horizon(kind, t, x)
@@ -127,7 +128,8 @@ def test_exact_search_matches_scip(kind):
 def test_exact_search_matches_enumeration(kind):
     hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
     for t, x in instances(kind, {"point": 33, "line": 44, "disk": 66}[kind], N_ENUM_OF.get(kind, N_ENUM)):
-        label, obj, stats = hyb.solve(t, x)
+        r = hyb.search(t, x)
+        label, obj, stats = r.schedule, r.objective, r.stats
         t0 = time.perf_counter()
         e_label, e_obj, runner_up = hyb.enumerate(t, x)
         t_enum = time.perf_counter() - t0
@@ -149,7 +151,7 @@ def test_bounds_are_valid_on_a_known_optimum():
     kind = "point"
     hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
     for t, x in instances(kind, 55, 4):
-        label, obj, _ = hyb.solve(t, x)
+        label = hyb.search(t, x).schedule
         hz = ref.horizon(kind, t, x)
         j_feas, _ = ref.feasible_upper_bound(hz)
         bd = ref.input_bounds(hz, j_feas)

@@ -23,6 +23,9 @@ import pytest
 import pushpy
 from pushpy import cli, laps
 
+# One worker computes the module's fixture once (`make test` runs `--dist loadgroup`).
+pytestmark = pytest.mark.xdist_group("install")
+
 ROOT = Path(__file__).resolve().parents[1]
 MISSING = "pip install 'pushpy[mujoco]'"
 

@@ -30,6 +30,9 @@ from trainer.model import ModeNet
 from trainer.settings import preset
 from trainer.train import TrainConfig, train
 
+# One worker computes the module's fixture once (`make test` runs `--dist loadgroup`).
+pytestmark = pytest.mark.xdist_group("provenance")
+
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = ROOT / "crates" / "pushcore" / "tests" / "fixtures"
 FIXTURE = {"point": FIXTURES / "point_shared.safetensors", "line": FIXTURES / "line_per_segment.safetensors"}

@@ -7,6 +7,9 @@ import pushpy
 from trainer import dataset as ds
 from trainer.train import TrainConfig, mirror_labels, train
 
+# One worker computes the module's fixture once (`make test` runs `--dist loadgroup`).
+pytestmark = pytest.mark.xdist_group("train")
+
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):

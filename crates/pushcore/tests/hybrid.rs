@@ -1,5 +1,7 @@
 //! The exact search against brute-force enumeration of all 6561 schedules (model §6), on
-//! instances drawn as in model §7, both pushers.
+//! instances drawn as in model §7, both pushers: a few on the paper's horizon, more on a
+//! short one (eight one-step segments, the same 6561 schedules and the same search over QPs a
+//! quarter the size), so the enumeration costs about a minute, not six, on two cores.
 
 use pushcore::hybrid::{HybridMpc, SearchSettings};
 use pushcore::model::{wrap_angle, Model, PusherKind};
@@ -43,10 +45,15 @@ fn sample(model: &Model, track: &Track, rng: &mut Rng) -> (f64, State) {
     }
 }
 
-fn check(kind: PusherKind, instances: usize, seed: u64) {
+/// The paper's settings on a horizon of eight one-step segments.
+fn short_horizon(kind: PusherKind) -> MpcSettings {
+    MpcSettings { horizon: 8, segments: [1; 8], ..MpcSettings::paper(kind) }
+}
+
+fn check(kind: PusherKind, settings: MpcSettings, instances: usize, seed: u64) {
     let model = Model::paper(kind);
     let track = Track::paper();
-    let mut h = HybridMpc::new(model, track.clone(), MpcSettings::paper(kind), SearchSettings::default()).unwrap();
+    let mut h = HybridMpc::new(model, track.clone(), settings, SearchSettings::default()).unwrap();
     let mut rng = Rng(seed);
     let mut labels_compared = 0;
     for _ in 0..instances {
@@ -77,12 +84,14 @@ fn check(kind: PusherKind, instances: usize, seed: u64) {
 
 #[test]
 fn point_search_matches_enumeration() {
-    check(PusherKind::Point, 10, 1);
+    check(PusherKind::Point, MpcSettings::paper(PusherKind::Point), 2, 1);
+    check(PusherKind::Point, short_horizon(PusherKind::Point), 12, 3);
 }
 
 #[test]
 fn line_search_matches_enumeration() {
-    check(PusherKind::Line, 10, 2);
+    check(PusherKind::Line, MpcSettings::paper(PusherKind::Line), 2, 2);
+    check(PusherKind::Line, short_horizon(PusherKind::Line), 12, 4);
 }
 
 #[test]
@@ -219,7 +228,7 @@ fn the_budgeted_controller_applies_a_schedule_and_reports_its_gap() {
     let mut h = HybridMpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind), s).unwrap();
     let mut rng = Rng(5);
     let (t, x) = sample(&Model::paper(kind), &Track::paper(), &mut rng);
-    let (r, sol) = h.step(t, &x).unwrap();
+    let (r, sol) = h.plan(t, &x).unwrap();
     assert!(!sol.search.certified);
     assert!(r.objective.is_finite() && r.command.iter().all(|v| v.is_finite()));
     assert!(sol.search.gap() >= 0.0);
