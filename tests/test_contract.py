@@ -82,8 +82,8 @@ def test_solve_is_stateless_and_step_remembers():
     track = pushpy.Track.eight()
     mpc = pushpy.Mpc(pushpy.PointPusher(), track)
     x0 = np.asarray(track.nominal(0.0, pushpy.PointPusher())[0]) + np.array([0.0, 0.003, 0.0, 0.0])
-    a = mpc.solve(0.0, x0, "00000000")
-    b = mpc.solve(0.0, x0, "00000000")
+    a = mpc.plan(0.0, x0, "00000000")
+    b = mpc.plan(0.0, x0, "00000000")
     assert np.array_equal(a.command, b.command)
     # A user's loop on a plant with another mu_p teaches the observer a disturbance;
     # solve plans with it but changes nothing.
@@ -92,7 +92,7 @@ def test_solve_is_stateless_and_step_remembers():
     d = learned.disturbance.copy()
     assert np.abs(d).max() > 0
     x = np.asarray(track.nominal(3.0, pushpy.PointPusher())[0])
-    first, second = learned.solve(3.0, x).command, learned.solve(3.0, x).command
+    first, second = learned.plan(3.0, x).command, learned.plan(3.0, x).command
     assert np.array_equal(first, second)
     assert np.array_equal(learned.disturbance, d)
 
@@ -173,3 +173,115 @@ def test_robot_step_takes_the_frames_sample_time():
     for bad in (float("nan"), 1.0):
         with pytest.raises(pushpy.InputError, match="t_sample"):
             robots[0].step(0.5, slider, pusher, t_sample=bad)
+
+
+# One controller behind every entry point: each controller kind, with the observer and with
+# the state estimator, gives the same commands to 1e-9 from `Sim`, from `Robot`, from the
+# Python controller's `step` and from the node (`pushpy-node --replay`, its own step without
+# the transport), on the same measurements.
+KINDS = ["learned", "miqp", "fom", "stick"]
+LIMITLESS = {"accel_limit": 1e3, "speed_limit": 10.0}
+
+
+def _controller(kind: str, estimator: bool):
+    """The Python controller object of ``kind`` and how its ``step`` is called."""
+    track = pushpy.Track.eight()
+    if kind == "learned":
+        c = pushpy.LearnedMpc(None, pushpy.PointPusher(), track, estimator=estimator)
+        return lambda t, x: c.step(t, x)
+    if kind == "miqp":
+        h = pushpy.HybridMpc(pushpy.PointPusher(), track, estimator=estimator)
+        return lambda t, x: h.step(t, x)
+    m = pushpy.Mpc(pushpy.PointPusher(), track, estimator=estimator)
+    source = {"fom": "family", "stick": "sticking"}[kind]
+    return lambda t, x: m.step(t, x, source)
+
+
+@pytest.mark.parametrize("estimator", [True, False], ids=["estimator", "observer"])
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_entry_point_runs_the_same_controller(kind, estimator, tmp_path):
+    import json
+    import subprocess
+
+    from pushpy.node.serve import find_node
+
+    steps = 100
+    # A plant unlike the model (c x1.1, mu_p 0.2), so the offset-free estimate moves; the
+    # slider starts on the nominal, where the node acquires track time 0.
+    plant = pushpy.PointPusher(pushpy.Slider(pressure_scale=1.1), mu_p=0.2)
+    sim = pushpy.Sim(kind, "point", duration=steps * PERIOD, rate=250.0, start_offset=(0, 0, 0, 0), plant=plant,
+                     robot_settings=LIMITLESS, estimator=estimator)  # fmt: skip
+    sim.advance(steps * PERIOD)
+    tr = sim.trace()
+    n = len(tr["t"])
+    assert n >= steps - 1
+    # The frames the ideal camera gave the Sim: the slider's pose before each step, and the
+    # pusher's (the trace records it after the step; before the first, where the plant put it).
+    t, slider = tr["t"], tr["x"][:, :3]
+    pusher = np.vstack([pushpy.Plant(tr["x"][0], plant).pusher_pose, tr["pusher"][:-1]])
+    # The measured state of those frames: the pusher's coordinate along the face.
+    c, s_ = np.cos(slider[:, 2]), np.sin(slider[:, 2])
+    d = pusher[:, :2] - slider[:, :2]
+    x_meas = np.column_stack([slider, -s_ * d[:, 0] + c * d[:, 1]])
+    want = tr["command"]
+    assert np.abs(want).max() > 1e-3, "the run pushed nothing"
+    assert np.abs(tr["disturbance"]).max() > 0, "the offset-free estimate never moved"
+
+    robot = pushpy.Robot(kind, "point", rate=250.0, robot_settings=LIMITLESS, estimator=estimator)
+    from_robot = np.array([robot.step(t[k], slider[k], pusher[k])["command"] for k in range(n)])
+    step = _controller(kind, estimator)
+    from_step = np.array([step(t[k], x_meas[k]).command for k in range(n)])
+
+    spec = {"kind": kind, "estimator": estimator}
+    if kind == "learned":
+        spec["model_path"] = str(shipped.model_path("point"))
+    cfg = {"controller": spec, "robot": LIMITLESS, "rate": 250.0}
+    lines = [json.dumps({"t": float(t[k]), "slider": slider[k].tolist(), "pusher": pusher[k].tolist()}) for k in range(n)]
+    p = subprocess.run([str(find_node()), "--config-json", json.dumps(cfg), "--replay", "-"], input="\n".join(lines),
+                       capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = [json.loads(line) for line in p.stdout.splitlines()]
+    assert [o["track_time"] for o in out] == pytest.approx(list(t), abs=1e-12)
+    from_node = np.array([o["command"] for o in out])
+
+    # A point pusher has no bar: the robot layer sends no turn rate, the MPC's command has the
+    # slider's (compared on the velocity only).
+    for name, got, cols in [("Robot", from_robot, 3), ("step", from_step, 2), ("node", from_node, 3)]:
+        err = np.abs(got[:, :cols] - want[:, :cols]).max()
+        assert err <= 1e-9, f"{kind} ({'estimator' if estimator else 'observer'}): {name} differs from Sim by {err}"
+
+
+def test_the_old_names_warn_and_do_what_the_new_ones_do():
+    track = pushpy.Track.eight()
+    x = np.asarray(track.nominal(1.0, pushpy.PointPusher())[0]) + np.array([0.0, 0.003, 0.02, 0.0])
+    mpc = pushpy.Mpc(pushpy.PointPusher(), track)
+    for old, new in [(lambda: mpc.solve(1.0, x, "10000000"), lambda: mpc.plan(1.0, x, "10000000")),
+                     (lambda: mpc.solve_family(1.0, x), lambda: mpc.plan(1.0, x, "family")),
+                     (lambda: mpc.solve_sticking(1.0, x), lambda: mpc.plan(1.0, x, "sticking"))]:  # fmt: skip
+        with pytest.warns(DeprecationWarning, match="use Mpc.plan"):
+            a = old()
+        np.testing.assert_array_equal(a.command, new().command)
+    twins = [pushpy.Mpc(pushpy.PointPusher(), track) for _ in range(2)]
+    with pytest.warns(DeprecationWarning, match="step"):
+        a = twins[0].step_family(1.0, x)
+    np.testing.assert_array_equal(a.command, twins[1].step(1.0, x, "family").command)
+    hyb = pushpy.HybridMpc(pushpy.PointPusher(), track)
+    with pytest.warns(DeprecationWarning, match="HybridMpc.search"):
+        label, obj, stats = hyb.solve(1.0, x)
+    r = hyb.search(1.0, x)
+    assert (label, obj, stats["certified"]) == (r.schedule, r.objective, r.certified)
+    learned = pushpy.LearnedMpc(None, pushpy.PointPusher(), track)
+    with pytest.warns(DeprecationWarning, match="LearnedMpc.plan"):
+        np.testing.assert_array_equal(learned.solve(1.0, x).command, learned.plan(1.0, x).command)
+
+
+def test_a_schedule_source_is_an_argument_and_bad_ones_are_refused():
+    mpc = pushpy.Mpc(pushpy.PointPusher())
+    x = np.asarray(pushpy.Track.eight().nominal(1.0, pushpy.PointPusher())[0])
+    assert mpc.plan(1.0, x, "sticking").schedule_used == "00000000"
+    assert mpc.plan(1.0, x, [0] * 8).schedule_used == "00000000"
+    for bad in ("families", "0000", [3] * 8, None):
+        with pytest.raises(pushpy.InputError):
+            mpc.plan(1.0, x, bad)
+    with pytest.raises(pushpy.InputError, match="t_sample"):
+        mpc.step(1.0, x, "sticking", t_sample=2.0)

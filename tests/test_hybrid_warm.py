@@ -29,11 +29,14 @@ def test_warm_cold_and_plain_search_agree_on_a_run(kind):
     cold = pushpy.HybridMpc(pusher=kind)
     plain = pushpy.HybridMpc(pusher=kind, search="plain")
     for t, x in _closed_loop_states(kind, 60):
-        lw, jw, sw = warm.solve(t, x)
+        r = warm.search(t, x)
+        lw, jw, sw = r.schedule, r.objective, r.stats
         cold.forget()
-        lc, jc, sc = cold.solve(t, x)
+        r = cold.search(t, x)
+        lc, jc, sc = r.schedule, r.objective, r.stats
         plain.forget()
-        lp, jp, _ = plain.solve(t, x)
+        r = plain.search(t, x)
+        lp, jp, _ = r.schedule, r.objective, r.stats
         assert sw["certified"] and sc["certified"]
         assert lw == lc == lp
         assert jw == pytest.approx(jc, rel=1e-9, abs=1e-12)
@@ -52,9 +55,11 @@ def test_a_budget_reports_a_gap_that_bounds_the_true_gap():
         xs, _ = track.nominal(np.array([t]), pushpy.PointPusher())
         x = xs[0] + np.array([0.01, -0.01, 0.1, 0.0]) * rng.normal(size=4)
         x[3] = np.clip(x[3], -0.04, 0.04)
-        _, opt, st = exact.solve(t, x)
+        r = exact.search(t, x)
+        opt, st = r.objective, r.stats
         assert st["certified"]
-        label, obj, s = tight.solve(t, x)
+        r = tight.search(t, x)
+        label, obj, s = r.schedule, r.objective, r.stats
         assert s["lower_bound"] <= opt + 1e-9 * (1 + abs(opt))
         if label is not None:
             assert obj - opt <= s["gap"] + 1e-9 * (1 + abs(opt))

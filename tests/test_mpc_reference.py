@@ -311,7 +311,7 @@ def test_bad_state(kind, mpc, x):
         mpc.step(1.0, x, "00000000")
     hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
     with pytest.raises(pushpy.InputError):
-        hyb.solve(1.0, x)
+        hyb.search(1.0, x)
 
 
 @pytest.mark.parametrize("t", [float("nan"), float("inf")])

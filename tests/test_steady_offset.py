@@ -47,7 +47,7 @@ def _loop(kind: str, hold: str) -> float:
         t = k * dt
         if plant is not None:
             x = plant.state
-        r = mpc.step_sticking(t, x)
+        r = mpc.step(t, x, "sticking")
         if plant is not None:
             plant.step(r.command, dt)
             x = plant.state

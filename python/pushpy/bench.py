@@ -245,12 +245,14 @@ def search_table(ref, kinds, n_search, n_scip, seed=7):
         p_secs, p_nodes, mismatches = [], [], 0
         for t, x in inst:
             plain.forget()
-            p_label, p_obj, p_st = plain.solve(t, x)
+            r = plain.search(t, x)
+            p_label, p_obj, p_st = r.schedule, r.objective, r.stats
             p_secs.append(p_st["seconds"])
             p_nodes.append(p_st["nodes"])
             hyb.forget()
             t0 = time.perf_counter()
-            label, obj, st = hyb.solve(t, x)
+            r = hyb.search(t, x)
+            label, obj, st = r.schedule, r.objective, r.stats
             walls.append(time.perf_counter() - t0)
             secs.append(st["seconds"])
             nodes.append(st["nodes"])

@@ -7,7 +7,7 @@
 //! `cargo bench -p pushcore --bench mpc` (add `-- --quick` for a short run).
 
 use criterion::{criterion_group, Criterion};
-use pushcore::mpc::{Mpc, MpcSettings, Schedule};
+use pushcore::mpc::{Mpc, MpcSettings, Schedule, ScheduleSource};
 use pushcore::{nominal, Model, PusherKind, State, Track};
 use std::hint::black_box;
 use std::time::Instant;
@@ -57,11 +57,11 @@ fn latency(model: Model, settings: &MpcSettings) -> ([Quantiles; 3], f64) {
     for k in 0..2000 {
         let t = k as f64 * dt;
         let t0 = Instant::now();
-        let f = family.step_family(t, &x).unwrap();
+        let f = family.plan(t, &x, ScheduleSource::Family).unwrap();
         times[1].push(t0.elapsed().as_secs_f64() * 1e3);
         let (u0, sched) = (f.u0, f.schedule_used.unwrap_or(Schedule::STICK));
         let t0 = Instant::now();
-        let r = given.step(t, &x, &sched).unwrap();
+        let r = given.plan(t, &x, ScheduleSource::Given(sched)).unwrap();
         times[0].push(t0.elapsed().as_secs_f64() * 1e3);
         iters += r.iterations as u64;
         solves += r.qp_solves as u64;
@@ -125,7 +125,7 @@ fn bench_step(cr: &mut Criterion) {
             b.iter(|| {
                 let (t, x) = &xs[k % xs.len()];
                 k += 1;
-                black_box(c.step(*t, x, &given).unwrap().u0)
+                black_box(c.plan(*t, x, ScheduleSource::Given(given)).unwrap().u0)
             })
         });
         cr.bench_function(&format!("{name}/step_fresh_setup"), |b| {

@@ -294,7 +294,7 @@ fn miqp(kind: PusherKind, search: SearchSettings, cls: bool) -> HybridMpc {
 
 fn miqp_step(h: &mut HybridMpc) -> impl FnMut(f64, &State) -> StepOut + '_ {
     move |t, x| {
-        let (r, sol) = h.step(t, x).unwrap();
+        let (r, sol) = h.plan(t, x).unwrap();
         let gap = sol.search.gap() / sol.search.objective.abs().max(1e-12);
         StepOut { command: r.command, search: Some((sol.search.certified, gap, sol.search.nodes)) }
     }

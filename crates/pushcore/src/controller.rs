@@ -1,16 +1,19 @@
 //! The controllers a robot or the runner can step (model §9): learned modes, the exact
 //! search, the family of modes and sticking only, behind one enum.
 //!
-//! Every kind takes the same call, [`Controller::step`]: the offset-free MPC observes the
-//! measured state, plans and remembers the applied input. It sits below [`crate::robot`]
-//! and [`crate::sim`], which wrap it; it knows nothing of plants or measurements.
+//! Every kind takes the same calls, in the vocabulary of [`crate::mpc`]:
+//! [`Controller::step`] is stateful (the offset-free MPC observes the measured state, the
+//! controller plans, the MPC remembers the applied input), [`Controller::plan`] plans for one
+//! state and remembers nothing. It sits below [`crate::robot`] and [`crate::sim`], which
+//! wrap it, and below the Python classes, which are views of it; it knows nothing of plants
+//! or measurements.
 
 use crate::classifier::Classifier;
 use crate::error::{InputError, SettingsError};
 use crate::estimator::{Estimator, EstimatorSettings};
 use crate::hybrid::HybridMpc;
 use crate::model::{Model, State, MAX_NU};
-use crate::mpc::{Fallback, Mpc, Schedule, SolveStatus, StepResult};
+use crate::mpc::{Fallback, Mpc, Schedule, ScheduleSource, SolveStatus, StepResult};
 use crate::trajectory::Track;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -149,7 +152,52 @@ impl Controller {
         }
     }
 
-    /// One control step at measured state `x`.
+    /// The controller's convex MPC (its settings, estimator, disturbance estimate).
+    pub fn mpc_mut(&mut self) -> &mut Mpc {
+        self.mpc()
+    }
+
+    /// The exact search of a `miqp` controller (`None` for other kinds).
+    pub fn hybrid(&mut self) -> Option<&mut HybridMpc> {
+        match self {
+            Controller::Miqp(h) => Some(h),
+            _ => None,
+        }
+    }
+
+    /// The classifier of a `learned` controller (`None` for other kinds).
+    pub fn classifier(&self) -> Option<&Classifier> {
+        match self {
+            Controller::Learned { classifier, .. } => Some(classifier),
+            _ => None,
+        }
+    }
+
+    /// The convex MPC of a learned, fom or stick controller (`None` for miqp, whose MPC
+    /// belongs to its search).
+    pub fn into_mpc(self) -> Option<Mpc> {
+        match self {
+            Controller::Learned { mpc, .. } | Controller::Fom(mpc) | Controller::Stick(mpc) => Some(mpc),
+            Controller::Miqp(_) => None,
+        }
+    }
+
+    /// The schedule the classifier of a `learned` controller predicts at `(t, x)` (`None`
+    /// for other kinds).
+    ///
+    /// # Errors
+    /// A non-finite time.
+    pub fn predict(&self, t: f64, x: &State) -> Result<Option<Schedule>, InputError> {
+        crate::error::check_finite("t", t)?;
+        Ok(match self {
+            Controller::Learned { mpc, classifier } => {
+                Some(Schedule::from_modes(classifier.predict(mpc.model(), mpc.track(), t, x)))
+            }
+            _ => None,
+        })
+    }
+
+    /// One control step at measured state `x`: observe, plan, remember.
     ///
     /// # Errors
     /// A non-finite state or time, or a pusher off the face.
@@ -167,11 +215,35 @@ impl Controller {
         if t.is_finite() && x.iter().all(|v| v.is_finite()) {
             self.mpc().observe_sampled(t, t_sample, x);
         }
-        let out = self.step_inner(t, x, start);
+        let out = self.plan_inner(t, x, start);
         if let Ok(o) = &out {
             self.mpc().remember(t, x, &o.u0);
         }
         out
+    }
+
+    /// [`Controller::step_sampled`] for a caller that applies the command as planned, with
+    /// no robot layer between (the Python controllers' `step`): the estimator is told the
+    /// command was sent, in contact, as [`crate::robot::Robot`] tells it what it sent.
+    ///
+    /// # Errors
+    /// As [`Controller::step`].
+    pub fn step_sent(&mut self, t: f64, t_sample: f64, x: &State) -> Result<ControlOutput, InputError> {
+        let out = self.step_sampled(t, t_sample, x)?;
+        if t.is_finite() && out.command.iter().all(|v| v.is_finite()) {
+            self.record_sent(t, &out.command, true);
+        }
+        Ok(out)
+    }
+
+    /// The plan for state `x` at `t`, stateless: what [`Controller::step`] plans, without
+    /// the observation and with nothing remembered (the exact search still keeps its warm
+    /// start, which changes its work, never its label).
+    ///
+    /// # Errors
+    /// As [`Controller::step`].
+    pub fn plan(&mut self, t: f64, x: &State) -> Result<ControlOutput, InputError> {
+        self.plan_inner(t, x, Instant::now())
     }
 
     /// The disturbance estimate of the offset-free MPC (zero when off).
@@ -213,7 +285,7 @@ impl Controller {
         self.mpc().reset_observer();
     }
 
-    fn step_inner(&mut self, t: f64, x: &State, start: Instant) -> Result<ControlOutput, InputError> {
+    fn plan_inner(&mut self, t: f64, x: &State, start: Instant) -> Result<ControlOutput, InputError> {
         match self {
             Controller::Learned { mpc, classifier } => {
                 crate::error::check_finite("t", t)?;
@@ -221,7 +293,7 @@ impl Controller {
                 // is predicted for the problem that is solved.
                 let xq = mpc.shifted(t, x);
                 let modes = classifier.predict(mpc.model(), mpc.track(), t, &xq);
-                let r = mpc.step(t, x, &Schedule::from_modes(modes))?;
+                let r = mpc.plan(t, x, ScheduleSource::Given(Schedule::from_modes(modes)))?;
                 let mut best = output(r, r.qp_solves, 0.0);
                 // Under a command-rate limit the predicted first mode may be out of reach in
                 // one period (a velocity jump): plan from the mode the last command is in.
@@ -232,7 +304,7 @@ impl Controller {
                         // Relax the first segment to the friction cone: the command can then
                         // move continuously from the last one towards the predicted mode.
                         let relaxed = Schedule::from_modes(modes).with_segment(0, None);
-                        let r2 = mpc.step(t, x, &relaxed)?;
+                        let r2 = mpc.plan(t, x, ScheduleSource::Given(relaxed))?;
                         let second = output(r2, best.qp_solves + r2.qp_solves, 0.0);
                         let better =
                             second.status.is_ok() && (!best.status.is_ok() || second.objective < best.objective);
@@ -247,7 +319,7 @@ impl Controller {
                 Ok(best)
             }
             Controller::Miqp(h) => {
-                let (r, sol) = h.step(t, x)?;
+                let (r, sol) = h.plan(t, x)?;
                 // Every QP the step solved: the search's nodes, their re-solves, the MPC's own.
                 let nodes = (sol.search.nodes + sol.resolves) as u32 + r.qp_solves;
                 let mut out = output(r, nodes, start.elapsed().as_secs_f64());
@@ -263,12 +335,12 @@ impl Controller {
                 Ok(out)
             }
             Controller::Fom(mpc) => {
-                let r = mpc.step_family(t, x)?;
+                let r = mpc.plan(t, x, ScheduleSource::Family)?;
                 let q = r.qp_solves;
                 Ok(output(r, q, start.elapsed().as_secs_f64()))
             }
             Controller::Stick(mpc) => {
-                let r = mpc.step_sticking(t, x)?;
+                let r = mpc.plan(t, x, ScheduleSource::STICKING)?;
                 let q = r.qp_solves;
                 Ok(output(r, q, start.elapsed().as_secs_f64()))
             }

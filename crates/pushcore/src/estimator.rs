@@ -312,7 +312,7 @@ impl EstimatorSettings {
     }
 }
 
-pub use crate::sensing::Frame;
+pub use crate::sensing::CameraFrame;
 
 /// Why the filter was re-initialised.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -670,7 +670,7 @@ impl Estimator {
     /// Uses the frame (module docs, "Time, latency and bad frames"); `in_contact`: whether
     /// the caller judges the pusher in contact in this frame (out of contact the filter is
     /// re-initialised from it).
-    pub fn update(&mut self, frame: &Frame, in_contact: bool) -> FrameStatus {
+    pub fn update(&mut self, frame: &CameraFrame, in_contact: bool) -> FrameStatus {
         let st = self.update_inner(frame, in_contact);
         self.status = Some(st);
         let c = &mut self.counters;
@@ -696,7 +696,7 @@ impl Estimator {
         st
     }
 
-    fn update_inner(&mut self, frame: &Frame, in_contact: bool) -> FrameStatus {
+    fn update_inner(&mut self, frame: &CameraFrame, in_contact: bool) -> FrameStatus {
         if !frame.time.is_finite() || frame.slider.iter().chain(frame.pusher.iter()).any(|v| !v.is_finite()) {
             return FrameStatus::NonFinite;
         }
@@ -826,7 +826,7 @@ impl Estimator {
     }
 
     /// The state `[x, y, θ, p]` a frame measures (module docs, "Resets and gating").
-    pub fn measured_state(&self, frame: &Frame) -> State {
+    pub fn measured_state(&self, frame: &CameraFrame) -> State {
         let sl = &frame.slider;
         let (s, c) = sl[2].sin_cos();
         let (dx, dy) = (frame.pusher[0] - sl[0], frame.pusher[1] - sl[1]);
@@ -836,7 +836,7 @@ impl Estimator {
         State::new(sl[0], sl[1], sl[2], p)
     }
 
-    fn reinit(&mut self, frame: &Frame, status: FrameStatus) -> FrameStatus {
+    fn reinit(&mut self, frame: &CameraFrame, status: FrameStatus) -> FrameStatus {
         let x = self.measured_state(frame);
         self.z = ZVec::zeros();
         for i in 0..NX {

@@ -5,14 +5,15 @@
 //! velocity-driven plant, a convex MPC for a given contact-mode schedule, the exact search
 //! over schedules (the MIQP) and the learned schedule classifier.
 //!
-//! # Layers
+//! # Modules
 //!
-//! Each module uses only its own layer and the ones below it (bottom to top):
+//! Each module uses only modules below it (bottom to top), and only those
+//! `tests/architecture.rs` lists for it (a directed acyclic graph, not a chain):
 //!
-//! error -> geometry -> model -> trajectory -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
+//! error -> rng -> geometry -> model -> trajectory -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
 //!
-//! `tests/architecture.rs` reads every `crate::` path and fails on one that runs back up;
-//! `docs/architecture.md` says what each layer may know. The equations live in each
+//! `tests/architecture.rs` reads every `crate::` path and fails on an edge it does not list;
+//! `docs/architecture.md` says what each module may use and know. The equations live in each
 //! module's docs and, collected in numbered sections, in `docs/model.md`: a citation
 //! "model §N" in this crate means section N of `docs/model.md`.
 #![deny(missing_docs)]
@@ -29,6 +30,7 @@ pub mod model;
 pub mod mpc;
 pub mod plant;
 pub mod provenance;
+pub mod rng;
 pub mod robot;
 pub mod sensing;
 pub mod sim;
@@ -37,7 +39,7 @@ pub mod trajectory;
 pub use error::{Error, InputError, Result, SettingsError};
 pub use geometry::{Frame, LimitSurface, Located, Shape, Slider, SliderParams};
 pub use model::{Mode, Model, PusherKind, PusherParams, State};
-pub use mpc::{Fallback, Mpc, MpcSettings, QpOutcome, Schedule, SolveStatus, StepResult};
+pub use mpc::{Fallback, Mpc, MpcSettings, QpOutcome, Schedule, ScheduleSource, SolveStatus, StepResult};
 pub use nalgebra;
 pub use plant::{resolve_velocity, ContactInfo, ContactMode, Plant, PlantSettings, StepInfo};
 pub use trajectory::{nominal, PathTrack, Track, TrackPoint};

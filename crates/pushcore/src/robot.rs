@@ -58,7 +58,7 @@ use crate::controller::{ControlOutput, Controller};
 use crate::error::{Error, SettingsError};
 use crate::geometry::Shape;
 use crate::model::{wrap_angle, Model, PusherKind, State};
-use crate::sensing::Frame;
+use crate::sensing::CameraFrame;
 use crate::trajectory::{nominal, Track};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -300,7 +300,7 @@ pub struct Robot {
     in_contact: bool,
     out_count: u32,
     bad_count: u32,
-    last_frame: Option<Frame>,
+    last_frame: Option<CameraFrame>,
     step_time: f64,
 }
 
@@ -388,7 +388,7 @@ impl Robot {
     /// arrived since the last step, when the newest frame is used again (a controller that
     /// ignores a frame's sample time treats an old frame as new). Before the first frame
     /// the step is a bad measurement (hold, then ramp down). Never fails.
-    pub fn step_frame(&mut self, t: f64, frame: Option<&Frame>) -> RobotOutput {
+    pub fn step_frame(&mut self, t: f64, frame: Option<&CameraFrame>) -> RobotOutput {
         if let Some(f) = frame {
             self.last_frame = Some(*f);
         }
@@ -402,7 +402,7 @@ impl Robot {
     }
 
     /// The newest frame [`Robot::step_frame`] was given.
-    pub fn last_frame(&self) -> Option<&Frame> {
+    pub fn last_frame(&self) -> Option<&CameraFrame> {
         self.last_frame.as_ref()
     }
 
@@ -763,7 +763,7 @@ mod tests {
 #[cfg(test)]
 mod rate_tests {
     use crate::model::{Model, PusherKind, State};
-    use crate::mpc::{Mpc, MpcSettings, Schedule};
+    use crate::mpc::{Mpc, MpcSettings, Schedule, ScheduleSource};
     use crate::trajectory::{nominal, Track};
 
     #[test]
@@ -777,10 +777,10 @@ mod rate_tests {
             for sched in ["00000000", "10000000", "20000000", "11111111"] {
                 let s = Schedule::parse(sched).unwrap();
                 mpc.set_command_limit(None);
-                let free = mpc.step(8.0, &x, &s).unwrap().command;
+                let free = mpc.plan(8.0, &x, ScheduleSource::Given(s)).unwrap().command;
                 let v_prev = [0.8 * free[0], 0.8 * free[1]];
                 mpc.set_command_limit(Some((v_prev, 0.004)));
-                let r = mpc.step(8.0, &x, &s).unwrap();
+                let r = mpc.plan(8.0, &x, ScheduleSource::Given(s)).unwrap();
                 let (c, ok) = (r.command, r.status.is_ok());
                 if ok {
                     let dx = (c[0] - v_prev[0]).abs();

@@ -16,7 +16,7 @@
 
 use crate::error::SettingsError;
 use crate::model::wrap_angle;
-use crate::plant::Rng;
+use crate::rng::Rng;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -197,7 +197,7 @@ impl SensingSettings {
 
 /// One camera frame: sample time and the measured poses.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Frame {
+pub struct CameraFrame {
     /// Sample time `t_k` [s].
     pub time: f64,
     /// Slider pose `(x, y, θ)` (world).
@@ -209,7 +209,7 @@ pub struct Frame {
 #[derive(Debug, Clone, Copy)]
 struct InFlight {
     arrival: f64,
-    frame: Frame,
+    frame: CameraFrame,
 }
 
 /// The camera of a run (module docs).
@@ -235,7 +235,7 @@ impl Camera {
     pub fn new(settings: SensingSettings, control_rate: f64) -> Result<Self, SettingsError> {
         settings.validate(control_rate)?;
         let rate = if settings.camera_rate > 0.0 { settings.camera_rate } else { control_rate };
-        let empty = Frame { time: 0.0, slider: Vector3::zeros(), pusher: Vector3::zeros() };
+        let empty = CameraFrame { time: 0.0, slider: Vector3::zeros(), pusher: Vector3::zeros() };
         Ok(Self {
             settings,
             period: 1.0 / rate,
@@ -285,13 +285,13 @@ impl Camera {
         }
         let tail = (self.head + self.len) % MAX_IN_FLIGHT;
         self.queue[tail] =
-            InFlight { arrival: time + self.settings.latency, frame: Frame { time, slider: sl, pusher: pu } };
+            InFlight { arrival: time + self.settings.latency, frame: CameraFrame { time, slider: sl, pusher: pu } };
         self.len += 1;
     }
 
     /// The newest frame that has arrived by `t` and was not delivered before (older arrived
     /// frames are skipped), `None` when nothing new has arrived.
-    pub fn deliver(&mut self, t: f64) -> Option<Frame> {
+    pub fn deliver(&mut self, t: f64) -> Option<CameraFrame> {
         let mut out = None;
         while self.len > 0 && self.queue[self.head].arrival <= t + 1e-12 {
             out = Some(self.queue[self.head].frame);

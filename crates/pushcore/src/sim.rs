@@ -16,7 +16,7 @@ use crate::model::{Mode, Model, State, MAX_NU};
 use crate::mpc::{Fallback, SolveStatus, N_SEGMENTS};
 use crate::plant::{ContactMode, Plant, PlantSettings};
 use crate::robot::{contact_estimate, Robot, RobotOutput, RobotSettings};
-use crate::sensing::{Camera, Frame, SensingSettings};
+use crate::sensing::{Camera, CameraFrame, SensingSettings};
 use crate::trajectory::{nominal, Track};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -530,7 +530,7 @@ impl Sim {
                 _ => {
                     let frame = if self.settings.sensing.is_ideal() {
                         let (slider, pusher) = self.plant.measure()?;
-                        Some(Frame { time: t, slider, pusher })
+                        Some(CameraFrame { time: t, slider, pusher })
                     } else {
                         self.take_frames(t + 1e-9)?;
                         self.camera.deliver(t)

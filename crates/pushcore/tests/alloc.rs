@@ -13,7 +13,7 @@ mod common;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
-use pushcore::mpc::{Mpc, MpcSettings, Schedule};
+use pushcore::mpc::{Mpc, MpcSettings, Schedule, ScheduleSource};
 use pushcore::{nominal, Model, PusherKind, Track};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -123,7 +123,7 @@ fn control_steps_do_not_allocate() {
         x[1] += 0.02;
         x[2] += 0.1;
         // Warm-up outside the count: the first solve creates Clarabel's timer tree.
-        c.step_sticking(0.0, &x).unwrap();
+        c.plan(0.0, &x, ScheduleSource::STICKING).unwrap();
 
         let steps = 1200;
         let ((solves, fallbacks), n, bytes) = counted(|| {
@@ -137,9 +137,9 @@ fn control_steps_do_not_allocate() {
                     c.set_disturbance([-0.001, 0.002, 0.02, 0.001]).unwrap();
                 }
                 let r = match k % 8 {
-                    6 => c.step_family(t, &x).unwrap(),
-                    7 => c.step_sticking(t, &x).unwrap(),
-                    _ => c.step(t, &x, &schedules[k % schedules.len()]).unwrap(),
+                    6 => c.plan(t, &x, ScheduleSource::Family).unwrap(),
+                    7 => c.plan(t, &x, ScheduleSource::STICKING).unwrap(),
+                    _ => c.plan(t, &x, ScheduleSource::Given(schedules[k % schedules.len()])).unwrap(),
                 };
                 solves += r.qp_solves as usize;
                 fallbacks += usize::from(r.fallback != pushcore::Fallback::None);

@@ -1,7 +1,7 @@
-//! The crate's layers, checked (`docs/architecture.md`).
+//! The crate's module graph, checked (`docs/architecture.md`).
 //!
-//! Every module of `pushcore` sits in one layer; a module may use its own layer and the ones
-//! below it, never one above. The test reads each source file's `crate::` paths (imports and
+//! Every module of `pushcore` lists the modules it may use ([`USES`]), all of them below it;
+//! any other edge fails. The test reads each source file's `crate::` paths (imports and
 //! qualified paths alike, comments excluded) and fails on an edge that runs back up, so an
 //! import cycle between layers cannot come back unnoticed.
 
@@ -9,25 +9,43 @@ use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-/// Bottom to top. Keep in step with `docs/architecture.md` and `src/lib.rs`.
-const LAYERS: [&str; 16] = [
-    "error",      // error types every module may use; uses none of them
-    "geometry",   // slider shapes, limit surface
-    "model",      // point and line pusher: dynamics, Jacobians, pusher velocity
-    "trajectory", // nominal trajectories
-    "plant",      // the built-in velocity-driven quasi-static plant
-    "sensing",    // camera frames: rate, noise, latency, loss (model §13)
-    "estimator",  // offset-free EKF: frames and commands to state and disturbance
-    "mpc",        // convex MPC: QP assembly and solve, schedules, offset-free observer
-    "provenance", // which settings a model's labels were made with
-    "mlp",        // weights file and allocation-free inference
-    "classifier", // the learned mode schedule
-    "hybrid",     // exact mode-schedule search (the MIQP)
-    "controller", // the controller kinds behind one step
-    "robot",      // measurements to state, approach, limits (model §12)
-    "sim",        // closed-loop runner
-    "log",        // MCAP writer of a run
+/// Every module and the modules it may use, bottom to top: a directed acyclic graph, not a
+/// chain (siblings such as `plant` and `sensing` need not know each other; each edge is one
+/// the design means). A module may use only modules listed before it. Keep in step with
+/// `docs/architecture.md` and `src/lib.rs`, which state the order.
+const USES: [(&str, &[&str]); 17] = [
+    ("error", &[]),                                    // error types every module may use
+    ("rng", &[]),                                      // seedable noise of the plant and the camera
+    ("geometry", &["error"]),                          // slider shapes, limit surface
+    ("model", &["error", "geometry"]),                 // pusher-slider dynamics, pusher velocity
+    ("trajectory", &["error", "geometry", "model"]),   // nominal trajectories
+    ("plant", &["error", "geometry", "model", "rng"]), // the built-in quasi-static plant
+    ("sensing", &["error", "model", "rng"]),           // camera frames: rate, noise, latency, loss
+    // The estimator predicts with the plant's contact resolution (`resolve_velocity`).
+    ("estimator", &["error", "model", "plant", "sensing"]),
+    ("mpc", &["error", "estimator", "geometry", "model", "sensing", "trajectory"]), // convex MPC, observer
+    ("provenance", &["error", "geometry", "model", "mpc"]), // which settings a model's labels were made with
+    ("mlp", &["error", "geometry", "model", "mpc", "provenance"]), // weights file, inference
+    ("classifier", &["error", "mlp", "model", "trajectory"]), // the learned mode schedule
+    ("hybrid", &["classifier", "error", "model", "mpc", "trajectory"]), // exact mode-schedule search
+    // The controller kinds behind one step, and the spec every entry point builds them from.
+    (
+        "controller",
+        &["classifier", "error", "estimator", "geometry", "hybrid", "mlp", "model", "mpc", "provenance", "trajectory"],
+    ),
+    ("robot", &["controller", "error", "geometry", "model", "mpc", "sensing", "trajectory"]), // measurements, approach, limits
+    ("sim", &["controller", "error", "estimator", "model", "mpc", "plant", "robot", "sensing", "trajectory"]), // closed loop
+    ("log", &["error", "geometry", "model", "mpc", "sim", "trajectory"]), // MCAP writer of a run
 ];
+
+/// The modules bottom to top.
+fn layers() -> Vec<&'static str> {
+    USES.iter().map(|(m, _)| *m).collect()
+}
+
+fn allowed(from: &str, to: &str) -> bool {
+    USES.iter().any(|(m, uses)| *m == from && uses.contains(&to))
+}
 
 fn src_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("src")
@@ -178,7 +196,7 @@ fn edges() -> Vec<(String, String, String)> {
 }
 
 fn layer(m: &str) -> Option<usize> {
-    LAYERS.iter().position(|l| *l == m)
+    USES.iter().position(|(l, _)| *l == m)
 }
 
 #[test]
@@ -188,33 +206,45 @@ fn every_module_has_a_layer() {
     rust_files(&src, &mut files);
     let unknown: Vec<String> =
         files.iter().filter_map(|f| module_of(&src, f)).filter(|m| layer(m).is_none()).collect::<Vec<_>>();
-    assert!(unknown.is_empty(), "modules missing from LAYERS (and docs/architecture.md): {unknown:?}");
+    assert!(unknown.is_empty(), "modules missing from USES (and docs/architecture.md): {unknown:?}");
     let lib = fs::read_to_string(src.join("lib.rs")).unwrap();
-    for l in LAYERS {
-        assert!(lib.contains(&format!("pub mod {l};")), "LAYERS names {l}, which lib.rs does not declare");
+    for l in layers() {
+        assert!(lib.contains(&format!("pub mod {l};")), "USES names {l}, which lib.rs does not declare");
     }
 }
 
 #[test]
-fn no_import_runs_back_up_a_layer() {
+fn the_graph_has_no_cycle() {
+    // A module may only use modules listed before it, so the graph is acyclic.
+    for (k, (m, uses)) in USES.iter().enumerate() {
+        for u in *uses {
+            let at = layer(u).unwrap_or_else(|| panic!("{m} uses {u}, which USES does not list"));
+            assert!(at < k, "{m} uses {u}, which is listed after it");
+        }
+    }
+}
+
+#[test]
+fn every_import_is_an_edge_of_the_graph() {
     let mut bad = Vec::new();
     for (from, to, file) in edges() {
         match (layer(&from), layer(&to)) {
-            (Some(a), Some(b)) if b > a => bad.push(format!("{file}: {from} (layer {a}) uses {to} (layer {b})")),
+            (Some(_), Some(_)) if allowed(&from, &to) => {}
+            (Some(a), Some(b)) => bad.push(format!("{file}: {from} ({a}) uses {to} ({b}), not an edge of USES")),
             (_, None) => bad.push(format!("{file}: {from} uses {to}, which is not a module of the crate")),
             _ => {}
         }
     }
     bad.sort();
     bad.dedup();
-    assert!(bad.is_empty(), "imports against the layer order:\n{}", bad.join("\n"));
+    assert!(bad.is_empty(), "imports outside the module graph:\n{}", bad.join("\n"));
 }
 
 #[test]
 fn docs_state_the_same_order() {
     let doc = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/architecture.md");
     let text = fs::read_to_string(&doc).expect("docs/architecture.md exists");
-    let order = LAYERS.join(" -> ");
+    let order = layers().join(" -> ");
     assert!(text.contains(&order), "docs/architecture.md must state the layer order `{order}`");
     let lib = fs::read_to_string(src_dir().join("lib.rs")).unwrap();
     assert!(lib.contains(&order), "the crate docs (src/lib.rs) must state the layer order `{order}`");
@@ -230,5 +260,6 @@ fn the_checker_sees_a_back_edge() {
     let mut refs = crate_refs(&code, &re);
     refs.sort();
     assert_eq!(refs, vec!["error", "model", "sim"]);
-    assert!(layer("sim") > layer("model"), "a model -> sim edge would be reported");
+    assert!(!allowed("model", "sim") && allowed("sim", "model"), "a model -> sim edge would be reported");
+    assert!(!allowed("sensing", "plant"), "siblings need not know each other");
 }

@@ -5,7 +5,7 @@ mod common;
 
 use common::normal;
 use pushcore::estimator::{
-    CommandStatus, Estimator, EstimatorSettings, Frame, FrameStatus, ResetReason, COMMAND_CAPACITY,
+    CameraFrame, CommandStatus, Estimator, EstimatorSettings, FrameStatus, ResetReason, COMMAND_CAPACITY,
 };
 use pushcore::model::wrap_angle;
 use pushcore::nalgebra::Vector3;
@@ -86,9 +86,9 @@ impl Truth {
         [self.x[0] + c * fr.r[0] - s * fr.r[1], self.x[1] + s * fr.r[0] + c * fr.r[1]]
     }
     /// A frame of the current truth with noise `(σ_s, σ_θ, σ_p)`.
-    fn frame(&self, t: f64, noise: [f64; 3], rng: &mut Rng) -> Frame {
+    fn frame(&self, t: f64, noise: [f64; 3], rng: &mut Rng) -> CameraFrame {
         let q = self.pusher();
-        Frame {
+        CameraFrame {
             time: t,
             slider: Vector3::new(
                 self.x[0] + noise[0] * rng.normal(),
@@ -122,7 +122,7 @@ fn run(kind: PusherKind, settings: EstimatorSettings, noise: [f64; 3], delay: us
     let mut est = Estimator::new(model, settings).unwrap();
     let mut rng = Rng(0x2545F4914F6CDD1D);
     let steps = (duration / PERIOD).round() as usize;
-    let mut queue: Vec<Frame> = Vec::new();
+    let mut queue: Vec<CameraFrame> = Vec::new();
     let mut history = Vec::new();
     let (mut se, mut ne) = (0.0, 0usize);
     for k in 0..steps {
@@ -259,9 +259,9 @@ fn latency_compensation_reduces_the_state_error() {
     assert!(a.rms_pos < 1.5 * z.rms_pos);
 }
 
-fn frame(t: f64, x: [f64; 4]) -> Frame {
+fn frame(t: f64, x: [f64; 4]) -> CameraFrame {
     let (s, c) = x[2].sin_cos();
-    Frame {
+    CameraFrame {
         time: t,
         slider: Vector3::new(x[0], x[1], x[2]),
         pusher: Vector3::new(x[0] - 0.045 * c - s * x[3], x[1] - 0.045 * s + c * x[3], x[2]),
@@ -287,9 +287,9 @@ fn bad_frames_each_have_a_documented_behaviour() {
     let before = est.snapshot();
     assert_eq!(est.update(&frame(0.004, [5e-3, 0.0, 0.0, 0.0]), true), FrameStatus::Duplicate);
     assert_eq!(est.update(&frame(0.002, [5e-3, 0.0, 0.0, 0.0]), true), FrameStatus::OutOfOrder);
-    let nan = Frame { slider: Vector3::new(f64::NAN, 0.0, 0.0), ..frame(0.008, [0.0; 4]) };
+    let nan = CameraFrame { slider: Vector3::new(f64::NAN, 0.0, 0.0), ..frame(0.008, [0.0; 4]) };
     assert_eq!(est.update(&nan, true), FrameStatus::NonFinite);
-    assert_eq!(est.update(&Frame { time: f64::INFINITY, ..frame(0.0, [0.0; 4]) }, true), FrameStatus::NonFinite);
+    assert_eq!(est.update(&CameraFrame { time: f64::INFINITY, ..frame(0.0, [0.0; 4]) }, true), FrameStatus::NonFinite);
     let after = est.snapshot();
     assert_eq!(before.z, after.z);
     assert_eq!(before.t, after.t);
@@ -393,7 +393,7 @@ fn disk_contact_coordinate_is_an_angle() {
     let rr = 0.045 + 0.005;
     let q = [-rr * phi.cos(), rr * phi.sin()];
     let (sn, cs) = th.sin_cos();
-    let f = Frame {
+    let f = CameraFrame {
         time: 0.0,
         slider: Vector3::new(0.1, 0.2, th),
         pusher: Vector3::new(0.1 + cs * q[0] - sn * q[1], 0.2 + sn * q[0] + cs * q[1], 0.0),
@@ -442,7 +442,8 @@ fn no_allocation_after_construction() {
     let truth = Truth { model, x: State::new(0.0, 0.0, 0.2, 0.004), d: TRUE_D };
     let mut est = Estimator::new(model, EstimatorSettings::default_for(PusherKind::Line)).unwrap();
     let mut rng = Rng(3);
-    let frames: Vec<Frame> = (0..300).map(|k| truth.frame(k as f64 * PERIOD, [5e-4, 0.01, 2e-4], &mut rng)).collect();
+    let frames: Vec<CameraFrame> =
+        (0..300).map(|k| truth.frame(k as f64 * PERIOD, [5e-4, 0.01, 2e-4], &mut rng)).collect();
     let v = truth.command([0.05, 0.0]);
     ON.with(|c| c.set(true));
     let before = COUNT.load(Ordering::Relaxed);
@@ -453,7 +454,7 @@ fn no_allocation_after_construction() {
             est.update(&frames[k.saturating_sub(3)], true);
         }
         if k % 50 == 0 {
-            est.update(&Frame { time: f64::NAN, ..*f }, true);
+            est.update(&CameraFrame { time: f64::NAN, ..*f }, true);
             est.update(f, k % 100 == 0);
             est.reset();
         }

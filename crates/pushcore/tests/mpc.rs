@@ -5,7 +5,7 @@ mod common;
 
 use common::{check_solution, perturbed_state};
 use proptest::prelude::*;
-use pushcore::mpc::{Fallback, Mpc, MpcSettings, Schedule, SolveStatus, N_SCHEDULES};
+use pushcore::mpc::{Fallback, Mpc, MpcSettings, Schedule, ScheduleSource, SolveStatus, N_SCHEDULES};
 use pushcore::{nominal, InputError, Model, PusherKind, State, Track};
 
 const KINDS: [PusherKind; 2] = [PusherKind::Point, PusherKind::Line];
@@ -25,7 +25,7 @@ fn zero_error_sticking_reproduces_the_nominal() {
         // Away from the lobe switch (t = T/2), where p* jumps inside the horizon.
         for t in [0.0, 2.0, 10.0, 0.5 * lap() + 3.0, 30.0] {
             let (xs, us) = nominal(c.model(), c.track(), t);
-            let r = c.step_sticking(t, &xs).unwrap().clone();
+            let r = c.plan(t, &xs, ScheduleSource::STICKING).unwrap().clone();
             assert_eq!(r.status, SolveStatus::Solved, "{kind:?} t = {t}");
             assert_eq!(r.fallback, Fallback::None);
             assert!(r.objective.abs() < 1e-8, "{kind:?} t = {t}: {}", r.objective);
@@ -56,7 +56,7 @@ proptest! {
             let t = tf * lap();
             let x = perturbed_state(&c, t, &u);
             let sched = Schedule::from_labels(labels).unwrap();
-            let r = c.step(t, &x, &sched).unwrap().clone();
+            let r = c.plan(t, &x, ScheduleSource::Given(sched)).unwrap().clone();
             prop_assert!(r.u0.iter().all(|v| v.is_finite()));
             prop_assert!(r.command.iter().all(|v| v.is_finite()));
             prop_assert!(!r.objective.is_nan());
@@ -143,7 +143,7 @@ fn infeasible_schedule_is_reported_and_falls_back() {
     let q_fresh = c.solve_qp_fresh(t, &x, &Schedule::STICK).unwrap();
     assert_eq!(q_fresh.status, SolveStatus::Infeasible);
 
-    let r = c.step_sticking(t, &x).unwrap().clone();
+    let r = c.plan(t, &x, ScheduleSource::STICKING).unwrap().clone();
     assert_eq!(r.status, SolveStatus::Infeasible);
     let Fallback::FamilyOfModes(k) = r.fallback else { panic!("expected a family fallback, got {:?}", r.fallback) };
     let used = c.settings().family[k];
@@ -163,7 +163,7 @@ fn infeasible_schedule_is_reported_and_falls_back() {
     let settings =
         MpcSettings { family: vec![Schedule::parse("11111111").unwrap()], ..MpcSettings::paper(PusherKind::Point) };
     let mut c = Mpc::new(Model::paper(PusherKind::Point), Track::paper(), settings).unwrap();
-    let r = c.step_sticking(t, &x).unwrap();
+    let r = c.plan(t, &x, ScheduleSource::STICKING).unwrap();
     assert_eq!(r.status, SolveStatus::Infeasible);
     assert_eq!(r.fallback, Fallback::SafeStop);
     assert_eq!(r.schedule_used, None);
@@ -179,7 +179,7 @@ fn family_controller_takes_the_best_member() {
         for (i, t) in [1.0, 7.0, 23.0].into_iter().enumerate() {
             let u = [0.3, 0.9, 0.6, 0.2, 0.15 + 0.1 * i as f64, 0.7, 0.4, 0.05];
             let x = perturbed_state(&c, t, &u);
-            let r = c.step_family(t, &x).unwrap().clone();
+            let r = c.plan(t, &x, ScheduleSource::Family).unwrap().clone();
             assert_eq!(r.fallback, Fallback::None);
             assert_eq!(r.qp_solves as usize, c.settings().family.len());
             let family = c.settings().family.clone();
@@ -188,8 +188,8 @@ fn family_controller_takes_the_best_member() {
             let (viol, _) = check_solution(&c, t, &x, &r);
             assert!(viol < 1e-7);
 
-            let s = c.step_sticking(t, &x).unwrap().clone();
-            let g = c.step(t, &x, &Schedule::STICK).unwrap().clone();
+            let s = c.plan(t, &x, ScheduleSource::STICKING).unwrap().clone();
+            let g = c.plan(t, &x, ScheduleSource::Given(Schedule::STICK)).unwrap().clone();
             assert_eq!(s.objective, g.objective);
             assert_eq!(s.u0, g.u0);
         }
@@ -202,13 +202,13 @@ fn bad_input_is_rejected() {
     let (x, _) = nominal(c.model(), c.track(), 1.0);
     let mut bad = x;
     bad[1] = f64::NAN;
-    assert!(matches!(c.step_sticking(1.0, &bad), Err(InputError::NonFinite(_))));
-    assert!(matches!(c.step_sticking(f64::INFINITY, &x), Err(InputError::NonFinite(_))));
+    assert!(matches!(c.plan(1.0, &bad, ScheduleSource::STICKING), Err(InputError::NonFinite(_))));
+    assert!(matches!(c.plan(f64::INFINITY, &x, ScheduleSource::STICKING), Err(InputError::NonFinite(_))));
     let mut off = x;
     off[3] = 0.031;
     assert!(matches!(c.solve_qp(1.0, &off, &Schedule::STICK), Err(InputError::OffFace { .. })));
     off[3] = c.model().p_max();
-    assert!(c.step_sticking(1.0, &off).is_ok());
+    assert!(c.plan(1.0, &off, ScheduleSource::STICKING).is_ok());
 }
 
 #[test]
@@ -313,7 +313,7 @@ fn error_under_known_offset(kind: PusherKind, target: bool, d: [f64; 4]) -> f64 
     let (mut x, _) = nominal(&model, &track, 0.0);
     for k in 0..2500 {
         let t = k as f64 * dt;
-        let u = mpc.step(t, &x, &Schedule::STICK).unwrap().u0;
+        let u = mpc.plan(t, &x, ScheduleSource::Given(Schedule::STICK)).unwrap().u0;
         // 4 Euler substeps per period.
         for _ in 0..4 {
             let f = model.f(&x, &u);

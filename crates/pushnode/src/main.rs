@@ -200,7 +200,7 @@ fn say(v: &serde_json::Value) {
 
 fn usage() -> ExitCode {
     eprintln!(
-        "usage: pushpy-node (--config FILE|- | --config-json JSON) [--check | --measure-step SECONDS] | --print-config"
+        "usage: pushpy-node (--config FILE|- | --config-json JSON) [--check | --measure-step SECONDS | --replay FILE|-] | --print-config"
     );
     ExitCode::from(2)
 }
@@ -211,6 +211,7 @@ fn main() -> ExitCode {
     let mut config_json: Option<String> = None;
     let mut check_only = false;
     let mut measure: Option<f64> = None;
+    let mut replay_from: Option<String> = None;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -239,6 +240,10 @@ fn main() -> ExitCode {
                     eprintln!("error: --measure-step needs a duration in (0, 600] s of track time");
                     return usage();
                 }
+            },
+            "--replay" => match it.next() {
+                Some(p) => replay_from = Some(p.clone()),
+                None => return usage(),
             },
             "-h" | "--help" => return usage(),
             other => {
@@ -277,6 +282,15 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    if let Some(src) = replay_from {
+        return match replay(&cfg, &src) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        };
+    }
     if let Some(seconds) = measure {
         return match measure_step(&cfg, seconds) {
             Ok(v) => {
@@ -373,6 +387,58 @@ fn measure_step(cfg: &NodeConfig, seconds: f64) -> Result<serde_json::Value, Str
         "max_ms": 1e3 * times.max(),
         "thread_settings_refused": refused,
     }))
+}
+
+/// The node's step on recorded measurements, without the transport or the clock: each
+/// input line `{"t": stamp, "slider": [x, y, θ], "pusher": [x, y, θ_p]}` (JSON) is the newest
+/// measurement at node time `t`, arriving then; each output line is the command the loop
+/// would publish (`{"t", "track_time", "command", "phase", "limited"}`). The contract test
+/// runs it beside `Sim`, `Robot` and the Python controllers on the same measurements.
+fn replay(cfg: &NodeConfig, src: &str) -> Result<(), String> {
+    use std::io::{BufRead, Write};
+    let mut node = build_node(cfg)?;
+    let input: Box<dyn BufRead> = if src == "-" {
+        Box::new(std::io::BufReader::new(std::io::stdin()))
+    } else {
+        Box::new(std::io::BufReader::new(std::fs::File::open(src).map_err(|e| format!("{src}: {e}"))?))
+    };
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    for (k, line) in input.lines().enumerate() {
+        let line = line.map_err(|e| format!("{src}: {e}"))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_str(&line).map_err(|e| format!("{src}:{}: {e}", k + 1))?;
+        let num = |key: &str| v.get(key).and_then(|x| x.as_f64());
+        let pose = |key: &str| -> Option<[f64; 3]> {
+            let a = v.get(key)?.as_array()?;
+            match a.as_slice() {
+                [x, y, th] => Some([x.as_f64()?, y.as_f64()?, th.as_f64()?]),
+                _ => None,
+            }
+        };
+        let (Some(t), Some(slider), Some(pusher)) = (num("t"), pose("slider"), pose("pusher")) else {
+            return Err(format!("{src}:{}: needs \"t\" (a number) and \"slider\", \"pusher\" (3 numbers each)", k + 1));
+        };
+        let m = Measurement {
+            seq: k as u32,
+            stamp: t,
+            slider,
+            pusher,
+            flags: pushnode::wire::SLIDER_VALID | pushnode::wire::PUSHER_VALID,
+        };
+        let rec = node.step(t, Some(Incoming { m, arrival: t }));
+        let c = &rec.command;
+        let doc = serde_json::json!({
+            "t": t,
+            "track_time": rec.t,
+            "command": c.velocity,
+            "phase": c.phase,
+            "limited": c.limited,
+        });
+        writeln!(out, "{doc}").map_err(|e| e.to_string())?;
+    }
+    out.flush().map_err(|e| e.to_string())
 }
 
 fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {

@@ -31,7 +31,7 @@
 use crate::wire::{Command, Measurement, NO_MODE, PUSHER_VALID, SCHEDULE_LEN, SLIDER_VALID};
 use nalgebra::Vector3;
 use pushcore::robot::Robot;
-use pushcore::sensing::Frame;
+use pushcore::sensing::CameraFrame;
 use pushcore::trajectory::{nominal, Track};
 use pushcore::Model;
 use serde::{Deserialize, Serialize};
@@ -338,7 +338,7 @@ impl Node {
         let nan = [f64::NAN; 3];
         let slider = if m.flags & SLIDER_VALID != 0 { m.slider } else { nan };
         let pusher = if m.flags & PUSHER_VALID != 0 { m.pusher } else { nan };
-        let frame = Frame {
+        let frame = CameraFrame {
             time: m.stamp - self.origin,
             slider: Vector3::from_column_slice(&slider),
             pusher: Vector3::from_column_slice(&pusher),

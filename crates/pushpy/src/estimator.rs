@@ -4,7 +4,7 @@ use crate::convert::{settings_from_json, to_json, to_py, FloatArray};
 use crate::error::settings_err;
 use crate::model::model_arg;
 use numpy::{PyArray1, PyArray2};
-use pushcore::estimator::{Estimator, EstimatorSettings, Frame};
+use pushcore::estimator::{CameraFrame, Estimator, EstimatorSettings};
 use pushcore::nalgebra::Vector3;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -99,8 +99,11 @@ impl PyEstimator {
         pusher_pose: &Bound<'_, PyAny>,
         in_contact: bool,
     ) -> PyResult<&'static str> {
-        let f =
-            Frame { time: t_s, slider: vec3(slider_pose, "slider_pose")?, pusher: vec3(pusher_pose, "pusher_pose")? };
+        let f = CameraFrame {
+            time: t_s,
+            slider: vec3(slider_pose, "slider_pose")?,
+            pusher: vec3(pusher_pose, "pusher_pose")?,
+        };
         Ok(self.inner.update(&f, in_contact).name())
     }
 

@@ -25,6 +25,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<mpc::PyMpcResult>()?;
     m.add_class::<mpc::PyHybridMpc>()?;
     m.add_class::<mpc::PyLearnedMpc>()?;
+    m.add_class::<mpc::PySearchResult>()?;
     m.add_class::<sim::PySim>()?;
     m.add_class::<sim::PyRobot>()?;
     m.add_class::<estimator::PyEstimator>()?;

@@ -1,17 +1,18 @@
-//! `Mpc`, `HybridMpc`, `LearnedMpc`: conversions around `pushcore::mpc`, `hybrid` and
-//! `classifier`. Solves run with the GIL released.
+//! `Mpc`, `HybridMpc`, `LearnedMpc`: views of `pushcore::controller::Controller` (and of
+//! the convex `pushcore::mpc::Mpc` for a schedule given with each call), every one built by
+//! `ControllerSpec::build` ([`build_controller`], which `Sim` and `Robot` use too). This
+//! module converts arguments and results; solves run with the GIL released.
 
 use crate::convert::{times, to_json, FloatArray};
 use crate::error::{input_err, settings_err, PushErr};
 use crate::track::PyTrack;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
-use pushcore::classifier::{features, mirror_features, mirrors_at, Classifier};
-use pushcore::controller::ControllerSpec;
+use pushcore::classifier::{features, mirror_features, mirrors_at};
+use pushcore::controller::{ControlOutput, Controller, ControllerKind, ControllerSpec};
 use pushcore::estimator::EstimatorSettings;
 use pushcore::hybrid::{HybridMpc, HybridSolution, SearchSettings};
-use pushcore::mlp::{Expect, Mlp};
-use pushcore::mpc::{Fallback, Mpc, MpcSettings, QpOutcome, Schedule, SolveStatus, StepResult};
-use pushcore::provenance::{check, LabelSettings};
+use pushcore::mpc::{Fallback, Mpc, MpcSettings, QpOutcome, Schedule, ScheduleSource, SolveStatus, StepResult};
+use pushcore::provenance::LabelSettings;
 use pushcore::{Model, State, Track};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -109,36 +110,92 @@ pub(crate) fn shipped_model(py: Python<'_>, model: &Model) -> PyResult<std::path
     py.import("pushpy.shipped")?.call_method1("model_path", (model.kind().name(), slider))?.extract()
 }
 
-/// A learned model for a controller of `model` and `settings`: loaded, and checked against
-/// the settings its labels were made with (`pushcore::provenance`). A mismatch is a
-/// `ModelMismatchError` naming the file and each differing field, unless `allow_mismatch`;
-/// then a `ModelMismatchWarning` names them, and they are returned for the caller to report.
-pub(crate) fn learned_classifier(
-    py: Python<'_>,
-    path: &std::path::Path,
-    model: &Model,
-    settings: &MpcSettings,
-    allow_mismatch: bool,
-) -> PyResult<(Classifier, Vec<String>, Option<LabelSettings>)> {
-    let mlp = Mlp::load(path, &Expect { pusher: model.kind(), segments: &settings.segments }).map_err(PushErr)?;
-    let recorded = mlp.meta().labelled_with.as_deref().cloned();
-    let accepted = check(recorded.as_ref(), model, settings).accept(allow_mismatch).map_err(|e| {
-        let msg = format!(
-            "{}: {e} (pass allow_model_mismatch=True, or --allow-model-mismatch on the command line, to use it anyway)",
-            path.display()
-        );
-        crate::error::mismatch_err(msg)
+/// What every Python entry point (`LearnedMpc`, `HybridMpc`, `Sim`, `Robot`) builds a
+/// controller from: the arguments of `pushcore::controller::ControllerSpec`, as Python gave
+/// them.
+pub(crate) struct ControllerArgs<'a, 'py> {
+    pub kind: ControllerKind,
+    pub model: Model,
+    pub track: Track,
+    pub model_path: Option<std::path::PathBuf>,
+    pub mpc: Option<&'a Bound<'py, PyDict>>,
+    pub estimator: serde_json::Value,
+    pub allow_model_mismatch: bool,
+    pub search_budget: Option<f64>,
+}
+
+/// A controller built by `ControllerSpec::build`, the one builder of every entry point (the
+/// node's too), with the mismatches `allow_model_mismatch` accepted and what the learned
+/// model's labels were made with.
+pub(crate) struct Built {
+    pub ctrl: Controller,
+    pub mismatch: Vec<String>,
+    pub labelled_with: Option<LabelSettings>,
+}
+
+/// Builds the controller of `args`. A learned controller without `model_path` takes the
+/// shipped model. A model mismatch is a `ModelMismatchError` naming the file and each
+/// differing field, unless `allow_model_mismatch`; then a `ModelMismatchWarning` names them.
+pub(crate) fn build_controller(py: Python<'_>, args: ControllerArgs<'_, '_>) -> PyResult<Built> {
+    let model_path = match (args.kind, args.model_path) {
+        (ControllerKind::Learned, None) => Some(shipped_model(py, &args.model)?),
+        (_, p) => p,
+    };
+    let mpc = match args.mpc {
+        Some(k) => to_json(k.as_any())?,
+        None => serde_json::json!({}),
+    };
+    if mpc.get("pusher").is_some() {
+        return Err(settings_err("pusher is given as the first argument"));
+    }
+    let spec = ControllerSpec {
+        kind: args.kind,
+        slider: *args.model.slider().params(),
+        pusher: *args.model.pusher(),
+        track: Some(args.track),
+        model_path: model_path.clone(),
+        allow_model_mismatch: args.allow_model_mismatch,
+        mpc,
+        estimator: args.estimator,
+        search_budget: args.search_budget,
+    };
+    let shown = || model_path.as_deref().map_or_else(String::new, |p| p.display().to_string());
+    let (ctrl, mismatch) = py.detach(|| spec.build()).map_err(|e| match e {
+        pushcore::Error::ModelMismatch(m) => crate::error::mismatch_err(format!(
+            "{}: {m} (pass allow_model_mismatch=True, or --allow-model-mismatch on the command line, to use it anyway)",
+            shown()
+        )),
+        e => PushErr(e).into(),
     })?;
-    if !accepted.is_empty() {
+    if !mismatch.is_empty() {
         let msg = format!(
             "{}: using a model that does not match the controller (allow_model_mismatch): {}",
-            path.display(),
-            accepted.join("; ")
+            shown(),
+            mismatch.join("; ")
         );
         let cmsg = std::ffi::CString::new(msg.replace('\0', " ")).map_err(|e| input_err(e.to_string()))?;
         PyErr::warn(py, &py.get_type::<crate::error::ModelMismatchWarning>(), &cmsg, 1)?;
     }
-    Ok((Classifier::new(mlp), accepted, recorded))
+    let labelled_with = ctrl.classifier().and_then(|c| c.mlp().meta().labelled_with.as_deref().cloned());
+    Ok(Built { ctrl, mismatch, labelled_with })
+}
+
+/// The `estimator` argument as the controller spec takes it: `None` -> null (the project's
+/// default), a bool, or a dict of overrides.
+pub(crate) fn estimator_value(v: Option<&Bound<'_, PyAny>>) -> PyResult<serde_json::Value> {
+    match v {
+        None => Ok(serde_json::Value::Null),
+        Some(v) if v.is_none() => Ok(serde_json::Value::Null),
+        Some(v) if v.is_instance_of::<pyo3::types::PyBool>() || v.cast::<PyDict>().is_ok() => to_json(v),
+        Some(_) => Err(settings_err("estimator must be None, True, False or a dict of settings")),
+    }
+}
+
+/// A deprecated name: a `DeprecationWarning` that says what replaces it.
+fn deprecated(py: Python<'_>, old: &str, new: &str) -> PyResult<()> {
+    let msg = std::ffi::CString::new(format!("{old} is deprecated (removed in 0.4): use {new}"))
+        .map_err(|e| input_err(e.to_string()))?;
+    PyErr::warn(py, &py.get_type::<pyo3::exceptions::PyDeprecationWarning>(), &msg, 1)
 }
 
 fn label_settings_py<'py>(py: Python<'py>, s: &Option<LabelSettings>) -> PyResult<Bound<'py, PyAny>> {
@@ -166,7 +223,7 @@ fn outcome_dict<'py>(py: Python<'py>, o: &QpOutcome, nu: usize) -> PyResult<Boun
     Ok(d)
 }
 
-/// The result of one control step.
+/// The result of one control step or plan.
 #[pyclass(name = "MpcResult", module = "pushpy", frozen)]
 pub struct PyMpcResult {
     #[pyo3(get)]
@@ -183,8 +240,18 @@ pub struct PyMpcResult {
     iterations: u32,
     #[pyo3(get)]
     qp_solves: u32,
+    /// Wall time of the applied QP's solve [s].
     #[pyo3(get)]
     solve_time: f64,
+    /// Wall time of the whole step (classifier or search included) [s].
+    #[pyo3(get)]
+    compute_time: f64,
+    /// The exact search's certificate (`HybridMpc`; None for other controllers).
+    #[pyo3(get)]
+    certified: Option<bool>,
+    /// The search's proven relative gap (0 when certified; NaN for other controllers).
+    #[pyo3(get)]
+    gap: f64,
     u0: Vec<f64>,
     command: [f64; 3],
     states: Vec<Vec<f64>>,
@@ -202,10 +269,31 @@ impl PyMpcResult {
             iterations: r.iterations,
             qp_solves: r.qp_solves,
             solve_time: r.solve_time,
+            compute_time: r.solve_time,
+            certified: None,
+            gap: f64::NAN,
             u0: r.u0[..nu].to_vec(),
             command: [r.command[0], r.command[1], r.command[2]],
             states: r.states().iter().map(|x| x.as_slice().to_vec()).collect(),
             inputs: r.inputs().iter().map(|u| u[..nu].to_vec()).collect(),
+        }
+    }
+
+    /// A controller's output `o`, with the predicted trajectory of the MPC's plan `r`.
+    fn from_output(o: &ControlOutput, r: &StepResult, nu: usize) -> Self {
+        Self {
+            objective: o.objective,
+            status: status_name(o.status),
+            fallback: fallback_name(o.fallback),
+            schedule_used: o.schedule.map(|s| s.to_string()),
+            iterations: o.iterations,
+            qp_solves: o.qp_solves,
+            compute_time: o.compute_time,
+            certified: o.certified,
+            gap: o.gap,
+            u0: o.u0[..nu].to_vec(),
+            command: [o.command[0], o.command[1], o.command[2]],
+            ..Self::from_result(r, nu)
         }
     }
 }
@@ -234,16 +322,67 @@ impl PyMpcResult {
     }
     fn __repr__(&self) -> String {
         format!(
-            "MpcResult(status={}, objective={:.6}, fallback={}, schedule={:?}, iterations={}, solve_time={:.2e})",
-            self.status, self.objective, self.fallback, self.schedule_used, self.iterations, self.solve_time
+            "MpcResult(status={}, objective={:.6}, fallback={}, schedule={:?}, iterations={}, compute_time={:.2e})",
+            self.status, self.objective, self.fallback, self.schedule_used, self.iterations, self.compute_time
         )
     }
 }
 
-/// The convex MPC of model §5: `Mpc(pusher="point", track=Track.eight(), **settings)`.
+/// Where `Mpc.step` / `Mpc.plan` take the schedule from: `"family"` (the family of modes),
+/// `"sticking"`, or a schedule (a string of 8 characters from "012*" or 8 ints).
+fn source_arg(obj: &Bound<'_, PyAny>) -> PyResult<ScheduleSource> {
+    match obj.extract::<String>().ok().as_deref() {
+        Some("family") => Ok(ScheduleSource::Family),
+        Some("sticking") => Ok(ScheduleSource::STICKING),
+        _ => schedule_arg(obj).map(ScheduleSource::Given),
+    }
+}
+
+/// A sample time argument: `None` is `t`; otherwise finite and `<= t`.
+pub(crate) fn sample_time(t: f64, t_sample: Option<f64>) -> PyResult<f64> {
+    match t_sample {
+        None => Ok(t),
+        Some(ts) if ts.is_finite() && (!t.is_finite() || ts <= t) => Ok(ts),
+        Some(ts) => Err(input_err(format!("t_sample = {ts}: must be finite and <= t = {t}"))),
+    }
+}
+
+/// The convex MPC of model §5 on a schedule given with each call:
+/// `Mpc(pusher="point", track=Track.eight(), estimator=None, **settings)`.
 #[pyclass(name = "Mpc", module = "pushpy")]
 pub struct PyMpc {
     inner: Mpc,
+}
+
+impl PyMpc {
+    fn plan_py(
+        &mut self,
+        py: Python<'_>,
+        t: f64,
+        x: &Bound<'_, PyAny>,
+        source: ScheduleSource,
+    ) -> PyResult<PyMpcResult> {
+        let x = state_arg(x)?;
+        let nu = self.inner.model().nu();
+        let inner = &mut self.inner;
+        py.detach(|| inner.plan(t, &x, source).map(|r| PyMpcResult::from_result(r, nu)))
+            .map_err(|e| PushErr(e.into()).into())
+    }
+
+    fn step_py(
+        &mut self,
+        py: Python<'_>,
+        t: f64,
+        x: &Bound<'_, PyAny>,
+        source: ScheduleSource,
+        t_sample: Option<f64>,
+    ) -> PyResult<PyMpcResult> {
+        let (x, ts) = (state_arg(x)?, sample_time(t, t_sample)?);
+        let nu = self.inner.model().nu();
+        let inner = &mut self.inner;
+        py.detach(|| inner.step_sent(t, ts, &x, source).map(|r| PyMpcResult::from_result(r, nu)))
+            .map_err(|e| PushErr(e.into()).into())
+    }
 }
 
 #[pymethods]
@@ -251,39 +390,59 @@ impl PyMpc {
     #[new]
     #[pyo3(signature = (pusher = None, track = None, **kwargs))]
     fn new(
+        py: Python<'_>,
         pusher: Option<&Bound<'_, PyAny>>,
         track: Option<PyRef<'_, PyTrack>>,
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let model = crate::model::model_or_point(pusher)?;
         let (kwargs, est) = split_estimator(kwargs)?;
-        let settings = settings_arg(&model, kwargs.as_ref())?;
-        let est = estimator_arg(&model, settings.default_estimator(), est.as_ref())?;
-        let mut inner = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
-        inner.set_estimator(est).map_err(|e| PushErr(e.into()))?;
+        let args = ControllerArgs {
+            kind: ControllerKind::Stick,
+            model,
+            track: track_arg(track),
+            model_path: None,
+            mpc: kwargs.as_ref(),
+            estimator: estimator_value(est.as_ref())?,
+            allow_model_mismatch: false,
+            search_budget: None,
+        };
+        let built = build_controller(py, args)?;
+        let inner = built.ctrl.into_mpc().ok_or_else(|| settings_err("the sticking-only controller has an MPC"))?;
         Ok(Self { inner })
     }
 
-    /// One control step with a given schedule (falls back to the family of modes, then a
-    /// safe stop), as `Sim` and `Robot` step a controller: the offset-free MPC (observer or
-    /// estimator) takes `x` as the measurement at `t`, plans, and remembers the command.
-    /// `solve` is the same plan for one state, remembering nothing.
+    /// One control step, as `Sim` and `Robot` step a controller: the offset-free MPC
+    /// (observer or estimator) takes `x` as the measurement sampled at `t_sample` (default
+    /// `t`), plans from `schedule` (a schedule, `"family"` or `"sticking"`; it falls back to
+    /// the family of modes, then a safe stop) and remembers the command as applied.
+    #[pyo3(signature = (t, x, schedule, t_sample = None))]
     fn step(
         &mut self,
         py: Python<'_>,
         t: f64,
         x: &Bound<'_, PyAny>,
         schedule: &Bound<'_, PyAny>,
+        t_sample: Option<f64>,
     ) -> PyResult<PyMpcResult> {
-        let (x, s) = (state_arg(x)?, schedule_arg(schedule)?);
-        let nu = self.inner.model().nu();
-        let inner = &mut self.inner;
-        py.detach(|| stateful(inner, t, &x, |m| m.step(t, &x, &s)).map(|r| PyMpcResult::from_result(&r, nu)))
-            .map_err(|e| PushErr(e.into()).into())
+        let source = source_arg(schedule)?;
+        self.step_py(py, t, x, source, t_sample)
     }
 
-    /// The plan for one state with a given schedule, stateless (no observation, nothing
-    /// remembered): what `step` plans, without the offset-free MPC's memory of earlier steps.
+    /// The plan for one state from `schedule` (as `step`), stateless: no observation,
+    /// nothing remembered.
+    fn plan(
+        &mut self,
+        py: Python<'_>,
+        t: f64,
+        x: &Bound<'_, PyAny>,
+        schedule: &Bound<'_, PyAny>,
+    ) -> PyResult<PyMpcResult> {
+        let source = source_arg(schedule)?;
+        self.plan_py(py, t, x, source)
+    }
+
+    /// Deprecated: `plan(t, x, schedule)`.
     fn solve(
         &mut self,
         py: Python<'_>,
@@ -291,48 +450,32 @@ impl PyMpc {
         x: &Bound<'_, PyAny>,
         schedule: &Bound<'_, PyAny>,
     ) -> PyResult<PyMpcResult> {
-        let (x, s) = (state_arg(x)?, schedule_arg(schedule)?);
-        let nu = self.inner.model().nu();
-        let inner = &mut self.inner;
-        py.detach(|| inner.step(t, &x, &s).map(|r| PyMpcResult::from_result(r, nu)))
-            .map_err(|e| PushErr(e.into()).into())
+        deprecated(py, "Mpc.solve(t, x, schedule)", "Mpc.plan(t, x, schedule)")?;
+        self.plan(py, t, x, schedule)
     }
 
-    /// One step of the family-of-modes controller (best of `settings["family"]`), stateful
-    /// as `step`.
+    /// Deprecated: `step(t, x, "family")`.
     fn step_family(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
-        let x = state_arg(x)?;
-        let nu = self.inner.model().nu();
-        let inner = &mut self.inner;
-        py.detach(|| stateful(inner, t, &x, |m| m.step_family(t, &x)).map(|r| PyMpcResult::from_result(&r, nu)))
-            .map_err(|e| PushErr(e.into()).into())
+        deprecated(py, "Mpc.step_family(t, x)", "Mpc.step(t, x, \"family\")")?;
+        self.step_py(py, t, x, ScheduleSource::Family, None)
     }
 
-    /// The family of modes' plan for one state, stateless (as `solve`).
+    /// Deprecated: `plan(t, x, "family")`.
     fn solve_family(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
-        let x = state_arg(x)?;
-        let nu = self.inner.model().nu();
-        let inner = &mut self.inner;
-        py.detach(|| inner.step_family(t, &x).map(|r| PyMpcResult::from_result(r, nu)))
-            .map_err(|e| PushErr(e.into()).into())
+        deprecated(py, "Mpc.solve_family(t, x)", "Mpc.plan(t, x, \"family\")")?;
+        self.plan_py(py, t, x, ScheduleSource::Family)
     }
 
-    /// The sticking-only plan for one state, stateless (as `solve`).
+    /// Deprecated: `plan(t, x, "sticking")`.
     fn solve_sticking(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
-        let x = state_arg(x)?;
-        let nu = self.inner.model().nu();
-        let inner = &mut self.inner;
-        py.detach(|| inner.step_sticking(t, &x).map(|r| PyMpcResult::from_result(r, nu)))
-            .map_err(|e| PushErr(e.into()).into())
+        deprecated(py, "Mpc.solve_sticking(t, x)", "Mpc.plan(t, x, \"sticking\")")?;
+        self.plan_py(py, t, x, ScheduleSource::STICKING)
     }
 
-    /// One step of the sticking-only controller, stateful as `step`.
+    /// Deprecated: `step(t, x, "sticking")`.
     fn step_sticking(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
-        let x = state_arg(x)?;
-        let nu = self.inner.model().nu();
-        let inner = &mut self.inner;
-        py.detach(|| stateful(inner, t, &x, |m| m.step_sticking(t, &x)).map(|r| PyMpcResult::from_result(&r, nu)))
-            .map_err(|e| PushErr(e.into()).into())
+        deprecated(py, "Mpc.step_sticking(t, x)", "Mpc.step(t, x, \"sticking\")")?;
+        self.step_py(py, t, x, ScheduleSource::STICKING, None)
     }
 
     /// The QP of a schedule ("*" segments relaxed): objective (incl. mode cost), status, u0;
@@ -377,26 +520,6 @@ fn estimator_settings_py<'py>(py: Python<'py>, mpc: &Mpc) -> PyResult<Bound<'py,
 }
 
 /// A 4-vector disturbance argument, finite.
-/// A controller step as `Sim` and `Robot` take it (`pushcore::controller::Controller::step`):
-/// observe `x` at `t` (observer or estimator), plan with `plan`, remember the input applied.
-fn stateful(
-    mpc: &mut Mpc,
-    t: f64,
-    x: &State,
-    plan: impl FnOnce(&mut Mpc) -> Result<&StepResult, pushcore::InputError>,
-) -> Result<StepResult, pushcore::InputError> {
-    if t.is_finite() && x.iter().all(|v| v.is_finite()) {
-        mpc.observe(t, x);
-    }
-    let r = plan(mpc)?.clone();
-    mpc.remember(t, x, &r.u0);
-    // The estimator predicts with the command the user applies, as a robot's (Robot::finish).
-    if t.is_finite() && r.command.iter().all(|v| v.is_finite()) {
-        mpc.record_sent(t, &r.command, true);
-    }
-    Ok(r)
-}
-
 fn disturbance_arg(d: &Bound<'_, PyAny>) -> PyResult<[f64; 4]> {
     let v = FloatArray::new(d, "disturbance")?.vector("disturbance", 4)?;
     if v.iter().any(|x| !x.is_finite()) {
@@ -455,13 +578,20 @@ fn search_arg(search: Option<&str>, budget: Option<f64>) -> PyResult<SearchSetti
     Ok(s)
 }
 
-/// The exact hybrid MPC (model §6): `HybridMpc(pusher="point", track=Track.eight(),
-/// budget=None, search="default", model_path=None, estimator=None, **settings)`.
+/// The exact hybrid MPC (model §6), the "MPC (MIQP)" controller: `HybridMpc(pusher="point",
+/// track=Track.eight(), budget=None, search="default", model_path=None, estimator=None,
+/// **settings)`. `model_path` gives the search the classifier's guess as a warm start.
 #[pyclass(name = "HybridMpc", module = "pushpy")]
 pub struct PyHybridMpc {
-    inner: HybridMpc,
+    ctrl: Controller,
     model: Model,
     track: Track,
+}
+
+impl PyHybridMpc {
+    fn hybrid(&mut self) -> PyResult<&mut HybridMpc> {
+        self.ctrl.hybrid().ok_or_else(|| settings_err("HybridMpc holds the miqp controller"))
+    }
 }
 
 #[pymethods]
@@ -469,6 +599,7 @@ impl PyHybridMpc {
     #[new]
     #[pyo3(signature = (pusher = None, track = None, budget = None, search = None, model_path = None, **kwargs))]
     fn new(
+        py: Python<'_>,
         pusher: Option<&Bound<'_, PyAny>>,
         track: Option<PyRef<'_, PyTrack>>,
         budget: Option<f64>,
@@ -478,63 +609,113 @@ impl PyHybridMpc {
     ) -> PyResult<Self> {
         let model = crate::model::model_or_point(pusher)?;
         let (kwargs, est) = split_estimator(kwargs)?;
-        let settings = settings_arg(&model, kwargs.as_ref())?;
-        let est = estimator_arg(&model, settings.default_estimator(), est.as_ref())?;
         let track = track_arg(track);
         let search = search_arg(search, budget)?;
-        let classifier = match model_path {
-            Some(p) => Some(Classifier::new(
-                Mlp::load(&p, &Expect { pusher: model.kind(), segments: &settings.segments }).map_err(PushErr)?,
-            )),
-            None => None,
+        let args = ControllerArgs {
+            kind: ControllerKind::Miqp,
+            model,
+            track: track.clone(),
+            model_path,
+            mpc: kwargs.as_ref(),
+            estimator: estimator_value(est.as_ref())?,
+            allow_model_mismatch: false,
+            search_budget: budget,
         };
-        let mut inner = HybridMpc::new(model, track.clone(), settings, search).map_err(PushErr)?;
-        inner.set_classifier(classifier).map_err(|e| PushErr(e.into()))?;
-        inner.mpc().set_estimator(est).map_err(|e| PushErr(e.into()))?;
-        Ok(Self { inner, model, track })
+        let mut this = Self { ctrl: build_controller(py, args)?.ctrl, model, track };
+        this.hybrid()?.set_search_settings(search).map_err(|e| PushErr(e.into()))?;
+        Ok(this)
     }
 
-    /// The MPC settings as a dict (the full effective settings the search labels with).
-    #[getter]
-    fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        crate::convert::to_py(py, self.inner.settings())
+    /// One control step, as `Sim` and `Robot` step this controller: the offset-free MPC
+    /// takes `x` as the measurement sampled at `t_sample` (default `t`), the exact search
+    /// labels the state the QP plans from, the convex MPC plans with the label, and the
+    /// command is remembered as applied.
+    #[pyo3(signature = (t, x, t_sample = None))]
+    fn step(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>, t_sample: Option<f64>) -> PyResult<PyMpcResult> {
+        let (x, ts) = (state_arg(x)?, sample_time(t, t_sample)?);
+        controller_step(py, &mut self.ctrl, t, ts, &x, self.model.nu(), true)
     }
 
-    /// Compute budget per search [s], or None (exact: run to the certificate).
-    #[getter]
-    fn budget(&self) -> Option<f64> {
-        self.inner.search_settings().budget
+    /// The plan for one state, stateless (the exact label, then the convex MPC; no
+    /// observation, nothing remembered).
+    fn plan(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
+        let x = state_arg(x)?;
+        controller_step(py, &mut self.ctrl, t, t, &x, self.model.nu(), false)
     }
 
-    #[setter]
-    fn set_budget(&mut self, budget: Option<f64>) -> PyResult<()> {
-        let s = SearchSettings { budget, ..*self.inner.search_settings() };
-        self.inner.set_search_settings(s).map_err(|e| PushErr(e.into()).into())
+    /// The exact search for one state: `SearchResult` (schedule or None if nothing is
+    /// feasible, objective, certificate, gap, node count; `stats` has every field).
+    fn search(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PySearchResult> {
+        let x = state_arg(x)?;
+        let h = self.hybrid()?;
+        let s = py.detach(|| h.solve(t, &x)).map_err(|e| PushErr(e.into()))?;
+        let stats = solution_stats(py, &s)?.unbind();
+        Ok(PySearchResult {
+            schedule: s.schedule.map(|s| s.to_string()),
+            objective: s.search.objective,
+            lower_bound: s.search.lower_bound,
+            certified: s.search.certified,
+            feasible: s.search.feasible,
+            gap: s.search.gap(),
+            nodes: s.search.nodes as u64,
+            seconds: s.seconds,
+            stats,
+        })
     }
 
-    /// Forgets the previous label and the dual vectors kept for warm starts.
-    fn forget(&mut self) {
-        self.inner.forget();
-    }
-
-    /// Exact optimal schedule at `(t, x)`: `(schedule or None if nothing is feasible,
-    /// objective, stats)`.
+    /// Deprecated: `search(t, x)`, as a tuple `(schedule, objective, stats)`.
     fn solve<'py>(
         &mut self,
         py: Python<'py>,
         t: f64,
         x: &Bound<'py, PyAny>,
     ) -> PyResult<(Option<String>, f64, Bound<'py, PyDict>)> {
-        let x = state_arg(x)?;
-        let inner = &mut self.inner;
-        let s = py.detach(|| inner.solve(t, &x)).map_err(|e| PushErr(e.into()))?;
-        Ok((s.schedule.map(|s| s.to_string()), s.search.objective, solution_stats(py, &s)?))
+        deprecated(py, "HybridMpc.solve(t, x)", "HybridMpc.search(t, x)")?;
+        let r = self.search(py, t, x)?;
+        Ok((r.schedule, r.objective, r.stats.into_bound(py)))
+    }
+
+    /// The state estimator's settings as a dict, or None (the observer).
+    #[getter]
+    fn estimator_settings<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        estimator_settings_py(py, self.ctrl.mpc_mut())
+    }
+
+    /// The disturbance estimate `(d_x, d_y, d_ω, d_p)` the next step plans around.
+    #[getter]
+    fn disturbance<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.ctrl.disturbance())
+    }
+
+    /// The MPC settings as a dict (the full effective settings the search labels with).
+    #[getter]
+    fn settings<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        crate::convert::to_py(py, self.hybrid()?.settings())
+    }
+
+    /// Compute budget per search [s], or None (exact: run to the certificate).
+    #[getter]
+    fn budget(&mut self) -> PyResult<Option<f64>> {
+        Ok(self.hybrid()?.search_settings().budget)
+    }
+
+    #[setter]
+    fn set_budget(&mut self, budget: Option<f64>) -> PyResult<()> {
+        let h = self.hybrid()?;
+        let s = SearchSettings { budget, ..*h.search_settings() };
+        h.set_search_settings(s).map_err(|e| PushErr(e.into()).into())
+    }
+
+    /// Forgets the previous label and the dual vectors kept for warm starts.
+    fn forget(&mut self) -> PyResult<()> {
+        self.hybrid()?.forget();
+        Ok(())
     }
 
     /// Brute force over all 6561 schedules: `(label, objective, runner_up)` or None.
     fn enumerate(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<Option<(String, f64, f64)>> {
         let x = state_arg(x)?;
-        let inner = &mut self.inner;
+        let inner = self.hybrid()?;
         let r = py.detach(|| inner.enumerate(t, &x)).map_err(|e| PushErr(e.into()))?;
         Ok(r.map(|(s, j, ru)| (s.to_string(), j, ru)))
     }
@@ -569,7 +750,7 @@ impl PyHybridMpc {
                 Some(v)
             }
         };
-        let inner = &mut self.inner;
+        let inner = self.hybrid()?;
         let sols = py
             .detach(|| {
                 ts.iter()
@@ -638,36 +819,78 @@ impl PyHybridMpc {
         }
         Ok((PyArray1::from_vec(py, out).reshape([k, 4])?.into_any(), PyArray1::from_vec(py, mir)))
     }
+}
 
-    /// One step of the "MPC (MIQP)" controller: the exact label, then the convex MPC.
-    ///
-    /// Stateful as `Mpc.step`: the offset-free MPC takes `x` as the measurement at `t` and
-    /// remembers the command (`solve` is the stateless search for one state).
-    fn step(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
-        let x = state_arg(x)?;
-        let nu = self.model.nu();
-        let inner = &mut self.inner;
-        py.detach(|| {
-            if t.is_finite() && x.iter().all(|v| v.is_finite()) {
-                inner.mpc().observe(t, &x);
-            }
-            let r = inner.step(t, &x).map(|(r, _)| r.clone())?;
-            inner.mpc().remember(t, &x, &r.u0);
-            Ok::<_, pushcore::InputError>(PyMpcResult::from_result(&r, nu))
-        })
-        .map_err(|e| PushErr(e.into()).into())
+/// One step (`stateful`: observe, plan, remember the command as applied) or one plan of a
+/// controller, with the GIL released: `Controller::step_sent` / `Controller::plan`.
+fn controller_step(
+    py: Python<'_>,
+    ctrl: &mut Controller,
+    t: f64,
+    t_sample: f64,
+    x: &State,
+    nu: usize,
+    stateful: bool,
+) -> PyResult<PyMpcResult> {
+    py.detach(|| {
+        let o = if stateful { ctrl.step_sent(t, t_sample, x)? } else { ctrl.plan(t, x)? };
+        Ok::<_, pushcore::InputError>(PyMpcResult::from_output(&o, ctrl.mpc_mut().result(), nu))
+    })
+    .map_err(|e| PushErr(e.into()).into())
+}
+
+/// What the exact search found for one state (`HybridMpc.search`).
+#[pyclass(name = "SearchResult", module = "pushpy", frozen)]
+pub struct PySearchResult {
+    /// The optimal schedule, or None when no schedule is feasible.
+    #[pyo3(get)]
+    schedule: Option<String>,
+    /// Its objective (QP optimum + mode cost).
+    #[pyo3(get)]
+    objective: f64,
+    /// The proven lower bound on the optimum.
+    #[pyo3(get)]
+    lower_bound: f64,
+    /// Whether the schedule is proven optimal.
+    #[pyo3(get)]
+    certified: bool,
+    /// Whether any schedule is feasible.
+    #[pyo3(get)]
+    feasible: bool,
+    /// The proven relative gap (0 when certified).
+    #[pyo3(get)]
+    gap: f64,
+    /// QPs the search solved.
+    #[pyo3(get)]
+    nodes: u64,
+    /// Wall time of the search [s].
+    #[pyo3(get)]
+    seconds: f64,
+    /// Every statistic of the search, as a dict.
+    #[pyo3(get)]
+    stats: Py<PyDict>,
+}
+
+#[pymethods]
+impl PySearchResult {
+    fn __repr__(&self) -> String {
+        format!(
+            "SearchResult(schedule={:?}, objective={:.6}, certified={}, gap={:.2e}, nodes={})",
+            self.schedule, self.objective, self.certified, self.gap, self.nodes
+        )
     }
 }
 
 /// "MPC (learned modes)": the classifier predicts the schedule, the convex MPC solves it.
 /// `LearnedMpc(model_path=None, pusher="point", track=Track.eight(), allow_model_mismatch=False,
-/// **settings)`. The model must have been labelled with this controller's settings, slider
-/// and pusher (`pushcore::provenance`); `allow_model_mismatch=True` accepts any mismatch,
-/// with a `ModelMismatchWarning`, and `model_mismatch` lists what was accepted.
+/// estimator=None, **settings)`; without `model_path`, the shipped model of the pusher and
+/// slider. The model must have been labelled with this controller's settings, slider and
+/// pusher (`pushcore::provenance`); `allow_model_mismatch=True` accepts any mismatch, with a
+/// `ModelMismatchWarning`, and `model_mismatch` lists what was accepted.
 #[pyclass(name = "LearnedMpc", module = "pushpy")]
 pub struct PyLearnedMpc {
-    mpc: Mpc,
-    classifier: Classifier,
+    ctrl: Controller,
+    nu: usize,
     mismatch: Vec<String>,
     labelled_with: Option<LabelSettings>,
 }
@@ -686,17 +909,18 @@ impl PyLearnedMpc {
     ) -> PyResult<Self> {
         let model = crate::model::model_or_point(pusher)?;
         let (kwargs, est) = split_estimator(kwargs)?;
-        let settings = settings_arg(&model, kwargs.as_ref())?;
-        let est = estimator_arg(&model, settings.default_estimator(), est.as_ref())?;
-        let mut mpc = Mpc::new(model, track_arg(track), settings).map_err(PushErr)?;
-        mpc.set_estimator(est).map_err(|e| PushErr(e.into()))?;
-        let model_path = match model_path {
-            Some(p) => p,
-            None => shipped_model(py, &model)?,
+        let args = ControllerArgs {
+            kind: ControllerKind::Learned,
+            model,
+            track: track_arg(track),
+            model_path,
+            mpc: kwargs.as_ref(),
+            estimator: estimator_value(est.as_ref())?,
+            allow_model_mismatch,
+            search_budget: None,
         };
-        let (classifier, mismatch, labelled_with) =
-            learned_classifier(py, &model_path, &model, mpc.settings(), allow_model_mismatch)?;
-        Ok(Self { mpc, classifier, mismatch, labelled_with })
+        let Built { ctrl, mismatch, labelled_with } = build_controller(py, args)?;
+        Ok(Self { ctrl, nu: model.nu(), mismatch, labelled_with })
     }
 
     /// The mismatches accepted by `allow_model_mismatch=True`, one line each (`field: model
@@ -708,8 +932,8 @@ impl PyLearnedMpc {
 
     /// The state estimator's settings as a dict, or None (the observer).
     #[getter]
-    fn estimator_settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        estimator_settings_py(py, &self.mpc)
+    fn estimator_settings<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        estimator_settings_py(py, self.ctrl.mpc_mut())
     }
 
     /// What the model's labels were made with: `{"mpc": .., "slider": .., "pusher": ..}`,
@@ -721,53 +945,43 @@ impl PyLearnedMpc {
 
     /// The controller's MPC settings as a dict.
     #[getter]
-    fn settings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        crate::convert::to_py(py, self.mpc.settings())
+    fn settings<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        crate::convert::to_py(py, self.ctrl.mpc_mut().settings())
     }
 
-    /// The predicted schedule at `(t, x)`.
+    /// The schedule the classifier predicts at `(t, x)`.
     fn predict(&self, t: f64, x: &Bound<'_, PyAny>) -> PyResult<String> {
         let x = state_arg(x)?;
-        pushcore::error::check_finite("t", t).map_err(|e| PushErr(e.into()))?;
-        let m = self.classifier.predict(self.mpc.model(), self.mpc.track(), t, &x);
-        Ok(Schedule::from_modes(m).to_string())
+        let s = self.ctrl.predict(t, &x).map_err(|e| PushErr(e.into()))?;
+        s.map(|s| s.to_string()).ok_or_else(|| settings_err("LearnedMpc holds the learned controller"))
     }
 
     /// One control step as `Sim` and `Robot` take it: the offset-free MPC (observer or
-    /// estimator) takes `x` as the measurement at `t`, the classifier predicts the schedule
-    /// for the state the QP plans from, the QP is solved and its command remembered.
-    fn step(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
-        let x = state_arg(x)?;
-        pushcore::error::check_finite("t", t).map_err(|e| PushErr(e.into()))?;
-        let nu = self.mpc.model().nu();
-        let (mpc, cls) = (&mut self.mpc, &self.classifier);
-        py.detach(|| {
-            stateful(mpc, t, &x, |m| {
-                let modes = cls.predict(m.model(), m.track(), t, &m.shifted(t, &x));
-                m.step(t, &x, &Schedule::from_modes(modes))
-            })
-            .map(|r| PyMpcResult::from_result(&r, nu))
-        })
-        .map_err(|e| PushErr(e.into()).into())
+    /// estimator) takes `x` as the measurement sampled at `t_sample` (default `t`), the
+    /// classifier predicts the schedule for the state the QP plans from, the QP is solved
+    /// and its command remembered as applied.
+    #[pyo3(signature = (t, x, t_sample = None))]
+    fn step(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>, t_sample: Option<f64>) -> PyResult<PyMpcResult> {
+        let (x, ts) = (state_arg(x)?, sample_time(t, t_sample)?);
+        controller_step(py, &mut self.ctrl, t, ts, &x, self.nu, true)
     }
 
-    /// The plan for one state, stateless: predict, then solve the QP of that schedule
-    /// (no observation, nothing remembered).
-    fn solve(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
+    /// The plan for one state, stateless: what `step` plans (predict, then the QP of that
+    /// schedule), with no observation and nothing remembered.
+    fn plan(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
         let x = state_arg(x)?;
-        pushcore::error::check_finite("t", t).map_err(|e| PushErr(e.into()))?;
-        let nu = self.mpc.model().nu();
-        let (mpc, cls) = (&mut self.mpc, &self.classifier);
-        py.detach(|| {
-            let m = cls.predict(mpc.model(), mpc.track(), t, &x);
-            mpc.step(t, &x, &Schedule::from_modes(m)).map(|r| PyMpcResult::from_result(r, nu))
-        })
-        .map_err(|e| PushErr(e.into()).into())
+        controller_step(py, &mut self.ctrl, t, t, &x, self.nu, false)
+    }
+
+    /// Deprecated: `plan(t, x)`.
+    fn solve(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PyMpcResult> {
+        deprecated(py, "LearnedMpc.solve(t, x)", "LearnedMpc.plan(t, x)")?;
+        self.plan(py, t, x)
     }
 
     /// The disturbance estimate `(d_x, d_y, d_ω, d_p)` the next step plans around.
     #[getter]
-    fn disturbance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_slice(py, &self.mpc.disturbance())
+    fn disturbance<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, &self.ctrl.disturbance())
     }
 }

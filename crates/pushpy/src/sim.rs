@@ -5,17 +5,13 @@ use crate::error::{input_err, settings_err, PushErr};
 use crate::model::model_arg;
 use crate::track::PyTrack;
 use numpy::{PyArray1, PyArrayMethods};
-use pushcore::classifier::Classifier;
 use pushcore::estimator::EstimatorSettings;
-use pushcore::hybrid::{HybridMpc, SearchSettings};
-use pushcore::mlp::{Expect, Mlp};
-use pushcore::mpc::{Mpc, MpcSettings};
 use pushcore::nalgebra::Vector3;
 use pushcore::plant::PlantSettings;
 use pushcore::robot::{Robot, RobotOutput, RobotSettings, LIMIT_ACCEL, LIMIT_SPEED, LIMIT_TURN};
 use pushcore::sensing::SensingSettings;
-use pushcore::sim::{ComputeCharge, Controller, ControllerKind, PlantBackend, Push, Sim, SimSettings, Trace};
-use pushcore::{Model, Track};
+use pushcore::sim::{ComputeCharge, ControllerKind, PlantBackend, Push, Sim, SimSettings, Trace};
+use pushcore::Track;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -257,56 +253,6 @@ pub struct PySim {
     mismatch: Vec<String>,
 }
 
-/// The controller of a `Sim` or `Robot`, and the model mismatches an override accepted
-/// (see [`crate::mpc::learned_classifier`]).
-fn make_controller(
-    py: Python<'_>,
-    kind: ControllerKind,
-    model: Model,
-    track: &Track,
-    model_path: Option<&std::path::Path>,
-    settings: MpcSettings,
-    allow_model_mismatch: bool,
-    search_budget: Option<f64>,
-) -> PyResult<(Controller, Vec<String>)> {
-    let mpc = || Mpc::new(model, track.clone(), settings.clone()).map_err(|e| PyErr::from(PushErr(e)));
-    Ok(match kind {
-        ControllerKind::Learned => {
-            let shipped;
-            let path = match model_path {
-                Some(p) => p,
-                None => {
-                    shipped = crate::mpc::shipped_model(py, &model)?;
-                    shipped.as_path()
-                }
-            };
-            let mpc = mpc()?;
-            let (classifier, mismatch, _) =
-                crate::mpc::learned_classifier(py, path, &model, mpc.settings(), allow_model_mismatch)?;
-            (Controller::Learned { mpc, classifier }, mismatch)
-        }
-        ControllerKind::Miqp => {
-            if let Some(b) = search_budget {
-                if !(b.is_finite() && b > 0.0 && b <= 10.0) {
-                    return Err(settings_err(format!("invalid setting search_budget = {b}: must be in (0, 10] s")));
-                }
-            }
-            let search = SearchSettings { budget: search_budget, ..SearchSettings::default() };
-            let mut h = HybridMpc::new(model, track.clone(), settings.clone(), search).map_err(PushErr)?;
-            if let Some(path) = model_path {
-                // The classifier's prediction is only a warm incumbent: it changes the work,
-                // never the result, so a model labelled with other settings still serves.
-                let expect = Expect { pusher: model.kind(), segments: &settings.segments };
-                let mlp = Mlp::load(path, &expect).map_err(PushErr)?;
-                h.set_classifier(Some(Classifier::new(mlp))).map_err(|e| settings_err(e.to_string()))?;
-            }
-            (Controller::Miqp(h), Vec::new())
-        }
-        ControllerKind::Fom => (Controller::Fom(mpc()?), Vec::new()),
-        ControllerKind::Stick => (Controller::Stick(mpc()?), Vec::new()),
-    })
-}
-
 #[pymethods]
 impl PySim {
     #[new]
@@ -383,16 +329,21 @@ impl PySim {
         // setting it takes the project's for that camera.
         let camera = s.sensing.with_plant_noise(s.plant.pose_noise_std);
         s.estimator = crate::mpc::estimator_arg(&model, settings.estimator_for_camera(&camera, s.rate), estimator)?;
-        let (ctrl, mismatch) = make_controller(
-            py,
+        let est = match &s.estimator {
+            Some(e) => serde_json::to_value(e).map_err(|e| settings_err(e.to_string()))?,
+            None => serde_json::Value::Bool(false),
+        };
+        let args = crate::mpc::ControllerArgs {
             kind,
             model,
-            &track,
-            model_path.as_deref(),
-            settings,
+            track: track.clone(),
+            model_path,
+            mpc: mpc_settings,
+            estimator: est,
             allow_model_mismatch,
             search_budget,
-        )?;
+        };
+        let crate::mpc::Built { ctrl, mismatch, .. } = crate::mpc::build_controller(py, args)?;
         let sim = match engine {
             None => Sim::new(ctrl, track, s).map_err(PushErr)?,
             Some(obj) => {
@@ -562,19 +513,17 @@ impl PyRobot {
         }
         let model = crate::model::model_or_point(pusher)?;
         let track = track.map(|t| t.inner.clone()).unwrap_or_else(Track::paper);
-        let settings = crate::mpc::settings_arg(&model, mpc_settings)?;
-        let estimator = crate::mpc::estimator_arg(&model, settings.default_estimator(), estimator)?;
-        let (mut ctrl, mismatch) = make_controller(
-            py,
+        let args = crate::mpc::ControllerArgs {
             kind,
             model,
-            &track,
-            model_path.as_deref(),
-            settings,
+            track,
+            model_path,
+            mpc: mpc_settings,
+            estimator: crate::mpc::estimator_value(estimator)?,
             allow_model_mismatch,
             search_budget,
-        )?;
-        ctrl.set_estimator(estimator).map_err(|e| settings_err(e.to_string()))?;
+        };
+        let crate::mpc::Built { ctrl, mismatch, .. } = crate::mpc::build_controller(py, args)?;
         let rs: RobotSettings = crate::convert::settings_from_kwargs(robot_settings)?;
         let rs = RobotSettings { period: 1.0 / rate, ..rs };
         Ok(Self { inner: Robot::new(ctrl, rs).map_err(PushErr)?, nu: model.nu(), mismatch })
@@ -601,10 +550,7 @@ impl PyRobot {
     ) -> PyResult<Bound<'py, PyDict>> {
         let s = raw3(slider_pose, "slider_pose")?;
         let p = raw3(pusher_pose, "pusher_pose")?;
-        let ts = t_sample.unwrap_or(t);
-        if t_sample.is_some() && !(ts.is_finite() && (!t.is_finite() || ts <= t)) {
-            return Err(input_err(format!("t_sample = {ts}: must be finite and <= t = {t}")));
-        }
+        let ts = crate::mpc::sample_time(t, t_sample)?;
         let r = &mut self.inner;
         let o = py.detach(|| r.step_at(t, ts, &s, &p));
         robot_output(py, &o, self.nu)

@@ -21,7 +21,7 @@ pub use search::{
 use crate::classifier::Classifier;
 use crate::error::{Error, InputError, SettingsError};
 use crate::model::{Mode, Model, State};
-use crate::mpc::{Mpc, MpcSettings, QpOutcome, Schedule, SolveStatus, StepResult, N_SEGMENTS};
+use crate::mpc::{Mpc, MpcSettings, QpOutcome, Schedule, ScheduleSource, SolveStatus, StepResult, N_SEGMENTS};
 use crate::trajectory::Track;
 use std::time::Instant;
 
@@ -491,8 +491,9 @@ impl HybridMpc {
         }))
     }
 
-    /// The "MPC (MIQP)" controller: the exact label, then the convex MPC with it (which
-    /// falls back to the family of modes and a safe stop like every controller).
+    /// The plan of the "MPC (MIQP)" controller for one state, stateless: the exact label,
+    /// then the convex MPC with it (which falls back to the family of modes and a safe stop
+    /// like every controller).
     ///
     /// # Errors
     /// As [`HybridMpc::solve`].
@@ -507,13 +508,20 @@ impl HybridMpc {
     /// measured: that solve was needed on 0 of 18 850 steps, MuJoCo line pusher,
     /// 250 Hz, 2 laps, and without the reserve the search certified 91.0 / 91.7 % of the
     /// steps against 59.6 / 74.1 % with it, alternating runs, MuJoCo line pusher.)
-    pub fn step(&mut self, t: f64, x: &State) -> Result<(&StepResult, HybridSolution), InputError> {
+    pub fn plan(&mut self, t: f64, x: &State) -> Result<(&StepResult, HybridSolution), InputError> {
         let sol = self.solve(t, x)?;
         let sched = sol.schedule.unwrap_or(Schedule::STICK);
         let res = match self.memory.leaf {
-            Some((s, o)) if s == sched => self.mpc.step_solved(t, x, &sched, &o, &self.memory.leaf_z)?,
-            _ => self.mpc.step(t, x, &sched)?,
+            Some((s, o)) if s == sched => self.mpc.plan_solved(t, x, &sched, &o, &self.memory.leaf_z)?,
+            _ => self.mpc.plan(t, x, ScheduleSource::Given(sched))?,
         };
         Ok((res, sol))
+    }
+
+    /// [`HybridMpc::plan`] under its old name (it never observed nor remembered: the
+    /// stateful step is [`crate::controller::Controller::step`]).
+    #[deprecated(since = "0.3.0", note = "use `plan`; the stateful step is `Controller::step`")]
+    pub fn step(&mut self, t: f64, x: &State) -> Result<(&StepResult, HybridSolution), InputError> {
+        self.plan(t, x)
     }
 }

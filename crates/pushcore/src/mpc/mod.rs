@@ -22,10 +22,15 @@
 //! this crate. (Clarabel 0.11.1 itself allocates and frees one small block per `solve()`:
 //! its timer tree rebuilds one child map on every solve. See `tests/alloc.rs`.)
 //!
-//! Controllers on the same engine:
-//! * [`Mpc::step`]: a given schedule (learned modes, or the exact search's label).
-//! * [`Mpc::step_family`]: the best of [`MpcSettings::family`] (Hogan & Rodriguez 2016).
-//! * [`Mpc::step_sticking`]: all segments sticking.
+//! Two calls, one vocabulary (the controllers of [`crate::controller`] use the same):
+//! * [`Mpc::plan`] plans for one state and remembers nothing;
+//! * [`Mpc::step`] (and [`Mpc::step_sampled`] for a late frame) is the stateful step: the
+//!   offset-free MPC observes the measurement, plans, and remembers the applied input.
+//!
+//! Where the schedule comes from is an argument, a [`ScheduleSource`]:
+//! * [`ScheduleSource::Given`]: a given schedule (learned modes, the exact search's label,
+//!   or [`Schedule::STICK`] for sticking only);
+//! * [`ScheduleSource::Family`]: the best of [`MpcSettings::family`] (Hogan & Rodriguez 2016).
 //!
 //! Failure handling, the same for all: if the controller's own schedule(s) give no usable
 //! solution (infeasible, iteration or time limit, numerical failure), the best feasible
@@ -44,7 +49,7 @@ pub use schedule::{Schedule, N_SCHEDULES, N_SEGMENTS};
 pub use settings::{default_family, MpcSettings};
 
 use crate::error::{Error, InputError, SettingsError};
-use crate::estimator::{Estimator, EstimatorSettings, Frame};
+use crate::estimator::{CameraFrame, Estimator, EstimatorSettings};
 use crate::model::{wrap_angle, Input, Model, State, MAX_NU, NX};
 use crate::trajectory::{nominal, Track};
 use nalgebra::Vector3;
@@ -137,11 +142,19 @@ impl StepResult {
     }
 }
 
-/// Which schedules a step tries first.
-#[derive(Clone, Copy)]
-enum Primary {
+/// Where a plan's schedule comes from: the schedules a step tries first, before the
+/// fallbacks of the module docs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScheduleSource {
+    /// This schedule (sticking only is `Given(Schedule::STICK)`).
     Given(Schedule),
+    /// The best objective among [`MpcSettings::family`] (the first on ties).
     Family,
+}
+
+impl ScheduleSource {
+    /// Sticking in every segment.
+    pub const STICKING: ScheduleSource = ScheduleSource::Given(Schedule::STICK);
 }
 
 /// The MPC controller: a model, a track, settings and one Clarabel session.
@@ -571,19 +584,75 @@ impl Mpc {
         Ok(self.session.solve_fresh(schedule).0)
     }
 
-    /// One control step with the given schedule (and the fallbacks of the module docs).
-    pub fn step(&mut self, t: f64, x: &State, schedule: &Schedule) -> Result<&StepResult, InputError> {
-        self.run(t, x, Primary::Given(*schedule))
-    }
-
-    /// One control step with `schedule` whose QP was already solved at `(t, x)` (outcome `o`,
-    /// primal solution `z` of [`Mpc::last_solution`]): no QP, no fallback unless `o` is not
-    /// usable (then as [`Mpc::step`]). The exact search uses it to apply its label without
-    /// solving the label's QP a second time.
+    /// The plan for state `x` at `t` from `source` (and the fallbacks of the module docs),
+    /// stateless: no observation, nothing remembered.
     ///
     /// # Errors
-    /// As [`Mpc::step`].
-    pub fn step_solved(
+    /// A non-finite state or time, or a pusher off the face.
+    pub fn plan(&mut self, t: f64, x: &State, source: ScheduleSource) -> Result<&StepResult, InputError> {
+        self.run(t, x, source)
+    }
+
+    /// One control step: the offset-free MPC (observer or estimator) takes `x` as the
+    /// measurement at `t`, plans from `source` ([`Mpc::plan`]) and remembers the applied
+    /// input for the next observation.
+    ///
+    /// # Errors
+    /// As [`Mpc::plan`].
+    pub fn step(&mut self, t: f64, x: &State, source: ScheduleSource) -> Result<&StepResult, InputError> {
+        self.step_sampled(t, t, x, source)
+    }
+
+    /// [`Mpc::step`] from a measurement sampled at `t_sample <= t` (a late camera frame):
+    /// the state estimator, when set, predicts it forward to `t`.
+    ///
+    /// # Errors
+    /// As [`Mpc::plan`].
+    pub fn step_sampled(
+        &mut self,
+        t: f64,
+        t_sample: f64,
+        x: &State,
+        source: ScheduleSource,
+    ) -> Result<&StepResult, InputError> {
+        if t.is_finite() && x.iter().all(|v| v.is_finite()) {
+            self.observe_sampled(t, t_sample, x);
+        }
+        self.run(t, x, source)?;
+        let u0 = self.result.u0;
+        self.remember(t, x, &u0);
+        Ok(&self.result)
+    }
+
+    /// [`Mpc::step_sampled`] for a caller that applies the command as planned, with no robot
+    /// layer between (the Python controllers' `step`): the estimator is told it was sent, in
+    /// contact, as a robot tells it what it sent.
+    ///
+    /// # Errors
+    /// As [`Mpc::plan`].
+    pub fn step_sent(
+        &mut self,
+        t: f64,
+        t_sample: f64,
+        x: &State,
+        source: ScheduleSource,
+    ) -> Result<&StepResult, InputError> {
+        self.step_sampled(t, t_sample, x, source)?;
+        let v = self.result.command;
+        if t.is_finite() && v.iter().all(|c| c.is_finite()) {
+            self.record_sent(t, &v, true);
+        }
+        Ok(&self.result)
+    }
+
+    /// The plan for `schedule` whose QP was already solved at `(t, x)` (outcome `o`, primal
+    /// solution `z` of [`Mpc::last_solution`]): no QP, no fallback unless `o` is not usable
+    /// (then as [`Mpc::plan`]). The exact search uses it to apply its label without solving
+    /// the label's QP a second time.
+    ///
+    /// # Errors
+    /// As [`Mpc::plan`].
+    pub fn plan_solved(
         &mut self,
         t: f64,
         x: &State,
@@ -592,7 +661,7 @@ impl Mpc {
         z: &[f64],
     ) -> Result<&StepResult, InputError> {
         if !o.status.is_ok() || z.len() != self.best_z.len() {
-            return self.step(t, x, schedule);
+            return self.plan(t, x, ScheduleSource::Given(*schedule));
         }
         let start = Instant::now();
         self.check(t, x)?;
@@ -610,18 +679,19 @@ impl Mpc {
         self.session.solution()
     }
 
-    /// One control step of the sticking-only controller.
+    /// The sticking-only plan (stateless).
+    #[deprecated(since = "0.3.0", note = "use `plan(t, x, ScheduleSource::STICKING)`")]
     pub fn step_sticking(&mut self, t: f64, x: &State) -> Result<&StepResult, InputError> {
-        self.run(t, x, Primary::Given(Schedule::STICK))
+        self.plan(t, x, ScheduleSource::STICKING)
     }
 
-    /// One control step of the family-of-modes controller: the best objective among
-    /// [`MpcSettings::family`] (the first on ties).
+    /// The family-of-modes plan (stateless).
+    #[deprecated(since = "0.3.0", note = "use `plan(t, x, ScheduleSource::Family)`")]
     pub fn step_family(&mut self, t: f64, x: &State) -> Result<&StepResult, InputError> {
-        self.run(t, x, Primary::Family)
+        self.plan(t, x, ScheduleSource::Family)
     }
 
-    fn run(&mut self, t: f64, x: &State, primary: Primary) -> Result<&StepResult, InputError> {
+    fn run(&mut self, t: f64, x: &State, primary: ScheduleSource) -> Result<&StepResult, InputError> {
         let start = Instant::now();
         self.check(t, x)?;
         self.prepare(t, x);
@@ -631,7 +701,7 @@ impl Mpc {
 
         let mut best: Option<(Schedule, QpOutcome, Fallback)> = None;
         let mut status = SolveStatus::NumericalError;
-        if let Primary::Given(s) = primary {
+        if let ScheduleSource::Given(s) = primary {
             let o = self.session.solve(&s);
             self.result.iterations += o.iterations;
             self.result.qp_solves += 1;
@@ -642,10 +712,10 @@ impl Mpc {
             }
         }
         if best.is_none() {
-            let is_primary = matches!(primary, Primary::Family);
+            let is_primary = matches!(primary, ScheduleSource::Family);
             for k in 0..self.settings.family.len() {
                 let s = self.settings.family[k];
-                if matches!(primary, Primary::Given(g) if g == s) {
+                if matches!(primary, ScheduleSource::Given(g) if g == s) {
                     continue; // just failed
                 }
                 let o = self.session.solve(&s);
@@ -736,11 +806,11 @@ impl Mpc {
 
 /// A camera frame of state `x` at `t`: the slider pose, and the pusher's reference point on
 /// the face at `p` (the boundary point moved out by `tip_radius`), bar flush.
-fn frame_of(model: &Model, tip_radius: f64, t: f64, x: &State) -> Frame {
+fn frame_of(model: &Model, tip_radius: f64, t: f64, x: &State) -> CameraFrame {
     let fr = model.slider().frame(x[3]);
     let b = [fr.r[0] - fr.n[0] * tip_radius, fr.r[1] - fr.n[1] * tip_radius];
     let (s, c) = x[2].sin_cos();
-    Frame {
+    CameraFrame {
         time: t,
         slider: nalgebra::Vector3::new(x[0], x[1], x[2]),
         pusher: nalgebra::Vector3::new(x[0] + c * b[0] - s * b[1], x[1] + s * b[0] + c * b[1], x[2]),

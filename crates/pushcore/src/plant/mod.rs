@@ -61,10 +61,10 @@ mod contact;
 mod disturbance;
 mod lcp;
 
+pub use crate::rng::Rng;
 use contact::{in_contact_axes, integrate_pose, solve_contacts, ContactGeom, ContactSolution};
 pub use contact::{resolve_velocity, Resolution};
 use disturbance::CommandQueue;
-pub use disturbance::Rng;
 
 use crate::error::{check_finite, InputError, SettingsError};
 use crate::geometry::SliderParams;
