@@ -10,7 +10,7 @@
 //! Each module uses only modules below it (bottom to top), and only those
 //! `tests/architecture.rs` lists for it (a directed acyclic graph, not a chain):
 //!
-//! error -> rng -> geometry -> model -> trajectory -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
+//! error -> rng -> geometry -> outline -> model -> trajectory -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
 //!
 //! `tests/architecture.rs` reads every `crate::` path and fails on an edge it does not list;
 //! `docs/architecture.md` says what each module may use and know. The equations live in each
@@ -28,6 +28,7 @@ pub mod log;
 pub mod mlp;
 pub mod model;
 pub mod mpc;
+pub mod outline;
 pub mod plant;
 pub mod provenance;
 pub mod rng;
