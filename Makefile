@@ -32,7 +32,7 @@ PYPROJECT_DEPS := $(PY) -c 'import sys; \
 # The interpreter must satisfy pyproject.toml's requires-python (checked before the venv exists).
 REQUIRES_PYTHON := $(shell sed -n 's/^requires-python = ">=\([0-9.]*\)"/\1/p' pyproject.toml)
 
-.PHONY: demo experiments test test-rust test-python lint-imports lint fmt bench develop node node-test bench-node clean
+.PHONY: demo experiments test test-rust test-python lint-imports stubtest lint fmt bench develop node node-test bench-node clean
 
 $(VENV)/.venv:
 	@$(PYTHON) -c 'import sys; need = tuple(map(int, "$(REQUIRES_PYTHON)".split("."))); \
@@ -92,10 +92,14 @@ node-test:
 lint-imports: $(VENV)/.test-deps $(VENV)/.native
 	$(VENV)/bin/lint-imports --no-cache
 
+# The hand-written stubs of the extension (python/pushpy/_native.pyi) against the built module.
+stubtest: $(VENV)/.test-deps $(VENV)/.native
+	$(PY) -m mypy.stubtest pushpy._native
+
 # On every core (pytest-xdist), then the tests that keep real-time deadlines alone, with the
 # release node.
-test-python: lint-imports node-test
-	PUSHPY_NODE=$(abspath target/release/pushpy-node) $(PY) -m pytest -q -n auto -m "not realtime"
+test-python: lint-imports stubtest node-test
+	PUSHPY_NODE=$(abspath target/release/pushpy-node) $(PY) -m pytest -q -n auto --dist loadgroup -m "not realtime"
 	PUSHPY_NODE=$(abspath target/release/pushpy-node) $(PY) -m pytest -q -p no:xdist -m realtime
 
 lint: $(VENV)/.test-deps

@@ -2,15 +2,44 @@
 
 from collections.abc import Sequence
 from os import PathLike
-from typing import Any
+from typing import Any, Literal, final, type_check_only
 
 import numpy as np
 import numpy.typing as npt
+from typing_extensions import Self, deprecated
 
-ArrayLike = npt.ArrayLike
-FloatArray = npt.NDArray[np.float64]
-Schedule = str | Sequence[int]
-Mode = int | str | None
+_ArrayLike = npt.ArrayLike
+_FloatArray = npt.NDArray[np.float64]
+_Schedule = str | Sequence[int]
+_Mode = int | str | None
+
+__all__ = [
+    "PushError",
+    "WeightsError",
+    "SolverError",
+    "ModelMismatchError",
+    "ModelMismatchWarning",
+    "SettingsError",
+    "InputError",
+    "Slider",
+    "PointPusher",
+    "LinePusher",
+    "Track",
+    "Plant",
+    "Mpc",
+    "MpcResult",
+    "HybridMpc",
+    "LearnedMpc",
+    "SearchResult",
+    "Sim",
+    "Robot",
+    "Estimator",
+    "write_mcap",
+    "sensing_settings",
+    "estimator_for_camera",
+    "resolve_velocity",
+    "__version__",
+]
 
 __version__: str
 
@@ -37,12 +66,13 @@ class ModelMismatchWarning(UserWarning):
     """A learned model that does not match its controller is used because
     ``allow_model_mismatch=True`` said so; the message names what was accepted."""
 
+@final
 class Slider:
     """A slider (model §1, §11): ``Slider(shape="rectangle", a=0.09, b=0.09, radius=0.045,
     mass=0.827, gravity=9.81, mu_g=0.35, pressure_scale=1.0)``; ``Slider.disk()`` and
     ``Slider.square()`` for the paper's two objects."""
 
-    def __init__(self, **params: float | str) -> None: ...
+    def __new__(cls, **params: float | str) -> Self: ...
     @staticmethod
     def disk(radius: float = 0.045, **params: float) -> Slider:
         """The disk of model §11 (the point pusher's experiment A object)."""
@@ -60,7 +90,7 @@ class Slider:
         """Sampling std of the contact coordinate's error (0.025 m; disk 0.55 rad)."""
     def frame(self, s: float) -> dict[str, list[float]]:
         """Contact frame at ``s``: boundary point ``r``, inward normal ``n``, tangent ``d``."""
-    def outline(self, n: int = 64) -> FloatArray:
+    def outline(self, n: int = 64) -> _FloatArray:
         """``(k, 2)`` body-frame outline (a rectangle's 4 corners)."""
     @property
     def f_max(self) -> float:
@@ -72,11 +102,12 @@ class Slider:
     def c(self) -> float:
         """``m_max / f_max`` [m]."""
     @property
-    def limit_surface(self) -> FloatArray:
+    def limit_surface(self) -> _FloatArray:
         """Diagonal of ``A`` in ``t = A w``."""
     @property
     def params(self) -> dict[str, Any]: ...
 
+@type_check_only
 class _Pusher:
     kind: str
     nu: int
@@ -87,30 +118,33 @@ class _Pusher:
     @property
     def params(self) -> dict[str, Any]:
         """The pusher parameters: ``kind``, ``mu_p``, ``line_width``."""
-    def f(self, x: ArrayLike, u: ArrayLike) -> FloatArray:
+    def f(self, x: _ArrayLike, u: _ArrayLike) -> _FloatArray:
         """``f(x, u)``; rows of x (k x 4) and u (k x nu) may be stacked."""
-    def twist(self, x: ArrayLike, u: ArrayLike) -> FloatArray: ...
-    def wrench(self, x: ArrayLike, u: ArrayLike) -> FloatArray: ...
-    def pusher_velocity(self, x: ArrayLike, u: ArrayLike) -> FloatArray:
+    def twist(self, x: _ArrayLike, u: _ArrayLike) -> _FloatArray: ...
+    def wrench(self, x: _ArrayLike, u: _ArrayLike) -> _FloatArray: ...
+    def pusher_velocity(self, x: _ArrayLike, u: _ArrayLike) -> _FloatArray:
         """World pusher velocity ``[vx, vy, omega]`` implied by (x, u)."""
-    def jacobians(self, x: ArrayLike, u: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    def jacobians(self, x: _ArrayLike, u: _ArrayLike) -> tuple[_FloatArray, _FloatArray]:
         """Analytic ``(df/dx, df/du)``."""
-    def mode_violation(self, u: ArrayLike, mode: Mode = None) -> float:
+    def mode_violation(self, u: _ArrayLike, mode: _Mode = None) -> float:
         """Largest violation of the mode's constraints (<= 0: admissible)."""
-    def nominal_input(self, speed: float, curvature: float, curvature_rate: float = 0.0) -> tuple[float, FloatArray]: ...
+    def nominal_input(self, speed: float, curvature: float, curvature_rate: float = 0.0) -> tuple[float, _FloatArray]: ...
 
+@final
 class PointPusher(_Pusher):
     """Point pusher (case A): ``PointPusher(slider=None, mu_p=0.3)``."""
 
-    def __init__(self, slider: Slider | None = None, **params: float) -> None: ...
+    def __new__(cls, slider: Slider | None = None, **params: float) -> Self: ...
 
+@final
 class LinePusher(_Pusher):
     """Line pusher (case B): ``LinePusher(slider=None, mu_p=0.3, line_width=0.03)``."""
 
-    def __init__(self, slider: Slider | None = None, **params: float) -> None: ...
+    def __new__(cls, slider: Slider | None = None, **params: float) -> Self: ...
 
-PusherLike = PointPusher | LinePusher | str
+_PusherLike = PointPusher | LinePusher | str
 
+@final
 class Track:
     """A nominal trajectory (model §4)."""
 
@@ -121,7 +155,7 @@ class Track:
     @staticmethod
     def line(speed: float = 0.05, heading: float = 0.0) -> Track: ...
     @staticmethod
-    def path(waypoints: ArrayLike, speed: float = 0.05, ramp: float = 0.0) -> Track: ...
+    def path(waypoints: _ArrayLike, speed: float = 0.05, ramp: float = 0.0) -> Track: ...
     @staticmethod
     def from_json(text: str) -> Track: ...
     def to_json(self) -> str: ...
@@ -129,26 +163,27 @@ class Track:
     def period(self) -> float | None: ...
     @property
     def duration(self) -> float: ...
-    def pose(self, t: float | ArrayLike) -> FloatArray: ...
-    def twist(self, t: float | ArrayLike) -> FloatArray: ...
-    def nominal(self, t: float | ArrayLike, pusher: PusherLike | None = None) -> tuple[FloatArray, FloatArray]:
+    def pose(self, t: float | _ArrayLike) -> _FloatArray: ...
+    def twist(self, t: float | _ArrayLike) -> _FloatArray: ...
+    def nominal(self, t: float | _ArrayLike, pusher: _PusherLike | None = None) -> tuple[_FloatArray, _FloatArray]:
         """``(x*(t), u*(t))``; t may be an array (rows stacked)."""
 
+@final
 class Plant:
     """The velocity-driven quasi-static plant (model §8)."""
 
-    def __init__(self, x0: ArrayLike, pusher: PusherLike | None = None, **settings: Any) -> None: ...
-    def step(self, cmd: ArrayLike, duration: float) -> dict[str, Any]:
+    def __new__(cls, x0: _ArrayLike, pusher: _PusherLike | None = None, **settings: Any) -> Self: ...
+    def step(self, cmd: _ArrayLike, duration: float) -> dict[str, Any]:
         """Holds the pusher velocity ``cmd`` for ``duration`` s. The info's ``mode`` is always a
         name (``"separated"``, ``"stick"``, ``"slide_left"``, ``"slide_right"``, as each entry of
         ``contacts``) and ``mode_code`` the trace's code (-1, 0, 1, 2)."""
     @property
-    def state(self) -> FloatArray: ...
-    def measure(self) -> FloatArray: ...
+    def state(self) -> _FloatArray: ...
+    def measure(self) -> _FloatArray: ...
     @property
-    def slider_pose(self) -> FloatArray: ...
+    def slider_pose(self) -> _FloatArray: ...
     @property
-    def pusher_pose(self) -> FloatArray: ...
+    def pusher_pose(self) -> _FloatArray: ...
     @property
     def gap(self) -> float: ...
     @property
@@ -157,9 +192,10 @@ class Plant:
     def contact(self) -> dict[str, Any]: ...
     def push(self, dx: float, dy: float, dtheta: float) -> None: ...
 
-def resolve_velocity(pusher: PusherLike, x: ArrayLike, v: ArrayLike) -> dict[str, Any]:
+def resolve_velocity(pusher: _PusherLike, x: _ArrayLike, v: _ArrayLike) -> dict[str, Any]:
     """Instantaneous contact resolution for a flush pusher at zero gap."""
 
+@final
 class MpcResult:
     objective: float
     qp_objective: float
@@ -169,77 +205,122 @@ class MpcResult:
     iterations: int
     qp_solves: int
     solve_time: float
+    compute_time: float
+    certified: bool | None
+    gap: float
     @property
-    def u0(self) -> FloatArray: ...
+    def u0(self) -> _FloatArray: ...
     @property
-    def command(self) -> FloatArray: ...
+    def command(self) -> _FloatArray: ...
     @property
-    def states(self) -> FloatArray: ...
+    def states(self) -> _FloatArray: ...
     @property
-    def inputs(self) -> FloatArray: ...
+    def inputs(self) -> _FloatArray: ...
 
+_ScheduleSource = _Schedule | Literal["family", "sticking"]
+
+@final
 class Mpc:
-    """Convex MPC for a given schedule (model §5)."""
+    """Convex MPC (model §5) on a schedule given with each call: a schedule, ``"family"``
+    (the family of modes) or ``"sticking"``."""
 
-    def __init__(
-        self,
-        pusher: PusherLike | None = None,
+    def __new__(
+        cls,
+        pusher: _PusherLike | None = None,
         track: Track | None = None,
         *,
         estimator: bool | dict[str, Any] | None = None,
         **settings: Any,
-    ) -> None: ...
-    def step(self, t: float, x: ArrayLike, schedule: Schedule) -> MpcResult:
+    ) -> Self: ...
+    def step(self, t: float, x: _ArrayLike, schedule: _ScheduleSource, t_sample: float | None = None) -> MpcResult:
         """A control step as ``Sim`` and ``Robot`` take it: the offset-free MPC (observer, or the
-        state estimator with ``estimator=``) takes ``x`` as the measurement at ``t``, plans,
-        and remembers the command."""
-    def solve(self, t: float, x: ArrayLike, schedule: Schedule) -> MpcResult:
+        state estimator with ``estimator=``) takes ``x`` as the measurement sampled at
+        ``t_sample`` (default ``t``), plans, and remembers the command as applied."""
+    def plan(self, t: float, x: _ArrayLike, schedule: _ScheduleSource) -> MpcResult:
         """The plan for one state, stateless (no observation, nothing remembered)."""
-    def step_family(self, t: float, x: ArrayLike) -> MpcResult: ...
-    def solve_family(self, t: float, x: ArrayLike) -> MpcResult: ...
-    def step_sticking(self, t: float, x: ArrayLike) -> MpcResult: ...
-    def solve_sticking(self, t: float, x: ArrayLike) -> MpcResult: ...
+    @deprecated("use plan(t, x, schedule)")
+    def solve(self, t: float, x: _ArrayLike, schedule: _Schedule) -> MpcResult: ...
+    @deprecated('use step(t, x, "family")')
+    def step_family(self, t: float, x: _ArrayLike) -> MpcResult: ...
+    @deprecated('use plan(t, x, "family")')
+    def solve_family(self, t: float, x: _ArrayLike) -> MpcResult: ...
+    @deprecated('use step(t, x, "sticking")')
+    def step_sticking(self, t: float, x: _ArrayLike) -> MpcResult: ...
+    @deprecated('use plan(t, x, "sticking")')
+    def solve_sticking(self, t: float, x: _ArrayLike) -> MpcResult: ...
     def solve_qp(
-        self, t: float, x: ArrayLike, schedule: Schedule, disturbance: ArrayLike | None = None
+        self, t: float, x: _ArrayLike, schedule: _Schedule, disturbance: _ArrayLike | None = None
     ) -> dict[str, Any]: ...
     @property
     def settings(self) -> dict[str, Any]: ...
+    @property
+    def estimator_settings(self) -> dict[str, Any] | None: ...
 
+@final
+class SearchResult:
+    """What the exact search found for one state (``HybridMpc.search``)."""
+
+    schedule: str | None
+    objective: float
+    lower_bound: float
+    certified: bool
+    feasible: bool
+    gap: float
+    nodes: int
+    seconds: float
+    stats: dict[str, Any]
+    """Every statistic: lower_bound, certified, feasible, nodes, failures, runner_up, gap,
+    out_of_time, warm_nodes, inherited, prior_pruned, prior_expanded, cut_off, resolves,
+    seconds."""
+
+@final
 class HybridMpc:
-    """Exact hybrid MPC (model §6).
+    """Exact hybrid MPC (model §6), the "MPC (MIQP)" controller.
 
     ``budget`` [s] makes each search anytime (best schedule so far, not certified, with its
     ``gap``); ``search="plain"`` is the search before its refinements (for comparisons);
     ``model_path`` loads a classifier whose prediction is tried as a warm incumbent. In a
-    sequence of ``solve``/``step`` calls the previous label and dual vectors warm-start the
+    sequence of ``search``/``step`` calls the previous label and dual vectors warm-start the
     next search; ``forget()`` drops them (labels never depend on them, only the work)."""
 
-    def __init__(
-        self,
-        pusher: PusherLike | None = None,
+    def __new__(
+        cls,
+        pusher: _PusherLike | None = None,
         track: Track | None = None,
         budget: float | None = None,
         search: str | None = None,
         model_path: str | PathLike[str] | None = None,
+        *,
+        estimator: bool | dict[str, Any] | None = None,
         **settings: Any,
-    ) -> None: ...
+    ) -> Self: ...
     budget: float | None
     def forget(self) -> None: ...
-    def solve(self, t: float, x: ArrayLike) -> tuple[str | None, float, dict[str, Any]]:
-        """``(label or None, objective, stats)``; stats: lower_bound, certified, feasible,
-        nodes, failures, runner_up, gap, out_of_time, warm_nodes, inherited, prior_pruned,
-        prior_expanded, cut_off, resolves, seconds."""
-    def enumerate(self, t: float, x: ArrayLike) -> tuple[str, float, float] | None: ...
-    def label_batch(self, times_: ArrayLike, states: ArrayLike, disturbances: ArrayLike | None = None) -> dict[str, Any]: ...
+    def search(self, t: float, x: _ArrayLike) -> SearchResult:
+        """The exact search for one state."""
+    @deprecated("use search(t, x)")
+    def solve(self, t: float, x: _ArrayLike) -> tuple[str | None, float, dict[str, Any]]: ...
+    def enumerate(self, t: float, x: _ArrayLike) -> tuple[str, float, float] | None: ...
+    def label_batch(
+        self, times_: _ArrayLike, states: _ArrayLike, disturbances: _ArrayLike | None = None
+    ) -> dict[str, Any]: ...
     def features(
-        self, times_: ArrayLike, states: ArrayLike, symmetry: bool = True
-    ) -> tuple[FloatArray, npt.NDArray[np.bool_]]: ...
-    def step(self, t: float, x: ArrayLike) -> MpcResult:
+        self, times_: _ArrayLike, states: _ArrayLike, symmetry: bool = True
+    ) -> tuple[_FloatArray, npt.NDArray[np.bool_]]: ...
+    def step(self, t: float, x: _ArrayLike, t_sample: float | None = None) -> MpcResult:
         """A control step (stateful, as ``Mpc.step``): observe, search, plan, remember."""
+    def plan(self, t: float, x: _ArrayLike) -> MpcResult:
+        """The plan for one state, stateless: search, then the QP of its label."""
     @property
     def settings(self) -> dict[str, Any]:
         """The full effective MPC settings the search labels with."""
+    @property
+    def estimator_settings(self) -> dict[str, Any] | None: ...
+    @property
+    def disturbance(self) -> _FloatArray:
+        """The disturbance estimate the next step plans around."""
 
+@final
 class LearnedMpc:
     """MPC (learned modes): classifier + convex MPC. ``model_path=None`` loads the shipped model
     of the pusher and slider (:func:`pushpy.shipped.model_path`), as ``Sim`` and ``Robot`` do
@@ -252,25 +333,28 @@ class LearnedMpc:
     ``allow_model_mismatch=True``: then it warns (:class:`ModelMismatchWarning`) and
     ``model_mismatch`` lists what was accepted."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         model_path: str | PathLike[str] | None = None,
-        pusher: PusherLike | None = None,
+        pusher: _PusherLike | None = None,
         track: Track | None = None,
         allow_model_mismatch: bool = False,
         *,
         estimator: bool | dict[str, Any] | None = None,
         **settings: Any,
-    ) -> None: ...
-    def predict(self, t: float, x: ArrayLike) -> str: ...
-    def step(self, t: float, x: ArrayLike) -> MpcResult:
+    ) -> Self: ...
+    def predict(self, t: float, x: _ArrayLike) -> str: ...
+    def step(self, t: float, x: _ArrayLike, t_sample: float | None = None) -> MpcResult:
         """A control step as ``Sim`` and ``Robot`` take it: the offset-free MPC (observer, or
-        the state estimator with ``estimator=``) takes ``x`` as the measurement at ``t``, the
-        classifier predicts for the state the QP plans from, the command is remembered."""
-    def solve(self, t: float, x: ArrayLike) -> MpcResult:
-        """The plan for one state, stateless: predict, solve (nothing observed or remembered)."""
+        the state estimator with ``estimator=``) takes ``x`` as the measurement sampled at
+        ``t_sample`` (default ``t``), the classifier predicts for the state the QP plans
+        from, the command is remembered as applied."""
+    def plan(self, t: float, x: _ArrayLike) -> MpcResult:
+        """The plan for one state, stateless: what ``step`` plans, nothing observed or remembered."""
+    @deprecated("use plan(t, x)")
+    def solve(self, t: float, x: _ArrayLike) -> MpcResult: ...
     @property
-    def disturbance(self) -> FloatArray:
+    def disturbance(self) -> _FloatArray:
         """The disturbance estimate the next step plans around."""
     @property
     def model_mismatch(self) -> list[str]:
@@ -280,23 +364,26 @@ class LearnedMpc:
     def labelled_with(self) -> dict[str, Any] | None:
         """``{"mpc": .., "slider": .., "pusher": ..}`` recorded in the file, or None."""
     @property
+    def estimator_settings(self) -> dict[str, Any] | None: ...
+    @property
     def settings(self) -> dict[str, Any]: ...
 
+@final
 class Sim:
     """A closed-loop run (model §9), advanced in chunks."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         controller: str = "fom",
-        pusher: PusherLike | None = None,
+        pusher: _PusherLike | None = None,
         track: Track | None = None,
         model_path: str | PathLike[str] | None = None,
         duration: float = 10.0,
         rate: float = 250.0,
-        start_offset: ArrayLike | None = None,
-        pushes: Sequence[ArrayLike] | None = None,
+        start_offset: _ArrayLike | None = None,
+        pushes: Sequence[_ArrayLike] | None = None,
         plant: PointPusher | LinePusher | str | None = None,
-        pose_noise_std: ArrayLike | None = None,
+        pose_noise_std: _ArrayLike | None = None,
         latency: float = 0.0,
         seed: int = 0,
         mpc_settings: dict[str, Any] | None = None,
@@ -308,7 +395,7 @@ class Sim:
         compute_charge: str | float | None = None,
         search_budget: float | None = None,
         estimator: bool | dict[str, Any] | None = None,
-    ) -> None:
+    ) -> Self:
         """``sensing``: model §13's camera (``"ideal"``, ``"realistic"``, ``"noisy"`` or a dict);
         ``compute_charge``: ``None``, ``"measured"`` or seconds per step; ``search_budget``:
         seconds per exact search (``miqp``; ``model_path`` gives it the classifier's hint);
@@ -329,13 +416,14 @@ class Sim:
         disturbance, integral, frame_time, deadline, certified, search_gap, estimate, covariance,
         nis; push_rows."""
 
+@final
 class Robot:
     """A controller a robot can run (model §12): measured poses in, a limited command out."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         controller: str = "learned",
-        pusher: PusherLike | None = None,
+        pusher: _PusherLike | None = None,
         track: Track | None = None,
         model_path: str | PathLike[str] | None = None,
         rate: float = 250.0,
@@ -344,18 +432,18 @@ class Robot:
         allow_model_mismatch: bool = False,
         search_budget: float | None = None,
         estimator: bool | dict[str, Any] | None = None,
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def model_mismatch(self) -> list[str]:
         """As :attr:`LearnedMpc.model_mismatch` (learned controller only)."""
     def step(
-        self, t: float, slider_pose: ArrayLike, pusher_pose: ArrayLike, t_sample: float | None = None
+        self, t: float, slider_pose: _ArrayLike, pusher_pose: _ArrayLike, t_sample: float | None = None
     ) -> dict[str, Any]:
         """One period from poses sampled at ``t_sample <= t`` (default ``t``; the state
         estimator predicts a late frame forward to ``t``): command, raw_command, phase
         (contact / approach / bad_measurement / stop), limited, state, p, gap, contact_made,
         compute_time, schedule, objective, u0, fallback."""
-    def step_state(self, t: float, x: ArrayLike) -> dict[str, Any]: ...
+    def step_state(self, t: float, x: _ArrayLike) -> dict[str, Any]: ...
     def reset(self) -> None: ...
     @property
     def in_contact(self) -> bool: ...
@@ -369,24 +457,27 @@ def sensing_settings(spec: str | dict[str, Any] | None = None, rate: float = 250
     ``pusher_angle_std``, ``latency``, ``drop_rate``, ``seed``."""
 
 def estimator_for_camera(
-    spec: str | dict[str, Any] | None = None, rate: float = 250.0, pose_noise_std: Sequence[float] = (0.0, 0.0, 0.0)
+    spec: str | dict[str, Any] | None = None, rate: float = 250.0, pose_noise_std: Sequence[float] = ...
 ) -> dict[str, float]:
     """The state estimator's measurement model for a run's camera (``spec`` as
     ``Sim(sensing=...)``, at control rate ``rate``, a plant's own pose noise folded in):
-    ``sigma_slider_pos``, ``sigma_slider_angle``, ``sigma_pusher_pos``, ``rate``."""
+    ``sigma_slider_pos``, ``sigma_slider_angle``, ``sigma_pusher_pos``, ``rate``.
+
+    ``pose_noise_std`` defaults to ``(0.0, 0.0, 0.0)`` (no plant pose noise)."""
 
 def write_mcap(path: str | PathLike[str], sim: Sim, scenario: str = "nominal") -> dict[str, Any]:
     """Writes the run to an MCAP file (Foxglove schemas), atomically."""
 
+@final
 class Estimator:
     """The offset-free state estimator (an EKF on ``[x, y, θ, p, d]``, ``docs/realtime.md``)."""
 
-    def __init__(self, pusher: PusherLike, settings: dict[str, Any] | str | None = None, **kwargs: Any) -> None: ...
-    def record_command(self, t: float, v: ArrayLike, in_contact: bool = True) -> str: ...
-    def update(self, t_s: float, slider_pose: ArrayLike, pusher_pose: ArrayLike, in_contact: bool = True) -> str: ...
-    def estimate(self, t: float) -> tuple[FloatArray, FloatArray] | None: ...
-    def covariance(self) -> FloatArray: ...
-    def innovation(self) -> tuple[FloatArray, float]: ...
+    def __new__(cls, pusher: _PusherLike, settings: dict[str, Any] | str | None = None, **kwargs: Any) -> Self: ...
+    def record_command(self, t: float, v: _ArrayLike, in_contact: bool = True) -> str: ...
+    def update(self, t_s: float, slider_pose: _ArrayLike, pusher_pose: _ArrayLike, in_contact: bool = True) -> str: ...
+    def estimate(self, t: float) -> tuple[_FloatArray, _FloatArray] | None: ...
+    def covariance(self) -> _FloatArray: ...
+    def innovation(self) -> tuple[_FloatArray, float]: ...
     def snapshot(self) -> dict[str, Any]: ...
     def reset(self) -> None: ...
     @property
