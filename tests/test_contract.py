@@ -285,3 +285,21 @@ def test_a_schedule_source_is_an_argument_and_bad_ones_are_refused():
             mpc.plan(1.0, x, bad)
     with pytest.raises(pushpy.InputError, match="t_sample"):
         mpc.step(1.0, x, "sticking", t_sample=2.0)
+
+
+def test_robot_and_plant_results_are_typed_with_a_mapping_view():
+    track = pushpy.Track.eight()
+    x0 = np.asarray(track.nominal(0.0, pushpy.PointPusher())[0])
+    plant = pushpy.Plant(x0)
+    robot = pushpy.Robot("fom", "point", track)
+    out = robot.step(0.0, plant.slider_pose, plant.pusher_pose)
+    assert isinstance(out, pushpy.RobotOutput)
+    np.testing.assert_array_equal(out.command, out["command"])
+    assert out.phase == out["phase"] == "contact" and set(out.keys()) == set(out.as_dict())
+    assert out.get("no_such_field", 7) == 7 and "u0" in out and len(out) == len(list(out))
+    with pytest.raises(KeyError):
+        out["no_such_field"]
+    info = plant.step(out.command, PERIOD)
+    assert isinstance(info, pushpy.PlantStep)
+    assert info.mode == info["mode"] and info.substeps == info["substeps"] >= 1
+    assert dict(info.items()) == info.as_dict()

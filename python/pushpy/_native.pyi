@@ -1,6 +1,6 @@
 """Type stubs of the Rust extension ``pushpy._native`` (hand-written; see crates/pushpy)."""
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from os import PathLike
 from typing import Any, Literal, final, type_check_only
 
@@ -33,6 +33,8 @@ __all__ = [
     "SearchResult",
     "Sim",
     "Robot",
+    "RobotOutput",
+    "PlantStep",
     "Estimator",
     "write_mcap",
     "sensing_settings",
@@ -168,12 +170,88 @@ class Track:
     def nominal(self, t: float | _ArrayLike, pusher: _PusherLike | None = None) -> tuple[_FloatArray, _FloatArray]:
         """``(x*(t), u*(t))``; t may be an array (rows stacked)."""
 
+@type_check_only
+class _Record(Mapping[str, Any]):
+    """A typed result with a read-only mapping view over its fields."""
+
+    def __getitem__(self, key: str, /) -> Any: ...
+    def __len__(self) -> int: ...
+    def __iter__(self) -> Iterator[str]: ...
+    def __contains__(self, key: object, /) -> bool: ...
+    def keys(self) -> list[str]: ...  # type: ignore[override]
+    def items(self) -> list[tuple[str, Any]]: ...  # type: ignore[override]
+    def values(self) -> list[Any]: ...  # type: ignore[override]
+    def get(self, key: str, default: Any = None) -> Any: ...
+    def as_dict(self) -> dict[str, Any]: ...
+
+@final
+class RobotOutput(_Record):
+    """What one robot step produced (``out.command`` and ``out["command"]`` alike)."""
+
+    @property
+    def command(self) -> _FloatArray: ...
+    @property
+    def raw_command(self) -> _FloatArray: ...
+    @property
+    def phase(self) -> str: ...
+    @property
+    def limited(self) -> list[str]: ...
+    @property
+    def state(self) -> _FloatArray: ...
+    @property
+    def p(self) -> float | None: ...
+    @property
+    def gap(self) -> float | None: ...
+    @property
+    def contact_made(self) -> bool: ...
+    @property
+    def compute_time(self) -> float: ...
+    @property
+    def schedule(self) -> str | None: ...
+    @property
+    def objective(self) -> float | None: ...
+    @property
+    def certified(self) -> bool | None: ...
+    @property
+    def search_gap(self) -> float | None: ...
+    @property
+    def u0(self) -> _FloatArray | None: ...
+    @property
+    def fallback(self) -> str | None: ...
+
+@final
+class PlantStep(_Record):
+    """What one plant step did: the contact at its end and the integration's counters."""
+
+    @property
+    def contacts(self) -> list[dict[str, Any]]: ...
+    @property
+    def in_contact(self) -> bool: ...
+    @property
+    def mode(self) -> str: ...
+    @property
+    def mode_code(self) -> int: ...
+    @property
+    def gap(self) -> float: ...
+    @property
+    def twist(self) -> list[float]: ...
+    @property
+    def substeps(self) -> int: ...
+    @property
+    def lcp_failures(self) -> int: ...
+    @property
+    def lcp_retries(self) -> int: ...
+    @property
+    def max_pivots(self) -> int: ...
+    @property
+    def dropped_commands(self) -> int: ...
+
 @final
 class Plant:
     """The velocity-driven quasi-static plant (model §8)."""
 
     def __new__(cls, x0: _ArrayLike, pusher: _PusherLike | None = None, **settings: Any) -> Self: ...
-    def step(self, cmd: _ArrayLike, duration: float) -> dict[str, Any]:
+    def step(self, cmd: _ArrayLike, duration: float) -> PlantStep:
         """Holds the pusher velocity ``cmd`` for ``duration`` s. The info's ``mode`` is always a
         name (``"separated"``, ``"stick"``, ``"slide_left"``, ``"slide_right"``, as each entry of
         ``contacts``) and ``mode_code`` the trace's code (-1, 0, 1, 2)."""
@@ -436,14 +514,12 @@ class Robot:
     @property
     def model_mismatch(self) -> list[str]:
         """As :attr:`LearnedMpc.model_mismatch` (learned controller only)."""
-    def step(
-        self, t: float, slider_pose: _ArrayLike, pusher_pose: _ArrayLike, t_sample: float | None = None
-    ) -> dict[str, Any]:
+    def step(self, t: float, slider_pose: _ArrayLike, pusher_pose: _ArrayLike, t_sample: float | None = None) -> RobotOutput:
         """One period from poses sampled at ``t_sample <= t`` (default ``t``; the state
         estimator predicts a late frame forward to ``t``): command, raw_command, phase
         (contact / approach / bad_measurement / stop), limited, state, p, gap, contact_made,
         compute_time, schedule, objective, u0, fallback."""
-    def step_state(self, t: float, x: _ArrayLike) -> dict[str, Any]: ...
+    def step_state(self, t: float, x: _ArrayLike) -> RobotOutput: ...
     def reset(self) -> None: ...
     @property
     def in_contact(self) -> bool: ...

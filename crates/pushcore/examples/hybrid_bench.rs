@@ -24,28 +24,14 @@ use pushcore::mlp::{Expect, Mlp};
 use pushcore::model::{wrap_angle, Model, PusherKind};
 use pushcore::mpc::{Mpc, MpcSettings, Schedule};
 use pushcore::plant::{Plant, PlantSettings};
+use pushcore::rng::Rng;
 use pushcore::sim::{Controller, SimSettings};
 use pushcore::{nominal, State, Track};
 use std::time::Instant;
 
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.next().max(1e-300), self.next());
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-    }
-}
-
 /// A state drawn as in model §7: body-frame error, redrawn while the pusher is off the face.
 fn sample(model: &Model, track: &Track, rng: &mut Rng) -> (f64, State) {
-    let t = rng.next() * track.period().unwrap_or(10.0);
+    let t = rng.uniform() * track.period().unwrap_or(10.0);
     let (xs, _) = nominal(model, track, t);
     let std = [0.03, 0.03, 0.4, 0.025];
     loop {
@@ -404,7 +390,7 @@ fn main() {
     for kind in [PusherKind::Point, PusherKind::Line].into_iter().filter(|_| cold_n > 0) {
         let model = Model::paper(kind);
         let track = Track::paper();
-        let mut rng = Rng(7);
+        let mut rng = Rng::new(7);
         let inst: Vec<(f64, State)> = (0..n).map(|_| sample(&model, &track, &mut rng)).collect();
         compare(kind, &configs, &inst, brute, sequential);
     }

@@ -10,7 +10,7 @@
 //! Each module uses only modules below it (bottom to top), and only those
 //! `tests/architecture.rs` lists for it (a directed acyclic graph, not a chain):
 //!
-//! error -> rng -> geometry -> outline -> model -> trajectory -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
+//! error -> counting -> rng -> geometry -> outline -> model -> trajectory -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
 //!
 //! `tests/architecture.rs` reads every `crate::` path and fails on an edge it does not list;
 //! `docs/architecture.md` says what each module may use and know. The equations live in each
@@ -20,6 +20,7 @@
 
 pub mod classifier;
 pub mod controller;
+pub mod counting;
 pub mod error;
 pub mod estimator;
 pub mod geometry;

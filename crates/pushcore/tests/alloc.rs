@@ -1,6 +1,7 @@
 //! No allocation in the control path after construction.
 //!
-//! A counting global allocator counts allocations (and bytes) while a flag is set.
+//! The counting global allocator (`pushcore::counting`, the node's too) counts allocations
+//! (and bytes) of a marked thread.
 //! Clarabel 0.11.1 allocates one small block in every `solve()`: `DefaultInfo::reset`
 //! resets its "solve" timer, which clears that timer's child map, dropping the
 //! "IP iteration" timer together with its own child map; the first sub-timer started in the
@@ -13,55 +14,9 @@ mod common;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
+use pushcore::counting::{self, Counting};
 use pushcore::mpc::{Mpc, MpcSettings, Schedule, ScheduleSource};
 use pushcore::{nominal, Model, PusherKind, Track};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-
-// Per thread: the test harness's other threads allocate at will (spawning the next test,
-// collecting output) and must not count.
-thread_local! {
-    static ON: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-fn on() -> bool {
-    ON.try_with(|c| c.get()).unwrap_or(false)
-}
-static COUNT: AtomicUsize = AtomicUsize::new(0);
-static BYTES: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if on() {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-            BYTES.fetch_add(l.size(), Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
-        if on() {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-            BYTES.fetch_add(l.size(), Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc_zeroed(l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, new: usize) -> *mut u8 {
-        if on() {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-            BYTES.fetch_add(new, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(p, l, new) }
-    }
-}
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -72,12 +27,8 @@ static GLOBAL: Counting = Counting;
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn counted<R>(f: impl FnOnce() -> R) -> (R, usize, usize) {
-    COUNT.store(0, Ordering::SeqCst);
-    BYTES.store(0, Ordering::SeqCst);
-    ON.with(|c| c.set(true));
-    let r = f();
-    ON.with(|c| c.set(false));
-    (r, COUNT.load(Ordering::SeqCst), BYTES.load(Ordering::SeqCst))
+    let (r, n, bytes) = counting::counted(f);
+    (r, n as usize, bytes as usize)
 }
 
 /// Clarabel's own allocations per `solve()` on a bare two-variable QP, in steady state.

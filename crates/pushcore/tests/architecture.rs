@@ -13,8 +13,9 @@ use std::path::{Path, PathBuf};
 /// chain (siblings such as `plant` and `sensing` need not know each other; each edge is one
 /// the design means). A module may use only modules listed before it. Keep in step with
 /// `docs/architecture.md` and `src/lib.rs`, which state the order.
-const USES: [(&str, &[&str]); 18] = [
+const USES: [(&str, &[&str]); 19] = [
     ("error", &[]),                                    // error types every module may use
+    ("counting", &[]),                                 // the counting allocator of the allocation checks
     ("rng", &[]),                                      // seedable noise of the plant and the camera
     ("geometry", &["error"]),                          // slider shapes, limit surface
     ("outline", &["error"]),                           // slider outlines: polygons, faces, limit surface

@@ -1,55 +1,17 @@
 //! The offset-free estimator: convergence of `d` on the model with a known disturbance (with
 //! and without noise), latency compensation, bad frames, resets, settings.
 
-mod common;
-
-use common::normal;
+use pushcore::counting::{self, Counting};
 use pushcore::estimator::{
     CameraFrame, CommandStatus, Estimator, EstimatorSettings, FrameStatus, ResetReason, COMMAND_CAPACITY,
 };
 use pushcore::model::wrap_angle;
 use pushcore::nalgebra::Vector3;
+use pushcore::rng::Rng;
 use pushcore::{resolve_velocity, Model, PusherKind, State};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// Counts allocations made on this thread while `ON` is set (the harness's other threads
-/// allocate at will).
-struct Counting;
-thread_local! {
-    static ON: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-static COUNT: AtomicUsize = AtomicUsize::new(0);
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if ON.try_with(|c| c.get()).unwrap_or(false) {
-            COUNT.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(p, l) }
-    }
-}
 #[global_allocator]
 static GLOBAL: Counting = Counting;
-
-/// Deterministic standard normals.
-struct Rng(u64);
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (a, b) = (self.uniform(), self.uniform());
-        normal(a, b)
-    }
-}
 
 /// The truth: the controller's model plus `D(θ) d`, integrated at 0.5 ms (midpoint), with a
 /// command that pushes at a constant body-frame velocity.
@@ -120,7 +82,7 @@ fn run(kind: PusherKind, settings: EstimatorSettings, noise: [f64; 3], delay: us
     let model = Model::paper(kind);
     let mut truth = Truth { model, x: State::new(0.0, 0.0, 0.2, 0.004), d: TRUE_D };
     let mut est = Estimator::new(model, settings).unwrap();
-    let mut rng = Rng(0x2545F4914F6CDD1D);
+    let mut rng = Rng::new(0x2545F4914F6CDD1D);
     let steps = (duration / PERIOD).round() as usize;
     let mut queue: Vec<CameraFrame> = Vec::new();
     let mut history = Vec::new();
@@ -217,7 +179,7 @@ fn step_response(kind: PusherKind, noise: [f64; 3]) -> f64 {
     let model = Model::paper(kind);
     let mut truth = Truth { model, x: State::new(0.0, 0.0, 0.2, 0.004), d: [0.0; 4] };
     let mut est = Estimator::new(model, EstimatorSettings::default_for(kind)).unwrap();
-    let mut rng = Rng(11);
+    let mut rng = Rng::new(11);
     for k in 0..(20.0 / PERIOD) as usize {
         let t = k as f64 * PERIOD;
         if k == (10.0 / PERIOD) as usize {
@@ -347,7 +309,7 @@ fn a_push_resets_the_disturbance() {
     let model = Model::paper(kind);
     let mut truth = Truth { model, x: State::new(0.0, 0.0, 0.2, 0.004), d: TRUE_D };
     let mut est = Estimator::new(model, EstimatorSettings::default()).unwrap();
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     let mut pushed = None;
     for k in 0..1500 {
         let t = k as f64 * PERIOD;
@@ -441,28 +403,26 @@ fn no_allocation_after_construction() {
     let model = Model::paper(PusherKind::Line);
     let truth = Truth { model, x: State::new(0.0, 0.0, 0.2, 0.004), d: TRUE_D };
     let mut est = Estimator::new(model, EstimatorSettings::default_for(PusherKind::Line)).unwrap();
-    let mut rng = Rng(3);
+    let mut rng = Rng::new(3);
     let frames: Vec<CameraFrame> =
         (0..300).map(|k| truth.frame(k as f64 * PERIOD, [5e-4, 0.01, 2e-4], &mut rng)).collect();
     let v = truth.command([0.05, 0.0]);
-    ON.with(|c| c.set(true));
-    let before = COUNT.load(Ordering::Relaxed);
-    for (k, f) in frames.iter().enumerate() {
-        est.record_command(f.time, &v, true);
-        // 10 ms late, a frame every other period, every kind of bad frame now and then.
-        if k % 2 == 0 {
-            est.update(&frames[k.saturating_sub(3)], true);
+    let ((), n, _) = counting::counted(|| {
+        for (k, f) in frames.iter().enumerate() {
+            est.record_command(f.time, &v, true);
+            // 10 ms late, a frame every other period, every kind of bad frame now and then.
+            if k % 2 == 0 {
+                est.update(&frames[k.saturating_sub(3)], true);
+            }
+            if k % 50 == 0 {
+                est.update(&CameraFrame { time: f64::NAN, ..*f }, true);
+                est.update(f, k % 100 == 0);
+                est.reset();
+            }
+            let _ = est.estimate(f.time);
+            let _ = est.snapshot();
         }
-        if k % 50 == 0 {
-            est.update(&CameraFrame { time: f64::NAN, ..*f }, true);
-            est.update(f, k % 100 == 0);
-            est.reset();
-        }
-        let _ = est.estimate(f.time);
-        let _ = est.snapshot();
-    }
-    let n = COUNT.load(Ordering::Relaxed) - before;
-    ON.with(|c| c.set(false));
+    });
     assert_eq!(n, 0, "{n} allocations");
     assert!(est.counters().updated > 50);
 }

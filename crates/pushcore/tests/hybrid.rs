@@ -6,25 +6,11 @@
 use pushcore::hybrid::{HybridMpc, SearchSettings};
 use pushcore::model::{wrap_angle, Model, PusherKind};
 use pushcore::mpc::{MpcSettings, Schedule};
+use pushcore::rng::Rng;
 use pushcore::{nominal, State, Track};
 
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.next().max(1e-300), self.next());
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-    }
-}
-
 fn sample(model: &Model, track: &Track, rng: &mut Rng) -> (f64, State) {
-    let t = rng.next() * track.period().unwrap();
+    let t = rng.uniform() * track.period().unwrap();
     let (xs, _) = nominal(model, track, t);
     let std = [0.03, 0.03, 0.4, 0.025];
     loop {
@@ -54,7 +40,7 @@ fn check(kind: PusherKind, settings: MpcSettings, instances: usize, seed: u64) {
     let model = Model::paper(kind);
     let track = Track::paper();
     let mut h = HybridMpc::new(model, track.clone(), settings, SearchSettings::default()).unwrap();
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let mut labels_compared = 0;
     for _ in 0..instances {
         let (t, x) = sample(&model, &track, &mut rng);
@@ -188,7 +174,7 @@ fn a_budget_reports_a_gap_that_bounds_the_true_gap() {
             SearchSettings { max_nodes: 12, ..SearchSettings::default() },
         ];
         let mut limited: Vec<HybridMpc> = limits.iter().map(|s| new(*s)).collect();
-        let mut rng = Rng(11);
+        let mut rng = Rng::new(11);
         let mut stopped = 0;
         for _ in 0..15 {
             let (t, x) = sample(&model, &track, &mut rng);
@@ -226,7 +212,7 @@ fn the_budgeted_controller_applies_a_schedule_and_reports_its_gap() {
     let kind = PusherKind::Point;
     let s = SearchSettings { max_nodes: 3, ..SearchSettings::default() };
     let mut h = HybridMpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind), s).unwrap();
-    let mut rng = Rng(5);
+    let mut rng = Rng::new(5);
     let (t, x) = sample(&Model::paper(kind), &Track::paper(), &mut rng);
     let (r, sol) = h.plan(t, &x).unwrap();
     assert!(!sol.search.certified);
@@ -252,7 +238,7 @@ fn an_uncertified_label_goes_on_shifting_at_the_control_rate() {
     let (model, track) = (Model::paper(kind), Track::paper());
     let settings = MpcSettings::paper(kind);
     let mut h = HybridMpc::new(model, track.clone(), settings.clone(), SearchSettings::default()).unwrap();
-    let mut rng = Rng(21);
+    let mut rng = Rng::new(21);
     // A state whose label changes mode along the horizon, so shifting it shows.
     let (t0, x, first) = loop {
         let (t, x) = sample(&model, &track, &mut rng);

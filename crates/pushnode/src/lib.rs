@@ -3,10 +3,10 @@
 //! (`main.rs`) runs it; the modules are a library so the tests reach them. "model §N" is
 //! section N of `docs/model.md`, the equations and conventions the code implements.
 //!
-//! Layers, bottom to top (a module uses only those before it): `wire`, `clock`, `stats`,
-//! `alloc` -> `runtime` -> `config` -> `view` -> the binary.
+//! Layers, bottom to top (a module uses only those before it): `wire`, `clock`, `stats` ->
+//! `runtime` -> `config` -> `view` -> the binary. The allocations of the loop are counted by
+//! `pushcore::counting`, the allocator every allocation check uses.
 
-pub mod alloc;
 pub mod clock;
 pub mod stats;
 pub mod wire;

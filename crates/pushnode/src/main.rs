@@ -11,12 +11,13 @@
 //! measurements into the newest-measurement slot), and the main thread (live view, status,
 //! summary).
 
+use pushcore::counting as alloc;
 use pushnode::clock::{self, ClockKind};
 use pushnode::config::NodeConfig;
 use pushnode::runtime::{self, Incoming, Node, Order, StepRecord, PHASE_NAMES};
 use pushnode::stats::Histogram;
+use pushnode::view;
 use pushnode::wire::{Measurement, WireError};
-use pushnode::{alloc, view};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};

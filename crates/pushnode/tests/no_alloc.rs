@@ -3,10 +3,10 @@
 //! both pushers, through contact, staleness, a re-acquisition and bad measurements.
 
 use pushcore::controller::{ControllerKind, ControllerSpec};
+use pushcore::counting::{self as alloc, Counting};
 use pushcore::robot::{Robot, RobotSettings};
 use pushcore::trajectory::{nominal, Track};
 use pushcore::{Model, PusherKind};
-use pushnode::alloc::{self, Counting};
 use pushnode::runtime::{Incoming, Node, WatchdogSettings};
 use pushnode::wire::Measurement;
 use std::path::PathBuf;

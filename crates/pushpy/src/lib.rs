@@ -8,6 +8,7 @@ mod estimator;
 mod model;
 mod mpc;
 mod plant;
+mod record;
 mod sim;
 mod track;
 
@@ -28,6 +29,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<mpc::PySearchResult>()?;
     m.add_class::<sim::PySim>()?;
     m.add_class::<sim::PyRobot>()?;
+    m.add_class::<record::PyRobotOutput>()?;
+    m.add_class::<record::PyPlantStep>()?;
     m.add_class::<estimator::PyEstimator>()?;
     m.add_function(wrap_pyfunction!(sim::write_mcap, m)?)?;
     m.add_function(wrap_pyfunction!(sim::sensing_settings, m)?)?;

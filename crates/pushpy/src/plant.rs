@@ -97,13 +97,18 @@ impl PyPlant {
 
     /// Holds the world pusher velocity `cmd = [vx, vy, ω]` for `duration` seconds; returns
     /// what happened (contacts, substeps, LCP statistics).
-    fn step<'py>(&mut self, py: Python<'py>, cmd: &Bound<'py, PyAny>, duration: f64) -> PyResult<Bound<'py, PyDict>> {
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        cmd: &Bound<'py, PyAny>,
+        duration: f64,
+    ) -> PyResult<crate::record::PyPlantStep> {
         let c = FloatArray::new(cmd, "cmd")?.vector("cmd", 3)?;
         let info = self
             .inner
             .step(&pushcore::nalgebra::Vector3::new(c[0], c[1], c[2]), duration)
             .map_err(|e| crate::error::PushErr(e.into()))?;
-        step_dict(py, &info)
+        step_dict(py, &info).map(crate::record::PyPlantStep::new)
     }
 
     /// The true state `[x, y, θ, p]` (`p`: the pusher's coordinate along the face).

@@ -547,17 +547,22 @@ impl PyRobot {
         slider_pose: &Bound<'py, PyAny>,
         pusher_pose: &Bound<'py, PyAny>,
         t_sample: Option<f64>,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    ) -> PyResult<crate::record::PyRobotOutput> {
         let s = raw3(slider_pose, "slider_pose")?;
         let p = raw3(pusher_pose, "pusher_pose")?;
         let ts = crate::mpc::sample_time(t, t_sample)?;
         let r = &mut self.inner;
         let o = py.detach(|| r.step_at(t, ts, &s, &p));
-        robot_output(py, &o, self.nu)
+        robot_output(py, &o, self.nu).map(crate::record::PyRobotOutput::new)
     }
 
     /// One step from a state `x = [x, y, θ, p]` (the pusher touching the face at `p`).
-    fn step_state<'py>(&mut self, py: Python<'py>, t: f64, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+    fn step_state<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: f64,
+        x: &Bound<'py, PyAny>,
+    ) -> PyResult<crate::record::PyRobotOutput> {
         let v = FloatArray::new(x, "x")?;
         let view = v.view();
         if view.shape() != [4] {
@@ -566,7 +571,7 @@ impl PyRobot {
         let x = pushcore::State::new(view[[0]], view[[1]], view[[2]], view[[3]]);
         let r = &mut self.inner;
         let o = py.detach(|| r.step_state(t, &x));
-        robot_output(py, &o, self.nu)
+        robot_output(py, &o, self.nu).map(crate::record::PyRobotOutput::new)
     }
 
     /// Forgets the contact state and the last command.

@@ -1,15 +1,19 @@
-//! A counting global allocator: the control loop marks its own thread while it steps, and
-//! every allocation made on a marked thread is counted (the node reports the count; it is
-//! zero when the loop keeps its promise).
+//! A counting global allocator, the one the control path's "no heap allocation" is checked
+//! with: a thread marks itself while it steps, and every allocation made on a marked thread is
+//! counted, with its bytes. The controller node reports the count (zero when the loop keeps
+//! its promise); the allocation tests assert it. Install it with
+//! `#[global_allocator] static A: pushcore::counting::Counting = pushcore::counting::Counting;`.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// The system allocator, counting what marked threads allocate.
+#[derive(Debug)]
 pub struct Counting;
 
 static COUNT: AtomicU64 = AtomicU64::new(0);
+static BYTES: AtomicU64 = AtomicU64::new(0);
 
 thread_local! {
     static MARKED: Cell<bool> = const { Cell::new(false) };
@@ -18,19 +22,19 @@ thread_local! {
 // SAFETY: every call is forwarded to the system allocator unchanged.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
+        note(layout.size());
         // SAFETY: the caller's contract is System's.
         unsafe { System.alloc(layout) }
     }
 
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note();
+        note(layout.size());
         // SAFETY: as above.
         unsafe { System.alloc_zeroed(layout) }
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
+        note(new_size);
         // SAFETY: as above.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -41,10 +45,11 @@ unsafe impl GlobalAlloc for Counting {
     }
 }
 
-fn note() {
+fn note(bytes: usize) {
     // `try_with`: the thread-local may be gone while a thread exits.
     if MARKED.try_with(Cell::get).unwrap_or(false) {
         COUNT.fetch_add(1, Ordering::Relaxed);
+        BYTES.fetch_add(bytes as u64, Ordering::Relaxed);
     }
 }
 
@@ -53,7 +58,22 @@ pub fn mark(on: bool) {
     MARKED.with(|m| m.set(on));
 }
 
-/// Allocations counted so far.
+/// Allocations counted so far (on every marked thread).
 pub fn count() -> u64 {
     COUNT.load(Ordering::Relaxed)
+}
+
+/// Bytes of the allocations counted so far.
+pub fn bytes() -> u64 {
+    BYTES.load(Ordering::Relaxed)
+}
+
+/// The allocations and bytes the calling thread makes while running `f` (the thread is
+/// marked for the call only; counts of other marked threads in the meantime are included).
+pub fn counted<R>(f: impl FnOnce() -> R) -> (R, u64, u64) {
+    let (n0, b0) = (count(), bytes());
+    mark(true);
+    let r = f();
+    mark(false);
+    (r, count() - n0, bytes() - b0)
 }
