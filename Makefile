@@ -7,7 +7,8 @@
 #   make node         - the controller node, target/release/pushpy-node (`pushpy serve`)
 #   make lint / fmt / bench / bench-node
 # Dependencies come from pyproject.toml only: `dependencies` and the extras
-# (mujoco for the demo; mujoco, train, ref, node, test, dev for the tests and lint).
+# (mujoco for the demo; mujoco, train, ref, node, test, dev for the tests and lint). The node
+# extra's pushpy-node is this tree's own build (target/release/pushpy-node), not installed.
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -28,7 +29,8 @@ TEST_EXTRAS := mujoco train ref node test dev
 PYPROJECT_DEPS := $(PY) -c 'import sys; \
 	exec("try: import tomllib\nexcept ImportError: from pip._vendor import tomli as tomllib"); \
 	p = tomllib.load(open("pyproject.toml", "rb"))["project"]; \
-	print("\n".join(p["dependencies"] + [d for e in sys.argv[1:] for d in p["optional-dependencies"][e]]))'
+	reqs = p["dependencies"] + [d for e in sys.argv[1:] for d in p["optional-dependencies"][e]]; \
+	print("\n".join(r for r in reqs if not r.startswith("pushpy-node")))'
 # The interpreter must satisfy pyproject.toml's requires-python (checked before the venv exists).
 REQUIRES_PYTHON := $(shell sed -n 's/^requires-python = ">=\([0-9.]*\)"/\1/p' pyproject.toml)
 

@@ -1,11 +1,14 @@
-"""The install is the project: the wheel, installed with its ``mujoco`` extra into a fresh virtual
-environment, runs a short lap on each plant from a folder outside the checkout, with the
-shipped models found as package data; a missing optional package fails with the extra's name.
+"""The install is the project: the wheel, installed with its ``mujoco`` and ``node`` extras into a
+fresh virtual environment, runs a short lap on each plant from a folder outside the checkout,
+with the shipped models found as package data, and ``pushpy serve`` (the ``pushpy-node`` wheel
+the ``node`` extra pulls in) drives ``pushpy robot-sim``; a missing optional package fails with
+the extra's name.
 
-The wheel test builds with ``maturin build --release`` (the cargo target directory of ``make
-develop`` makes that a relink) and installs from PyPI into the new environment (pip's cache
-makes that quick after ``make test`` has run once). ``PUSHPY_WHEEL=<path>`` tests a wheel built
-already instead."""
+The wheel test builds both wheels with ``maturin build --release`` (the cargo target directory
+of ``make test`` makes that a relink) and installs from PyPI into the new environment (pip's
+cache makes that quick after ``make test`` has run once), the node's wheel found beside the
+package's. ``PUSHPY_WHEEL=<path>`` (and ``PUSHPY_NODE_WHEEL=<path>``) test wheels built already
+instead."""
 
 from __future__ import annotations
 
@@ -13,6 +16,7 @@ import json
 import math
 import os
 import shutil
+import socket
 import subprocess
 import sys
 import venv
@@ -41,20 +45,29 @@ def _run(cmd: list[str | Path], *, timeout: float, **kw) -> subprocess.Completed
 def installed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, str], Path]:
     """``(bin folder, environment, working folder)`` of a fresh venv holding ``pushpy[mujoco]``."""
     tmp = tmp_path_factory.mktemp("install")
+    wheels = tmp / "wheels"
+    wheels.mkdir()
+    maturin = shutil.which("maturin", path=str(Path(sys.executable).parent)) or shutil.which("maturin")
     if os.environ.get("PUSHPY_WHEEL"):  # a wheel built already (e.g. by CI), tested as it is
         wheel = Path(os.environ["PUSHPY_WHEEL"])
     else:
-        maturin = shutil.which("maturin", path=str(Path(sys.executable).parent)) or shutil.which("maturin")
         assert maturin is not None, "maturin is in the test extra (make test installs it)"
-        wheels = tmp / "wheels"
         _run([maturin, "build", "--release", "--quiet", "-i", sys.executable, "-o", wheels], cwd=ROOT, timeout=1200)
         (wheel,) = wheels.glob("pushpy-*.whl")
+    if os.environ.get("PUSHPY_NODE_WHEEL"):
+        shutil.copy(os.environ["PUSHPY_NODE_WHEEL"], wheels)
+    else:
+        assert maturin is not None, "maturin is in the test extra (make test installs it)"
+        node = ["build", "--release", "--quiet", "-m", ROOT / "crates/pushnode/Cargo.toml", "-o", wheels]
+        _run([maturin, *node], cwd=ROOT, timeout=1200)
+    assert list(wheels.glob("pushpy_node-*.whl")), "the node's wheel was not built"
     env_dir = tmp / "venv"
     venv.create(env_dir, with_pip=True, clear=True)
     bin_dir = env_dir / "bin"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
     env.update(VIRTUAL_ENV=str(env_dir), PATH=f"{bin_dir}{os.pathsep}{env.get('PATH', '')}", PYTHONNOUSERSITE="1")
-    _run([bin_dir / "python", "-m", "pip", "install", "-q", f"{wheel}[mujoco]"], env=env, timeout=1200)
+    pip = [bin_dir / "python", "-m", "pip", "install", "-q", "--no-compile", "--find-links", wheels]
+    _run([*pip, f"{wheel}[mujoco,node]"], env=env, timeout=1200)
     work = tmp / "elsewhere"
     work.mkdir()
     return bin_dir, env, work
@@ -89,6 +102,42 @@ def test_an_installed_lap_on_each_plant(installed, plant):
     assert m["final_position_error_m"] < 0.01
     assert m["fallback_safe_stop"] == 0
     assert (out / "track.png").is_file()
+
+
+def test_the_node_extra_pins_the_node_of_this_version():
+    text = (ROOT / "pyproject.toml").read_text()
+    assert f'node = ["pushpy-node=={pushpy.__version__}"' in text, "bump the node extra's pin with the version"
+
+
+def test_the_installed_node_serves_robot_sim(installed):
+    """``pushpy serve`` finds the ``pushpy-node`` the extra installed (on the venv's PATH, no
+    checkout) and drives ``pushpy robot-sim`` for a second over loopback."""
+    bin_dir, env, work = installed
+    node = shutil.which("pushpy-node", path=str(bin_dir))
+    assert node is not None and Path(node).parent == bin_dir, "pushpy-node is not in the venv"
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = work / "serve"
+    serve = [bin_dir / "pushpy", "serve", "--listen", f"tcp/127.0.0.1:{port}", "--rate", "50", "--duration", "1",
+             "--summary", out / "node.json"]  # fmt: skip
+    sim = [bin_dir / "pushpy", "robot-sim", "--endpoint", f"tcp/127.0.0.1:{port}", "--duration", "1.5",
+           "--command-timeout", "0.06", "--out", out / "rs"]  # fmt: skip
+    out.mkdir()
+    node_p = subprocess.Popen([str(c) for c in serve], env=env, cwd=work, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        _run(sim, env=env, cwd=work, timeout=120)
+        node_out, node_err = node_p.communicate(timeout=60)
+    finally:
+        if node_p.poll() is None:
+            node_p.kill()
+            node_p.communicate()
+    assert node_p.returncode == 0, node_err.decode()[-2000:]
+    s = json.loads((out / "node.json").read_text())
+    assert s["rate"] == 50 and s["steps"] >= 40 and s["phases"]["contact"] > 0, s
+    track = json.loads((out / "rs" / "robot_sim.json").read_text())["tracking"]
+    # robot-sim starts 20 mm off the track: within the second the node has started to close it.
+    assert track["rows"] > 20 and track["last_lap"]["mean_m"] < 0.9 * track["whole_run"]["max_m"], track
 
 
 def test_an_installed_missing_extra_names_it(installed, tmp_path):

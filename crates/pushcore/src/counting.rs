@@ -17,6 +17,9 @@ static BYTES: AtomicU64 = AtomicU64::new(0);
 
 thread_local! {
     static MARKED: Cell<bool> = const { Cell::new(false) };
+    /// This thread's own allocations and bytes while marked (tests counting on parallel
+    /// threads do not disturb each other).
+    static OWN: Cell<(u64, u64)> = const { Cell::new((0, 0)) };
 }
 
 // SAFETY: every call is forwarded to the system allocator unchanged.
@@ -50,6 +53,10 @@ fn note(bytes: usize) {
     if MARKED.try_with(Cell::get).unwrap_or(false) {
         COUNT.fetch_add(1, Ordering::Relaxed);
         BYTES.fetch_add(bytes as u64, Ordering::Relaxed);
+        let _ = OWN.try_with(|c| {
+            let (n, b) = c.get();
+            c.set((n + 1, b + bytes as u64));
+        });
     }
 }
 
@@ -68,12 +75,14 @@ pub fn bytes() -> u64 {
     BYTES.load(Ordering::Relaxed)
 }
 
-/// The allocations and bytes the calling thread makes while running `f` (the thread is
-/// marked for the call only; counts of other marked threads in the meantime are included).
+/// The allocations and bytes the calling thread makes while running `f` (marked for the call
+/// only; other threads' allocations do not count).
 pub fn counted<R>(f: impl FnOnce() -> R) -> (R, u64, u64) {
-    let (n0, b0) = (count(), bytes());
+    let (n0, b0) = OWN.with(Cell::get);
+    let was = MARKED.with(Cell::get);
     mark(true);
     let r = f();
-    mark(false);
-    (r, count() - n0, bytes() - b0)
+    mark(was);
+    let (n1, b1) = OWN.with(Cell::get);
+    (r, n1 - n0, b1 - b0)
 }

@@ -10,8 +10,6 @@ use pushcore::provenance::{check, LabelSettings};
 use pushcore::{Error, Mode, Model, MpcSettings, PusherKind, State, Track};
 use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::collections::HashMap;
 use std::path::PathBuf;
 
@@ -501,47 +499,11 @@ proptest! {
 // ---------------------------------------------------------------------------------------
 // Zero heap allocation in inference
 
-struct CountingAlloc;
-
-thread_local! {
-    /// Allocations made by this thread while counting, `None` when not counting; per
-    /// thread, so that tests running in parallel do not disturb each other.
-    static ALLOCS: Cell<Option<usize>> = const { Cell::new(None) };
-}
-
-fn record() {
-    let _ = ALLOCS.try_with(|c| {
-        if let Some(n) = c.get() {
-            c.set(Some(n + 1));
-        }
-    });
-}
-
-unsafe impl GlobalAlloc for CountingAlloc {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        record();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        record();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        record();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: CountingAlloc = CountingAlloc;
+static GLOBAL: pushcore::counting::Counting = pushcore::counting::Counting;
 
 fn count_allocs(f: impl FnOnce()) -> usize {
-    ALLOCS.with(|c| c.set(Some(0)));
-    f();
-    ALLOCS.with(|c| c.replace(None)).unwrap()
+    pushcore::counting::counted(f).1 as usize
 }
 
 #[test]
