@@ -141,8 +141,9 @@ def test_paths_and_lines():
         (lambda: Slider(mu_g=1.5), "mu_g"),
         (lambda: Slider(mu_g=float("nan")), "mu_g"),
         (lambda: Slider(colour="red"), "unknown field"),
-        (lambda: PointPusher(mu_p=0.0), "mu_p"),
+        (lambda: PointPusher(mu_p=-0.1), "mu_p"),
         (lambda: PointPusher(mu_p=1.2), "mu_p"),
+        (lambda: PointPusher(Slider.disk(), mu_p=0.0), "frictionless pusher cannot turn a disk"),
         (lambda: LinePusher(line_width=0.2), "line_width"),
         (lambda: LinePusher(line_widht=0.02), "unknown field"),
         (lambda: Track.eight(radius=-1.0), "radius"),
@@ -182,3 +183,16 @@ def test_slider_passes_through_to_pusher():
     assert p.p_max == pytest.approx((0.12 - 0.03) / 2)
     with pytest.raises(pushpy.SettingsError, match="kind"):
         PointPusher(kind="line")
+
+
+def test_a_frictionless_pusher_is_valid_and_plans_one_mode():
+    """``mu_p = 0`` (model §14): the controller plans the one contact mode, the force along the
+    normal, whatever schedule it is given."""
+    pusher = PointPusher(mu_p=0.0)
+    track = Track.eight()
+    x = np.asarray(track.nominal(2.0, pusher)[0]) + np.array([0.002, -0.003, 0.04, 0.001])
+    mpc = pushpy.Mpc(pusher, track)
+    for source in ("family", "sticking", "10000000"):
+        r = mpc.plan(2.0, x, source)
+        assert r.schedule_used == "********" and r.status == "solved", source
+        assert abs(r.u0[1]) < 1e-9

@@ -368,8 +368,14 @@ pub struct ControllerSpec {
     pub pusher: crate::model::PusherParams,
     /// The nominal trajectory (`None`: the paper's 8-track).
     pub track: Option<Track>,
-    /// The classifier's weights (learned: required; miqp: optional warm hint).
+    /// The classifier's weights (learned: this or `default_model_path`; miqp: optional warm
+    /// hint).
     pub model_path: Option<std::path::PathBuf>,
+    /// The weights a learned controller takes when `model_path` is `None` (the Python
+    /// package's shipped model for the pusher and slider); never used by other kinds. Not
+    /// part of the serde document: the caller that knows where the shipped files are sets it.
+    #[serde(skip)]
+    pub default_model_path: Option<std::path::PathBuf>,
     /// Accept a learned model labelled with other settings (the differences are returned).
     pub allow_model_mismatch: bool,
     /// MPC settings overrides.
@@ -388,6 +394,7 @@ impl Default for ControllerSpec {
             pusher: Default::default(),
             track: None,
             model_path: None,
+            default_model_path: None,
             allow_model_mismatch: false,
             mpc: serde_json::json!({}),
             estimator: serde_json::Value::Null,
@@ -456,6 +463,15 @@ impl ControllerSpec {
         }
     }
 
+    /// The weights file a learned controller of this spec loads (`model_path`, else
+    /// `default_model_path`); `None` for other kinds.
+    pub fn learned_model_path(&self) -> Option<&std::path::Path> {
+        match self.kind {
+            ControllerKind::Learned => self.model_path.as_deref().or(self.default_model_path.as_deref()),
+            _ => None,
+        }
+    }
+
     /// Builds the controller; returns it with the model mismatches `allow_model_mismatch`
     /// accepted (empty otherwise).
     ///
@@ -474,6 +490,7 @@ impl ControllerSpec {
                 let path = self
                     .model_path
                     .as_ref()
+                    .or(self.default_model_path.as_ref())
                     .ok_or(SettingsError::Other { name: "model_path", reason: "the learned controller needs one" })?;
                 let mlp = Mlp::load(path, &expect)?;
                 let recorded = mlp.meta().labelled_with.as_deref().cloned();

@@ -913,11 +913,10 @@ mod tests {
         assert!(close(f[0].normal[0], 1.0, 1e-15) && f[0].normal[1].abs() < 1e-15);
     }
 
-    #[test]
-    fn nonconvex_polygon_is_triangulated() {
-        // The tee as a simple polygon equals the tee as a union.
-        let s = 0.03;
-        let v = [
+    /// The tee's boundary in the frame of its vertices, counter-clockwise from the bar's
+    /// bottom-left corner.
+    fn tee_vertices(s: f64) -> [[f64; 2]; 8] {
+        [
             [-2.0 * s, 0.0],
             [2.0 * s, 0.0],
             [2.0 * s, s],
@@ -926,7 +925,14 @@ mod tests {
             [-s / 2.0, 4.0 * s],
             [-s / 2.0, s],
             [-2.0 * s, s],
-        ];
+        ]
+    }
+
+    #[test]
+    fn nonconvex_polygon_is_triangulated() {
+        // The tee as a simple polygon equals the tee as a union.
+        let s = 0.03;
+        let v = tee_vertices(s);
         let p = Outline::polygon(&v, None).unwrap();
         let u = Outline::tee(s).unwrap();
         assert_eq!(p.triangles().len(), 6);
@@ -961,16 +967,7 @@ mod tests {
         assert_eq!(t.pieces().len(), 2);
         // Body frame: the vertex frame shifted by the centroid.
         let y0 = 9.5 * s / 7.0;
-        let expected = [
-            [-2.0 * s, 0.0],
-            [2.0 * s, 0.0],
-            [2.0 * s, s],
-            [s / 2.0, s],
-            [s / 2.0, 4.0 * s],
-            [-s / 2.0, 4.0 * s],
-            [-s / 2.0, s],
-            [-2.0 * s, s],
-        ];
+        let expected = tee_vertices(s);
         for (v, e) in t.vertices().iter().zip(expected) {
             assert!(norm(sub(*v, [e[0], e[1] - y0])) < 1e-15, "{v:?} vs {e:?}");
         }

@@ -137,10 +137,6 @@ pub(crate) struct Built {
 /// shipped model. A model mismatch is a `ModelMismatchError` naming the file and each
 /// differing field, unless `allow_model_mismatch`; then a `ModelMismatchWarning` names them.
 pub(crate) fn build_controller(py: Python<'_>, args: ControllerArgs<'_, '_>) -> PyResult<Built> {
-    let model_path = match (args.kind, args.model_path) {
-        (ControllerKind::Learned, None) => Some(shipped_model(py, &args.model)?),
-        (_, p) => p,
-    };
     let mpc = match args.mpc {
         Some(k) => to_json(k.as_any())?,
         None => serde_json::json!({}),
@@ -153,13 +149,14 @@ pub(crate) fn build_controller(py: Python<'_>, args: ControllerArgs<'_, '_>) -> 
         slider: *args.model.slider().params(),
         pusher: *args.model.pusher(),
         track: Some(args.track),
-        model_path: model_path.clone(),
+        model_path: args.model_path,
+        default_model_path: Some(shipped_model(py, &args.model)?),
         allow_model_mismatch: args.allow_model_mismatch,
         mpc,
         estimator: args.estimator,
         search_budget: args.search_budget,
     };
-    let shown = || model_path.as_deref().map_or_else(String::new, |p| p.display().to_string());
+    let shown = || spec.learned_model_path().map_or_else(String::new, |p| p.display().to_string());
     let (ctrl, mismatch) = py.detach(|| spec.build()).map_err(|e| match e {
         pushcore::Error::ModelMismatch(m) => crate::error::mismatch_err(format!(
             "{}: {m} (pass allow_model_mismatch=True, or --allow-model-mismatch on the command line, to use it anyway)",

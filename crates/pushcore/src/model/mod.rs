@@ -24,7 +24,7 @@
 //! `ṗ <= 0, f_tc = -mu_p f_nc`. Both contacts of the line pusher share one mode.
 
 use crate::error::{InputError, SettingsError};
-use crate::geometry::{friction, positive, Frame, LimitSurface, Slider, SliderParams};
+use crate::geometry::{positive, Frame, LimitSurface, Slider, SliderParams};
 use nalgebra::{Matrix4, SMatrix, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
@@ -123,7 +123,9 @@ impl Mode {
 pub struct PusherParams {
     /// Point or line pusher.
     pub kind: PusherKind,
-    /// Pusher-slider friction coefficient [-], in (0, 1].
+    /// Pusher-slider friction coefficient [-], in [0, 1]. Zero is frictionless contact
+    /// (model §14): the force is along the normal, the pusher slides freely along the face,
+    /// and there is one contact mode ([`Model::frictionless`]).
     pub mu_p: f64,
     /// Distance between the line pusher's two contacts `d_w` [m] (unused by the point pusher).
     pub line_width: f64,
@@ -147,7 +149,19 @@ impl Model {
     /// Validates both parameter sets. The line pusher must fit on the face (`d_w < b`).
     pub fn new(slider: SliderParams, pusher: PusherParams) -> Result<Self, SettingsError> {
         let slider = Slider::new(slider)?;
-        friction("pusher.mu_p", pusher.mu_p)?;
+        if !(pusher.mu_p.is_finite() && (0.0..=1.0).contains(&pusher.mu_p)) {
+            return Err(SettingsError::Invalid {
+                name: "pusher.mu_p",
+                value: pusher.mu_p,
+                reason: "pusher friction must lie in [0, 1] (0: frictionless)",
+            });
+        }
+        if pusher.mu_p == 0.0 && slider.curved() {
+            return Err(SettingsError::Other {
+                name: "pusher.mu_p",
+                reason: "a frictionless pusher cannot turn a disk (its normal force passes through the centre)",
+            });
+        }
         let offsets = match pusher.kind {
             PusherKind::Point => [0.0, 0.0],
             PusherKind::Line if !slider.has_flat_face() => {
@@ -185,6 +199,12 @@ impl Model {
     /// The slider.
     pub fn slider(&self) -> &Slider {
         &self.slider
+    }
+
+    /// Frictionless contact (`mu_p = 0`, model §14): `f_t = 0` and `ṗ` free, one contact mode.
+    /// Every schedule then plans as [`crate::mpc::Schedule::RELAXED`].
+    pub fn frictionless(&self) -> bool {
+        self.pusher.mu_p == 0.0
     }
 
     /// The pusher parameters.

@@ -660,7 +660,7 @@ impl Mpc {
         o: &QpOutcome,
         z: &[f64],
     ) -> Result<&StepResult, InputError> {
-        if !o.status.is_ok() || z.len() != self.best_z.len() {
+        if !o.status.is_ok() || z.len() != self.best_z.len() || self.model.frictionless() {
             return self.plan(t, x, ScheduleSource::Given(*schedule));
         }
         let start = Instant::now();
@@ -693,6 +693,10 @@ impl Mpc {
 
     fn run(&mut self, t: f64, x: &State, primary: ScheduleSource) -> Result<&StepResult, InputError> {
         let start = Instant::now();
+        // Frictionless contact has one mode (model §14): every source plans it, and the
+        // family's schedules are restrictions of it (no fallback but the safe stop).
+        let frictionless = self.model.frictionless();
+        let primary = if frictionless { ScheduleSource::Given(Schedule::RELAXED) } else { primary };
         self.check(t, x)?;
         self.prepare(t, x);
         let r = &mut self.result;
@@ -711,7 +715,7 @@ impl Mpc {
                 best = Some((s, o, Fallback::None));
             }
         }
-        if best.is_none() {
+        if best.is_none() && !frictionless {
             let is_primary = matches!(primary, ScheduleSource::Family);
             for k in 0..self.settings.family.len() {
                 let s = self.settings.family[k];
