@@ -70,20 +70,57 @@ class ModelMismatchWarning(UserWarning):
 
 @final
 class Slider:
-    """A slider (model §1, §11): ``Slider(shape="rectangle", a=0.09, b=0.09, radius=0.045,
+    """A slider (model §1, §11, §14): ``Slider(shape="rectangle", a=0.09, b=0.09, radius=0.045,
     mass=0.827, gravity=9.81, mu_g=0.35, pressure_scale=1.0)``; ``Slider.disk()`` and
-    ``Slider.square()`` for the paper's two objects."""
+    ``Slider.square()`` for the paper's two objects, ``Slider.polygon(...)`` and
+    ``Slider.tee()`` for outlines pushed on a face."""
 
-    def __new__(cls, **params: float | str) -> Self: ...
+    def __new__(cls, **params: Any) -> Self: ...
     @staticmethod
     def disk(radius: float = 0.045, **params: float) -> Slider:
         """The disk of model §11 (the point pusher's experiment A object)."""
     @staticmethod
     def square(side: float = 0.09, **params: float) -> Slider:
         """The square of model §1."""
+    @staticmethod
+    def polygon(
+        vertices: Sequence[Sequence[float]] | None = None,
+        *,
+        pieces: Sequence[Sequence[Sequence[float]]] | None = None,
+        face: int = 0,
+        centre_of_mass: Sequence[float] | None = None,
+        **params: float,
+    ) -> Slider:
+        """A polygon slider (model §14) from ``vertices`` (counter-clockwise) or convex
+        ``pieces``, pushed on ``face``; ``c`` replaces the uniform-pressure integral."""
+    @staticmethod
+    def tee(face: int = 0, s: float = 0.03, **params: float) -> Slider:
+        """The T of Push-T (model §14): a ``4s x s`` bar on an ``s x 3s`` stem."""
+    def with_face(self, face: int) -> Slider:
+        """The same polygon pushed on another face."""
+    def faces(self, pusher_radius: float = 0.0) -> list[dict[str, Any]]:
+        """A polygon's faces: ``index``, ``start``, ``end``, ``length``, ``midpoint``,
+        ``normal``, ``tangent``, ``p_min``, ``p_max``, ``reachable``."""
+    @property
+    def face(self) -> int | None:
+        """A polygon's pushed face (``None`` for the rectangle and the disk)."""
+    @property
+    def vertices(self) -> _FloatArray | None:
+        """A polygon's ``(n, 2)`` boundary vertices, body frame (``None`` otherwise)."""
+    @property
+    def pieces(self) -> list[list[list[float]]]:
+        """A polygon's convex pieces, body frame (empty otherwise)."""
+    @property
+    def area(self) -> float:
+        """The outline's area [m²]."""
+    @property
+    def face_angle(self) -> float:
+        """Pusher heading minus slider heading that lays a bar along the pushed face."""
+    def locate(self, q: Sequence[float], margin: float = 0.0) -> tuple[float, float, bool]:
+        """``(s, gap, on_face)`` of a body-frame point against the outline grown by ``margin``."""
     @property
     def shape(self) -> str:
-        """``"rectangle"`` or ``"disk"``."""
+        """``"rectangle"``, ``"disk"`` or ``"polygon"``."""
     @property
     def s_max(self) -> float:
         """Largest ``|s|`` of the contact coordinate (``b/2`` [m], or the disk's 1.0 rad)."""
@@ -119,7 +156,7 @@ class _Pusher:
     slider: Slider
     @property
     def params(self) -> dict[str, Any]:
-        """The pusher parameters: ``kind``, ``mu_p``, ``line_width``."""
+        """The pusher parameters: ``kind``, ``mu_p``, ``line_width`` (and ``radius`` if set)."""
     def f(self, x: _ArrayLike, u: _ArrayLike) -> _FloatArray:
         """``f(x, u)``; rows of x (k x 4) and u (k x nu) may be stacked."""
     def twist(self, x: _ArrayLike, u: _ArrayLike) -> _FloatArray: ...

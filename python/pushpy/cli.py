@@ -144,18 +144,75 @@ def _dataset(args: argparse.Namespace) -> int:
         require("ray", "train", "pushpy dataset --ray")
     from trainer import dataset as ds
 
-    defaults = ds.DatasetConfig(pusher=args.pusher, slider=args.slider)
+    slider, slider_params = _dataset_slider(args)
+    defaults = ds.DatasetConfig(pusher=args.pusher, slider=slider, slider_params=slider_params)
     n_train = args.n_train if args.n_train is not None else (117_630 if args.pusher == "point" else 79_410)
     n_val = args.n_val if args.n_val is not None else (58_815 if args.pusher == "point" else n_train // 2)
-    cfg = ds.DatasetConfig(pusher=args.pusher, slider=args.slider, n_train=n_train, n_val=n_val, seed=args.seed,
-                           shard_size=args.shard_size, symmetry=not args.no_symmetry,
+    cfg = ds.DatasetConfig(pusher=args.pusher, slider=slider, n_train=n_train, n_val=n_val, seed=args.seed,
+                           shard_size=args.shard_size, symmetry=False if args.no_symmetry else None,
                            radius=defaults.radius, speed=defaults.speed, mpc=args.mpc,
-                           slider_params=args.slider_params, pusher_params=args.pusher_params)  # fmt: skip
+                           slider_params=slider_params, pusher_params=args.pusher_params)  # fmt: skip
     executor = "ray" if (args.ray or args.ray_address) else "pool"
     m = ds.generate(cfg, args.out, executor=executor, workers=args.workers, ray_address=args.ray_address,
                     progress=not args.quiet, hint=args.hint)  # fmt: skip
     print(json.dumps({"out": args.out, "complete": m["complete"], "digest": m["digest"], "counts": m["counts"]}))
     return 0
+
+
+def _dataset_slider(args: argparse.Namespace) -> tuple[str, dict[str, Any] | None]:
+    """The dataset's named slider and its parameter overrides: ``--slider`` (``--face`` on the
+    tee), or ``--shape FILE`` (an outline, model §14: every parameter of the polygon), under
+    ``--slider-params``."""
+    params = dict(getattr(args, "slider_params", None) or {})
+    shape = getattr(args, "shape", None)
+    if shape is not None:
+        from pushpy import shapes
+
+        sl = shapes.load(shape, face=args.face)
+        return "square", {**sl.params, **params}
+    if args.face is not None:
+        if args.slider != "tee":
+            raise ValueError("--face needs a polygon slider (--slider tee or --shape FILE)")
+        params["face"] = int(args.face)
+    return args.slider, params or None
+
+
+def _shape(args: argparse.Namespace) -> int:
+    """Checks an outline, computes its limit surface and says what runs on it."""
+    from pushpy import shapes
+
+    slider = shapes.slider_of(args.outline, args.face)
+    if slider.shape != "polygon":
+        raise ValueError(f"{args.outline}: pushpy shape takes a polygon (tee or an outline file)")
+    d = shapes.describe(slider, pusher_radius=args.pusher_radius, line_width=args.line_width)
+    print(json.dumps(d, indent=2) if args.json else shapes.report(d))
+    return 0
+
+
+#: The dataset `pushpy train --shape` labels for a new outline: a fifth of the paper's, so that
+#: labelling and training fit in about 20 minutes on 2 cores (docs/shapes.md).
+SHAPE_DATASET = {"n_train": 16_000, "n_val": 4_000, "shard_size": 1_000}
+
+
+def _train_dataset(args: argparse.Namespace) -> str:
+    """``pushpy train --shape FILE`` (or ``--slider tee``) without ``--data``: labels (or resumes)
+    ``OUT/dataset`` for that slider and face first, and returns it."""
+    if args.shape is None and args.slider != "tee":
+        raise ValueError("give --data, or --shape FILE / --slider tee to label a dataset for that slider first")
+    from pushpy._extras import require
+
+    require("pyarrow", "train", "pushpy train --shape")
+    from trainer import dataset as ds
+
+    slider, params = _dataset_slider(args)
+    n_train = args.n_train if args.n_train is not None else SHAPE_DATASET["n_train"]
+    n_val = args.n_val if args.n_val is not None else SHAPE_DATASET["n_val"]
+    cfg = ds.DatasetConfig(pusher=args.pusher, slider=slider, slider_params=params, n_train=n_train, n_val=n_val,
+                           shard_size=SHAPE_DATASET["shard_size"], seed=args.seed)  # fmt: skip
+    out = Path(args.out) / "dataset"
+    m = ds.generate(cfg, out, workers=args.workers, progress=not args.quiet, hint="auto")
+    print(json.dumps({"dataset": str(out), "complete": m["complete"], "counts": m["counts"]}))
+    return str(out)
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -165,6 +222,10 @@ def _train(args: argparse.Namespace) -> int:
     require("pyarrow", "train", "pushpy train")
     from trainer.train import TrainConfig, train
 
+    if args.data is None:
+        args.data = _train_dataset(args)
+    elif args.shape is not None or args.face is not None:
+        raise ValueError("--shape and --face label a dataset: give them without --data")
     if args.slider is not None:
         manifest = Path(args.data) / "manifest.json"
         got = json.loads(manifest.read_text())["config"].get("slider", "square") if manifest.exists() else None
@@ -440,8 +501,10 @@ def build_parser() -> argparse.ArgumentParser:
     lp = sub.add_parser("laps", help="closed-loop laps of the 8-track: metrics, plots, MCAP log (model §9)")
     lp.add_argument("--pusher", choices=["point", "line"], default=None, help="default: point")
     lp.add_argument("--controller", choices=["learned", "miqp", "fom", "stick"], default=None, help="default: learned")
-    lp.add_argument("--slider", choices=["square", "disk"], default=None,
-                    help="square (model §1, default) or disk (model §11, point pusher)")  # fmt: skip
+    lp.add_argument("--slider", default=None, metavar="square|disk|tee|FILE",
+                    help="square (model §1, default), disk (model §11, point pusher), tee or an outline file "
+                         "(model §14, `pushpy shape`)")  # fmt: skip
+    lp.add_argument("--face", type=int, default=None, help="a polygon's pushed face (default: the file's, else 0)")
     lp.add_argument(
         "--model",
         default=None,
@@ -499,12 +562,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     g = sub.add_parser("dataset", help="label states with the exact hybrid MPC (model §7)")
     g.add_argument("--pusher", choices=["point", "line"], default="point")
-    g.add_argument("--slider", choices=["square", "disk"], default="square", help="model §1 / §11")
+    g.add_argument("--slider", choices=["square", "disk", "tee"], default="square", help="model §1 / §11 / §14")
+    g.add_argument("--face", type=int, default=None, help="the polygon's pushed face (tee, --shape; default 0)")
+    g.add_argument("--shape", default=None, metavar="FILE",
+                   help="a polygon slider's outline file (JSON or TOML, `pushpy shape`), instead of --slider")  # fmt: skip
     g.add_argument("--n-train", type=int, default=None, help="default: the paper's size")
     g.add_argument("--n-val", type=int, default=None, help="default: the paper's size (line: half of n-train)")
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--shard-size", type=int, default=2000)
-    g.add_argument("--no-symmetry", action="store_true", help="do not mirror inputs on ccw lobes")
+    g.add_argument("--no-symmetry", action="store_true",
+                   help="do not mirror inputs on ccw lobes (polygons: always, the mirror does not hold)")  # fmt: skip
     g.add_argument("--mpc", type=_json_object, default=None, metavar="JSON",
                    help="labeller's MPC settings over the defaults, as for laps (recorded in the manifest)")  # fmt: skip
     g.add_argument("--slider-params", type=_json_object, default=None, metavar="JSON",
@@ -533,11 +600,28 @@ def build_parser() -> argparse.ArgumentParser:
     mm.add_argument("--out", default="out")
     mm.set_defaults(func=_modemap)
 
-    t = sub.add_parser("train", help="train the mode classifier on a dataset")
-    t.add_argument("--data", required=True)
+    sh = sub.add_parser("shape", help="check a polygon slider's outline (model §14): limit surface, faces, what runs")
+    sh.add_argument("outline", help="an outline file (JSON or TOML: vertices or pieces, mass, ...) or 'tee'")
+    sh.add_argument("--face", type=int, default=None, help="the pushed face (default: the file's, else 0)")
+    sh.add_argument("--pusher-radius", type=float, default=0.0, help="the point pusher's tip radius [m]")
+    sh.add_argument("--line-width", type=float, default=0.03, help="the line pusher's width [m]")
+    sh.add_argument("--json", action="store_true", help="print the report as JSON")
+    sh.set_defaults(func=_shape)
+
+    t = sub.add_parser("train", help="train the mode classifier on a dataset (or label one for a new outline first)")
+    t.add_argument("--data", default=None,
+                   help="a labelled dataset (`pushpy dataset`); without it, --shape or --slider tee labels OUT/dataset")  # fmt: skip
     t.add_argument("--out", required=True)
-    t.add_argument("--slider", choices=["square", "disk"], default=None,
+    t.add_argument("--slider", choices=["square", "disk", "tee"], default=None,
                    help="check that the dataset is labelled for this slider (it records its own)")  # fmt: skip
+    t.add_argument("--shape", default=None, metavar="FILE",
+                   help="label OUT/dataset for this outline (model §14, `pushpy shape`) and train on it")  # fmt: skip
+    t.add_argument("--face", type=int, default=None, help="the polygon's pushed face (default: the file's, else 0)")
+    t.add_argument("--pusher", choices=["point", "line"], default="point", help="the pusher of a new dataset")
+    t.add_argument("--n-train", type=int, default=None, help="new dataset's training samples (default 16000)")
+    t.add_argument("--n-val", type=int, default=None, help="new dataset's validation samples (default 4000)")
+    t.add_argument("--workers", type=int, default=None, help="labelling processes (default: all cores)")
+    t.add_argument("--quiet", action="store_true", help="no progress bar while labelling")
     t.add_argument("--architecture", choices=["shared", "per_segment"], default="shared")
     t.add_argument("--epochs", type=int, default=300)
     t.add_argument("--seed", type=int, default=0)

@@ -4,11 +4,18 @@ from __future__ import annotations
 
 from pushpy._native import LinePusher, PointPusher, Slider
 
-SLIDERS = ("square", "disk")
+#: The named sliders: the paper's square (model §1) and disk (model §11), and the T of
+#: Push-T (model §14), a polygon pushed on a face (0 by default).
+SLIDERS = ("square", "disk", "tee")
 
 
-def make_slider(name: str = "square") -> Slider:
-    """The paper's square (model §1) or disk (model §11)."""
+def make_slider(name: str = "square", face: int | None = None) -> Slider:
+    """The paper's square (model §1) or disk (model §11), or the tee (model §14) pushed on
+    ``face`` (default 0, the bar's long edge). Only a polygon takes a face."""
+    if name == "tee":
+        return Slider.tee(0 if face is None else int(face))
+    if face is not None:
+        raise ValueError(f"the {name} has one pushed face; only a polygon slider (tee, an outline file) takes a face")
     if name == "square":
         return Slider.square()
     if name == "disk":
@@ -18,17 +25,35 @@ def make_slider(name: str = "square") -> Slider:
 
 def make_pusher(kind: str = "point", slider: str = "square", **params: float) -> PointPusher | LinePusher:
     """The paper's ``kind`` pusher (``"point"`` or ``"line"``) on the named slider; ``params``
-    override the pusher's (``mu_p``, ``line_width``). The disk takes the point pusher only."""
+    override the pusher's (``mu_p``, ``line_width``, ``radius``). The disk takes the point
+    pusher only."""
     s = make_slider(slider)
     if kind == "point":
         return PointPusher(slider=s, **params)
     if kind == "line":
-        if slider != "square":
-            raise ValueError("the line pusher needs a flat face: use slider='square'")
+        if slider == "disk":
+            raise ValueError("the line pusher needs a flat face: use a square or a polygon")
         return LinePusher(slider=s, **params)
     raise ValueError(f"unknown pusher {kind!r}: use 'point' or 'line'")
 
 
 def slider_name(slider: Slider) -> str:
-    """``"square"`` or ``"disk"`` for a slider of the paper's shapes (by shape)."""
-    return "disk" if slider.shape == "disk" else "square"
+    """The name a slider's shipped models go by: ``square``, ``disk``, ``tee-face<k>`` for the
+    T of model §14 on face ``k``, ``polygon`` for any other outline (none is shipped)."""
+    if slider.shape == "disk":
+        return "disk"
+    if slider.shape != "polygon":
+        return "square"
+    face = int(slider.face or 0)
+    tee = Slider.tee(face)
+    same = slider.params.get("c", 0.0) == 0.0 and slider.vertices.tolist() == tee.vertices.tolist()
+    return f"tee-face{face}" if same else "polygon"
+
+
+def mirror_symmetric(slider: Slider) -> bool:
+    """Whether the dataset's and the classifier's mirror symmetry (model §7: the world
+    mirrored about the path's tangent, ``(e_x, e_y, e_θ, e_p) -> (e_x, -e_y, -e_θ, -e_p)`` in
+    the body frame) holds: for the square and the disk, whose body x is the path's tangent on
+    the nominal and about which they are symmetric. A polygon's nominal heading is its face's
+    normal, so the mirror is not that one: ``False``."""
+    return slider.shape != "polygon"

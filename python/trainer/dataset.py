@@ -71,7 +71,9 @@ class DatasetConfig:
     n_val: int = 58_815
     seed: int = 0
     shard_size: int = 2_000
-    symmetry: bool = True
+    #: Mirror the inputs of counter-clockwise turns (model §7). ``None``: where the mirror
+    #: holds (the square and the disk, ``pushpy.sliders.mirror_symmetric``).
+    symmetry: bool | None = None
     radius: float = 0.15
     speed: float = 0.05
     error_std: tuple[float, float, float, float] | None = None
@@ -84,13 +86,25 @@ class DatasetConfig:
     format_version: int = FORMAT_VERSION
 
     def __post_init__(self) -> None:
-        if self.slider not in ("square", "disk"):
-            raise ValueError(f"unknown slider {self.slider!r}: use 'square' or 'disk'")
+        from pushpy.sliders import SLIDERS
+
+        if self.slider not in SLIDERS:
+            raise ValueError(f"unknown slider {self.slider!r}: use one of {', '.join(SLIDERS)}")
         if self.slider == "disk" and self.pusher != "point":
             raise ValueError("the disk takes the point pusher only")
+        polygon = self.slider == "tee" or (self.slider_params or {}).get("shape") == "polygon"
+        if self.symmetry is None:
+            object.__setattr__(self, "symmetry", not polygon)
+        elif self.symmetry and polygon:
+            raise ValueError("the mirror symmetry holds for the square and the disk only (model §7); "
+                             "label a polygon without it (--no-symmetry)")  # fmt: skip
         if self.error_std is None:
-            # The slider's own sampling (model §7, §11), recorded resolved in the manifest.
-            object.__setattr__(self, "error_std", DISK_ERROR_STD if self.slider == "disk" else ERROR_STD)
+            # The slider's own sampling (model §7, §11, §14), recorded resolved in the manifest.
+            if polygon:
+                std = float(self.make_pusher().slider.contact_error_std)
+                object.__setattr__(self, "error_std", (*ERROR_STD[:3], std))
+            else:
+                object.__setattr__(self, "error_std", DISK_ERROR_STD if self.slider == "disk" else ERROR_STD)
 
     def shards(self, split: str) -> int:
         n = self.n_train if split == "train" else self.n_val

@@ -65,6 +65,17 @@ def prepare(split: dict[str, np.ndarray], symmetry: bool) -> tuple[np.ndarray, n
     return x, y
 
 
+def _stem(dcfg: dict[str, Any], labelled_with: dict[str, Any] | None) -> str:
+    """The model file's stem of a dataset (``pushpy.shipped.model_stem``)."""
+    import pushpy
+    from pushpy.shipped import model_stem
+    from pushpy.sliders import slider_name
+
+    if labelled_with is not None and "slider" in labelled_with:
+        return model_stem(dcfg["pusher"], slider_name(pushpy.Slider(**labelled_with["slider"])))
+    return model_stem(dcfg["pusher"], dcfg.get("slider", "square"))
+
+
 def train(
     data_dir: str | os.PathLike[str], out: str | os.PathLike[str], cfg: TrainConfig, *, assume_settings: str | None = None
 ) -> dict[str, Any]:
@@ -149,9 +160,9 @@ def train(
         }
     )
     out.mkdir(parents=True, exist_ok=True)
-    slider = dcfg.get("slider", "square")
-    # The file stem: point, line, point-disk (model §11; pushpy.shipped.model_stem).
-    pusher = dcfg["pusher"] if slider == "square" else f"{dcfg['pusher']}-{slider}"
+    # The file stem: point, line, point-disk, point-tee-face0 (pushpy.shipped.model_stem), by
+    # the slider the labels were made with.
+    pusher = _stem(dcfg, labelled_with)
     model_path = out / f"{pusher}.safetensors"
     summary = {k: report[k] for k in ("segment_accuracy", "schedule_accuracy", "regret")}
     export(net, model_path, pusher=dcfg["pusher"], symmetry=symmetry, dataset_digest=manifest["digest"],

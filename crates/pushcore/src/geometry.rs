@@ -19,10 +19,24 @@
 //! | rectangle | `p` \[m\] | `(-a/2, p)` | `(1, 0)` | `(0, 1)` | `b/2` |
 //! | disk | `φ` \[rad\] | `r (-cos φ, sin φ)` | `(cos φ, -sin φ)` | `(sin φ, cos φ)` | 1.0 |
 //!
-//! A third convex shape adds a [`Shape`] variant and its arms here; the model and the MPC
-//! only use frames.
+//! | polygon, face `k` | `p` \[m\] | `m_k + p d_k` | `n_k` | `d_k` | `L_k/2` (see below) |
+//!
+//! A polygon ([`Shape::Polygon`], model §14) is any outline of [`crate::outline`], pushed on
+//! one of its faces: face `k` runs from vertex `k` to vertex `k + 1` (counter-clockwise), `m_k`
+//! is its midpoint, `d_k` its unit direction and `n_k = rot90(d_k)` its inward normal; the
+//! contact frame is that of [`crate::outline::Face`]. The rectangle keeps its own sign
+//! (`d = (0, 1)` on the face `x = -a/2`, i.e. `n = rot90(d)` rotated the other way), so the
+//! paper's square and its numbers are unchanged; the same square given as an outline is face
+//! 0 of [`Outline::rectangle`] with `d = (0, -1)` and `p` of the opposite sign.
+//!
+//! On a polygon, [`Slider::locate`] measures the gap against the whole outline (every edge
+//! and corner): the pusher may touch any face, and the plant resolves it there. The contact
+//! coordinate `s` stays the one on the pushed face.
+//!
+//! The model and the MPC only use frames.
 
 use crate::error::SettingsError;
+use crate::outline::{Face, Outline};
 use serde::{Deserialize, Serialize};
 
 /// The outline of a slider (model §1, §11).
@@ -34,6 +48,8 @@ pub enum Shape {
     Rectangle,
     /// A disk of radius `radius`.
     Disk,
+    /// A polygon outline (`vertices`), pushed on face `face` (model §14).
+    Polygon,
 }
 
 impl Shape {
@@ -42,15 +58,100 @@ impl Shape {
         match self {
             Shape::Rectangle => "rectangle",
             Shape::Disk => "disk",
+            Shape::Polygon => "polygon",
         }
     }
 }
+
+/// The tee's unit `s` [m] (model §14): a `4s x s` bar on an `s x 3s` stem.
+pub const TEE_S: f64 = 0.03;
 
 /// The disk's contact-angle bound `|φ| <= 1.0` rad (model §11: the square's half face as arc
 /// length on the paper's disk).
 pub const DISK_PHI_MAX: f64 = 1.0;
 
+/// Most boundary vertices a polygon slider may have.
+pub const MAX_VERTICES: usize = 64;
+
+/// A polygon's boundary vertices, counter-clockwise, in the body frame: at most
+/// [`MAX_VERTICES`], stored inline so that a slider stays `Copy` and allocation-free.
+/// Serialized as a list of `[x, y]`.
+#[derive(Clone, Copy, PartialEq)]
+pub struct Vertices {
+    len: usize,
+    v: [[f64; 2]; MAX_VERTICES],
+}
+
+impl Vertices {
+    /// No vertices (the rectangle's and the disk's).
+    pub const EMPTY: Vertices = Vertices { len: 0, v: [[0.0; 2]; MAX_VERTICES] };
+
+    /// The vertices of `points`.
+    ///
+    /// # Errors
+    /// More than [`MAX_VERTICES`] points.
+    pub fn new(points: &[[f64; 2]]) -> Result<Self, SettingsError> {
+        if points.len() > MAX_VERTICES {
+            return Err(SettingsError::Invalid {
+                name: "slider.vertices",
+                value: points.len() as f64,
+                reason: "too many vertices (at most 64)",
+            });
+        }
+        let mut out = Self::EMPTY;
+        out.v[..points.len()].copy_from_slice(points);
+        out.len = points.len();
+        Ok(out)
+    }
+
+    /// The vertices.
+    pub fn as_slice(&self) -> &[[f64; 2]] {
+        &self.v[..self.len]
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+impl Default for Vertices {
+    fn default() -> Self {
+        Self::EMPTY
+    }
+}
+
+impl std::fmt::Debug for Vertices {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.as_slice()).finish()
+    }
+}
+
+impl Serialize for Vertices {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.as_slice().serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for Vertices {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v: Vec<[f64; 2]> = Vec::deserialize(d)?;
+        Vertices::new(&v).map_err(serde::de::Error::custom)
+    }
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn is_zero_usize(v: &usize) -> bool {
+    *v == 0
+}
+
 /// Physical parameters of a slider. Defaults are the paper's square (model §1).
+///
+/// The polygon's fields (`vertices`, `face`, `c`) are left out of the serialized form when
+/// unset, so a rectangle's or a disk's document is the same as before polygons existed.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SliderParams {
@@ -72,6 +173,17 @@ pub struct SliderParams {
     /// one (1 = uniform). Used by the plant to create controller/plant mismatch in `c`.
     /// The equivalent pressure ring `c` must lie inside the slider.
     pub pressure_scale: f64,
+    /// Polygon: the outline's boundary vertices, counter-clockwise, in the body frame (origin
+    /// at the centre of mass), collinear vertices merged (as [`Outline::vertices`] gives them).
+    #[serde(skip_serializing_if = "Vertices::is_empty")]
+    pub vertices: Vertices,
+    /// Polygon: the pushed face, the edge from vertex `face` to vertex `face + 1`.
+    #[serde(skip_serializing_if = "is_zero_usize")]
+    pub face: usize,
+    /// Polygon: an explicit limit-surface length `c = m_max / f_max` [m] replacing the
+    /// uniform-pressure integral (0: computed from the outline).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub c: f64,
 }
 
 impl Default for SliderParams {
@@ -85,6 +197,9 @@ impl Default for SliderParams {
             gravity: 9.81,
             mu_g: 0.35,
             pressure_scale: 1.0,
+            vertices: Vertices::EMPTY,
+            face: 0,
+            c: 0.0,
         }
     }
 }
@@ -95,8 +210,25 @@ impl SliderParams {
         Self { shape: Shape::Disk, ..Default::default() }
     }
 
+    /// A polygon slider pushed on face `face` of `outline`, with the paper's mass and friction
+    /// (change them on the result). Checked when the slider is built ([`Slider::new`]).
+    ///
+    /// # Errors
+    /// More than [`MAX_VERTICES`] vertices.
+    pub fn polygon(outline: &Outline, face: usize) -> Result<Self, SettingsError> {
+        Ok(Self { shape: Shape::Polygon, vertices: Vertices::new(outline.vertices())?, face, ..Default::default() })
+    }
+
+    /// The T of Push-T in metres (model §14): [`Outline::tee`] with `s = 0.03` m (a 0.12 m
+    /// bar), pushed on `face`, with the paper's square's mass and friction.
+    pub fn tee(face: usize) -> Self {
+        let outline = Outline::tee(TEE_S).expect("the tee is a valid outline");
+        Self::polygon(&outline, face).expect("the tee has 8 vertices")
+    }
+
     /// Checks every field: positive finite geometry and mass, friction in (0, 1], and a
-    /// pressure distribution whose equivalent ring `c` lies inside the slider.
+    /// pressure distribution whose equivalent ring `c` lies inside the slider. A polygon's
+    /// outline is checked by [`Slider::new`].
     pub fn validate(&self) -> Result<(), SettingsError> {
         match self.shape {
             Shape::Rectangle => {
@@ -104,6 +236,34 @@ impl SliderParams {
                 positive("slider.b", self.b)?;
             }
             Shape::Disk => positive("slider.radius", self.radius)?,
+            Shape::Polygon => {
+                if self.vertices.len < 3 {
+                    return Err(SettingsError::Other {
+                        name: "slider.vertices",
+                        reason: "a polygon slider needs at least 3 vertices",
+                    });
+                }
+                if self.face >= self.vertices.len {
+                    return Err(SettingsError::Invalid {
+                        name: "slider.face",
+                        value: self.face as f64,
+                        reason: "names no face of the outline (faces are numbered from 0)",
+                    });
+                }
+                if !(self.c == 0.0 || (self.c.is_finite() && self.c > 0.0)) {
+                    return Err(SettingsError::Invalid {
+                        name: "slider.c",
+                        value: self.c,
+                        reason: "must be finite and > 0 (or 0: from the outline)",
+                    });
+                }
+            }
+        }
+        if self.shape != Shape::Polygon && (!self.vertices.is_empty() || self.face != 0 || self.c != 0.0) {
+            return Err(SettingsError::Other {
+                name: "slider.shape",
+                reason: "vertices, face and c belong to a polygon slider (shape \"polygon\")",
+            });
         }
         positive("slider.mass", self.mass)?;
         positive("slider.gravity", self.gravity)?;
@@ -119,6 +279,30 @@ impl SliderParams {
             });
         }
         Ok(())
+    }
+}
+
+impl SliderParams {
+    /// A polygon's outline, rebuilt from its vertices (allocates; for construction and
+    /// reports, not the control path).
+    ///
+    /// # Errors
+    /// Not a polygon, or vertices that are not a valid outline with the centre of mass (the
+    /// origin) inside, or that are not already clean (collinear vertices merged: the face
+    /// numbering would change).
+    pub fn outline(&self) -> Result<Outline, SettingsError> {
+        if self.shape != Shape::Polygon {
+            return Err(SettingsError::Other { name: "slider.shape", reason: "only a polygon slider has vertices" });
+        }
+        let outline = Outline::polygon(self.vertices.as_slice(), Some([0.0, 0.0]))?;
+        if outline.vertices().len() != self.vertices.len {
+            return Err(SettingsError::Other {
+                name: "slider.vertices",
+                reason:
+                    "has collinear or repeated vertices; give the outline's own vertices (faces are numbered on them)",
+            });
+        }
+        Ok(outline)
     }
 }
 
@@ -230,11 +414,26 @@ pub struct Located {
     pub frame: Frame,
 }
 
+/// A polygon's pushed face: the contact frame of [`crate::outline::Face`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct PushedFace {
+    /// Midpoint `m_k` (`p = 0`), body frame.
+    mid: [f64; 2],
+    /// Inward unit normal `n_k`.
+    n: [f64; 2],
+    /// Unit tangent `d_k`.
+    d: [f64; 2],
+    /// Half its length `L_k / 2`.
+    half: f64,
+}
+
 /// A validated slider: its parameters and limit surface.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Slider {
     params: SliderParams,
     ls: LimitSurface,
+    /// The pushed face of a polygon (unused otherwise).
+    face: PushedFace,
 }
 
 impl Slider {
@@ -242,6 +441,7 @@ impl Slider {
     pub fn new(params: SliderParams) -> Result<Self, SettingsError> {
         params.validate()?;
         let f_max = params.mu_g * params.mass * params.gravity;
+        let mut face = PushedFace::default();
         let m_max = match params.shape {
             Shape::Rectangle => {
                 let area = params.a * params.b;
@@ -254,9 +454,36 @@ impl Slider {
             Shape::Disk => {
                 params.pressure_scale * params.mu_g * params.mass * params.gravity * (2.0 / 3.0) * params.radius
             }
+            Shape::Polygon => {
+                let outline = params.outline()?;
+                let f = outline.faces(0.0, 0.0)?[params.face];
+                face = PushedFace { mid: f.midpoint, n: f.normal, d: f.tangent, half: 0.5 * f.length };
+                let c = params.pressure_scale * if params.c > 0.0 { params.c } else { outline.c() };
+                let reach = outline.vertices().iter().map(|v| v[0].hypot(v[1])).fold(0.0, f64::max);
+                if c >= reach {
+                    return Err(SettingsError::Invalid {
+                        name: "slider.c",
+                        value: c,
+                        reason: "puts the pressure's equivalent ring (c times pressure_scale) outside the outline",
+                    });
+                }
+                c * f_max
+            }
         };
         let ls = LimitSurface { f_max, m_max, a11: 2.0 / (f_max * f_max), a33: 2.0 / (m_max * m_max) };
-        Ok(Self { params, ls })
+        Ok(Self { params, ls, face })
+    }
+
+    /// The pushed face of a polygon (its contact frame and the range a round pusher of
+    /// `pusher_radius` reaches on it, [`Outline::faces`]); `None` for the rectangle and the disk.
+    ///
+    /// # Errors
+    /// A negative or non-finite radius.
+    pub fn pushed_face(&self, pusher_radius: f64) -> Result<Option<Face>, SettingsError> {
+        if self.params.shape != Shape::Polygon {
+            return Ok(None);
+        }
+        Ok(Some(self.params.outline()?.faces(pusher_radius, 0.0)?[self.params.face]))
     }
 
     /// The paper's disk (model §11).
@@ -283,23 +510,54 @@ impl Slider {
     /// on `s` through the force direction too, which adds structural nonzeros to `∂f/∂x`.
     pub fn curved(&self) -> bool {
         match self.params.shape {
-            Shape::Rectangle => false,
+            Shape::Rectangle | Shape::Polygon => false,
             Shape::Disk => true,
         }
     }
 
-    /// Largest `|s|` of the pushable boundary: `b/2` (rectangle), [`DISK_PHI_MAX`] (disk).
+    /// Largest `|s|` of the pushable boundary: `b/2` (rectangle), [`DISK_PHI_MAX`] (disk),
+    /// `L_k/2` (polygon face `k`; [`crate::Model::p_max`] narrows it for a round pusher).
     pub fn s_max(&self) -> f64 {
         match self.params.shape {
             Shape::Rectangle => 0.5 * self.params.b,
             Shape::Disk => DISK_PHI_MAX,
+            Shape::Polygon => self.face.half,
+        }
+    }
+
+    /// The length of the pushed face: `b` (rectangle), `L_k` (polygon), 0 (the disk has no
+    /// flat face).
+    pub fn face_length(&self) -> f64 {
+        match self.params.shape {
+            Shape::Rectangle => self.params.b,
+            Shape::Disk => 0.0,
+            Shape::Polygon => 2.0 * self.face.half,
         }
     }
 
     /// Whether contacts a fixed boundary distance apart (a line pusher's two ends) fit: only
     /// a flat face takes a bar flush.
     pub fn has_flat_face(&self) -> bool {
-        self.params.shape == Shape::Rectangle
+        self.params.shape != Shape::Disk
+    }
+
+    /// The pusher heading relative to the slider's that puts a line pusher's bar (its frame's
+    /// `y` axis) along the pushed face's `d`: 0 on the rectangle, `atan2(d_y, d_x) - π/2` on a
+    /// polygon face.
+    pub fn face_angle(&self) -> f64 {
+        match self.params.shape {
+            Shape::Polygon => self.face.d[1].atan2(self.face.d[0]) - std::f64::consts::FRAC_PI_2,
+            _ => 0.0,
+        }
+    }
+
+    /// The moment arm of the pushed face's normal about the centre of mass, `m_k x n_k`, and
+    /// `d_k x n_k` (`(0, -1)` on the rectangle, whose normal line through `p = 0` passes
+    /// through the centre). The moment of a normal force `f_n` at `p` is
+    /// `(m x n + p d x n) f_n`.
+    pub fn face_moment_arms(&self) -> (f64, f64) {
+        let f = self.frame(0.0);
+        (f.r[0] * f.n[1] - f.r[1] * f.n[0], f.d[0] * f.n[1] - f.d[1] * f.n[0])
     }
 
     /// The frame at contact coordinate `s` (module docs).
@@ -323,6 +581,17 @@ impl Slider {
                     dr: [r * sn, r * cs],
                     dn: [-sn, -cs],
                     dd: [cs, -sn],
+                }
+            }
+            Shape::Polygon => {
+                let f = &self.face;
+                Frame {
+                    r: [f.mid[0] + s * f.d[0], f.mid[1] + s * f.d[1]],
+                    n: f.n,
+                    d: f.d,
+                    dr: f.d,
+                    dn: [0.0, 0.0],
+                    dd: [0.0, 0.0],
                 }
             }
         }
@@ -357,15 +626,57 @@ impl Slider {
                     frame: self.frame(phi),
                 }
             }
+            Shape::Polygon => self.locate_polygon(q, margin),
+        }
+    }
+
+    /// [`Slider::locate_inflated`] on a polygon: `s` on the pushed face's line, the gap and
+    /// frame at the nearest point of the whole outline (an edge's normal inside an edge, the
+    /// direction to the corner at a corner). Allocation-free.
+    fn locate_polygon(&self, q: [f64; 2], margin: f64) -> Located {
+        let v = self.params.vertices.as_slice();
+        let f = &self.face;
+        let s = (q[0] - f.mid[0]) * f.d[0] + (q[1] - f.mid[1]) * f.d[1];
+        let (mut best, mut point, mut normal, mut at_corner) = (f64::INFINITY, q, f.n, false);
+        let mut inside = false;
+        for k in 0..v.len() {
+            let (a, b) = (v[k], v[(k + 1) % v.len()]);
+            let e = [b[0] - a[0], b[1] - a[1]];
+            let l2 = e[0] * e[0] + e[1] * e[1];
+            let t = (((q[0] - a[0]) * e[0] + (q[1] - a[1]) * e[1]) / l2).clamp(0.0, 1.0);
+            let c = [a[0] + t * e[0], a[1] + t * e[1]];
+            let d2 = (q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2);
+            if d2 < best {
+                let l = l2.sqrt();
+                (best, point, normal, at_corner) = (d2, c, [-e[1] / l, e[0] / l], t == 0.0 || t == 1.0);
+            }
+            // Crossing number (half-open in y) for inside.
+            if (a[1] > q[1]) != (b[1] > q[1]) && q[0] < a[0] + (q[1] - a[1]) / (b[1] - a[1]) * e[0] {
+                inside = !inside;
+            }
+        }
+        let dist = best.sqrt();
+        if at_corner && !inside && dist > 0.0 {
+            normal = [(point[0] - q[0]) / dist, (point[1] - q[1]) / dist];
+        }
+        let gap = if inside { -dist } else { dist } - margin;
+        let d = [normal[1], -normal[0]];
+        Located {
+            s,
+            gap,
+            on_face: true,
+            frame: Frame { r: point, n: normal, d, dr: d, dn: [0.0, 0.0], dd: [0.0, 0.0] },
         }
     }
 
     /// The sampling standard deviation of the contact coordinate's error (model §7, §11):
-    /// 0.025 m on the rectangle, 0.55 rad on the disk (the same arc length).
+    /// 0.025 m on the rectangle, 0.55 rad on the disk (the same arc length), on a polygon's
+    /// face the rectangle's share of its face, `0.025 L_k / 0.09`.
     pub fn contact_error_std(&self) -> f64 {
         match self.params.shape {
             Shape::Rectangle => 0.025,
             Shape::Disk => 0.55,
+            Shape::Polygon => 0.025 * 2.0 * self.face.half / 0.09,
         }
     }
 
@@ -387,6 +698,7 @@ impl Slider {
                     })
                     .collect()
             }
+            Shape::Polygon => self.params.vertices.as_slice().to_vec(),
         }
     }
 
@@ -396,6 +708,10 @@ impl Slider {
     ///
     /// * Rectangle: `f_t* = 0`, the contact moves to `p* = -(A_11/A_33) kappa` to make the
     ///   moment, `Δθ* = 0`.
+    /// * Polygon face: `f_t* = 0` as on the rectangle; the body moves along `n`, so the heading
+    ///   relative to the path is `Δθ* = -atan2(n_y, n_x)`, and the moment
+    ///   `(m x n + p d x n) f_n = vx kappa / A_33` puts the contact at
+    ///   `p* = ((A_11/A_33) kappa - m x n) / (d x n)` ([`Slider::face_moment_arms`]).
     /// * Disk: the normal force passes through the centre, so the moment comes from
     ///   `f_t* = -vx kappa / (A_33 r)` at `φ* = 0`, `f_n* = sqrt((vx/A_11)² - f_t*²)`; the body
     ///   velocity then points `β = atan2(f_t*, f_n*)` from body x and `Δθ* = -β`. (On paths
@@ -412,6 +728,12 @@ impl Slider {
                 let ft = -vx * kappa / (ls.a33 * self.params.radius);
                 let fnn = (fn_total * fn_total - ft * ft).max(0.0).sqrt();
                 (0.0, fnn, ft, 0.0, -ft.atan2(fnn))
+            }
+            Shape::Polygon => {
+                let ratio = ls.a11 / ls.a33;
+                let (mn, dn) = self.face_moment_arms();
+                let n = self.face.n;
+                ((ratio * kappa - mn) / dn, fn_total, 0.0, ratio * dkappa_dt / dn, -n[1].atan2(n[0]))
             }
         }
     }

@@ -10,7 +10,7 @@
 //! Each module uses only modules below it (bottom to top), and only those
 //! `tests/architecture.rs` lists for it (a directed acyclic graph, not a chain):
 //!
-//! error -> counting -> rng -> geometry -> outline -> model -> trajectory -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
+//! error -> counting -> rng -> outline -> geometry -> model -> trajectory -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
 //!
 //! `tests/architecture.rs` reads every `crate::` path and fails on an edge it does not list;
 //! `docs/architecture.md` says what each module may use and know. The equations live in each
@@ -39,9 +39,10 @@ pub mod sim;
 pub mod trajectory;
 
 pub use error::{Error, InputError, Result, SettingsError};
-pub use geometry::{Frame, LimitSurface, Located, Shape, Slider, SliderParams};
+pub use geometry::{Frame, LimitSurface, Located, Shape, Slider, SliderParams, Vertices};
 pub use model::{Mode, Model, PusherKind, PusherParams, State};
 pub use mpc::{Fallback, Mpc, MpcSettings, QpOutcome, Schedule, ScheduleSource, SolveStatus, StepResult};
 pub use nalgebra;
+pub use outline::{Face, Outline};
 pub use plant::{resolve_velocity, ContactInfo, ContactMode, Plant, PlantSettings, StepInfo};
 pub use trajectory::{nominal, PathTrack, Track, TrackPoint};

@@ -246,6 +246,20 @@ pub fn contact_estimate(
     let loc = model.slider().locate_inflated(q, tip_radius);
     let (misalignment, mut gap) = match model.kind() {
         PusherKind::Point => (0.0, loc.gap),
+        PusherKind::Line if model.slider().shape() == Shape::Polygon => {
+            // Each end's gap against the whole outline; the bar's direction is the face's `d`
+            // turned by the misalignment.
+            let rel = wrap_angle(pusher[2] - slider[2] - model.slider().face_angle());
+            let d = model.slider().frame(0.0).d;
+            let (sr, cr) = rel.sin_cos();
+            let bar = [cr * d[0] - sr * d[1], sr * d[0] + cr * d[1]];
+            let mut g = f64::INFINITY;
+            for k in 0..model.n_contacts() {
+                let o = model.contact_offset(k);
+                g = g.min(model.slider().locate_inflated([q[0] + o * bar[0], q[1] + o * bar[1]], tip_radius).gap);
+            }
+            (rel, g)
+        }
         PusherKind::Line => {
             // Flat faces only (the model refuses a line pusher on a curved slider).
             let ha = 0.5 * model.slider().params().a;
@@ -380,7 +394,9 @@ impl Robot {
         let fr = self.model.slider().frame(x[3]);
         let tip = self.settings.tip_radius;
         let b = [fr.r[0] - fr.n[0] * tip, fr.r[1] - fr.n[1] * tip];
-        let pusher = Vector3::new(x[0] + c * b[0] - s * b[1], x[1] + s * b[0] + c * b[1], x[2]);
+        let sl = self.model.slider();
+        let heading = if sl.shape() == Shape::Polygon { x[2] + sl.face_angle() } else { x[2] };
+        let pusher = Vector3::new(x[0] + c * b[0] - s * b[1], x[1] + s * b[0] + c * b[1], heading);
         self.step(t, &slider, &pusher)
     }
 
@@ -488,8 +504,10 @@ impl Robot {
 
     /// The approach command (module docs), world frame.
     fn approach(&self, t: f64, slider: &Vector3<f64>, est: &ContactEstimate) -> Vector3<f64> {
-        if self.model.slider().shape() == Shape::Disk {
-            return self.approach_disk(t, slider, est);
+        match self.model.slider().shape() {
+            Shape::Disk => return self.approach_disk(t, slider, est),
+            Shape::Polygon => return self.approach_face(t, slider, est),
+            Shape::Rectangle => {}
         }
         let st = &self.settings;
         let prm = self.slider_dims();
@@ -583,6 +601,76 @@ impl Robot {
         };
         let (s, c) = slider[2].sin_cos();
         Vector3::new(c * vb[0] - s * vb[1], s * vb[0] + c * vb[1], 0.0)
+    }
+
+    /// A polygon's approach (module docs): the rectangle's waypoints in the pushed face's
+    /// coordinates `(X, Y) = ((q - m)·n, (q - m)·d)` (the face on `X = 0`, the slider at
+    /// `X > 0`), with the stand-off line beyond everything of the outline in front of the
+    /// face's line (an inner corner's neighbours stick out) and the sides beyond its extent
+    /// along `d`.
+    fn approach_face(&self, t: f64, slider: &Vector3<f64>, est: &ContactEstimate) -> Vector3<f64> {
+        let st = &self.settings;
+        let sl = self.model.slider();
+        let f0 = sl.frame(0.0);
+        let (m, n, d) = (f0.r, f0.n, f0.d);
+        let (xs, _) = nominal(&self.model, &self.track, t);
+        let p_t = xs[3].clamp(-0.8 * self.model.p_max(), 0.8 * self.model.p_max());
+        let half_bar = match self.model.kind() {
+            PusherKind::Point => 0.0,
+            PusherKind::Line => 0.5 * self.model.pusher().line_width,
+        };
+        let (mut x_min, mut y_lo, mut y_hi) = (0.0f64, f64::INFINITY, f64::NEG_INFINITY);
+        for v in sl.params().vertices.as_slice() {
+            let r = [v[0] - m[0], v[1] - m[1]];
+            let (vx, vy) = (r[0] * n[0] + r[1] * n[1], r[0] * d[0] + r[1] * d[1]);
+            x_min = x_min.min(vx);
+            y_lo = y_lo.min(vy);
+            y_hi = y_hi.max(vy);
+        }
+        let x_c = -st.tip_radius;
+        let x_pre = (x_c - st.standoff).min(x_min - st.tip_radius - half_bar - st.clearance);
+        let q = [est.q[0] - m[0], est.q[1] - m[1]];
+        let (qx, qy) = (q[0] * n[0] + q[1] * n[1], q[0] * d[0] + q[1] * d[1]);
+        let extra = st.tip_radius + half_bar + st.clearance;
+        let (side_lo, side_hi) = (y_lo - extra, y_hi + extra);
+        let to_hi = qy >= 0.5 * (y_lo + y_hi);
+        let side = if to_hi { side_hi } else { side_lo };
+        let transit = |goal: [f64; 2]| -> [f64; 2] {
+            let v = [st.approach_gain * (goal[0] - qx), st.approach_gain * (goal[1] - qy)];
+            let nv = v[0].hypot(v[1]);
+            if nv > st.approach_speed {
+                [v[0] * st.approach_speed / nv, v[1] * st.approach_speed / nv]
+            } else {
+                v
+            }
+        };
+        let half = sl.s_max();
+        let in_front = qx <= x_pre + 0.5 * st.contact_gap
+            || (qx <= x_c + st.standoff && (qy - p_t).abs() <= half.min(2e-3 + 0.5 * half));
+        let vf = if in_front {
+            let lateral_ok = (qy - p_t).abs() <= 2e-3;
+            let aligned = est.misalignment.abs() <= 0.5 * st.max_misalignment;
+            if lateral_ok && aligned && qx >= x_pre - 2e-3 {
+                let vy = (st.approach_gain * (p_t - qy)).clamp(-st.approach_speed_final, st.approach_speed_final);
+                [st.approach_speed_final, vy]
+            } else if lateral_ok && aligned {
+                transit([x_pre, p_t])
+            } else {
+                transit([qx.min(x_pre), p_t])
+            }
+        } else if qy > side_lo + 1e-3 && qy < side_hi - 1e-3 {
+            transit([qx.max(x_pre), side])
+        } else {
+            transit([x_pre, side])
+        };
+        // Face axes to body axes: v = vf.x n + vf.y d.
+        let vb = [vf[0] * n[0] + vf[1] * d[0], vf[0] * n[1] + vf[1] * d[1]];
+        let (s, c) = slider[2].sin_cos();
+        let omega = match self.model.kind() {
+            PusherKind::Point => 0.0,
+            PusherKind::Line => -st.approach_gain * est.misalignment,
+        };
+        Vector3::new(c * vb[0] - s * vb[1], s * vb[0] + c * vb[1], omega)
     }
 
     fn slider_dims(&self) -> (f64, f64) {

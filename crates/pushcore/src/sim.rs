@@ -12,6 +12,7 @@
 
 use crate::error::{Error, InputError, SettingsError};
 use crate::estimator::EstimatorSettings;
+use crate::geometry::Shape;
 use crate::model::{Mode, Model, State, MAX_NU};
 use crate::mpc::{Fallback, SolveStatus, N_SEGMENTS};
 use crate::plant::{ContactMode, Plant, PlantSettings};
@@ -365,7 +366,8 @@ pub fn start_poses(model: &Model, track: &Track, settings: &SimSettings) -> (Vec
     let b = [fr.r[0] - fr.n[0] * gap, fr.r[1] - fr.n[1] * gap];
     let (s, c) = x0[2].sin_cos();
     let slider = Vector3::new(x0[0], x0[1], x0[2]);
-    let pusher = Vector3::new(x0[0] + c * b[0] - s * b[1], x0[1] + s * b[0] + c * b[1], x0[2]);
+    let heading = if model.slider().shape() == Shape::Polygon { x0[2] + model.slider().face_angle() } else { x0[2] };
+    let pusher = Vector3::new(x0[0] + c * b[0] - s * b[1], x0[1] + s * b[0] + c * b[1], heading);
     (slider, pusher)
 }
 

@@ -9,7 +9,7 @@
 //! about `(0, -R)`, each one full circle; lap time `T = 4πR/v`; it repeats.
 
 use crate::error::SettingsError;
-use crate::geometry::positive;
+use crate::geometry::{positive, Shape};
 use crate::model::{wrap_angle, Input, Model, State};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -396,8 +396,9 @@ pub fn nominal(model: &Model, track: &Track, t: f64) -> (State, Input) {
     let tp = track.point(t);
     let (p, u) = model.nominal_input(tp.speed, tp.curvature, tp.curvature_rate);
     let mut theta = tp.pose[2];
-    if model.slider().curved() {
-        // The disk's nominal slides sideways at β from its body x (model §11).
+    if model.slider().curved() || model.slider().shape() == Shape::Polygon {
+        // The disk's nominal slides sideways at β from its body x (model §11); a polygon's
+        // moves along its pushed face's normal (model §14).
         theta = wrap_angle(theta + model.nominal_heading_offset(tp.speed, tp.curvature));
     }
     (State::new(tp.pose[0], tp.pose[1], theta, p), u)

@@ -17,8 +17,8 @@ const USES: [(&str, &[&str]); 19] = [
     ("error", &[]),                                    // error types every module may use
     ("counting", &[]),                                 // the counting allocator of the allocation checks
     ("rng", &[]),                                      // seedable noise of the plant and the camera
-    ("geometry", &["error"]),                          // slider shapes, limit surface
     ("outline", &["error"]),                           // slider outlines: polygons, faces, limit surface
+    ("geometry", &["error", "outline"]),               // slider shapes and frames, limit surface
     ("model", &["error", "geometry"]),                 // pusher-slider dynamics, pusher velocity
     ("trajectory", &["error", "geometry", "model"]),   // nominal trajectories
     ("plant", &["error", "geometry", "model", "rng"]), // the built-in quasi-static plant
@@ -36,8 +36,11 @@ const USES: [(&str, &[&str]); 19] = [
         &["classifier", "error", "estimator", "geometry", "hybrid", "mlp", "model", "mpc", "provenance", "trajectory"],
     ),
     ("robot", &["controller", "error", "geometry", "model", "mpc", "sensing", "trajectory"]), // measurements, approach, limits
-    ("sim", &["controller", "error", "estimator", "model", "mpc", "plant", "robot", "sensing", "trajectory"]), // closed loop
-    ("log", &["error", "geometry", "model", "mpc", "sim", "trajectory"]), // MCAP writer of a run
+    (
+        "sim",
+        &["controller", "error", "estimator", "geometry", "model", "mpc", "plant", "robot", "sensing", "trajectory"],
+    ), // closed loop
+    ("log", &["error", "geometry", "model", "mpc", "sim", "trajectory"]),                     // MCAP writer of a run
 ];
 
 /// The modules bottom to top.

@@ -4,16 +4,46 @@ use crate::convert::{settings_from_kwargs, to_py, FloatArray};
 use crate::error::{input_err, settings_err, PushResult};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pushcore::model::{Mode, State, MAX_NU};
-use pushcore::{Model, PusherKind, PusherParams, Slider, SliderParams};
+use pushcore::{Model, Outline, PusherKind, PusherParams, Shape, Slider, SliderParams};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-/// A slider (a rectangle, by default the paper's 0.09 m square, or a disk) and its limit
-/// surface.
+/// A slider (a rectangle, by default the paper's 0.09 m square, a disk, or a polygon
+/// outline pushed on one of its faces) and its limit surface.
 #[pyclass(name = "Slider", module = "pushpy", frozen)]
 #[derive(Clone)]
 pub struct PySlider {
     pub inner: Slider,
+    /// A polygon's convex pieces (body frame) as it was given: a union's pieces, or the
+    /// pieces of its outline; empty for the rectangle and the disk.
+    pub pieces: Vec<Vec<[f64; 2]>>,
+}
+
+impl PySlider {
+    /// A slider of the rectangle or the disk, or a polygon whose pieces come from its vertices.
+    pub fn of(inner: Slider) -> Self {
+        let pieces = inner.params().outline().map(|o| o.pieces().to_vec()).unwrap_or_default();
+        Self { inner, pieces }
+    }
+
+    fn polygon_of(outline: &Outline, face: usize, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let mut params: SliderParams = settings_from_kwargs(kwargs)?;
+        for k in ["shape", "vertices", "face", "a", "b", "radius"] {
+            if kwargs.is_some_and(|d| d.contains(k).unwrap_or(false)) {
+                return Err(settings_err(format!("a polygon slider sets {k:?} itself")));
+            }
+        }
+        let poly = SliderParams::polygon(outline, face).map_err(|e| settings_err(e.to_string()))?;
+        params.shape = poly.shape;
+        params.vertices = poly.vertices;
+        params.face = face;
+        let inner = Slider::new(params).map_err(|e| settings_err(e.to_string()))?;
+        Ok(Self { inner, pieces: outline.pieces().to_vec() })
+    }
+
+    fn outline_of(&self) -> PyResult<Outline> {
+        self.inner.params().outline().map_err(|e| settings_err(e.to_string()))
+    }
 }
 
 #[pymethods]
@@ -22,7 +52,127 @@ impl PySlider {
     #[pyo3(signature = (**kwargs))]
     fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let params: SliderParams = settings_from_kwargs(kwargs)?;
-        Ok(Self { inner: Slider::new(params).map_err(|e| settings_err(e.to_string()))? })
+        Ok(Self::of(Slider::new(params).map_err(|e| settings_err(e.to_string()))?))
+    }
+
+    /// A polygon slider (model §14) from its outline: `vertices`, a simple polygon
+    /// counter-clockwise, or `pieces`, convex counter-clockwise polygons whose union is the
+    /// outline (the T is two rectangles); `centre_of_mass` in the vertices' frame (default: the
+    /// area centroid; uniform density). Pushed on `face` (the edge from vertex `face` to
+    /// `face + 1` of the outline's vertices, `Slider.faces()`). Other keywords as for
+    /// `Slider(...)`: `mass`, `mu_g`, `gravity`, `pressure_scale`, and `c`, an explicit
+    /// limit-surface length replacing the uniform-pressure integral.
+    #[staticmethod]
+    #[pyo3(signature = (vertices = None, *, pieces = None, face = 0, centre_of_mass = None, **kwargs))]
+    fn polygon(
+        vertices: Option<Vec<[f64; 2]>>,
+        pieces: Option<Vec<Vec<[f64; 2]>>>,
+        face: usize,
+        centre_of_mass: Option<[f64; 2]>,
+        kwargs: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let outline = match (vertices, pieces) {
+            (Some(v), None) => Outline::polygon(&v, centre_of_mass),
+            (None, Some(p)) => Outline::union(&p, centre_of_mass),
+            _ => return Err(settings_err("give exactly one of vertices and pieces")),
+        }
+        .map_err(|e| settings_err(e.to_string()))?;
+        Self::polygon_of(&outline, face, kwargs)
+    }
+
+    /// The T of Push-T (model §14): a `4s x s` bar on an `s x 3s` stem, `s` = 0.03 m (a
+    /// 0.12 m bar), uniform density, pushed on `face` (0: the bar's long edge; 3 and 5: the
+    /// stem's sides). Other keywords as for `Slider.polygon`.
+    #[staticmethod]
+    #[pyo3(signature = (face = 0, s = pushcore::geometry::TEE_S, **kwargs))]
+    fn tee(face: usize, s: f64, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let outline = Outline::tee(s).map_err(|e| settings_err(e.to_string()))?;
+        Self::polygon_of(&outline, face, kwargs)
+    }
+
+    /// The same polygon pushed on another face.
+    fn with_face(&self, face: usize) -> PyResult<Self> {
+        let params = SliderParams { face, ..*self.inner.params() };
+        let inner = Slider::new(params).map_err(|e| settings_err(e.to_string()))?;
+        Ok(Self { inner, pieces: self.pieces.clone() })
+    }
+
+    /// A polygon's faces: one dict per boundary edge (`index`, `start`, `end`, `length`,
+    /// `midpoint`, `normal` (inward), `tangent`, and `p_min`, `p_max`, the range of the
+    /// contact coordinate a round pusher of `pusher_radius` reaches, `reachable`).
+    #[pyo3(signature = (pusher_radius = 0.0))]
+    fn faces<'py>(&self, py: Python<'py>, pusher_radius: f64) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let faces = self.outline_of()?.faces(pusher_radius, 0.0).map_err(|e| settings_err(e.to_string()))?;
+        faces
+            .iter()
+            .enumerate()
+            .map(|(k, f)| {
+                let d = PyDict::new(py);
+                d.set_item("index", k)?;
+                d.set_item("start", f.start.to_vec())?;
+                d.set_item("end", f.end.to_vec())?;
+                d.set_item("length", f.length)?;
+                d.set_item("midpoint", f.midpoint.to_vec())?;
+                d.set_item("normal", f.normal.to_vec())?;
+                d.set_item("tangent", f.tangent.to_vec())?;
+                d.set_item("p_min", f.p_min)?;
+                d.set_item("p_max", f.p_max)?;
+                d.set_item("reachable", f.reachable())?;
+                Ok(d)
+            })
+            .collect()
+    }
+
+    /// A polygon's pushed face (`None` for the rectangle and the disk).
+    #[getter]
+    fn face(&self) -> Option<usize> {
+        (self.inner.shape() == Shape::Polygon).then_some(self.inner.params().face)
+    }
+
+    /// A polygon's boundary vertices, `(n, 2)`, counter-clockwise, body frame (origin at the
+    /// centre of mass); `None` for the rectangle and the disk.
+    #[getter]
+    fn vertices<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
+        if self.inner.shape() != Shape::Polygon {
+            return Ok(None);
+        }
+        let pts: Vec<Vec<f64>> = self.inner.params().vertices.as_slice().iter().map(|p| p.to_vec()).collect();
+        PyArray2::from_vec2(py, &pts).map(Some).map_err(|e| input_err(e.to_string()))
+    }
+
+    /// A polygon's convex pieces (body frame): the union's pieces as given, or a polygon's own
+    /// (itself if convex, else triangles). Empty for the rectangle and the disk.
+    #[getter]
+    fn pieces(&self) -> Vec<Vec<[f64; 2]>> {
+        self.pieces.clone()
+    }
+
+    /// The pusher heading relative to the slider's that lays a line pusher's bar (its frame's
+    /// `y`) along the pushed face's tangent `d`: 0 on the rectangle and the disk,
+    /// `atan2(d_y, d_x) - π/2` on a polygon face.
+    #[getter]
+    fn face_angle(&self) -> f64 {
+        self.inner.face_angle()
+    }
+
+    /// The outline's area [m²].
+    #[getter]
+    fn area(&self) -> f64 {
+        let p = self.inner.params();
+        match p.shape {
+            Shape::Rectangle => p.a * p.b,
+            Shape::Disk => std::f64::consts::PI * p.radius * p.radius,
+            Shape::Polygon => self.outline_of().map(|o| o.area()).unwrap_or(f64::NAN),
+        }
+    }
+
+    /// A body-frame point seen from the outline: `(s, gap, on_face)`, the contact coordinate on
+    /// the pushed face, the distance outside the outline grown by `margin` (negative: inside),
+    /// and whether the point faces the pushable boundary.
+    #[pyo3(signature = (q, margin = 0.0))]
+    fn locate(&self, q: [f64; 2], margin: f64) -> (f64, f64, bool) {
+        let l = self.inner.locate_inflated(q, margin);
+        (l.s, l.gap, l.on_face)
     }
 
     /// The paper's disk of experiment A (model §11): `radius` 0.045 m; other keywords as for
@@ -36,7 +186,7 @@ impl PySlider {
         }
         params.shape = pushcore::Shape::Disk;
         params.radius = radius;
-        Ok(Self { inner: Slider::new(params).map_err(|e| settings_err(e.to_string()))? })
+        Ok(Self::of(Slider::new(params).map_err(|e| settings_err(e.to_string()))?))
     }
 
     /// The paper's square (model §1), `side` 0.09 m.
@@ -47,10 +197,10 @@ impl PySlider {
         params.shape = pushcore::Shape::Rectangle;
         params.a = side;
         params.b = side;
-        Ok(Self { inner: Slider::new(params).map_err(|e| settings_err(e.to_string()))? })
+        Ok(Self::of(Slider::new(params).map_err(|e| settings_err(e.to_string()))?))
     }
 
-    /// `"rectangle"` or `"disk"`.
+    /// `"rectangle"`, `"disk"` or `"polygon"`.
     #[getter]
     fn shape(&self) -> &'static str {
         self.inner.shape().name()
@@ -111,6 +261,14 @@ impl PySlider {
         match p.shape {
             pushcore::Shape::Rectangle => format!("Slider(a={}, b={}, mass={}, mu_g={})", p.a, p.b, p.mass, p.mu_g),
             pushcore::Shape::Disk => format!("Slider.disk(radius={}, mass={}, mu_g={})", p.radius, p.mass, p.mu_g),
+            pushcore::Shape::Polygon => format!(
+                "Slider.polygon({} vertices, face={}, mass={}, mu_g={}, c={:.6})",
+                p.vertices.as_slice().len(),
+                p.face,
+                p.mass,
+                p.mu_g,
+                self.inner.limit_surface().c()
+            ),
         }
     }
 }
@@ -243,7 +401,7 @@ macro_rules! pusher_class {
             }
             #[getter]
             fn slider(&self) -> PySlider {
-                PySlider { inner: *self.inner.slider() }
+                PySlider::of(*self.inner.slider())
             }
             /// The pusher parameters as a dict (`kind`, `mu_p`, `line_width`).
             #[getter]

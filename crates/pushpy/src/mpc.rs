@@ -106,8 +106,26 @@ pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) ->
 /// The shipped weights for `model`'s pusher and slider (`pushpy.shipped.model_path`): the
 /// default model of every learned controller (an explicit `model_path` wins).
 pub(crate) fn shipped_model(py: Python<'_>, model: &Model) -> PyResult<std::path::PathBuf> {
-    let slider = if model.slider().curved() { "disk" } else { "square" };
-    py.import("pushpy.shipped")?.call_method1("model_path", (model.kind().name(), slider))?.extract()
+    py.import("pushpy.shipped")?.call_method1("model_path", (model.kind().name(), slider_name(model)))?.extract()
+}
+
+/// The name a slider's shipped models go by (`pushpy.sliders.slider_name`): `square`,
+/// `disk`, `tee-face<k>` for the T of model §14 on face `k`, `polygon` for any other outline
+/// (none shipped).
+pub(crate) fn slider_name(model: &Model) -> String {
+    let p = model.slider().params();
+    match p.shape {
+        pushcore::Shape::Rectangle => "square".into(),
+        pushcore::Shape::Disk => "disk".into(),
+        pushcore::Shape::Polygon => {
+            let tee = pushcore::SliderParams::tee(p.face);
+            if p.vertices == tee.vertices && p.c == 0.0 {
+                format!("tee-face{}", p.face)
+            } else {
+                "polygon".into()
+            }
+        }
+    }
 }
 
 /// What every Python entry point (`LearnedMpc`, `HybridMpc`, `Sim`, `Robot`) builds a

@@ -15,7 +15,7 @@ from typing import Any
 from pushpy import LinePusher, PointPusher, Slider
 
 PUSHERS = ("point", "line")
-SLIDERS = ("square", "disk")
+SLIDERS = ("square", "disk", "tee")
 PLANTS = ("builtin", "mujoco")
 #: Default gap between pusher and face at the start [m], per plant.
 START_GAP = {"builtin": 0.0, "mujoco": 0.02}
@@ -56,7 +56,8 @@ class LapsConfig:
 
     pusher: str = "point"
     controller: str = "learned"
-    slider: str = "square"  # square (model §1) or disk (model §11, point pusher only)
+    slider: str = "square"  # square (model §1), disk (model §11, point pusher only), tee or an outline file (§14)
+    face: int | None = None  # a polygon's pushed face (default: the outline file's, else 0)
     model: str | None = None  # weights file; default: the shipped one (pushpy.shipped)
     laps: float | None = None  # default 7 (nominal, mismatch) or 1 (perturbed)
     duration: float | None = None  # [s], overrides laps
@@ -101,6 +102,7 @@ class Resolved:
     pusher: str
     controller: str
     slider: str
+    face: int | None
     model: str | None
     scenario: str
     duration: float
@@ -167,11 +169,16 @@ def config_from(overrides: Mapping[str, Any], scenario_file: str | os.PathLike[s
 
 
 def pusher_model(
-    kind: str, slider: str = "square", mu_p: float | None = None, c_scale: float | None = None
-) -> PointPusher | LinePusher:
-    """The pusher model of a run: ``kind`` on the named slider, optionally with the plant's own
-    ``mu_p`` and pressure scale ``c_scale`` (a mismatch)."""
-    base = Slider.disk if slider == "disk" else Slider.square
-    sl = base(pressure_scale=c_scale) if c_scale is not None else base()
+    kind: str, slider: str = "square", mu_p: float | None = None, c_scale: float | None = None,
+    face: int | None = None,
+) -> PointPusher | LinePusher:  # fmt: skip
+    """The pusher model of a run: ``kind`` on the named slider (or outline file, pushed on
+    ``face``), optionally with the plant's own ``mu_p`` and pressure scale ``c_scale`` (a
+    mismatch)."""
+    from pushpy.shapes import slider_of
+
+    sl = slider_of(slider, face)
+    if c_scale is not None:
+        sl = Slider(**{**sl.params, "pressure_scale": c_scale})
     params = {"mu_p": mu_p} if mu_p is not None else {}
     return PointPusher(sl, **params) if kind == "point" else LinePusher(sl, **params)

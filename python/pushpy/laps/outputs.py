@@ -48,7 +48,7 @@ def mpc_note(doc: Mapping[str, Any]) -> str:
 def run_title(r: Resolved) -> str:
     """The title of a run's table and plots: pusher, slider, controller, rate, scenario, plant."""
     plant = "" if r.plant == "builtin" else f" on {r.plant}"
-    shape = "" if r.slider == "square" else f" ({r.slider})"
+    shape = "" if r.slider == "square" else f" ({Path(r.slider).stem}" + ("" if r.face is None else f", face {r.face}") + ")"
     return f"{r.pusher} pusher{shape}, {r.controller} @ {r.rate:g} Hz, {r.scenario}{plant}{mpc_note({'mpc': r.mpc})}"
 
 
@@ -67,12 +67,13 @@ def write_outputs(r: Resolved, sim: Sim, trace: Mapping[str, Any], m: Mapping[st
         t = np.asarray(trace["t"])
         pos, ang = errors(trace)
         title = run_title(r)
+        outline = pusher_model(r.pusher, r.slider, face=r.face).slider.outline(64)
         plural = "" if r.laps == 1 else "s"
         names.append(
             plots.track_overlay(
                 stage / "track.png", np.asarray(trace["x_star"]), np.asarray(trace["x"]),
                 pusher=np.asarray(trace["pusher"]), title=f"{title}: {m['steps']} steps, {r.laps:.3g} lap{plural}",
-                outline=None if r.slider == "square" else np.asarray(pusher_model(r.pusher, r.slider).slider.outline(64)),
+                outline=None if r.slider == "square" else np.asarray(outline),
             ).name
         )  # fmt: skip
         names.append(plots.error_vs_time(stage / "error.png", t, pos, ang, title=title, pushes=m["push_times_s"]).name)

@@ -36,6 +36,7 @@ from pushpy.laps.config import (
     Resolved,
     pusher_model,
 )
+from pushpy.sliders import slider_name
 
 
 def check_number(name: str, v: Any, *, positive: bool = False, nonneg: bool = False) -> float:
@@ -111,10 +112,15 @@ def resolve(cfg: LapsConfig) -> Resolved:
     pusher = check_choice("pusher", cfg.pusher, PUSHERS)
     controller = check_choice("controller", cfg.controller, CONTROLLERS)
     scenario = check_choice("scenario", cfg.scenario, SCENARIOS)
-    slider = check_choice("slider", cfg.slider, SLIDERS)
+    slider = cfg.slider if cfg.slider not in SLIDERS and Path(cfg.slider).suffix in (".json", ".toml") else None
+    slider = slider or check_choice("slider", cfg.slider, SLIDERS + ("an outline file (.json, .toml)",))
     if slider == "disk" and pusher != "point":
         raise ValueError("the disk takes the point pusher only (--pusher point)")
-    model_obj = pusher_model(pusher, slider)
+    face = None if cfg.face is None else int(check_number("face", cfg.face, nonneg=True))
+    model_obj = pusher_model(pusher, slider, face=face)
+    if face is not None and model_obj.slider.shape != "polygon":
+        raise ValueError(f"face: the {slider} has one pushed face; only a polygon (tee, an outline file) takes --face")
+    face = model_obj.slider.face
     track = Track.eight()
     period = float(track.period or track.duration)
     if cfg.duration is not None:
@@ -155,7 +161,7 @@ def resolve(cfg: LapsConfig) -> Resolved:
     offset = (0.0, 0.0, 0.0, 0.0) if scenario == "perturbed" else NOMINAL_OFFSET
     model = None
     if controller == "learned":
-        model = cfg.model if cfg.model is not None else default_model(pusher, slider)
+        model = cfg.model if cfg.model is not None else default_model(pusher, slider_name(model_obj.slider))
         if not Path(model).is_file():
             raise FileNotFoundError(
                 f"model file {model} not found (train one with `pushpy train`, pass --model, or pick another controller)"
@@ -168,9 +174,11 @@ def resolve(cfg: LapsConfig) -> Resolved:
         # prediction (the shipped one unless --model says otherwise) is a warm incumbent,
         # which changes the work only.
         search_budget = SEARCH_BUDGET_SHARE / rate
-        model = cfg.model if cfg.model is not None else default_model(pusher, slider)
+        model = cfg.model if cfg.model is not None else default_model(pusher, slider_name(model_obj.slider))
         if not Path(model).is_file():
-            raise FileNotFoundError(f"model file {model} not found (the real-time search's hint; pass --model)")
+            if cfg.model is not None or model_obj.slider.shape != "polygon":
+                raise FileNotFoundError(f"model file {model} not found (the real-time search's hint; pass --model)")
+            model = None  # a polygon without a trained model: the search runs without a hint
     if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or cfg.seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {cfg.seed!r}")
     mpc = None
@@ -211,7 +219,8 @@ def resolve(cfg: LapsConfig) -> Resolved:
 
         ms = MujocoSettings.from_mapping(mujoco_overrides(mujoco, mu_p, c, (noise, noise, noise_theta), latency, cfg.seed))
         sl = model_obj.slider
-        ms.validate(sl.c, 0.09, 0.09, radius=float(sl.params["radius"]) if slider == "disk" else None)
+        if sl.shape != "polygon":
+            ms.validate(sl.c, 0.09, 0.09, radius=float(sl.params["radius"]) if slider == "disk" else None)
     sensing = sensing_dict(cfg.sensing, cfg.seed)
     estimator: dict[str, Any] | bool | None = None
     plant_noise = (noise, noise, noise_theta)
@@ -236,10 +245,13 @@ def resolve(cfg: LapsConfig) -> Resolved:
             compute_charge=charge, estimator=estimator)  # fmt: skip
     except SettingsError as e:
         raise SettingsError(f"sensing {json.dumps(sensing)} / compute_charge {charge!r} / estimator: {e}") from None
-    out = Path(cfg.out) if cfg.out is not None else Path("out") / run_name(pusher, controller, scenario, plant, slider)
+    name = slider_name(model_obj.slider) if model_obj.slider.shape == "polygon" else slider
+    if name == "polygon":
+        name = Path(slider).stem + (f"-face{face}" if face else "")
+    out = Path(cfg.out) if cfg.out is not None else Path("out") / run_name(pusher, controller, scenario, plant, name)
     return Resolved(
-        pusher=pusher, controller=controller, slider=slider, model=model, scenario=scenario, duration=duration, laps=laps,
-        rate=rate, start_offset=offset, pushes=pushes, plant_mu_p=mu_p, plant_c=c,
+        pusher=pusher, controller=controller, slider=slider, face=face, model=model, scenario=scenario,
+        duration=duration, laps=laps, rate=rate, start_offset=offset, pushes=pushes, plant_mu_p=mu_p, plant_c=c,
         pose_noise_std=(noise, noise, noise_theta), latency=latency, seed=cfg.seed, mpc=mpc, plant=plant,
         mujoco=mujoco, robot=robot, sensing=sensing, compute_charge=charge, estimator=estimator, search=search,
         search_budget=search_budget, pusher_start_gap=gap, allow_model_mismatch=cfg.allow_model_mismatch,

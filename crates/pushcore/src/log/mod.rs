@@ -316,7 +316,7 @@ fn path_update(tr: &Trace, track: &Track, t0: f64) -> SceneUpdate {
     SceneUpdate { deletions: Empty, entities: vec![e] }
 }
 
-/// The slider (a box, or a disk's outline as a closed line) and a small sphere per pusher
+/// The slider (a box, or a disk's or a polygon's outline as a closed line) and a small sphere per pusher
 /// contact (at its offset along the face, the pusher frame's `y`), frame-locked and without
 /// expiry.
 fn body_update(model: &Model, t: f64) -> SceneUpdate {
@@ -330,7 +330,7 @@ fn body_update(model: &Model, t: f64) -> SceneUpdate {
             size: Vec3::new(p.a, p.b, h),
             color,
         }),
-        Shape::Disk => slider.lines.push(Line {
+        Shape::Disk | Shape::Polygon => slider.lines.push(Line {
             kind: 1, // LINE_LOOP
             pose: Pose::IDENTITY,
             thickness: 0.003,

@@ -24,7 +24,7 @@
 //! `ṗ <= 0, f_tc = -mu_p f_nc`. Both contacts of the line pusher share one mode.
 
 use crate::error::{InputError, SettingsError};
-use crate::geometry::{positive, Frame, LimitSurface, Slider, SliderParams};
+use crate::geometry::{positive, Frame, LimitSurface, Shape, Slider, SliderParams};
 use nalgebra::{Matrix4, SMatrix, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
@@ -129,11 +129,20 @@ pub struct PusherParams {
     pub mu_p: f64,
     /// Distance between the line pusher's two contacts `d_w` [m] (unused by the point pusher).
     pub line_width: f64,
+    /// The round tip's radius [m], which keeps a polygon face's contact range clear of an
+    /// inner corner (model §14; [`crate::outline::Outline::faces`]). 0: an ideal point.
+    /// Unused on the rectangle and the disk. Left out of the serialized form when 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub radius: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for PusherParams {
     fn default() -> Self {
-        Self { kind: PusherKind::Point, mu_p: 0.3, line_width: 0.03 }
+        Self { kind: PusherKind::Point, mu_p: 0.3, line_width: 0.03, radius: 0.0 }
     }
 }
 
@@ -143,6 +152,8 @@ pub struct Model {
     slider: Slider,
     pusher: PusherParams,
     offsets: [f64; MAX_NC],
+    /// Largest `|p|` (see [`Model::p_max`]).
+    p_max: f64,
 }
 
 impl Model {
@@ -162,6 +173,27 @@ impl Model {
                 reason: "a frictionless pusher cannot turn a disk (its normal force passes through the centre)",
             });
         }
+        if !(pusher.radius.is_finite() && pusher.radius >= 0.0) {
+            return Err(SettingsError::Invalid {
+                name: "pusher.radius",
+                value: pusher.radius,
+                reason: "must be finite and >= 0",
+            });
+        }
+        // The reachable range of the reference point on the face, symmetric about p = 0.
+        let reach = match slider.pushed_face(pusher.radius)? {
+            Some(f) => {
+                let r = f.p_max.min(-f.p_min);
+                if r <= 0.0 {
+                    return Err(SettingsError::Other {
+                        name: "slider.face",
+                        reason: "the pusher cannot reach this face (too short for its radius next to an inner corner)",
+                    });
+                }
+                r
+            }
+            None => slider.s_max(),
+        };
         let offsets = match pusher.kind {
             PusherKind::Point => [0.0, 0.0],
             PusherKind::Line if !slider.has_flat_face() => {
@@ -172,17 +204,21 @@ impl Model {
             }
             PusherKind::Line => {
                 positive("pusher.line_width", pusher.line_width)?;
-                if pusher.line_width >= slider.params().b {
+                if pusher.line_width >= 2.0 * reach {
                     return Err(SettingsError::Invalid {
                         name: "pusher.line_width",
                         value: pusher.line_width,
-                        reason: "must be smaller than the face length b",
+                        reason: "must be smaller than the pushed face's length (b on the rectangle)",
                     });
                 }
                 [-0.5 * pusher.line_width, 0.5 * pusher.line_width]
             }
         };
-        Ok(Self { slider, pusher, offsets })
+        let p_max = match pusher.kind {
+            PusherKind::Point => reach,
+            PusherKind::Line => reach - 0.5 * pusher.line_width,
+        };
+        Ok(Self { slider, pusher, offsets, p_max })
     }
 
     /// The paper's model for `kind`.
@@ -248,12 +284,11 @@ impl Model {
     }
 
     /// Largest `|s|` that keeps every contact on the pushable boundary: `b/2` (point on a
-    /// rectangle), `(b - d_w)/2` (line), 1 rad (disk).
+    /// rectangle), `(b - d_w)/2` (line), 1 rad (disk). On a polygon face `L/2`, less what an
+    /// inner corner blocks for a round tip of [`PusherParams::radius`] (the smaller end, so
+    /// the range stays symmetric), less `d_w/2` for the line pusher.
     pub fn p_max(&self) -> f64 {
-        match self.kind() {
-            PusherKind::Point => self.slider.s_max(),
-            PusherKind::Line => 0.5 * (self.slider.params().b - self.pusher.line_width),
-        }
+        self.p_max
     }
 
     /// The contact frame of contact `c` at contact coordinate `s`.
@@ -350,6 +385,10 @@ impl Model {
     pub fn nominal_heading_offset(&self, vx: f64, kappa: f64) -> f64 {
         match self.kind() {
             PusherKind::Point => self.slider.point_nominal(vx, kappa, 0.0).4,
+            PusherKind::Line if self.slider.shape() == Shape::Polygon => {
+                let n = self.slider.frame(0.0).n;
+                -n[1].atan2(n[0])
+            }
             PusherKind::Line => 0.0,
         }
     }
@@ -359,7 +398,9 @@ impl Model {
     /// rectangle: `f_t = 0`, body twist `(vx, 0, vx kappa)`, `p* = -(A_11/A_33) kappa`
     /// (`= -c²/R` on a circle) and `u*[ṗ] = dp*/dt`, zero on constant-curvature tracks; on a
     /// disk `φ* = 0` and the moment comes from `f_t*` ([`Slider::point_nominal`]). Line pusher:
-    /// `p* = 0`.
+    /// `p* = 0` on the rectangle; on a polygon face the point where the face's normal line
+    /// passes through the centre of mass (clamped to the reach), the two normal forces split
+    /// to make the path's turn rate.
     pub fn nominal_input(&self, vx: f64, kappa: f64, dkappa_dt: f64) -> (f64, Input) {
         let ls = self.ls();
         let mut u = [0.0; MAX_NU];
@@ -373,10 +414,20 @@ impl Model {
                 p
             }
             PusherKind::Line => {
-                let diff = 2.0 * vx * kappa / (ls.a33 * self.pusher.line_width);
+                // Moment balance about the centre: F (m x n + p d x n) + (w/2)(d x n)(f_1 - f_0)
+                // = vx kappa / A_33 with F = f_0 + f_1. The rectangle has m x n = 0, d x n = -1
+                // and p* = 0; a polygon face puts p* where the normal line passes through the
+                // centre (within reach), and the split makes the rest of the moment.
+                let (p, diff) = if self.slider.shape() == Shape::Polygon {
+                    let (mn, dn) = self.slider.face_moment_arms();
+                    let p = (-mn / dn).clamp(-self.p_max, self.p_max);
+                    (p, -(vx * kappa / ls.a33 - fn_total * (mn + p * dn)) / (0.5 * self.pusher.line_width * dn))
+                } else {
+                    (0.0, 2.0 * vx * kappa / (ls.a33 * self.pusher.line_width))
+                };
                 u[0] = 0.5 * (fn_total + diff);
                 u[1] = 0.5 * (fn_total - diff);
-                0.0
+                p
             }
         };
         (p, u)
