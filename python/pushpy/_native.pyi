@@ -114,6 +114,9 @@ class Slider:
     def area(self) -> float:
         """The outline's area [m²]."""
     @property
+    def mirror_symmetric(self) -> bool:
+        """Whether model §7's mirror symmetry holds for this slider and face."""
+    @property
     def face_angle(self) -> float:
         """Pusher heading minus slider heading that lays a bar along the pushed face."""
     def locate(self, q: Sequence[float], margin: float = 0.0) -> tuple[float, float, bool]:

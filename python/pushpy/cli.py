@@ -239,9 +239,7 @@ def _train(args: argparse.Namespace) -> int:
     print(f"schedule accuracy: {report['schedule_accuracy']:.3f}")
     r = report["regret"]
     print(f"cost regret: median {100 * r['median']:.3f} %, p95 {100 * r['p95']:.3f} %, infeasible {r['infeasible']}")
-    dc = report["dataset"]["config"]
-    stem = dc["pusher"] if dc.get("slider", "square") == "square" else f"{dc['pusher']}-{dc['slider']}"
-    print(f"wrote {args.out}/{stem}.safetensors, .report.json, .accuracy.png")
+    print(f"wrote {report['model_path']}, .report.json, .accuracy.png")
     return 0
 
 
@@ -610,7 +608,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("train", help="train the mode classifier on a dataset (or label one for a new outline first)")
     t.add_argument("--data", default=None,
-                   help="a labelled dataset (`pushpy dataset`); without it, --shape or --slider tee labels OUT/dataset")  # fmt: skip
+                   help="a labelled dataset; without it, --shape or --slider tee labels OUT/dataset first")  # fmt: skip
     t.add_argument("--out", required=True)
     t.add_argument("--slider", choices=["square", "disk", "tee"], default=None,
                    help="check that the dataset is labelled for this slider (it records its own)")  # fmt: skip

@@ -14,6 +14,29 @@ Scene (model §10):
   ``r_eq = ring_scale * c`` (``c = m_max / f_max`` of the uniform pressure), each carrying
   ``m g / n``: pure force breaks away at ``mu_g m g`` and pure torque at
   ``mu_g m g r_eq = m_max`` (``ring_scale = 1``). A pressure mismatch is another ring radius.
+* **Polygon slider** (model §14, e.g. the T). One convex mesh geom per piece of the outline
+  (``slider_piece{k}``, a prism of height ``height``) and the inertia of the uniform prism
+  over the outline (:func:`polygon_inertia`). The support spheres carry equal loads
+  ``m g / n`` (a rigid body on identical soft contacts settles without tilting when their
+  centroid is the centre of mass) and their mean distance from the centre of mass is
+  ``r_eq = ring_scale * c`` exactly (``c`` the slider's, from the outline or explicit), so
+  pure force breaks away at ``f_max`` and pure torque at ``mu_g m g mean|r_i| = m_max``.
+  Two layouts (``support_layout``):
+
+  - ``"ring"`` (default): ``support_ring_n`` spheres on the circle of radius ``r_eq`` where it
+    lies inside the outline (:func:`polygon_ring_supports`), spread along those arcs so that
+    their centroid is the centre of mass; the square's ring, cut to the outline. On the T pure
+    force breaks away at ``1.006 f_max`` and pure torque at ``1.006 m_max``; between them its
+    limit surface lies inside the controller's ellipsoid, as the square's ring's does (a
+    load of equal parts ``F / f_max`` and ``M / m_max`` slips at 0.81 of the ellipsoid's on
+    the T, 0.89 on the square, 0.94 on the T's grid).
+  - ``"grid"``: a square lattice of spacing ``support_grid`` (default ``sqrt(area / 60)``,
+    40-80 points) inside the outline, which follows the uniform pressure
+    (:func:`polygon_grid_supports`), shifted and scaled radially to the same centroid and
+    mean radius. Its pure force breaks away at ``f_max`` (0.5 % on the T) but, rotating,
+    MuJoCo's soft contacts shift load towards the faster-slipping outer spheres: pure torque
+    slips at ``1.03 m_max`` and the T turns faster than 1 mm/s at ``c`` only from
+    ``1.15 m_max`` (the ring's spheres all slip alike: ``1.006``, as the square's ring).
 * **Friction.** Elliptic cones, ``impratio`` 10, ``noslip_iterations`` 2, Newton solver,
   ``implicitfast`` at 1 ms; friction is set per contact pair: pusher-slider ``mu_p``,
   support-table ``mu_g``.
@@ -56,6 +79,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 #: Stability bound on the servo: ``omega_n * timestep``.
 SERVO_BOUND = 0.6
 
+#: A polygon's support layouts (``MujocoSettings.support_layout``, module docs).
+SUPPORT_LAYOUTS = ("ring", "grid")
+
 
 @dataclasses.dataclass(frozen=True)
 class MujocoSettings:
@@ -63,8 +89,11 @@ class MujocoSettings:
 
     ring_scale: float = 1.0  # support ring radius / c [-]
     ring_radius: float | None = None  # [m], overrides ring_scale
-    n_support: int = 8
+    n_support: int = 8  # spheres on the ring (rectangle, disk)
     support_radius: float = 0.002  # [m]
+    support_layout: str = "ring"  # polygon: "ring" (on its arcs inside the outline) or "grid" (module docs)
+    support_ring_n: int = 32  # polygon ring's spheres
+    support_grid: float | None = None  # polygon grid's lattice spacing [m]; None: sqrt(area / 60)
     slider_height: float = 0.03  # [m]
     mu_p: float | None = None  # pusher-slider friction; default: the pusher's
     mu_g: float | None = None  # support-table friction; default: the slider's
@@ -98,9 +127,11 @@ class MujocoSettings:
             values["pose_noise_std"] = tuple(float(v) for v in values["pose_noise_std"])
         return cls(**values)
 
-    def validate(self, c: float, a: float, b: float, *, radius: float | None = None) -> None:
+    def validate(self, c: float, a: float, b: float, *, radius: float | None = None, polygon: Slider | None = None) -> None:
         """Raises :class:`pushpy.SettingsError` for any out-of-range value (``radius``: a
-        disk slider, whose support ring must lie inside it)."""
+        disk slider, whose support ring must lie inside it; ``polygon``: a polygon slider,
+        whose support points, at the mean radius :meth:`ring` ``(c)``, must lie inside its
+        outline (:func:`polygon_supports`); ``a`` and ``b`` are then not used)."""
 
         def need(name: str, v: Any, ok: bool, why: str) -> None:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not ok:
@@ -110,7 +141,7 @@ class MujocoSettings:
         r = self.ring(c)
         need("ring_radius", r, r > 0, "must be > 0")
         inner = radius if radius is not None else 0.5 * min(a, b)
-        if r + self.support_radius > inner:
+        if polygon is None and r + self.support_radius > inner:
             raise SettingsError(
                 f"invalid mujoco setting ring_radius = {r:.4g} m: the support ring must lie inside the slider"
             )
@@ -146,6 +177,22 @@ class MujocoSettings:
         need("latency", self.latency, 0 <= self.latency <= 1, "must be in [0, 1] s")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise SettingsError(f"invalid mujoco setting seed = {self.seed!r}: must be a non-negative integer")
+        if self.support_layout not in SUPPORT_LAYOUTS:
+            raise SettingsError(
+                f"invalid mujoco setting support_layout = {self.support_layout!r}: choose from {', '.join(SUPPORT_LAYOUTS)}"
+            )
+        if (
+            not isinstance(self.support_ring_n, int)
+            or isinstance(self.support_ring_n, bool)
+            or not 3 <= self.support_ring_n <= SUPPORT_MAX
+        ):
+            raise SettingsError(
+                f"invalid mujoco setting support_ring_n = {self.support_ring_n!r}: must be an integer in [3, {SUPPORT_MAX}]"
+            )
+        if self.support_grid is not None:
+            need("support_grid", self.support_grid, 0.001 <= self.support_grid <= 0.1, "must be in [0.001, 0.1] m")
+        if polygon is not None:
+            polygon_supports(polygon, r, self)
 
     def ring(self, c: float) -> float:
         """The support ring radius [m]."""
@@ -162,6 +209,225 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+#: The polygon's support lattice by default: spacing ``sqrt(area / SUPPORT_GRID_POINTS)``,
+#: refined until at least ``SUPPORT_GRID_MIN`` points lie inside the outline.
+SUPPORT_GRID_POINTS = 60
+SUPPORT_GRID_MIN = 40
+#: Most support spheres a polygon may have (each is a contact pair with the table).
+SUPPORT_MAX = 256
+
+
+def polygon_second_moments(vertices: np.ndarray) -> tuple[float, float, float, float]:
+    """``(area, ∫x² dA, ∫y² dA, ∫xy dA)`` of a simple counter-clockwise polygon about its
+    frame's origin (the shoelace sums over the boundary's edges, ``w_i = x_i y_{i+1} -
+    x_{i+1} y_i``: ``∫x² = Σ w_i (x_i² + x_i x_{i+1} + x_{i+1}²) / 12``, the same in y, and
+    ``∫xy = Σ w_i (x_i y_{i+1} + 2 x_i y_i + 2 x_{i+1} y_{i+1} + x_{i+1} y_i) / 24``)."""
+    v = np.asarray(vertices, dtype=float)
+    x, y = v[:, 0], v[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    w = x * yn - xn * y
+    area = float(w.sum() / 2)
+    sxx = float((w * (x * x + x * xn + xn * xn)).sum() / 12)
+    syy = float((w * (y * y + y * yn + yn * yn)).sum() / 12)
+    sxy = float((w * (x * yn + 2 * x * y + 2 * xn * yn + xn * y)).sum() / 24)
+    return area, sxx, syy, sxy
+
+
+def polygon_inertia(slider: Slider, height: float) -> np.ndarray:
+    """The 3x3 inertia tensor [kg m²] about the centre of mass (the body frame's origin) of
+    a uniform prism of height ``height`` over a polygon slider's outline and of its mass:
+    ``I_xx = m/A ∫y² dA + m h²/12``, ``I_yy = m/A ∫x² dA + m h²/12``,
+    ``I_zz = m/A ∫(x² + y²) dA``, ``I_xy = -m/A ∫xy dA`` (zero for an outline symmetric about
+    an axis through the centre of mass, as the T's), ``I_xz = I_yz = 0``. A centre of mass
+    given away from the area centroid is taken as is (the moments are about it)."""
+    m = float(slider.params["mass"])
+    area, sxx, syy, sxy = polygon_second_moments(np.asarray(slider.vertices))
+    k = m / area
+    hz = m * height**2 / 12
+    return np.array([[k * syy + hz, -k * sxy, 0.0], [-k * sxy, k * sxx + hz, 0.0], [0.0, 0.0, k * (sxx + syy)]])
+
+
+def _lattice_inside(slider: Slider, spacing: float, offset: np.ndarray, margin: float) -> np.ndarray:
+    """The points of a square lattice (spacing ``spacing``, symmetric about the bounding box's
+    centre, shifted by ``offset``) whose distance inside the outline exceeds ``margin``."""
+    v = np.asarray(slider.vertices, dtype=np.float64)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    centre = (lo + hi) / 2 + offset
+    axes = []
+    for i in range(2):
+        n = max(1, math.ceil((hi[i] - lo[i]) / spacing) + 1)
+        axes.append(centre[i] + (np.arange(n) - (n - 1) / 2) * spacing)
+    pts = [(x, y) for y in axes[1] for x in axes[0] if slider.locate([float(x), float(y)])[1] < -margin]
+    return np.array(pts, dtype=float).reshape(-1, 2)
+
+
+def _scaled_inside(slider: Slider, pts: np.ndarray, mean_radius: float, what: str) -> np.ndarray:
+    """``pts`` shifted so that their centroid is the origin (the centre of mass), scaled
+    radially so that ``mean |r_i| = mean_radius``, and checked to lie inside the outline."""
+    pts = pts - pts.mean(axis=0)
+    pts = pts * (mean_radius / float(np.hypot(pts[:, 0], pts[:, 1]).mean()))
+    for q in pts:
+        if slider.locate([float(q[0]), float(q[1])])[1] >= 0.0:
+            raise SettingsError(
+                f"invalid mujoco setting ring_radius = {mean_radius:.4g} m: the polygon's support {what}, at this "
+                f"mean radius, leaves the outline (at {q[0]:.4g}, {q[1]:.4g} m); the support points must lie "
+                "inside the slider"
+            )
+    return pts
+
+
+def _unit(a: np.ndarray) -> np.ndarray:
+    return np.column_stack([np.cos(a), np.sin(a)])
+
+
+def _balanced_angles(th: np.ndarray, n: int, cell: float) -> np.ndarray | None:
+    """``n`` angles on the allowed samples ``th`` (a regular sampling of the circle, cells
+    ``cell`` wide, where it lies inside the outline) whose unit vectors average to zero, or
+    ``None`` (no balance found):
+
+    1. the density ``exp(lambda . u)`` over the samples with zero mean direction (Newton on
+       the convex log-partition; none when the arcs lie on one side of the centre);
+    2. its ``n`` quantiles, counted from the direction of ``-lambda`` (an outline's mirror axis
+       through the centre of mass, if it has one: the quantiles are then mirror-symmetric);
+    3. the quantiles' remaining imbalance removed by moving them along the circle within their
+       own arcs: Gauss-Newton on the two centroid equations, least squares in the angles,
+       points that reach an arc's end held there (an active set)."""
+    u = _unit(th)
+
+    def log_partition(lam: np.ndarray) -> float:
+        z = u @ lam
+        return float(z.max() + math.log(float(np.exp(z - z.max()).sum())))
+
+    lam = np.zeros(2)
+    for _ in range(100):
+        z = u @ lam
+        w = np.exp(z - z.max())
+        w /= w.sum()
+        g = w @ u
+        if math.hypot(*g) < 1e-12:
+            break
+        cov = (u * w[:, None]).T @ u - np.outer(g, g)
+        step = np.linalg.lstsq(cov, g, rcond=None)[0]
+        f0, t = log_partition(lam), 1.0
+        while t > 1e-6 and log_partition(lam - t * step) > f0 - 0.25 * t * float(g @ step):
+            t /= 2
+        lam = lam - t * step
+    else:
+        return None  # the arcs lie on one side of the centre: no balanced density
+    # Angles from the start direction, in [0, 2 pi); the arcs are the runs of adjacent samples.
+    start = math.atan2(-lam[1], -lam[0]) if math.hypot(*lam) > 1e-9 else 0.0
+    phi = (th - start) % (2 * np.pi)
+    order = np.argsort(phi, kind="stable")
+    phi, w = phi[order], w[order]
+    breaks = np.nonzero(np.diff(phi) > 1.5 * cell)[0] + 1
+    run = np.zeros(len(phi), dtype=int)
+    run[breaks] = 1
+    run = np.cumsum(run)
+    lo = np.array([phi[run == k][0] for k in range(run[-1] + 1)])
+    hi = np.array([phi[run == k][-1] for k in range(run[-1] + 1)])
+    cdf = np.cumsum(w)
+    cdf /= cdf[-1]
+    idx = np.minimum(np.searchsorted(cdf, (np.arange(n) + 0.5) / n), len(phi) - 1)
+    a, arc = phi[idx].copy(), run[idx]
+    free = np.ones(n, dtype=bool)
+    for _ in range(100):
+        g = _unit(a + start).mean(axis=0)
+        if math.hypot(*g) < 1e-15:
+            break
+        jac = np.vstack([-np.sin(a + start), np.cos(a + start)])[:, free] / n  # d mean / d a_i
+        if jac.shape[1] < 2 or abs(np.linalg.det(jac @ jac.T)) < 1e-30:
+            return None
+        a[free] -= jac.T @ np.linalg.solve(jac @ jac.T, g)
+        out = free & ((a < lo[arc]) | (a > hi[arc]))
+        a = np.clip(a, lo[arc], hi[arc])
+        free &= ~out
+    return a + start if math.hypot(*_unit(a + start).mean(axis=0)) < 1e-12 else None
+
+
+def polygon_ring_supports(
+    slider: Slider, radius: float, n: int, *, support_radius: float = 0.002, samples: int = 2048
+) -> np.ndarray:
+    """``n`` support points (body frame, ``(n, 2)``) on the circle of ``radius`` about the
+    centre of mass, where it lies more than ``support_radius`` inside the outline (its arcs
+    inside the slider, sampled at ``samples`` angles), spread along those arcs so that their
+    centroid is the centre of mass (:func:`_balanced_angles`; mirror-symmetric when the
+    outline is, as the T). A last rounding-level shift and rescale (:func:`_scaled_inside`)
+    makes the centroid and the mean radius exact and checks that every point lies inside.
+
+    Raises :class:`pushpy.SettingsError` when the circle misses the outline, or when the
+    spheres cannot be balanced inside it (its arcs inside lie on one side of the centre of
+    mass, or too few spheres for them)."""
+    th = 2 * np.pi * (np.arange(samples) + 0.5) / samples
+    ok = [slider.locate([radius * math.cos(a), radius * math.sin(a)])[1] < -support_radius for a in th]
+    th = th[np.asarray(ok, dtype=bool)]
+    if len(th) < n:
+        raise SettingsError(
+            f"invalid mujoco setting ring_radius = {radius:.4g} m: the support ring must lie inside the slider "
+            "(the circle of this radius about the centre of mass misses the polygon)"
+        )
+    a = _balanced_angles(th, n, 2 * np.pi / samples)
+    if a is None:
+        raise SettingsError(
+            f"invalid mujoco setting ring_radius = {radius:.4g} m: {n} spheres on the polygon's support ring cannot "
+            "carry equal loads about the centre of mass inside the slider (its arcs inside lie on one side of it, "
+            "or too few spheres: support_ring_n); or try support_layout = 'grid'"
+        )
+    return _scaled_inside(slider, radius * _unit(a), radius, "ring")
+
+
+def polygon_grid_supports(
+    slider: Slider, mean_radius: float, *, spacing: float | None = None, support_radius: float = 0.002
+) -> np.ndarray:
+    """The support points (body frame, ``(n, 2)``) of a square lattice over a polygon slider:
+    spacing ``spacing`` (``None``: ``sqrt(area / 60)``, refined by 10 % steps until at least 40
+    points fit), the points more than ``support_radius`` inside the outline, the lattice
+    re-selected around the shift of their centroid (a few times), then shifted so that their
+    centroid is the centre of mass and scaled radially about it so that ``mean |r_i| =
+    mean_radius`` (:func:`_scaled_inside`).
+
+    Raises :class:`pushpy.SettingsError` when fewer than 3 or more than
+    ``SUPPORT_MAX`` points fit, or when a shifted and scaled point leaves the outline (a
+    ``ring_scale`` or ``ring_radius`` beyond what the outline can carry)."""
+    if spacing is None:
+        h = math.sqrt(float(slider.area) / SUPPORT_GRID_POINTS)
+        for _ in range(20):
+            if len(_lattice_inside(slider, h, np.zeros(2), support_radius)) >= SUPPORT_GRID_MIN:
+                break
+            h *= 0.9
+    else:
+        h = float(spacing)
+    offset = np.zeros(2)
+    pts = _lattice_inside(slider, h, offset, support_radius)
+    for _ in range(4):
+        if len(pts) < 3:
+            break
+        g = pts.mean(axis=0)
+        if math.hypot(*g) <= 1e-3 * h:
+            break
+        offset = offset - g
+        pts = _lattice_inside(slider, h, offset, support_radius)
+    if not 3 <= len(pts) <= SUPPORT_MAX:
+        raise SettingsError(
+            f"invalid mujoco setting support_grid = {h:.4g} m: {len(pts)} support points fit inside the polygon "
+            f"(need 3 to {SUPPORT_MAX})"
+        )
+    return _scaled_inside(slider, pts, mean_radius, "grid")
+
+
+def polygon_supports(slider: Slider, mean_radius: float, settings: MujocoSettings) -> np.ndarray:
+    """A polygon slider's support points (body frame, ``(n, 2)``, centroid at the centre of
+    mass, ``mean |r_i| = mean_radius``) in the layout ``settings.support_layout``:
+    :func:`polygon_ring_supports` (``support_ring_n`` points) or :func:`polygon_grid_supports`
+    (spacing ``support_grid``). Raises :class:`pushpy.SettingsError` (see those)."""
+    if not (math.isfinite(mean_radius) and mean_radius > 0):
+        raise SettingsError(f"invalid mujoco setting ring_radius = {mean_radius!r}: must be > 0")
+    if settings.support_layout == "grid":
+        return polygon_grid_supports(
+            slider, mean_radius, spacing=settings.support_grid, support_radius=settings.support_radius
+        )
+    return polygon_ring_supports(slider, mean_radius, settings.support_ring_n, support_radius=settings.support_radius)
+
+
 class MujocoPlant:
     """The MuJoCo scene of model §10 behind the plant protocol of :class:`pushpy.Sim`.
 
@@ -169,10 +435,13 @@ class MujocoPlant:
         pusher: ``"point"`` or ``"line"``.
         slider_pose: start pose ``(x, y, theta)`` of the slider.
         pusher_pose: start pose ``(x, y, theta)`` of the pusher's reference point.
-        slider: the slider's parameters (:class:`pushpy.Slider`); its ``pressure_scale`` is
-            ignored (a pressure mismatch is a ring radius here).
+        slider: the slider's parameters (:class:`pushpy.Slider`): the square (default), a
+            rectangle, the disk or a polygon (``Slider.tee()``, ``Slider.polygon(...)``); its
+            ``pressure_scale`` is ignored (a pressure mismatch is a ring radius, or a polygon's
+            support points' mean radius, here); a polygon's explicit ``c`` is kept.
         mu_p: pusher-slider friction (``settings.mu_p`` overrides it).
-        line_width: distance of the line pusher's two tips [m].
+        line_width: distance of the line pusher's two tips [m]; below ``b``, or a polygon's
+            pushed face's length.
         settings: a :class:`MujocoSettings` or a dict of its fields.
         track_points: optional ``(k, 2)`` path drawn in the scene (video only).
     """
@@ -203,21 +472,39 @@ class MujocoPlant:
         self.a, self.b = float(params["a"]), float(params["b"])
         self.radius = float(params["radius"])
         self.mass, self.gravity = float(params["mass"]), float(params["gravity"])
-        uniform = Slider(
-            shape=self.shape,
-            a=self.a,
-            b=self.b,
-            radius=self.radius,
-            mass=self.mass,
-            gravity=self.gravity,
-            mu_g=params["mu_g"],
-        )
+        #: A polygon's convex pieces (body frame), one mesh geom each; empty otherwise.
+        self.pieces: list[np.ndarray] = []
+        if self.shape == "polygon":
+            # The same outline, face and explicit c (if any), under uniform pressure; the
+            # pieces are the given slider's (a union's pieces as given).
+            uniform = Slider(**{**dict(params), "pressure_scale": 1.0})
+            self.pieces = [np.asarray(pc, dtype=float) for pc in slider.pieces]
+        else:
+            uniform = Slider(
+                shape=self.shape,
+                a=self.a,
+                b=self.b,
+                radius=self.radius,
+                mass=self.mass,
+                gravity=self.gravity,
+                mu_g=params["mu_g"],
+            )
         self.slider = uniform
         self.c = float(uniform.c)
         self.f_max, self.m_max = float(uniform.f_max), float(uniform.m_max)
-        self.settings.validate(self.c, self.a, self.b, radius=self.radius if self.shape == "disk" else None)
-        if not 0 < line_width < self.b:
+        polygon = uniform if self.shape == "polygon" else None
+        self.settings.validate(self.c, self.a, self.b, radius=self.radius if self.shape == "disk" else None, polygon=polygon)
+        if polygon is not None:
+            face_length = float(polygon.faces()[int(polygon.face or 0)]["length"])
+            if not 0 < line_width < face_length:
+                raise SettingsError(
+                    f"invalid line_width = {line_width!r}: must be in (0, {face_length:.4g}), the pushed face's length"
+                )
+        elif not 0 < line_width < self.b:
             raise SettingsError(f"invalid line_width = {line_width!r}: must be in (0, b)")
+        #: The support spheres' centres (body frame, ``(n, 2)``): the ring, or a polygon's
+        #: (:func:`polygon_supports`).
+        self.support_points = self._support_points()
         self.pusher_kind = pusher
         self.line_width = float(line_width)
         self.mu_p = float(self.settings.mu_p if self.settings.mu_p is not None else mu_p)
@@ -243,7 +530,8 @@ class MujocoPlant:
         kp, kv = self.gains()
         self._lead_gain = [kv[i] / kp[i] for i in range(len(kp))]
         self._tip_ids = [self.model.geom(f"tip{k}").id for k in range(self.n_tips)]
-        self._box_id = self.model.geom("slider_box").id
+        self._slider_geom_ids = {self.model.geom(n).id for n in self.slider_geoms}
+        self._box_id = self.model.geom(self.slider_geoms[0]).id
         self.place(slider_pose, pusher_pose)
 
     # ---- scene ----
@@ -251,6 +539,32 @@ class MujocoPlant:
     @property
     def n_tips(self) -> int:
         return 1 if self.pusher_kind == "point" else 2
+
+    @property
+    def slider_geoms(self) -> list[str]:
+        """Names of the slider's geoms: ``slider_box`` (the box or the cylinder), or a
+        polygon's ``slider_piece{k}``, one per convex piece."""
+        if self.shape == "polygon":
+            return [f"slider_piece{k}" for k in range(len(self.pieces))]
+        return ["slider_box"]
+
+    def _support_points(self) -> np.ndarray:
+        s = self.settings
+        r = s.ring(self.c)
+        if self.shape == "polygon":
+            return polygon_supports(self.slider, r, s)
+        ang = 2 * np.pi * np.arange(s.n_support) / s.n_support
+        return np.column_stack([r * np.cos(ang), r * np.sin(ang)])
+
+    def inertia(self) -> np.ndarray:
+        """The slider's 3x3 inertia tensor about its centre of mass, body frame [kg m²]."""
+        h, m = self.settings.slider_height, self.mass
+        if self.shape == "polygon":
+            return polygon_inertia(self.slider, h)
+        if self.shape == "disk":
+            r = self.radius
+            return np.diag([m * (3 * r**2 + h**2) / 12, m * (3 * r**2 + h**2) / 12, m * r**2 / 2])
+        return np.diag([m * (self.b**2 + h**2) / 12, m * (self.a**2 + h**2) / 12, m * (self.a**2 + self.b**2) / 12])
 
     def _joint_names(self) -> list[str]:
         return ["pusher_x", "pusher_y"] + (["pusher_theta"] if self.pusher_kind == "line" else [])
@@ -270,21 +584,48 @@ class MujocoPlant:
         r_ring = s.ring(self.c)
         z0 = h / 2 + s.support_radius  # slider body height: spheres' centres at its bottom face
         m = self.mass
-        if self.shape == "disk":
-            r = self.radius
-            ixx = iyy = m * (3 * r**2 + h**2) / 12
-            izz = m * r**2 / 2
-            body = f'type="cylinder" size="{r} {h / 2}"'
+        meshes = ""
+        if self.shape == "polygon":
+            # Full precision (the inertia and the grid's mean radius are checked to 1e-9).
+            inertia = polygon_inertia(self.slider, h)
+            ixx, iyy, izz, ixy = inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1]
+            if abs(ixy) <= 1e-12 * izz:
+                inertial = f'diaginertia="{ixx:.17g} {iyy:.17g} {izz:.17g}"'
+            else:
+                inertial = f'fullinertia="{ixx:.17g} {iyy:.17g} {izz:.17g} {ixy:.17g} 0 0"'
+            # Each piece a prism: its vertices at the bottom and at the top face (MuJoCo takes
+            # the convex hull, recentres the mesh and offsets the geom to keep it in place).
+            meshes = "".join(
+                f'\n    <mesh name="slider_piece{k}" vertex="'
+                + "  ".join(f"{x:.17g} {y:.17g} {z:.17g}" for z in (-h / 2, h / 2) for x, y in piece)
+                + '"/>'
+                for k, piece in enumerate(self.pieces)
+            )
+            slider_geoms = "\n".join(
+                f'      <geom name="{g}" type="mesh" mesh="{g}" mass="0" rgba="0.95 0.75 0.2 1"/>' for g in self.slider_geoms
+            )
+            supports = "\n".join(
+                f'      <geom name="support{k}" type="sphere" size="{s.support_radius}" mass="0" rgba="0.2 0.2 0.2 1" '
+                f'pos="{x:.17g} {y:.17g} {-h / 2:.9g}"/>'
+                for k, (x, y) in enumerate(self.support_points)
+            )
         else:
-            ixx, iyy, izz = m * (self.b**2 + h**2) / 12, m * (self.a**2 + h**2) / 12, m * (self.a**2 + self.b**2) / 12
-            body = f'type="box" size="{self.a / 2} {self.b / 2} {h / 2}"'
-
-        supports = "\n".join(
-            f'      <geom name="support{k}" type="sphere" size="{s.support_radius}" mass="0" rgba="0.2 0.2 0.2 1" '
-            f'pos="{r_ring * math.cos(2 * math.pi * k / s.n_support):.9g} '
-            f'{r_ring * math.sin(2 * math.pi * k / s.n_support):.9g} {-h / 2:.9g}"/>'
-            for k in range(s.n_support)
-        )
+            if self.shape == "disk":
+                r = self.radius
+                ixx = iyy = m * (3 * r**2 + h**2) / 12
+                izz = m * r**2 / 2
+                body = f'type="cylinder" size="{r} {h / 2}"'
+            else:
+                ixx, iyy, izz = m * (self.b**2 + h**2) / 12, m * (self.a**2 + h**2) / 12, m * (self.a**2 + self.b**2) / 12
+                body = f'type="box" size="{self.a / 2} {self.b / 2} {h / 2}"'
+            inertial = f'diaginertia="{ixx:.9g} {iyy:.9g} {izz:.9g}"'
+            slider_geoms = f'      <geom name="slider_box" {body} mass="0" rgba="0.95 0.75 0.2 1"/>'
+            supports = "\n".join(
+                f'      <geom name="support{k}" type="sphere" size="{s.support_radius}" mass="0" rgba="0.2 0.2 0.2 1" '
+                f'pos="{r_ring * math.cos(2 * math.pi * k / s.n_support):.9g} '
+                f'{r_ring * math.sin(2 * math.pi * k / s.n_support):.9g} {-h / 2:.9g}"/>'
+                for k in range(s.n_support)
+            )
         tip_z = s.support_radius + s.tip_height  # world height of the tips
         offsets = [0.0] if self.pusher_kind == "point" else [-self.line_width / 2, self.line_width / 2]
         tips = "\n".join(
@@ -309,11 +650,13 @@ class MujocoPlant:
         ip = self._pusher_inertia()
         fp = f"{self.mu_p} {self.mu_p} 0.005 0.0001 0.0001"
         pairs = "\n".join(
-            f'    <pair geom1="tip{k}" geom2="slider_box" condim="3" friction="{fp}"/>' for k in range(len(offsets))
+            f'    <pair geom1="tip{k}" geom2="{g}" condim="3" friction="{fp}"/>'
+            for k in range(len(offsets))
+            for g in self.slider_geoms
         )
         pairs += "\n" + "\n".join(
             f'    <pair geom1="support{k}" geom2="table" condim="3" friction="{self.mu_g} {self.mu_g} 0.005 0.0001 0.0001"/>'
-            for k in range(s.n_support)
+            for k in range(len(self.support_points))
         )
         path = ""
         if track_points is not None and len(track_points) > 1:
@@ -333,7 +676,7 @@ class MujocoPlant:
   <default><geom contype="0" conaffinity="0"/></default>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.92 0.92 0.92" rgb2="0.85 0.85 0.85" width="512" height="512"/>
-    <material name="grid" texture="grid" texrepeat="8 8"/>
+    <material name="grid" texture="grid" texrepeat="8 8"/>{meshes}
   </asset>
   <worldbody>
     <light pos="0 0 2" dir="0 0 -1" directional="true"/>
@@ -341,8 +684,8 @@ class MujocoPlant:
 {path}
     <body name="slider" pos="0 0 {z0:.9g}">
       <freejoint name="slider"/>
-      <inertial pos="0 0 0" mass="{m}" diaginertia="{ixx:.9g} {iyy:.9g} {izz:.9g}"/>
-      <geom name="slider_box" {body} mass="0" rgba="0.95 0.75 0.2 1"/>
+      <inertial pos="0 0 0" mass="{m}" {inertial}/>
+{slider_geoms}
 {supports}
     </body>
     <body name="pusher" pos="0 0 {tip_z:.9g}">
@@ -409,22 +752,31 @@ class MujocoPlant:
 
     def gaps(self) -> list[float]:
         """Each tip's gap (negative: penetrating): to the face's line, ``-a/2 - r_tip - q.x``,
-        or to the disk, ``|q| - r - r_tip``."""
+        to the disk, ``|q| - r - r_tip``, or to a polygon's whole outline grown by the tip's
+        radius (``Slider.locate(q, r_tip)``)."""
         out = []
         for e in self.tips():
             qx, qy = self._body(e)
             if self.shape == "disk":
                 out.append(math.hypot(qx, qy) - self.radius - self.tip_radius)
+            elif self.shape == "polygon":
+                out.append(float(self.slider.locate([qx, qy], self.tip_radius)[1]))
             else:
                 out.append(-self.a / 2 - self.tip_radius - qx)
         return out
 
     def geometry(self) -> tuple[float, float]:
         """``(p, gap)`` from the true poses: the reference point's contact coordinate (body y,
-        or the disk's angle ``atan2(q.y, -q.x)``) and the smallest tip gap (as the built-in
-        plant's ``gap`` and the controller's contact test, model §12)."""
+        the disk's angle ``atan2(q.y, -q.x)``, or a polygon's ``s`` on its pushed face from
+        ``Slider.locate``) and the smallest tip gap (as the built-in plant's ``gap`` and the
+        controller's contact test, model §12)."""
         qx, qy = self._body(self.pusher_pose()[:2])
-        p = math.atan2(qy, -qx) if self.shape == "disk" else qy
+        if self.shape == "disk":
+            p = math.atan2(qy, -qx)
+        elif self.shape == "polygon":
+            p = float(self.slider.locate([qx, qy], self.tip_radius)[0])
+        else:
+            p = qy
         return p, min(self.gaps())
 
     def truth(self) -> tuple[np.ndarray, np.ndarray, float]:
@@ -447,13 +799,14 @@ class MujocoPlant:
         return np.array([v[da], v[da + 1], v[da + 5]])
 
     def contact_force(self) -> float:
-        """Total normal force between pusher tips and slider [N]."""
+        """Total normal force between pusher tips and slider (all its geoms) [N]."""
         mj, d = self._mj, self.data
         total = 0.0
         f6 = np.zeros(6)
+        tips = set(self._tip_ids)
         for i in range(d.ncon):
             con = d.contact[i]
-            if {con.geom1, con.geom2} & {self._box_id} and ({con.geom1, con.geom2} & set(self._tip_ids)):
+            if {con.geom1, con.geom2} & self._slider_geom_ids and ({con.geom1, con.geom2} & tips):
                 mj.mj_contactForce(self.model, d, i, f6)
                 total += float(f6[0])
         return total
@@ -520,8 +873,15 @@ class MujocoPlant:
         d.qvel[da : da + 6] = 0.0
         p, gap = self.geometry()
         if gap < 0:
-            # Along the contact's inward normal (body x on the square's face).
-            n = (math.cos(p), -math.sin(p)) if self.shape == "disk" else (1.0, 0.0)
+            # Along the contact's inward normal (body x on the square's face, a polygon's
+            # pushed face's normal).
+            if self.shape == "disk":
+                n = (math.cos(p), -math.sin(p))
+            elif self.shape == "polygon":
+                fn = self.slider.frame(p)["n"]
+                n = (float(fn[0]), float(fn[1]))
+            else:
+                n = (1.0, 0.0)
             c, s = math.cos(th), math.sin(th)
             d.qpos[qa] += (c * n[0] - s * n[1]) * -gap
             d.qpos[qa + 1] += (s * n[0] + c * n[1]) * -gap
@@ -636,36 +996,43 @@ def start_poses(
 ) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """Slider pose ``x0[:3]`` and the pusher's reference point ``gap`` outside the boundary
     point at contact coordinate ``x0[3]`` (bar flush): behind the face at ``p`` (a square of
-    side ``a``), or along the disk's normal at ``phi`` (``slider`` a disk)."""
+    side ``a``), along the disk's normal at ``phi`` (``slider`` a disk), or along a polygon's
+    pushed face's normal at ``s`` (``slider`` a polygon; the pusher's heading is then the
+    slider's plus ``slider.face_angle``, so that a bar, the pusher frame's ``y``, lies along the
+    face's tangent ``d`` as the robot layer expects)."""
     x, y, th, p = (float(v) for v in x0)
-    if slider is not None and slider.shape == "disk":
+    th_p = th
+    if slider is not None and slider.shape in ("disk", "polygon"):
         fr = slider.frame(p)
         off = tip_radius + gap
         bx, by = fr["r"][0] - fr["n"][0] * off, fr["r"][1] - fr["n"][1] * off
+        if slider.shape == "polygon":
+            th_p = th + slider.face_angle
     else:
         bx, by = -a / 2 - tip_radius - gap, p
     c, s = math.cos(th), math.sin(th)
-    return (x, y, th), (x + c * bx - s * by, y + s * bx + c * by, th)
+    return (x, y, th), (x + c * bx - s * by, y + s * bx + c * by, th_p)
 
 
 # ---------------------------------------------------------------------------------------
 # Calibration: measurements of the scene (tests/test_mujoco.py compares them with model §1)
 
 
-def _free_slider(settings: MujocoSettings | Mapping[str, Any] | None = None) -> MujocoPlant:
-    """A plant whose pusher is parked far from the slider."""
-    return MujocoPlant("point", (0.0, 0.0, 0.0), (-0.5, 0.0, 0.0), settings=settings)
+def _free_slider(settings: MujocoSettings | Mapping[str, Any] | None = None, slider: Slider | None = None) -> MujocoPlant:
+    """A plant whose pusher is parked far from the slider (default: the square)."""
+    return MujocoPlant("point", (0.0, 0.0, 0.0), (-0.5, 0.0, 0.0), slider=slider, settings=settings)
 
 
 def breakaway(
     kind: str, *, direction: float = 0.0, settings: MujocoSettings | Mapping[str, Any] | None = None,
-    ramp: float = 0.05, speed: float = 1e-3,
+    ramp: float = 0.05, speed: float = 1e-3, slider: Slider | None = None,
 ) -> float:  # fmt: skip
-    """The load at which the slider starts to slip, over ``f_max`` (``kind="force"``, a
-    horizontal force at the centre at angle ``direction``) or over ``m_max`` (``"moment"``, a
-    pure torque): a ramp from 0.8 of the nominal value rising by ``ramp`` of it per second,
-    until the slider moves at ``speed`` [m/s] (the moment's speed at radius ``c``)."""
-    pl = _free_slider(settings)
+    """The load at which the slider (default: the square) starts to slip, over ``f_max``
+    (``kind="force"``, a horizontal force at the centre of mass at angle ``direction``) or over
+    ``m_max`` (``"moment"``, a pure torque): a ramp from 0.8 of the nominal value rising by
+    ``ramp`` of it per second, until the slider moves at ``speed`` [m/s] (the moment's speed
+    at radius ``c``)."""
+    pl = _free_slider(settings, slider)
     mj, d = pl._mj, pl.data
     bid = pl.model.body("slider").id
     full = pl.f_max if kind == "force" else pl.m_max
@@ -690,10 +1057,12 @@ def breakaway(
 
 
 def creep(
-    fraction: float = 0.5, *, settings: MujocoSettings | Mapping[str, Any] | None = None, seconds: float = 1.0
-) -> float:
-    """Slider speed [m/s] under a constant force of ``fraction * f_max`` (after 0.5 s to settle)."""
-    pl = _free_slider(settings)
+    fraction: float = 0.5, *, settings: MujocoSettings | Mapping[str, Any] | None = None, seconds: float = 1.0,
+    slider: Slider | None = None,
+) -> float:  # fmt: skip
+    """Slider speed [m/s] under a constant force of ``fraction * f_max`` along x (after 0.5 s to
+    settle); ``slider`` as for :func:`breakaway`."""
+    pl = _free_slider(settings, slider)
     mj, d = pl._mj, pl.data
     bid = pl.model.body("slider").id
     d.xfrc_applied[bid][0] = fraction * pl.f_max

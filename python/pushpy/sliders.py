@@ -52,8 +52,7 @@ def slider_name(slider: Slider) -> str:
 
 def mirror_symmetric(slider: Slider) -> bool:
     """Whether the dataset's and the classifier's mirror symmetry (model §7: the world
-    mirrored about the path's tangent, ``(e_x, e_y, e_θ, e_p) -> (e_x, -e_y, -e_θ, -e_p)`` in
-    the body frame) holds: for the square and the disk, whose body x is the path's tangent on
-    the nominal and about which they are symmetric. A polygon's nominal heading is its face's
-    normal, so the mirror is not that one: ``False``."""
-    return slider.shape != "polygon"
+    mirrored about the path's tangent) holds: the slider is its own mirror image about the line
+    through its centre along the pushed face's normal, the face mapped onto itself. The square,
+    the disk and the tee on face 0 are; the tee on a stem's side (faces 3, 5) is not."""
+    return bool(slider.mirror_symmetric)

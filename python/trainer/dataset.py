@@ -72,7 +72,7 @@ class DatasetConfig:
     seed: int = 0
     shard_size: int = 2_000
     #: Mirror the inputs of counter-clockwise turns (model §7). ``None``: where the mirror
-    #: holds (the square and the disk, ``pushpy.sliders.mirror_symmetric``).
+    #: holds (``pushpy.sliders.mirror_symmetric``: the square, the disk, the tee on face 0).
     symmetry: bool | None = None
     radius: float = 0.15
     speed: float = 0.05
@@ -93,11 +93,12 @@ class DatasetConfig:
         if self.slider == "disk" and self.pusher != "point":
             raise ValueError("the disk takes the point pusher only")
         polygon = self.slider == "tee" or (self.slider_params or {}).get("shape") == "polygon"
+        symmetric = bool(self.make_pusher().slider.mirror_symmetric) if polygon else True
         if self.symmetry is None:
-            object.__setattr__(self, "symmetry", not polygon)
-        elif self.symmetry and polygon:
-            raise ValueError("the mirror symmetry holds for the square and the disk only (model §7); "
-                             "label a polygon without it (--no-symmetry)")  # fmt: skip
+            object.__setattr__(self, "symmetry", symmetric)
+        elif self.symmetry and not symmetric:
+            raise ValueError("the mirror symmetry (model §7) does not hold for this slider and face (it is not its "
+                             "own mirror image about the face's normal): label it without (--no-symmetry)")  # fmt: skip
         if self.error_std is None:
             # The slider's own sampling (model §7, §11, §14), recorded resolved in the manifest.
             if polygon:

@@ -174,7 +174,8 @@ def train(
 
     plots.bars(out / f"{pusher}.accuracy.png", [str(k + 1) for k in range(8)], report["segment_accuracy"],
                title=f"{pusher} pusher: validation accuracy per segment", ylabel="accuracy")  # fmt: skip
-    return report
+    # The files' stem for the caller (not part of the written report).
+    return {**report, "model_path": str(model_path)}
 
 
 def manifest_settings(manifest: dict[str, Any], data_dir: Path, assume: str | None = None) -> tuple[dict[str, Any], str]:

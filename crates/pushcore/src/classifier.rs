@@ -7,13 +7,23 @@
 //! e = [ R(θ*)ᵀ (x - x*, y - y*),  wrap(θ - θ*),  p - p* ]
 //! ```
 //!
+//! On a polygon (model §14) the position error is taken in the path's frame instead,
+//! `R(θ* + atan2(n_y, n_x))ᵀ (x - x*, y - y*)` (the nominal body moves along the pushed face's
+//! normal `n`, the path's tangent), so that the mirror below is the same for every face. (On the
+//! square the two frames coincide; the disk keeps its body frame, in which its models were
+//! trained.)
+//!
 //! **Symmetry.** Mirroring the world about the path tangent maps a counter-clockwise turn to
 //! a clockwise one, `(e_x, e_y, e_θ, e_p) → (e_x, -e_y, -e_θ, -e_p)`, and swaps sliding left
 //! with sliding right. A network trained with `symmetry = true` only saw inputs from turns
 //! with `ω* = v κ <= 0`; on `ω* > 0` the features are mirrored before the network and the
 //! predicted labels 1 and 2 swapped back after it. Whether to mirror is a property of the
-//! trained network, so it is read from the weights file.
+//! trained network, so it is read from the weights file. The mirror is a symmetry of the
+//! problem only when the slider is mirror-symmetric about the line through its centre along
+//! the path's tangent, with the pushed face mapped onto itself ([`crate::Slider::mirror_symmetric`]):
+//! the square, the disk, the T on its bar's long face; not the T on a stem's side.
 
+use crate::geometry::Shape;
 use crate::mlp::{Mlp, N_INPUT, N_SEGMENTS};
 use crate::model::{wrap_angle, Mode, Model, State};
 use crate::trajectory::{nominal, Track};
@@ -22,7 +32,13 @@ use crate::trajectory::{nominal, Track};
 /// Allocation-free.
 pub fn features(model: &Model, track: &Track, t: f64, x: &State) -> [f64; N_INPUT] {
     let (xs, _) = nominal(model, track, t);
-    let (s, c) = xs[2].sin_cos();
+    let frame = if model.slider().shape() == Shape::Polygon {
+        let n = model.slider().frame(0.0).n;
+        xs[2] + n[1].atan2(n[0])
+    } else {
+        xs[2]
+    };
+    let (s, c) = frame.sin_cos();
     let dx = x[0] - xs[0];
     let dy = x[1] - xs[1];
     [c * dx + s * dy, -s * dx + c * dy, wrap_angle(x[2] - xs[2]), x[3] - xs[3]]

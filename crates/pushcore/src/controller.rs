@@ -486,6 +486,11 @@ impl ControllerSpec {
         let expect = Expect { pusher: model.kind(), segments: &settings.segments };
         let mpc = || Mpc::new(model, track.clone(), settings.clone());
         let (mut ctrl, accepted) = match self.kind {
+            // Frictionless contact has one mode (model §14): nothing to learn or search, every
+            // schedule source plans it, so a learned controller needs no model.
+            ControllerKind::Learned if model.frictionless() && self.model_path.is_none() => {
+                (Controller::Fom(mpc()?), Vec::new())
+            }
             ControllerKind::Learned => {
                 let path = self
                     .model_path
@@ -493,6 +498,7 @@ impl ControllerSpec {
                     .or(self.default_model_path.as_ref())
                     .ok_or(SettingsError::Other { name: "model_path", reason: "the learned controller needs one" })?;
                 let mlp = Mlp::load(path, &expect)?;
+                mirror_allowed(&mlp, &model)?;
                 let recorded = mlp.meta().labelled_with.as_deref().cloned();
                 let accepted =
                     crate::provenance::check(recorded.as_ref(), &model, &settings).accept(self.allow_model_mismatch)?;
@@ -513,7 +519,9 @@ impl ControllerSpec {
                 let mut h = HybridMpc::new(model, track.clone(), settings.clone(), search)?;
                 if let Some(path) = &self.model_path {
                     // Only a warm incumbent: it changes the work, never the result.
-                    h.set_classifier(Some(Classifier::new(Mlp::load(path, &expect)?)))?;
+                    let mlp = Mlp::load(path, &expect)?;
+                    mirror_allowed(&mlp, &model)?;
+                    h.set_classifier(Some(Classifier::new(mlp)))?;
                 }
                 (Controller::Miqp(h), Vec::new())
             }
@@ -523,4 +531,16 @@ impl ControllerSpec {
         ctrl.set_estimator(self.estimator_settings(&model)?)?;
         Ok((ctrl, accepted))
     }
+}
+
+/// A network trained with the mirror symmetry (model §7) only fits a slider and face that are
+/// their own mirror image ([`crate::Slider::mirror_symmetric`]).
+fn mirror_allowed(mlp: &crate::mlp::Mlp, model: &Model) -> Result<(), SettingsError> {
+    if mlp.meta().symmetry && !model.slider().mirror_symmetric() {
+        return Err(SettingsError::Other {
+            name: "model_path",
+            reason: "the model mirrors its inputs on counter-clockwise turns, but this slider and face are not mirror-symmetric (label and train without symmetry)",
+        });
+    }
+    Ok(())
 }

@@ -551,6 +551,31 @@ impl Slider {
         }
     }
 
+    /// Whether the slider is its own mirror image about the line through its centre of mass
+    /// along the pushed face's normal, with the pushed face mapped onto itself (model §7's
+    /// symmetry, the classifier's and the dataset's): the rectangle and the disk always; a
+    /// polygon when its outline is (to 1e-9 of its size).
+    pub fn mirror_symmetric(&self) -> bool {
+        if self.params.shape != Shape::Polygon {
+            return true;
+        }
+        let v = self.params.vertices.as_slice();
+        let f = &self.face;
+        let size = v.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max);
+        let tol = 1e-9 * size;
+        // The face's midpoint on the axis, and every vertex's mirror image a vertex.
+        let on_axis = (f.mid[0] * f.n[1] - f.mid[1] * f.n[0]).abs() <= tol;
+        let mirror = |p: &[f64; 2]| {
+            let k = 2.0 * (p[0] * f.n[0] + p[1] * f.n[1]);
+            [k * f.n[0] - p[0], k * f.n[1] - p[1]]
+        };
+        on_axis
+            && v.iter().all(|p| {
+                let m = mirror(p);
+                v.iter().any(|q| (q[0] - m[0]).hypot(q[1] - m[1]) <= tol)
+            })
+    }
+
     /// The moment arm of the pushed face's normal about the centre of mass, `m_k x n_k`, and
     /// `d_k x n_k` (`(0, -1)` on the rectangle, whose normal line through `p = 0` passes
     /// through the centre). The moment of a normal force `f_n` at `p` is

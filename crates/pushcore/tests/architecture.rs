@@ -28,7 +28,7 @@ const USES: [(&str, &[&str]); 19] = [
     ("mpc", &["error", "estimator", "geometry", "model", "sensing", "trajectory"]), // convex MPC, observer
     ("provenance", &["error", "geometry", "model", "mpc"]), // which settings a model's labels were made with
     ("mlp", &["error", "geometry", "model", "mpc", "provenance"]), // weights file, inference
-    ("classifier", &["error", "mlp", "model", "trajectory"]), // the learned mode schedule
+    ("classifier", &["error", "geometry", "mlp", "model", "trajectory"]), // the learned mode schedule
     ("hybrid", &["classifier", "error", "model", "mpc", "trajectory"]), // exact mode-schedule search
     // The controller kinds behind one step, and the spec every entry point builds them from.
     (

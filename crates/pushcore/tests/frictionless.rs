@@ -103,3 +103,22 @@ fn a_frictionless_pusher_tracks_the_eight() {
         assert!(zero < bound, "{kind:?}: mean error {zero} m over the last 5 s");
     }
 }
+
+#[test]
+fn a_frictionless_learned_controller_needs_no_model() {
+    use pushcore::controller::{ControllerKind, ControllerSpec};
+    for kind in [PusherKind::Point, PusherKind::Line] {
+        let spec = ControllerSpec {
+            kind: ControllerKind::Learned,
+            slider: SliderParams::default(),
+            pusher: PusherParams { kind, mu_p: 0.0, ..Default::default() },
+            ..ControllerSpec::default()
+        };
+        let (mut c, accepted) = spec.build().unwrap();
+        assert!(accepted.is_empty());
+        let m = c.model();
+        let (xs, _) = nominal(&m, &Track::paper(), 2.0);
+        let out = c.plan(2.0, &State::new(xs[0], xs[1] + 0.002, xs[2], xs[3])).unwrap();
+        assert!(out.command.iter().all(|v| v.is_finite()), "{kind:?}: {:?}", out.command);
+    }
+}

@@ -230,10 +230,32 @@ fn the_square_as_an_outline_runs_the_rectangles_closed_loop() {
 
 #[test]
 fn the_tee_tracks_the_eight_on_its_long_faces_with_and_without_friction() {
-    for (face, mu_p, bound) in [(0, 0.3, 1e-3), (0, 0.0, 1e-3), (3, 0.3, 1.5e-3), (5, 0.3, 1.5e-3)] {
-        let track = if face == 0 { Track::paper() } else { Track::Eight { radius: 0.3, speed: 0.05 } };
-        let (e, _) = late_error(SliderParams::tee(face), PusherKind::Point, mu_p, track, 8.0);
+    for (face, mu_p) in [(0, 0.3), (0, 0.0), (3, 0.3), (5, 0.3)] {
+        let (e, _) = late_error(SliderParams::tee(face), PusherKind::Point, mu_p, Track::paper(), 12.0);
         println!("tee face {face}, mu_p {mu_p}: last 5 s mean error {:.3} mm", 1e3 * e);
-        assert!(e < bound, "tee face {face} mu_p {mu_p}: mean error {e} m over the last 5 s");
+        assert!(e < 1e-3, "tee face {face} mu_p {mu_p}: mean error {e} m over the last 5 s");
+    }
+}
+
+#[test]
+fn the_mirror_symmetry_holds_where_the_slider_is_its_own_mirror_image() {
+    use pushcore::Slider;
+    // The T on its bar's long face and on the stem's end; not on a side of the stem or bar.
+    let symmetric: Vec<usize> =
+        (0..8).filter(|&f| Slider::new(SliderParams::tee(f)).unwrap().mirror_symmetric()).collect();
+    assert_eq!(symmetric, vec![0, 4]);
+    assert!(Slider::default().mirror_symmetric() && Slider::disk().mirror_symmetric());
+    assert!(Slider::new(square_outline()).unwrap().mirror_symmetric());
+    // On a polygon the classifier's position error is in the path's frame: the nominal
+    // shifted along the path's tangent is a pure e_x.
+    let m = model(SliderParams::tee(0), PusherKind::Point, 0.3);
+    let track = Track::paper();
+    for t in [1.0, 10.0, 25.0] {
+        let (xs, _) = pushcore::nominal(&m, &track, t);
+        let tp = track.point(t);
+        let (s, c) = tp.pose[2].sin_cos();
+        let x = State::new(xs[0] + 0.01 * c, xs[1] + 0.01 * s, xs[2], xs[3]);
+        let e = pushcore::classifier::features(&m, &track, t, &x);
+        assert!((e[0] - 0.01).abs() <= 1e-12 && e[1].abs() <= 1e-12, "t {t}: {e:?}");
     }
 }

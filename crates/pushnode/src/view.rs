@@ -115,7 +115,24 @@ impl View {
                 top_scale: 1.0,
                 color: c,
             }),
-            _ => e.cubes.push(CubePrimitive {
+            Shape::Polygon => {
+                // The outline as a closed line at the slider's pose.
+                let mut points: Vec<Point3> =
+                    self.model.slider().outline(0).iter().map(|q| Point3 { x: q[0], y: q[1], z: h }).collect();
+                if let Some(&first) = points.first() {
+                    points.push(first);
+                }
+                e.lines.push(LinePrimitive {
+                    r#type: foxglove::messages::line_primitive::Type::LineStrip as i32,
+                    pose: Some(pose(p[0], p[1], 0.0, p[2])),
+                    thickness: 0.003,
+                    scale_invariant: false,
+                    points,
+                    color: c,
+                    ..Default::default()
+                });
+            }
+            Shape::Rectangle => e.cubes.push(CubePrimitive {
                 pose: Some(pose(p[0], p[1], 0.5 * h, p[2])),
                 size: Some(FVec3 { x: sp.a, y: sp.b, z: h }),
                 color: c,

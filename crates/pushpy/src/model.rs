@@ -155,6 +155,14 @@ impl PySlider {
         self.inner.face_angle()
     }
 
+    /// Whether the slider is its own mirror image about the line through its centre along the
+    /// pushed face's normal, the face mapped onto itself: model §7's symmetry holds (the
+    /// square, the disk, the tee on face 0; not the tee on a stem's side).
+    #[getter]
+    fn mirror_symmetric(&self) -> bool {
+        self.inner.mirror_symmetric()
+    }
+
     /// The outline's area [m²].
     #[getter]
     fn area(&self) -> f64 {
