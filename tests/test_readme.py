@@ -25,7 +25,10 @@ ROOT = Path(__file__).resolve().parents[1]
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
 
 #: (file, index of the Python block in that file): the docs' quickstarts that run here.
-DOC_BLOCKS = [("docs/robot.md", 0), ("docs/exact-search.md", 0), ("docs/datasets.md", 0), ("docs/experiments.md", 1)]
+DOC_BLOCKS = [
+    ("docs/robot.md", 0), ("docs/exact-search.md", 0), ("docs/datasets.md", 0), ("docs/experiments.md", 1),
+    ("docs/shapes.md", 0),
+]  # fmt: skip
 
 
 def blocks(path: str, lang: str) -> list[str]:

@@ -130,3 +130,21 @@ def test_the_tee_runs_laps_on_the_builtin_plant(tmp_path):
     assert (tmp_path / "tee" / "track.png").is_file()
     with pytest.raises(ValueError, match="face"):
         laps.resolve(laps.LapsConfig(slider="square", face=1, controller="fom"))
+
+
+def test_the_shipped_tee_model_serves_its_face_and_is_refused_on_another():
+    track = pushpy.Track.eight()
+    learned = pushpy.LearnedMpc(None, PointPusher(Slider.tee(0)), track)  # the shipped model
+    x = track.nominal(1.0, PointPusher(Slider.tee(0)))[0]
+    assert np.isfinite(learned.plan(1.0, x).command).all()
+    # The shipped model mirrors its inputs; a stem's side is not its own mirror image.
+    with pytest.raises(SettingsError, match="mirror"):
+        pushpy.LearnedMpc(pushpy.shipped.model_path("point", "tee-face0"), PointPusher(Slider.tee(3)), track)
+
+
+def test_a_frictionless_learned_controller_runs_without_a_model():
+    pusher = PointPusher(Slider.tee(0), mu_p=0.0)
+    sim = pushpy.Sim("learned", pusher, pushpy.Track.eight(), duration=2.0)
+    sim.advance(float("inf"))
+    x, xs = np.asarray(sim.trace()["x"]), np.asarray(sim.trace()["x_star"])
+    assert np.isfinite(x).all() and np.hypot(*(x - xs)[-1, :2]) < 0.03

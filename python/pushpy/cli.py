@@ -503,6 +503,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="square (model §1, default), disk (model §11, point pusher), tee or an outline file "
                          "(model §14, `pushpy shape`)")  # fmt: skip
     lp.add_argument("--face", type=int, default=None, help="a polygon's pushed face (default: the file's, else 0)")
+    lp.add_argument("--mu-p", type=float, default=None,
+                    help="the pusher's friction, controller and plant (default 0.3; 0: frictionless)")  # fmt: skip
     lp.add_argument(
         "--model",
         default=None,

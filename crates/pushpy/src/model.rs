@@ -84,7 +84,7 @@ impl PySlider {
     /// 0.12 m bar), uniform density, pushed on `face` (0: the bar's long edge; 3 and 5: the
     /// stem's sides). Other keywords as for `Slider.polygon`.
     #[staticmethod]
-    #[pyo3(signature = (face = 0, s = pushcore::geometry::TEE_S, **kwargs))]
+    #[pyo3(signature = (face = 0, s = 0.03, **kwargs))]
     fn tee(face: usize, s: f64, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
         let outline = Outline::tee(s).map_err(|e| settings_err(e.to_string()))?;
         Self::polygon_of(&outline, face, kwargs)

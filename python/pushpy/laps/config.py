@@ -58,6 +58,7 @@ class LapsConfig:
     controller: str = "learned"
     slider: str = "square"  # square (model §1), disk (model §11, point pusher only), tee or an outline file (§14)
     face: int | None = None  # a polygon's pushed face (default: the outline file's, else 0)
+    mu_p: float | None = None  # the pusher's friction, controller and plant (default 0.3; 0: frictionless, §14)
     model: str | None = None  # weights file; default: the shipped one (pushpy.shipped)
     laps: float | None = None  # default 7 (nominal, mismatch) or 1 (perturbed)
     duration: float | None = None  # [s], overrides laps
@@ -103,6 +104,7 @@ class Resolved:
     controller: str
     slider: str
     face: int | None
+    mu_p: float | None
     model: str | None
     scenario: str
     duration: float

@@ -117,7 +117,8 @@ def resolve(cfg: LapsConfig) -> Resolved:
     if slider == "disk" and pusher != "point":
         raise ValueError("the disk takes the point pusher only (--pusher point)")
     face = None if cfg.face is None else int(check_number("face", cfg.face, nonneg=True))
-    model_obj = pusher_model(pusher, slider, face=face)
+    pusher_mu = None if cfg.mu_p is None else check_number("mu_p", cfg.mu_p, nonneg=True)
+    model_obj = pusher_model(pusher, slider, pusher_mu, face=face)
     if face is not None and model_obj.slider.shape != "polygon":
         raise ValueError(f"face: the {slider} has one pushed face; only a polygon (tee, an outline file) takes --face")
     face = model_obj.slider.face
@@ -160,7 +161,9 @@ def resolve(cfg: LapsConfig) -> Resolved:
             raise ValueError(f"pushes: time {p[0]} s is not inside the run (duration {duration:.3f} s)")
     offset = (0.0, 0.0, 0.0, 0.0) if scenario == "perturbed" else NOMINAL_OFFSET
     model = None
-    if controller == "learned":
+    if controller == "learned" and pusher_mu == 0 and cfg.model is None:
+        pass  # frictionless: one contact mode, nothing learned (model §14); no model
+    elif controller == "learned":
         model = cfg.model if cfg.model is not None else default_model(pusher, slider_name(model_obj.slider))
         if not Path(model).is_file():
             raise FileNotFoundError(
@@ -250,7 +253,7 @@ def resolve(cfg: LapsConfig) -> Resolved:
         name = Path(slider).stem + (f"-face{face}" if face else "")
     out = Path(cfg.out) if cfg.out is not None else Path("out") / run_name(pusher, controller, scenario, plant, name)
     return Resolved(
-        pusher=pusher, controller=controller, slider=slider, face=face, model=model, scenario=scenario,
+        pusher=pusher, controller=controller, slider=slider, face=face, mu_p=pusher_mu, model=model, scenario=scenario,
         duration=duration, laps=laps, rate=rate, start_offset=offset, pushes=pushes, plant_mu_p=mu_p, plant_c=c,
         pose_noise_std=(noise, noise, noise_theta), latency=latency, seed=cfg.seed, mpc=mpc, plant=plant,
         mujoco=mujoco, robot=robot, sensing=sensing, compute_charge=charge, estimator=estimator, search=search,

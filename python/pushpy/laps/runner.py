@@ -23,9 +23,8 @@ def make_mujoco_plant(r: Resolved) -> Any:
     from pushpy.mujoco_plant import MujocoPlant, MujocoSettings, start_poses
 
     track = Track.eight()
-    ms = MujocoSettings.from_mapping(
-        mujoco_overrides(r.mujoco, r.plant_mu_p, r.plant_c, r.pose_noise_std, r.latency, r.seed)
-    )
+    mu_p = r.plant_mu_p if r.plant_mu_p is not None else r.mu_p
+    ms = MujocoSettings.from_mapping(mujoco_overrides(r.mujoco, mu_p, r.plant_c, r.pose_noise_std, r.latency, r.seed))
     model = pusher_model(r.pusher, r.slider, face=r.face)
     xs, _ = track.nominal(0.0, model)
     x0 = np.asarray(xs, dtype=float) + np.asarray(r.start_offset)
@@ -42,7 +41,7 @@ def make_sim(r: Resolved) -> tuple[Sim, Any]:
     """The :class:`pushpy.Sim` of a resolved config and its external plant (``None`` for
     the built-in one)."""
     common: dict[str, Any] = dict(
-        controller=r.controller, pusher=pusher_model(r.pusher, r.slider, face=r.face), track=Track.eight(),
+        controller=r.controller, pusher=pusher_model(r.pusher, r.slider, r.mu_p, face=r.face), track=Track.eight(),
         model_path=r.model, duration=r.duration,
         rate=r.rate, start_offset=r.start_offset, pushes=list(r.pushes), mpc_settings=r.mpc,
         pusher_start_gap=r.pusher_start_gap, allow_model_mismatch=r.allow_model_mismatch, sensing=r.sensing,
@@ -56,7 +55,8 @@ def make_sim(r: Resolved) -> tuple[Sim, Any]:
         return Sim(**common, robot_settings=robot, engine=engine), engine
     plant = None
     if r.plant_mu_p is not None or r.plant_c is not None:
-        plant = pusher_model(r.pusher, r.slider, r.plant_mu_p, r.plant_c, face=r.face)
+        mu = r.plant_mu_p if r.plant_mu_p is not None else r.mu_p
+        plant = pusher_model(r.pusher, r.slider, mu, r.plant_c, face=r.face)
     sim = Sim(**common, plant=plant, pose_noise_std=r.pose_noise_std, latency=r.latency, seed=r.seed,
               robot_settings=r.robot)  # fmt: skip
     return sim, None
