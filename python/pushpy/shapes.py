@@ -107,7 +107,8 @@ def describe(slider: Slider, *, pusher_radius: float = 0.0, line_width: float = 
     faces = []
     for f in slider.faces(pusher_radius):
         row = {k: f[k] for k in ("index", "length", "normal", "p_min", "p_max", "reachable")}
-        point = line = None
+        point: dict[str, Any] | None = None
+        line: dict[str, Any] | None = None
         for cls, key in ((PointPusher, "point"), (LinePusher, "line")):
             kw: dict[str, float] = {"radius": pusher_radius}
             if cls is LinePusher:
@@ -121,15 +122,17 @@ def describe(slider: Slider, *, pusher_radius: float = 0.0, line_width: float = 
                 else:
                     line = {"ok": False, "why": reason}
                 continue
-            entry = {"ok": True, "p_max": m.p_max, "model": _shipped(shipped, key, m.slider, slider_name)}
+            entry: dict[str, Any] = {"ok": True, "p_max": m.p_max, "model": _shipped(shipped, key, m.slider, slider_name)}
             if key == "point":
                 point = entry
             else:
                 line = entry
         row["point"], row["line"] = point, line
         faces.append(row)
+    vertices = slider.vertices
+    assert vertices is not None  # a polygon
     return {
-        "vertices": slider.vertices.tolist(),
+        "vertices": vertices.tolist(),
         "pieces": len(slider.pieces),
         "area_m2": slider.area,
         "mass_kg": float(slider.params["mass"]),

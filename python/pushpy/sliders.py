@@ -46,7 +46,8 @@ def slider_name(slider: Slider) -> str:
         return "square"
     face = int(slider.face or 0)
     tee = Slider.tee(face)
-    same = slider.params.get("c", 0.0) == 0.0 and slider.vertices.tolist() == tee.vertices.tolist()
+    mine, its = slider.vertices, tee.vertices
+    same = slider.params.get("c", 0.0) == 0.0 and mine is not None and its is not None and mine.tolist() == its.tolist()
     return f"tee-face{face}" if same else "polygon"
 
 
