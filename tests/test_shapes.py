@@ -148,3 +148,11 @@ def test_a_frictionless_learned_controller_runs_without_a_model():
     sim.advance(float("inf"))
     x, xs = np.asarray(sim.trace()["x"]), np.asarray(sim.trace()["x_star"])
     assert np.isfinite(x).all() and np.hypot(*(x - xs)[-1, :2]) < 0.03
+
+
+def test_the_node_serves_the_tee_with_its_model():
+    from pushpy.node import serve
+
+    cfg = serve.node_config(pusher="point", slider="tee", controller="learned")
+    assert cfg["controller"]["model_path"].endswith("point-tee-face0.safetensors")
+    assert cfg["controller"]["slider"]["shape"] == "polygon"

@@ -333,7 +333,7 @@ def _serve_parser(sub: Any) -> None:
     sv = sub.add_parser("serve", help="the controller node (pushpy-node): the robot layer at a fixed rate behind "
                         "Zenoh, with watchdogs and a Foxglove live view (docs/node.md)")  # fmt: skip
     sv.add_argument("--pusher", choices=["point", "line"], default="point")
-    sv.add_argument("--slider", choices=["square", "disk"], default="square")
+    sv.add_argument("--slider", choices=["square", "disk", "tee"], default="square", help="the tee: its face 0")
     sv.add_argument("--controller", choices=["learned", "miqp", "fom", "stick"], default="learned")
     sv.add_argument("--model", default=None,
                     help="classifier weights (default: the shipped model; a hint for miqp; 'none': no hint)")  # fmt: skip
@@ -377,7 +377,8 @@ def _robot_sim_parser(sub: Any) -> None:
                         "applies the newest command, stops the pusher when commands stop")  # fmt: skip
     rs.add_argument("--plant", choices=["builtin", "mujoco"], default="builtin", help="model §8 (default) or §10")
     rs.add_argument("--pusher", choices=["point", "line"], default="point")
-    rs.add_argument("--slider", choices=["square", "disk"], default="square", help="model §1 / §11 (point pusher)")
+    rs.add_argument("--slider", choices=["square", "disk", "tee"], default="square",
+                    help="model §1 / §11 (point pusher) / §14 (the tee, face 0)")  # fmt: skip
     rs.add_argument("--duration", type=float, default=20.0, help="run time [s] (0: until SIGINT / SIGTERM)")
     rs.add_argument("--endpoint", default="tcp/127.0.0.1:7447", help="the node's Zenoh endpoint (its --listen)")
     rs.add_argument("--prefix", default="pushpy", help="key prefix (the node's --prefix)")
@@ -396,7 +397,7 @@ def _robot_sim_parser(sub: Any) -> None:
 def _batch_flags(p: argparse.ArgumentParser) -> None:
     """The flags that compare and sweep pass on to each of their runs."""
     p.add_argument("--model", default=None, help="learned weights (default: the shipped pushpy/models/{pusher}.safetensors)")
-    p.add_argument("--slider", choices=["square", "disk"], default="square", help="model §1 square or §11 disk")
+    p.add_argument("--slider", choices=["square", "disk", "tee"], default="square", help="model §1 / §11 / §14 (tee)")
     p.add_argument("--mpc", type=_json_object, default=None, metavar="JSON", help="MPC settings over model §5, as for laps")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     _mismatch_flag(p)

@@ -19,7 +19,7 @@ from typing import Any
 
 from pushpy.laps.config import SEARCH_BUDGET_SHARE
 from pushpy.shipped import model_path
-from pushpy.sliders import make_pusher
+from pushpy.sliders import make_pusher, slider_name
 
 #: Environment variable naming the node binary (wins over every other place).
 NODE_ENV = "PUSHPY_NODE"
@@ -97,7 +97,7 @@ def node_config(
     p = make_pusher(pusher, slider)
     path: str | None = None
     if model is None and controller in ("learned", "miqp"):
-        path = str(model_path(pusher, slider))
+        path = str(model_path(pusher, slider_name(p.slider)))
     elif model not in (None, "none"):
         path = str(model)
     if controller == "learned" and path is None:
