@@ -180,3 +180,34 @@ def test_mutated_files_raise_weights_errors_only(edits: list[tuple[int, int]], c
         load_bytes(bytes(data[:cut]))
     except WeightsError:
         pass
+
+
+def test_a_network_that_reads_the_turn_direction(tmp_path: Path) -> None:
+    """Five inputs (the error and the turn direction, for a slider that is not its own mirror
+    image): written, read by numpy and by the Rust classifier, which gives it the track's turn."""
+    import pushpy
+
+    torch.manual_seed(5)
+    net = ModeNet("shared", n_input=5)
+    net.set_normalisation([0.0, 0.0, 0.0, 0.0, 0.0], [*(SIGMA * 1.1), 1.0])
+    path = tmp_path / "turn.safetensors"
+    export(net, path, pusher="point", symmetry=False, dataset_digest="ab12", labelled_with=PAPER["point"])
+    params, meta = load_numpy(path, expect_pusher="point")
+    assert params["norm.mean"].shape == (5,) and params["trunk.0.weight"].shape == (32, 5)
+    track = pushpy.Track.eight()
+    pusher = pushpy.PointPusher()
+    learned = pushpy.LearnedMpc(path, pusher, track, allow_model_mismatch=True, paper=True)
+    hybrid = pushpy.HybridMpc(pusher=pusher, track=track, paper=True)
+    period = float(track.period)
+    ts = np.array([0.1, 0.3, 0.6, 0.8]) * period  # two times on each lobe
+    xs = np.asarray(track.nominal(ts, pusher)[0]) + inputs(4).astype(np.float64)
+    feats, _ = hybrid.features(ts, xs, symmetry=False)
+    turn = np.sign(np.asarray(track.twist(ts))[:, 2])
+    assert list(turn) == [1.0, 1.0, -1.0, -1.0]
+    logits = numpy_logits(params, meta, np.column_stack([feats, turn]))
+    for k in range(len(ts)):
+        want = "".join(str(int(m)) for m in logits[k].reshape(8, 3).argmax(axis=1))
+        assert learned.predict(float(ts[k]), xs[k]) == want
+    # The same inputs with the other turn give other logits: the input is read.
+    other = numpy_logits(params, meta, np.column_stack([feats, -turn]))
+    assert not np.allclose(logits, other)

@@ -149,10 +149,10 @@ class MujocoSettings:
             raise SettingsError(f"invalid mujoco setting n_support = {self.n_support!r}: must be an integer in [3, 64]")
         need("support_radius", self.support_radius, 0 < self.support_radius <= 0.01, "must be in (0, 0.01] m")
         need("slider_height", self.slider_height, 0.005 <= self.slider_height <= 0.5, "must be in [0.005, 0.5] m")
-        for name in ("mu_p", "mu_g"):
-            v = getattr(self, name)
-            if v is not None:
-                need(name, v, 0 < v <= 1, "must be in (0, 1]")
+        if self.mu_p is not None:  # 0: frictionless contact (model §14)
+            need("mu_p", self.mu_p, 0 <= self.mu_p <= 1, "must be in [0, 1]")
+        if self.mu_g is not None:
+            need("mu_g", self.mu_g, 0 < self.mu_g <= 1, "must be in (0, 1]")
         need("pusher_mass", self.pusher_mass, 0.001 <= self.pusher_mass <= 10, "must be in [0.001, 10] kg")
         need("hinge_inertia", self.hinge_inertia, 1e-7 <= self.hinge_inertia <= 1.0, "must be in [1e-7, 1] kg m^2")
         need("timestep", self.timestep, 1e-5 <= self.timestep <= 0.005, "must be in [1e-5, 5e-3] s")

@@ -2,8 +2,9 @@
 
 The format is defined in ``crates/pushcore/src/mlp.rs`` (module docs) and mirrored here:
 
-* every tensor little-endian F32: ``norm.mean`` [4], ``norm.std`` [4], and for
-  ``architecture = "shared"`` ``trunk.{0,1,2}.weight`` [32,4] / [50,32] / [50,50] with
+* every tensor little-endian F32: ``norm.mean`` [n], ``norm.std`` [n] (``n`` 4, the
+  tracking error, or 5, and the turn direction), and for
+  ``architecture = "shared"`` ``trunk.{0,1,2}.weight`` [32,n] / [50,32] / [50,50] with
   biases [32] / [50] / [50] and ``head.weight`` [24,50], ``head.bias`` [24]; for
   ``"per_segment"`` the same trunk under ``seg{k}.`` (k = 0..7) with ``seg{k}.head.weight``
   [3,50], ``seg{k}.head.bias`` [3]. No other tensors; all values finite; ``norm.std`` > 0.
@@ -150,13 +151,16 @@ class WeightsMeta:
     labelled_with: dict[str, Any] | None = None
 
 
-def expected_shapes(architecture: str) -> dict[str, tuple[int, ...]]:
-    """Every tensor of a file with this architecture and its shape, in reading order."""
+def expected_shapes(architecture: str, n_input: int = N_INPUT) -> dict[str, tuple[int, ...]]:
+    """Every tensor of a file with this architecture and input width (4: the tracking error;
+    5: and the turn direction) and its shape, in reading order."""
     if architecture not in ("shared", "per_segment"):
         raise ValueError(f"unknown architecture {architecture!r}")
-    shapes: dict[str, tuple[int, ...]] = {"norm.mean": (N_INPUT,), "norm.std": (N_INPUT,)}
+    if n_input not in (N_INPUT, N_INPUT + 1):
+        raise ValueError(f"unknown input width {n_input!r}")
+    shapes: dict[str, tuple[int, ...]] = {"norm.mean": (n_input,), "norm.std": (n_input,)}
     nets = [("", N_SEGMENTS * N_MODES)] if architecture == "shared" else [(f"seg{k}.", N_MODES) for k in range(N_SEGMENTS)]
-    widths = (N_INPUT, *HIDDEN)
+    widths = (n_input, *HIDDEN)
     for prefix, n_head in nets:
         for j in range(len(HIDDEN)):
             shapes[f"{prefix}trunk.{j}.weight"] = (widths[j + 1], widths[j])
@@ -378,7 +382,9 @@ def load_bytes(
     labelled_with = _read_label_settings(md, version, pusher, segments, get)
 
     params: dict[str, np.ndarray] = {}
-    for name, shape in expected_shapes(architecture).items():
+    # The input width as the normalisation declares it (4, or 5 with the turn direction).
+    n_input = N_INPUT + 1 if "norm.mean" in infos and tuple(infos["norm.mean"][1]) == (N_INPUT + 1,) else N_INPUT
+    for name, shape in expected_shapes(architecture, n_input).items():
         if name not in infos:
             raise MissingTensor(name)
         dtype, found, start, end = infos[name]

@@ -21,14 +21,17 @@ from numpy.typing import ArrayLike
 from torch import nn
 
 N_INPUT = 4
+#: The inputs with the turn direction (``pushcore::classifier::turn``): the network of a slider
+#: that is not its own mirror image.
+N_FEATURES = 5
 N_SEGMENTS = 8
 N_MODES = 3
 HIDDEN = (32, 50, 50)
 ARCHITECTURES = ("shared", "per_segment")
 
 
-def _trunk(hidden: Sequence[int]) -> nn.ModuleList:
-    widths = (N_INPUT, *hidden)
+def _trunk(hidden: Sequence[int], n_input: int = N_INPUT) -> nn.ModuleList:
+    widths = (n_input, *hidden)
     return nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:], strict=False))
 
 
@@ -38,9 +41,9 @@ class _Net(nn.Module):
     trunk: nn.ModuleList
     head: nn.Linear
 
-    def __init__(self, hidden: Sequence[int], n_out: int) -> None:
+    def __init__(self, hidden: Sequence[int], n_out: int, n_input: int = N_INPUT) -> None:
         super().__init__()
-        self.trunk = _trunk(hidden)
+        self.trunk = _trunk(hidden, n_input)
         self.head = nn.Linear(hidden[-1], n_out)
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
@@ -56,8 +59,10 @@ class ModeNet(nn.Module):
     norm_mean: torch.Tensor
     norm_std: torch.Tensor
 
-    def __init__(self, architecture: str = "shared", hidden: Sequence[int] = HIDDEN) -> None:
+    def __init__(self, architecture: str = "shared", hidden: Sequence[int] = HIDDEN, n_input: int = N_INPUT) -> None:
         super().__init__()
+        if n_input not in (N_INPUT, N_FEATURES):
+            raise ValueError(f"n_input must be {N_INPUT} (the error) or {N_FEATURES} (and the turn), got {n_input}")
         if architecture not in ARCHITECTURES:
             raise ValueError(f"architecture must be one of {ARCHITECTURES}, got {architecture!r}")
         hidden = tuple(int(h) for h in hidden)
@@ -65,25 +70,26 @@ class ModeNet(nn.Module):
             raise ValueError(f"hidden widths must be positive, got {hidden}")
         self.architecture = architecture
         self.hidden = hidden
-        self.register_buffer("norm_mean", torch.zeros(N_INPUT))
-        self.register_buffer("norm_std", torch.ones(N_INPUT))
+        self.n_input = n_input
+        self.register_buffer("norm_mean", torch.zeros(n_input))
+        self.register_buffer("norm_std", torch.ones(n_input))
         if architecture == "shared":
-            self.nets = nn.ModuleList([_Net(hidden, N_SEGMENTS * N_MODES)])
+            self.nets = nn.ModuleList([_Net(hidden, N_SEGMENTS * N_MODES, n_input)])
         else:
-            self.nets = nn.ModuleList(_Net(hidden, N_MODES) for _ in range(N_SEGMENTS))
+            self.nets = nn.ModuleList(_Net(hidden, N_MODES, n_input) for _ in range(N_SEGMENTS))
 
     @torch.no_grad()
     def set_normalisation(self, mean: Sequence[float] | ArrayLike, std: Sequence[float] | ArrayLike) -> None:
         """Sets the input normalisation ``(e - mean) / std``; every ``std`` must be > 0."""
-        m = torch.as_tensor(mean, dtype=self.norm_mean.dtype).reshape(N_INPUT)
-        s = torch.as_tensor(std, dtype=self.norm_std.dtype).reshape(N_INPUT)
+        m = torch.as_tensor(mean, dtype=self.norm_mean.dtype).reshape(self.n_input)
+        s = torch.as_tensor(std, dtype=self.norm_std.dtype).reshape(self.n_input)
         if not (torch.isfinite(m).all() and torch.isfinite(s).all() and (s > 0).all()):
             raise ValueError("normalisation must be finite with std > 0")
         self.norm_mean.copy_(m)
         self.norm_std.copy_(s)
 
     def forward(self, e: torch.Tensor) -> torch.Tensor:
-        """Logits [B, 8, 3] for features ``e`` [B, 4]."""
+        """Logits [B, 8, 3] for features ``e`` [B, n_input]."""
         z = (e - self.norm_mean) / self.norm_std
         if self.architecture == "shared":
             return self._net(0)(z).reshape(-1, N_SEGMENTS, N_MODES)

@@ -55,14 +55,27 @@ def mirror_labels(labels: np.ndarray) -> np.ndarray:
     return out
 
 
-def prepare(split: dict[str, np.ndarray], symmetry: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Network inputs and targets (targets mirrored where the inputs are)."""
-    x = np.stack([split[f"f{k}"] for k in range(4)], axis=1).astype(np.float32)
+def prepare(split: dict[str, np.ndarray], symmetry: bool, turn_of: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """Network inputs and targets (targets mirrored where the inputs are). Without the
+    symmetry, ``turn_of(t)`` (the track's turn direction, ``pushcore::classifier::turn``) is
+    the fifth input: nothing else tells the network which way the track turns."""
+    cols = [split[f"f{k}"] for k in range(4)]
+    if not symmetry and turn_of is not None:
+        cols.append(turn_of(split["t"]))
+    x = np.stack(cols, axis=1).astype(np.float32)
     y = _labels(split["label"])
     if symmetry:
         m = split["mirrored"].astype(bool)
         y[m] = mirror_labels(y[m])
     return x, y
+
+
+def turn_of(dcfg: dict[str, Any]) -> Any:
+    """The turn direction along a dataset's track: the sign of its nominal turn rate."""
+    import pushpy
+
+    track = pushpy.Track.eight(radius=float(dcfg["radius"]), speed=float(dcfg["speed"]))
+    return lambda t: np.sign(np.asarray(track.twist(np.asarray(t, dtype=float)))[:, 2])
 
 
 def _stem(dcfg: dict[str, Any], labelled_with: dict[str, Any] | None) -> str:
@@ -99,13 +112,14 @@ def train(
     labelled_with, source = manifest_settings(manifest, data_dir, assume_settings)
     symmetry = bool(dcfg["symmetry"])
     train_raw, val_raw = ds.load(data_dir, "train"), ds.load(data_dir, "val")
-    xtr, ytr = prepare(train_raw, symmetry)
-    xva, yva = prepare(val_raw, symmetry)
+    turn = None if symmetry else turn_of(dcfg)
+    xtr, ytr = prepare(train_raw, symmetry, turn)
+    xva, yva = prepare(val_raw, symmetry, turn)
 
     torch.manual_seed(cfg.seed)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    net = ModeNet(cfg.architecture)
+    net = ModeNet(cfg.architecture, n_input=xtr.shape[1])
     net.set_normalisation(xtr.mean(axis=0), xtr.std(axis=0) + 1e-12)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(1, cfg.patience // 3))

@@ -18,7 +18,9 @@
 //! with sliding right. A network trained with `symmetry = true` only saw inputs from turns
 //! with `ω* = v κ <= 0`; on `ω* > 0` the features are mirrored before the network and the
 //! predicted labels 1 and 2 swapped back after it. Whether to mirror is a property of the
-//! trained network, so it is read from the weights file. The mirror is a symmetry of the
+//! trained network, so it is read from the weights file. A network may also read the turn
+//! direction ([`turn`], a fifth input): the classifier of a slider that is not its own mirror
+//! image, which has no other way to tell the two turns apart. The mirror is a symmetry of the
 //! problem only when the slider is mirror-symmetric about the line through its centre along
 //! the path's tangent, with the pushed face mapped onto itself ([`crate::Slider::mirror_symmetric`]):
 //! the square, the disk, the T on its bar's long face; not the T on a stem's side.
@@ -49,6 +51,21 @@ pub fn features(model: &Model, track: &Track, t: f64, x: &State) -> [f64; N_INPU
 pub fn mirrors_at(track: &Track, t: f64) -> bool {
     let tp = track.point(t);
     tp.speed * tp.curvature > 0.0
+}
+
+/// The turn direction at `t`, the fifth input of a network that reads it
+/// ([`crate::mlp::N_FEATURES`]): the sign of the nominal turn rate `ω* = v κ` (1 turning left,
+/// -1 right, 0 straight).
+pub fn turn(track: &Track, t: f64) -> f64 {
+    let tp = track.point(t);
+    let w = tp.speed * tp.curvature;
+    if w > 0.0 {
+        1.0
+    } else if w < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
 }
 
 /// `(e_x, e_y, e_θ, e_p) → (e_x, -e_y, -e_θ, -e_p)`. An involution.
@@ -89,10 +106,13 @@ impl Classifier {
     /// The predicted mode schedule for state `x` at time `t`. Allocation-free.
     pub fn predict(&self, model: &Model, track: &Track, t: f64, x: &State) -> [Mode; N_SEGMENTS] {
         let e = features(model, track, t, x);
+        // A network of four inputs reads the error only; one of five the turn direction too
+        // (mirrored with the rest).
         if self.symmetry && mirrors_at(track, t) {
-            mirror_schedule(&self.mlp.predict(&mirror_features(&e)))
+            let m = mirror_features(&e);
+            mirror_schedule(&self.mlp.predict_features(&[m[0], m[1], m[2], m[3], -turn(track, t)]))
         } else {
-            self.mlp.predict(&e)
+            self.mlp.predict_features(&[e[0], e[1], e[2], e[3], turn(track, t)])
         }
     }
 }

@@ -27,15 +27,18 @@
 //!
 //! | name                                   | shape     | architecture  |
 //! |----------------------------------------|-----------|---------------|
-//! | `norm.mean`, `norm.std`                | `[4]`     | both          |
-//! | `trunk.0.weight`, `trunk.0.bias`       | `[32, 4]`, `[32]`  | `shared` |
+//! | `norm.mean`, `norm.std`                | `[n]`     | both          |
+//! | `trunk.0.weight`, `trunk.0.bias`       | `[32, n]`, `[32]`  | `shared` |
 //! | `trunk.1.weight`, `trunk.1.bias`       | `[50, 32]`, `[50]` | `shared` |
 //! | `trunk.2.weight`, `trunk.2.bias`       | `[50, 50]`, `[50]` | `shared` |
 //! | `head.weight`, `head.bias`             | `[24, 50]`, `[24]` | `shared` |
 //! | `seg{k}.trunk.{j}.weight` / `.bias`    | as `trunk.{j}`     | `per_segment`, `k = 0..8` |
 //! | `seg{k}.head.weight`, `seg{k}.head.bias` | `[3, 50]`, `[3]` | `per_segment`, `k = 0..8` |
 //!
-//! Every value must be finite and every `norm.std` entry `> 0`.
+//! Every value must be finite and every `norm.std` entry `> 0`. The network reads `n = 4`
+//! inputs, the tracking error of [`crate::classifier::features`], or `n = 5`: the error and
+//! the track's turn direction ([`crate::classifier::turn`]), for a slider that is not its own
+//! mirror image, whose network cannot tell the turns apart by the mirror.
 //!
 //! Metadata (`__metadata__`, all values strings; no other keys allowed):
 //!
@@ -74,8 +77,10 @@ use safetensors::{Dtype, SafeTensorError, SafeTensors};
 use std::collections::HashMap;
 use std::path::Path;
 
-/// Number of input features.
+/// Number of input features: the tracking error.
 pub const N_INPUT: usize = 4;
+/// Number of input features with the turn direction (a network reads [`N_INPUT`] or these).
+pub const N_FEATURES: usize = 5;
 /// Number of schedule segments the network predicts.
 pub const N_SEGMENTS: usize = 8;
 /// Number of modes per segment.
@@ -203,7 +208,7 @@ struct Net {
 impl Net {
     /// Head output for a normalised input into `out` (as long as the head's output).
     #[inline]
-    fn forward(&self, z0: &[f64; N_INPUT], out: &mut [f64]) {
+    fn forward(&self, z0: &[f64; N_FEATURES], out: &mut [f64]) {
         let mut a = [0.0; MAX_WIDTH];
         let mut b = [0.0; MAX_WIDTH];
         self.trunk[0].apply(z0, &mut a, true);
@@ -217,8 +222,10 @@ impl Net {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mlp {
     meta: WeightsMeta,
-    mean: [f64; N_INPUT],
-    std: [f64; N_INPUT],
+    /// Inputs the network reads: [`N_INPUT`] or [`N_FEATURES`].
+    n_input: usize,
+    mean: [f64; N_FEATURES],
+    std: [f64; N_FEATURES],
     /// One net (shared) or [`N_SEGMENTS`] nets (per segment).
     nets: Vec<Net>,
 }
@@ -236,19 +243,20 @@ impl Mlp {
         let (metadata, data) = parse(bytes)?;
         let meta = read_meta(&metadata, expect)?;
         let mut tensors = Tensors { metadata: &metadata, data, seen: Vec::new() };
-        let mean = tensors.take_norm("norm.mean")?;
-        let std = tensors.take_norm("norm.std")?;
-        if let Some((index, &value)) = std.iter().enumerate().find(|(_, s)| **s <= 0.0) {
+        let n_input = tensors.input_width("norm.mean");
+        let mean = tensors.take_norm("norm.mean", n_input)?;
+        let std = tensors.take_norm("norm.std", n_input)?;
+        if let Some((index, &value)) = std[..n_input].iter().enumerate().find(|(_, s)| **s <= 0.0) {
             return Err(WeightsError::BadNormalisation { index, value });
         }
         let nets = match meta.architecture {
-            Architecture::Shared => vec![tensors.take_net("", N_LOGITS)?],
-            Architecture::PerSegment => {
-                (0..N_SEGMENTS).map(|k| tensors.take_net(&format!("seg{k}."), N_MODES)).collect::<Result<_, _>>()?
-            }
+            Architecture::Shared => vec![tensors.take_net("", N_LOGITS, n_input)?],
+            Architecture::PerSegment => (0..N_SEGMENTS)
+                .map(|k| tensors.take_net(&format!("seg{k}."), N_MODES, n_input))
+                .collect::<Result<_, _>>()?,
         };
         tensors.finish()?;
-        Ok(Mlp { meta, mean, std, nets })
+        Ok(Mlp { meta, n_input, mean, std, nets })
     }
 
     /// The file's metadata.
@@ -256,10 +264,25 @@ impl Mlp {
         &self.meta
     }
 
-    /// The segment-major logits `out[3 k + m]` for the features `input`. Allocation-free.
+    /// Inputs the network reads: [`N_INPUT`] (the tracking error) or [`N_FEATURES`] (and the
+    /// turn direction).
+    pub fn n_input(&self) -> usize {
+        self.n_input
+    }
+
+    /// The segment-major logits `out[3 k + m]` for the tracking error `input` (a network that
+    /// also reads the turn direction is given 0, a straight track). Allocation-free.
     pub fn logits(&self, input: &[f64; N_INPUT], out: &mut [f64; N_LOGITS]) {
-        let mut z0 = [0.0; N_INPUT];
-        for i in 0..N_INPUT {
+        let mut full = [0.0; N_FEATURES];
+        full[..N_INPUT].copy_from_slice(input);
+        self.logits_features(&full, out);
+    }
+
+    /// The segment-major logits for the features with the turn direction; a network of
+    /// [`N_INPUT`] inputs reads the first four. Allocation-free.
+    pub fn logits_features(&self, input: &[f64; N_FEATURES], out: &mut [f64; N_LOGITS]) {
+        let mut z0 = [0.0; N_FEATURES];
+        for i in 0..self.n_input {
             z0[i] = (input[i] - self.mean[i]) / self.std[i];
         }
         match self.meta.architecture {
@@ -279,6 +302,13 @@ impl Mlp {
     pub fn predict(&self, input: &[f64; N_INPUT]) -> [Mode; N_SEGMENTS] {
         let mut logits = [0.0; N_LOGITS];
         self.logits(input, &mut logits);
+        argmax_schedule(&logits)
+    }
+
+    /// [`Mlp::predict`] for the features with the turn direction. Allocation-free.
+    pub fn predict_features(&self, input: &[f64; N_FEATURES]) -> [Mode; N_SEGMENTS] {
+        let mut logits = [0.0; N_LOGITS];
+        self.logits_features(input, &mut logits);
         argmax_schedule(&logits)
     }
 }
@@ -534,10 +564,19 @@ impl<'a> Tensors<'a> {
         Ok(values)
     }
 
-    fn take_norm(&mut self, name: &str) -> Result<[f64; N_INPUT], WeightsError> {
-        let v = self.take(name, &[N_INPUT])?;
-        let mut out = [0.0; N_INPUT];
-        out.copy_from_slice(&v);
+    /// The network's input width as the normalisation tensor `name` declares it: [`N_FEATURES`]
+    /// if it says so, else [`N_INPUT`] (whose shape check then reports any other width).
+    fn input_width(&self, name: &str) -> usize {
+        match self.metadata.info(name) {
+            Some(info) if info.shape == [N_FEATURES] => N_FEATURES,
+            _ => N_INPUT,
+        }
+    }
+
+    fn take_norm(&mut self, name: &str, n: usize) -> Result<[f64; N_FEATURES], WeightsError> {
+        let v = self.take(name, &[n])?;
+        let mut out = [1.0; N_FEATURES];
+        out[..n].copy_from_slice(&v);
         Ok(out)
     }
 
@@ -547,8 +586,8 @@ impl<'a> Tensors<'a> {
         Ok(Dense { w, b, n_in })
     }
 
-    fn take_net(&mut self, prefix: &str, n_head: usize) -> Result<Net, WeightsError> {
-        let t0 = self.take_dense(&format!("{prefix}trunk.0"), N_INPUT, HIDDEN[0])?;
+    fn take_net(&mut self, prefix: &str, n_head: usize, n_input: usize) -> Result<Net, WeightsError> {
+        let t0 = self.take_dense(&format!("{prefix}trunk.0"), n_input, HIDDEN[0])?;
         let t1 = self.take_dense(&format!("{prefix}trunk.1"), HIDDEN[0], HIDDEN[1])?;
         let t2 = self.take_dense(&format!("{prefix}trunk.2"), HIDDEN[1], HIDDEN[2])?;
         let head = self.take_dense(&format!("{prefix}head"), HIDDEN[2], n_head)?;
