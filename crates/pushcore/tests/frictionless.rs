@@ -122,3 +122,20 @@ fn a_frictionless_learned_controller_needs_no_model() {
         assert!(out.command.iter().all(|v| v.is_finite()), "{kind:?}: {:?}", out.command);
     }
 }
+
+#[test]
+fn the_frictionless_exact_search_solves_one_qp() {
+    use pushcore::hybrid::{HybridMpc, SearchSettings};
+    let m = model(PusherKind::Point, 0.0);
+    let mut h =
+        HybridMpc::new(m, Track::paper(), MpcSettings::default_for(PusherKind::Point), SearchSettings::default())
+            .unwrap();
+    let mut plain = mpc(PusherKind::Point, 0.0);
+    let (xs, _) = nominal(&m, &Track::paper(), 4.0);
+    let x = State::new(xs[0] + 0.003, xs[1] - 0.002, xs[2] + 0.04, xs[3]);
+    let (res, sol) = h.plan(4.0, &x).unwrap();
+    assert!(sol.search.certified && sol.search.nodes == 1, "{:?}", sol.search);
+    assert_eq!(sol.schedule, Some(Schedule::RELAXED));
+    let want = plain.plan(4.0, &x, ScheduleSource::Given(Schedule::RELAXED)).unwrap();
+    assert!((res.command - want.command).abs().max() <= 1e-12, "{} vs {}", res.command, want.command);
+}

@@ -378,6 +378,9 @@ impl HybridMpc {
         let start = Instant::now();
         // Validates once; the oracle below cannot fail on input any more.
         self.mpc.check_input(t, x)?;
+        if self.mpc.model().frictionless() {
+            return self.solve_frictionless(t, x, start);
+        }
         let warm_cfg = self.search.settings().warm;
         let mut warm_buf = [[Mode::Stick; N_SEGMENTS]; 8];
         let mut n_warm = 0;
@@ -465,6 +468,36 @@ impl HybridMpc {
             mem.previous = Some((stamp, s));
         }
         Ok(HybridSolution { schedule, search: result, resolves, seconds: start.elapsed().as_secs_f64() })
+    }
+
+    /// Frictionless contact has one mode (model §14): nothing to search. One QP of the relaxed
+    /// schedule, certified, and [`Schedule::RELAXED`] is the schedule applied; the search
+    /// result's label ("slide left" in every segment) only fills its place.
+    fn solve_frictionless(&mut self, t: f64, x: &State, start: Instant) -> Result<HybridSolution, InputError> {
+        self.memory.leaf = None;
+        let o = self.mpc.solve_qp(t, x, &Schedule::RELAXED)?;
+        let feasible = o.status.is_ok();
+        let objective = if feasible { o.qp_objective } else { f64::INFINITY };
+        let segments = self.mpc.settings().segments.len();
+        let search = SearchResult {
+            schedule: [Mode::SlideLeft; MAX_SEGMENTS],
+            segments,
+            objective,
+            lower_bound: objective,
+            certified: true,
+            feasible,
+            out_of_time: false,
+            nodes: 1,
+            warm_nodes: 0,
+            inherited: 0,
+            prior_pruned: 0,
+            prior_expanded: 0,
+            cut_off: 0,
+            failures: usize::from(!feasible),
+            runner_up: f64::INFINITY,
+        };
+        let schedule = feasible.then_some(Schedule::RELAXED);
+        Ok(HybridSolution { schedule, search, resolves: 0, seconds: start.elapsed().as_secs_f64() })
     }
 
     /// Brute-force enumeration of all schedules (the reference for tests).
