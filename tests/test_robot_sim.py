@@ -364,3 +364,22 @@ def _serve_forever(port: int, prefix: str) -> None:
 if __name__ == "__main__":  # the fake node as a process: python tests/test_robot_sim.py PORT PREFIX
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
     _serve_forever(int(sys.argv[1]), sys.argv[2])
+
+
+def test_camera_counts_only_the_run_s_instants() -> None:
+    """A last loop step that runs late past the end does not count the end instant as skipped:
+    published + skipped is the run's frame count whatever the machine's pauses."""
+    from pushpy.node.robot_sim import Camera
+
+    sensing = {"latency": 0.0, "drop_rate": 0.0, "seed": 0, "slider_position_std": 0.0, "slider_angle_std": 0.0,
+               "pusher_position_std": 0.0, "pusher_angle_std": 0.0}  # fmt: skip
+    pose = np.zeros(3)
+    for late in (0.0, 0.0003, 0.0041, 0.05):
+        cam = Camera(sensing, 250.0, 0.5)
+        for k in range(500):  # the plant's 1 kHz steps; the last one pauses for `late`
+            now = k * 1e-3 + (late if k == 499 else 0.0)
+            cam.sample(0.0, now, pose, pose)
+        assert cam.sampled + cam.skipped == 125, (late, cam.sampled, cam.skipped)
+    cam = Camera(sensing, 250.0, None)
+    cam.sample(0.0, 1.0, pose, pose)
+    assert (cam.sampled, cam.skipped) == (1, 250)

@@ -168,8 +168,11 @@ class Camera:
     """model §13's camera on the monotonic clock: :meth:`sample` at the frame instants,
     :meth:`due` the frames whose latency has passed."""
 
-    def __init__(self, sensing: Mapping[str, Any], rate: float) -> None:
+    def __init__(self, sensing: Mapping[str, Any], rate: float, duration: float | None = None) -> None:
         self.rate = rate
+        # The run's instants are k / rate for k < n_frames: a last loop step that runs late past
+        # the end does not count the instant at the end itself as skipped.
+        self.n_frames = math.inf if duration is None else math.ceil(duration * rate - 1e-9)
         self.latency = float(sensing["latency"])
         self.drop_rate = float(sensing["drop_rate"])
         sp, sa = float(sensing["slider_position_std"]), float(sensing["slider_angle_std"])
@@ -186,6 +189,10 @@ class Camera:
         if now < t0 + self._k / self.rate:
             return
         k_now = math.floor((now - t0) * self.rate)
+        if k_now >= self.n_frames:
+            self.skipped += max(0, self.n_frames - self._k)
+            self._k = k_now + 1
+            return
         self.skipped += max(0, k_now - self._k)
         self._k = k_now + 1
         self.sampled += 1
@@ -234,7 +241,7 @@ def run(
     r = cfg if isinstance(cfg, Resolved) else resolve(cfg)
     c = r.cfg
     plant = make_plant(r)
-    camera = Camera(r.sensing, r.camera_rate)
+    camera = Camera(r.sensing, r.camera_rate, c.duration)
     track = Track.eight()
     period = float(track.period or track.duration)
     dt = c.plant_step
