@@ -23,7 +23,7 @@ export RAY_USAGE_STATS_ENABLED := 0
 NATIVE_SRC := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml pyproject.toml
 
 DEMO_EXTRAS := mujoco
-TEST_EXTRAS := mujoco train ref node test dev
+TEST_EXTRAS := mujoco train ref node pusht test dev
 # The requirement lines of pyproject.toml's dependencies and of the extras given as arguments
 # (tomllib from Python 3.11, pip's own tomli before).
 PYPROJECT_DEPS := $(PY) -c 'import sys; \

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import shutil
 from types import ModuleType
 
 from pushpy._native import PushError
@@ -22,3 +23,13 @@ def require(module: str, extra: str, what: str) -> ModuleType:
             raise  # the package is there but one of its own imports failed: not a missing extra
         msg = f"{what} needs the {extra!r} extra (no module named {module!r}): pip install 'pushpy[{extra}]'"
         raise MissingExtraError(msg) from None
+
+
+def ffmpeg_exe() -> str | None:
+    """An ffmpeg binary: imageio-ffmpeg's (the 'mujoco' extra), else the system's, else None."""
+    try:
+        import imageio_ffmpeg
+
+        return str(imageio_ffmpeg.get_ffmpeg_exe())
+    except Exception:  # noqa: BLE001 - any failure means "not available"
+        return shutil.which("ffmpeg")

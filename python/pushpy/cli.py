@@ -177,6 +177,16 @@ def _dataset_slider(args: argparse.Namespace) -> tuple[str, dict[str, Any] | Non
     return args.slider, params or None
 
 
+def _pusht(args: argparse.Namespace) -> int:
+    from pushpy.pusht_bench import benchmark, table
+
+    rep = benchmark(args.episodes, first_seed=args.first_seed, out=args.out, executor=args.executor,
+                    workers=args.workers, address=args.address, videos=args.videos, progress=not args.quiet)  # fmt: skip
+    print(table(rep["summary"], rep["summary"]["machine"]))
+    print("wrote " + ", ".join(rep["files"]))
+    return 0
+
+
 def _shape(args: argparse.Namespace) -> int:
     """Checks an outline, computes its limit surface and says what runs on it."""
     from pushpy import shapes
@@ -634,6 +644,18 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--assume-settings", choices=["paper", "default"], default=None,
                    help="label settings of a dataset whose manifest records none (format 1)")  # fmt: skip
     t.set_defaults(func=_train)
+
+    pt = sub.add_parser("pusht", help="the Push-T benchmark (gym-pusht, unmodified) with the goal-pose pusher (model §15)")
+    pt.add_argument("--episodes", type=int, default=500, help="episodes, seeds FIRST .. FIRST + N - 1 (default 500)")
+    pt.add_argument("--first-seed", type=int, default=0)
+    pt.add_argument("--out", default="out/pusht")
+    pt.add_argument("--executor", choices=["pool", "ray", "serial"], default="pool",
+                    help="a local process pool (default), Ray, or this process")  # fmt: skip
+    pt.add_argument("--workers", type=int, default=None, help="processes or Ray CPUs (default: all cores)")
+    pt.add_argument("--address", default=None, help="a running Ray cluster's address (default: a local one)")
+    pt.add_argument("--videos", type=int, default=3, help="MP4s of the first N successes (every failure has one)")
+    pt.add_argument("--quiet", action="store_true", help="no progress bar")
+    pt.set_defaults(func=_pusht)
 
     _serve_parser(sub)
     _robot_sim_parser(sub)

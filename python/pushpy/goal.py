@@ -142,8 +142,8 @@ class Settings:
     approach_speed: float = 0.25  # [L/s] the normal speed of the last push's final length
     transit_speed: float = 3.0  # [L/s] the finger's speed around the slider
     slide_speed: float = 1.0  # [L/s] the finger's speed along a face it touches
-    margin: float = 0.04  # [L] the transit's clearance from the slider, beyond the finger's radius
-    gap: float = 0.07  # [L] the standoff of a transit's end from the face it will push
+    margin: float = 0.06  # [L] the transit's clearance from the slider, beyond the finger's radius
+    gap: float = 0.09  # [L] the standoff of a transit's end from the face it will push
     clearance: float = 0.05  # [L] a contact's distance from the other faces (inner corners)
     end_margin: float = 0.03  # [L] a contact's distance from its face's ends
     switch_time: float = 0.4  # [s] the time a face change costs beyond the transit's length
@@ -151,6 +151,8 @@ class Settings:
     hysteresis: float = 0.15  # [s] a new plan must save this much to replace the last one
     tolerance: float = 0.004  # [L] the pose error (area RMS distance) that ends the task
     samples: int = 9  # contacts sampled per face
+    search_every: int = 3  # control steps per full search (the others refine the last plan)
+    candidates: int = 3  # the best plans of a search refined continuously
     lengths: int = 16  # push lengths sampled per contact
 
     def validate(self) -> None:
@@ -164,6 +166,10 @@ class Settings:
                 raise SettingsError(f"goal settings: {name} must be a number >= 0, got {v!r}")
         if self.gap <= self.margin:
             raise SettingsError("goal settings: gap must exceed margin (a transit ends outside its clearance)")
+        if not (isinstance(self.candidates, int) and 1 <= self.candidates <= 32):
+            raise SettingsError(f"goal settings: candidates must be an integer in [1, 32], got {self.candidates!r}")
+        if not (isinstance(self.search_every, int) and 1 <= self.search_every <= 100):
+            raise SettingsError(f"goal settings: search_every must be an integer in [1, 100], got {self.search_every!r}")
         for name in ("samples", "lengths"):
             v = getattr(self, name)
             if not (isinstance(v, int) and 2 <= v <= 64):
@@ -369,7 +375,10 @@ class PushGeometry:
     def _build_graph(self) -> None:
         d = self.radius + self.settings.margin * self.size
         self.grown = _offset(self.vertices, d)
-        self.grown_check = _offset(self.vertices, d - 0.2 * self.settings.margin * self.size)
+        # Visibility is checked against a smaller grown outline (the finger lags its reference
+        # a little at corners), and the finger escapes only from inside a smaller one still.
+        self.grown_check = _offset(self.vertices, d - 0.4 * self.settings.margin * self.size)
+        self.grown_escape = _offset(self.vertices, d - 0.7 * self.settings.margin * self.size)
         self.nodes = self.grown
         n = len(self.nodes)
         i, j = np.triu_indices(n, 1)
@@ -404,12 +413,14 @@ class PushGeometry:
         n = len(self.nodes)
         D = self.node_dist if allowed is None else np.where(allowed[:, None] & allowed[None, :], self.node_dist, np.inf)
         full = self.node_all if allowed is None else _all_pairs(D)
-        s_vis = ~_segments_cross(np.repeat(start[None], n, axis=0), self.nodes, self.grown_check)
+        # The start may lie between the escape and the visibility outlines (the finger lagging
+        # at a corner): its own segments are checked against the escape outline.
+        s_vis = ~_segments_cross(np.repeat(start[None], n, axis=0), self.nodes, self.grown_escape)
         if allowed is not None:
             s_vis &= allowed
         s_len = np.where(s_vis, np.linalg.norm(self.nodes - start, axis=1), np.inf)
         pre = self.c_pre[targets]
-        direct = ~_segments_cross(np.repeat(start[None], len(pre), axis=0), pre, self.grown_check)
+        direct = ~_segments_cross(np.repeat(start[None], len(pre), axis=0), pre, self.grown_escape)
         tail = self.pre_node_len[targets]
         if allowed is not None:
             tail = np.where(allowed[None], tail, np.inf)
@@ -430,6 +441,8 @@ class PushGeometry:
             ok[:n] = allowed
         i, j = np.triu_indices(n + 2, 1)
         blocked = _segments_cross(pts[i], pts[j], self.grown_check)
+        from_start = (i == n) | (j == n)
+        blocked[from_start] = _segments_cross(pts[i[from_start]], pts[j[from_start]], self.grown_escape)
         W = np.full((n + 2, n + 2), np.inf)
         w = np.linalg.norm(pts[i] - pts[j], axis=1)
         good = ~blocked & ok[i] & ok[j]
@@ -462,7 +475,7 @@ class PushGeometry:
     def escape(self, p_body: np.ndarray) -> np.ndarray | None:
         """Where the finger at ``p_body`` leaves the transit's clearance (away from the nearest
         point of the outline), or None if it is outside it already."""
-        if not _inside(p_body[None], self.grown_check)[0]:
+        if not _inside(p_body[None], self.grown_escape)[0]:
             return None
         clear, k, s = self.clearance_of(p_body)
         near = self.contact_point(k, s)
@@ -578,6 +591,7 @@ class GoalPusher:
         self.between = np.where(same, np.abs(geometry.c_s[:, None] - geometry.c_s[None, :]) / (st.slide_speed * L),
                                 geometry.contact_transit / (st.transit_speed * L) + st.switch_time).astype(np.float32)  # fmt: skip
         self.plan_: Plan | None = None
+        self._since_search = 0
         self.done = False
 
     # -- feasibility in the workspace
@@ -629,7 +643,18 @@ class GoalPusher:
         allowed = self._nodes_allowed(q)
         esc = g.escape(f_body)
         start = f_body if esc is None else esc  # inside the clearance: leave it first
-        self._start = start
+        self._start, self._escaping = start, esc is not None
+        # Anytime: between full searches (every `search_every` calls), the last plan refined
+        # from here, as long as it still reaches the goal as well as it promised.
+        last = self.plan_
+        if last is not None and self._since_search < st.search_every - 1:
+            warm = self._refine_from(q, last, touching, f_face, f_s, allowed)
+            if warm is not None and math.isfinite(warm.time) and warm.error <= max(2.0 * last.error, 0.5 * self.tol) \
+                    and warm.u[0] >= 1e-3 * self.L:  # fmt: skip
+                self._since_search += 1
+                self.plan_ = warm
+                return warm
+        self._since_search = 0
         length, _ = g.transit(start, np.arange(nc), allowed)
         t_reach = length / (st.transit_speed * self.L) + st.switch_time
         if touching:
@@ -647,22 +672,29 @@ class GoalPusher:
         w = st.error_weight / (0.01 * self.L)
         time1 = np.where(ok1, time1, np.inf).astype(np.float32)
         # Second pushes from the poses one arc from the goal: the mismatch matrix by one product,
-        # in single precision (a plan's choice, refined in double below).
-        score = _pose_mismatch(g, q1, self.pre_goal)
+        # in single precision (a plan's choice, refined in double below), for the first pushes
+        # that keep the slider in the workspace.
+        live = np.flatnonzero(ok1)
+        if len(live) == 0:
+            raise PlanError("goal: no push keeps the slider in the workspace from this pose")
+        score = _pose_mismatch(g, q1[live], self.pre_goal)
         np.sqrt(score, out=score)
         score *= np.float32(w)
-        score += time1[:, None]
+        score += time1[live, None]
         score += self.pre_time[None, :]
-        score.reshape(nc, nu, nc, nu)[...] += self.between[:, None, :, None]
+        score.reshape(len(live), nc, nu)[...] += self.between[c1[live]][:, :, None]
         # One push alone: the goal itself as the second push's start.
-        alone = time1 + np.float32(w) * np.sqrt(_pose_mismatch(g, q1, self.q_goal[None])[:, 0])
-        # The best second push of each first push; then the four best first pushes.
-        col = np.argmin(score, axis=1)
-        row_best = score[np.arange(len(col)), col]
-        single = alone < row_best
-        row_best = np.where(single, alone, row_best)
-        col = np.where(single, len(self.pre_c), col)
-        rows = np.argpartition(row_best, 3)[:4]
+        alone = time1[live] + np.float32(w) * np.sqrt(_pose_mismatch(g, q1[live], self.q_goal[None])[:, 0])
+        # The best second push of each first push; then the best first pushes.
+        col_l = np.argmin(score, axis=1)
+        best_l = score[np.arange(len(live)), col_l]
+        single = alone < best_l
+        row_best = np.full(len(u1), np.inf, dtype=np.float32)
+        col = np.zeros(len(u1), dtype=int)
+        row_best[live] = np.where(single, alone, best_l)
+        col[live] = np.where(single, len(self.pre_c), col_l)
+        k = min(st.candidates, len(live))
+        rows = np.argpartition(row_best, k - 1)[:k]
         rows = rows[np.argsort(row_best[rows])]
         c2 = np.append(self.pre_c, -1)
         u2 = np.append(self.pre_u, 0.0)
@@ -797,8 +829,6 @@ class GoalPusher:
             self.done = err <= 2.0 * self.tol  # leave the goal only if pushed well away
             away = finger_a if clear > st.margin * self.L else g.world(q, f_body + (st.gap * self.L - clear) * g.normal_out[f_face])
             return Reference(np.asarray(away), np.zeros(2), "done")
-        esc = g.escape(f_body)
-        self._start = f_body if esc is None else esc
         plan = self.plan(pose_a, finger_a)
         k1, s1, u1 = plan.first()
         dt = self.dt
@@ -824,15 +854,19 @@ class GoalPusher:
             q_next = advance(q, g.twist(f_face, s_next), np.asarray(max(0.0, du - gap)))
             target_b = g.finger_point(f_face, s_next) + max(0.0, gap - du) * g.normal_out[f_face]
             p = g.world(q_next, target_b)
-            v = (p - finger_a) / dt if du > 0 else np.zeros(2)
+            # At rest at the push's end, so that the next transit does not start into the face.
+            v = (p - finger_a) / dt if 0 < du < u1 - 1e-9 * self.L else np.zeros(2)
             del remaining
             return Reference(p, v, "push", plan)
         # Transit to the first push's pre-contact point, around the slider.
         pre = g.finger_point(k1, s1) + st.gap * self.L * g.normal_out[k1]
         allowed = self._nodes_allowed(q)
         path = g.transit_path(self._start, pre, allowed)
-        if self._start is not f_body:
-            path = [f_body, *path]
+        if self._escaping:
+            # Leave the face first, along its normal, and stop there: the finger may still be
+            # moving into the face from a push.
+            world = [g.world(q, p) for p in [f_body, *path]]
+            return Reference(world[1], np.zeros(2), "transit", plan, world)
         world = [g.world(q, p) for p in path]
         p, v = _along(world, finger_a, st.transit_speed * self.L, dt)
         return Reference(p, v, "transit", plan, world)

@@ -71,7 +71,7 @@ from typing import Any
 import numpy as np
 
 from pushpy import SettingsError, Slider
-from pushpy._extras import MissingExtraError, require
+from pushpy._extras import MissingExtraError, ffmpeg_exe, require
 
 # Offscreen rendering without a display (Mesa's EGL); a user's own choice wins.
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -906,16 +906,6 @@ class MujocoPlant:
         rec, self._recorder = self._recorder, None
         if rec is not None:
             rec.abort()
-
-
-def ffmpeg_exe() -> str | None:
-    """An ffmpeg binary: imageio-ffmpeg's, else the system's."""
-    try:
-        import imageio_ffmpeg
-
-        return str(imageio_ffmpeg.get_ffmpeg_exe())
-    except Exception:  # noqa: BLE001 - any failure means "not available"
-        return shutil.which("ffmpeg")
 
 
 class _VideoRecorder:

@@ -160,3 +160,29 @@ def mode_maps(
     cb.ax.set_yticklabels(["stick", "slide left", "slide right"])
     fig.suptitle(title, fontsize=9)
     return _save(fig, path)
+
+
+def coverage_over_time(path: str | os.PathLike[str], coverage: Sequence[Sequence[float]], success: Sequence[bool], *,
+                       period: float, steps: int, threshold: float, title: str) -> Path:  # fmt: skip
+    """Goal coverage over episode time: every episode (thin; blue success, red failure), the
+    median over episodes (an ended episode holds its last value) and the fraction succeeded."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    grid = np.full((len(coverage), steps), np.nan)
+    for i, (c, ok) in enumerate(zip(coverage, success)):
+        c = np.asarray(c, dtype=float)[:steps]
+        grid[i, : len(c)] = c
+        if len(c):
+            grid[i, len(c) :] = c[-1]
+        ax.plot(period * np.arange(1, len(c) + 1), c, lw=0.4, alpha=0.25, color="tab:blue" if ok else "tab:red")
+    t = period * np.arange(1, steps + 1)
+    if len(coverage):
+        ax.plot(t, np.nanmedian(grid, axis=0), color="k", lw=1.8, label="median over episodes")
+        ax.plot(t, np.mean(grid > threshold, axis=0), color="tab:green", lw=1.5, label="fraction succeeded")
+    ax.axhline(threshold, color="grey", ls="--", lw=0.8)
+    ax.set_xlabel("episode time [s]")
+    ax.set_ylabel("coverage of the goal")
+    ax.set_ylim(0, 1.02)
+    ax.set_xlim(0, period * steps)
+    ax.legend(loc="lower right")
+    ax.set_title(title)
+    return _save(fig, path)

@@ -125,9 +125,13 @@ class PushTPolicy:
         self._v = np.zeros(2)
         margin = 1.0
         x0, y0, x1, y1 = self.workspace
+        # The agent's references stay a little inside the action box: a target clipped at its
+        # edge would not bring the agent where the plan wants it.
+        r = self.geometry.radius
+        a0, b0, a1, b1 = self.action_box
         self._pusher = GoalPusher(self.geometry, self.goal, self.agent.period,
                                   workspace=(x0 + margin, y0 + margin, x1 - margin, y1 - margin),
-                                  finger_box=self.action_box)  # fmt: skip
+                                  finger_box=(a0 + r, b0 + r, a1 - r, b1 - r))  # fmt: skip
         self.last = None
 
     def _check(self, obs: np.ndarray) -> np.ndarray:
