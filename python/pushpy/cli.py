@@ -177,6 +177,19 @@ def _dataset_slider(args: argparse.Namespace) -> tuple[str, dict[str, Any] | Non
     return args.slider, params or None
 
 
+def _goal(args: argparse.Namespace) -> int:
+    from pushpy.goal_bench import GoalTask, benchmark
+
+    plants = ["builtin", "mujoco"] if args.plant == "both" else [args.plant]
+    shapes = ["tee", "square"] if args.shape == "both" else [args.shape]
+    tasks = [GoalTask(plant=p, shape=s, mu_p=args.mu_p, rate=args.rate) for p in plants for s in shapes]
+    rep = benchmark(tasks, args.episodes, first_seed=args.first_seed, out=args.out, workers=args.workers,
+                    progress=not args.quiet)  # fmt: skip
+    print(rep["table"])
+    print(f"wrote {args.out}/goal.md, {args.out}/goal.json")
+    return 0
+
+
 def _pusht(args: argparse.Namespace) -> int:
     from pushpy.pusht_bench import benchmark, table
 
@@ -656,6 +669,18 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("--videos", type=int, default=3, help="MP4s of the first N successes (every failure has one)")
     pt.add_argument("--quiet", action="store_true", help="no progress bar")
     pt.set_defaults(func=_pusht)
+
+    gl = sub.add_parser("goal", help="goal poses on pushpy's plants: the T and the square from random starts (model §15)")
+    gl.add_argument("--plant", choices=["builtin", "mujoco", "both"], default="both")
+    gl.add_argument("--shape", choices=["tee", "square", "both"], default="both")
+    gl.add_argument("--episodes", type=int, default=200, help="episodes per plant and shape (seeds FIRST ..)")
+    gl.add_argument("--first-seed", type=int, default=0)
+    gl.add_argument("--mu-p", type=float, default=0.3, help="finger-slider friction (plant and planner)")
+    gl.add_argument("--rate", type=float, default=20.0, help="the planner's rate [Hz]")
+    gl.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    gl.add_argument("--out", default="out/goal")
+    gl.add_argument("--quiet", action="store_true", help="no progress bar")
+    gl.set_defaults(func=_goal)
 
     _serve_parser(sub)
     _robot_sim_parser(sub)

@@ -149,6 +149,7 @@ class Settings:
     switch_time: float = 0.4  # [s] the time a face change costs beyond the transit's length
     error_weight: float = 0.5  # [s per L/100] the plan's cost of a residual pose error
     hysteresis: float = 0.15  # [s] a new plan must save this much to replace the last one
+    miss_penalty: float = 10.0  # [s] the cost of a plan that ends outside the tolerance
     tolerance: float = 0.004  # [L] the pose error (area RMS distance) that ends the task
     samples: int = 9  # contacts sampled per face
     search_every: int = 3  # control steps per full search (the others refine the last plan)
@@ -160,7 +161,7 @@ class Settings:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise SettingsError(f"goal settings: {name} must be a positive number, got {v!r}")
-        for name in ("clearance", "end_margin", "switch_time", "error_weight", "hysteresis"):
+        for name in ("clearance", "end_margin", "switch_time", "error_weight", "hysteresis", "miss_penalty"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise SettingsError(f"goal settings: {name} must be a number >= 0, got {v!r}")
@@ -192,11 +193,12 @@ class PushGeometry:
     ``vertices``: the outline (a simple polygon; either orientation); ``centre``: the centre of
     the limit surface (the centre of mass or gravity) in the same frame; ``c``: the limit
     surface's length (``sqrt(I / m)`` for a body whose friction is its mass matrix, as in
-    Push-T); ``radius``: the finger's.
+    Push-T); ``radius``: the finger's; ``mu``: the friction between finger and slider (0: the
+    finger pushes along the normal only, as in Push-T).
     """
 
     def __init__(self, vertices: Sequence[Sequence[float]], centre: Sequence[float], c: float, radius: float,
-                 settings: Settings | None = None) -> None:  # fmt: skip
+                 settings: Settings | None = None, *, mu: float = 0.0) -> None:  # fmt: skip
         v = np.asarray(vertices, dtype=float)
         if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3 or not np.all(np.isfinite(v)):
             raise SettingsError(f"goal: vertices must be an (N >= 3, 2) array of finite numbers, got shape {v.shape}")
@@ -205,6 +207,9 @@ class PushGeometry:
             raise SettingsError("goal: centre must be 2 finite numbers")
         if not (math.isfinite(c) and c > 0 and math.isfinite(radius) and radius >= 0):
             raise SettingsError(f"goal: c must be > 0 and radius >= 0, got c={c}, radius={radius}")
+        if not (math.isfinite(mu) and mu >= 0):
+            raise SettingsError(f"goal: the finger's friction mu must be >= 0, got {mu}")
+        self.mu = float(mu)
         area2 = float(np.sum(_cross(v, np.roll(v, -1, axis=0))))
         if abs(area2) < 1e-12:
             raise SettingsError("goal: the outline has no area")
@@ -319,23 +324,49 @@ class PushGeometry:
         return self.contact_point(face, s) + self.radius * self.normal_out[np.asarray(face)]
 
     def twist(self, face: np.ndarray | int, s: np.ndarray | float) -> np.ndarray:
-        """The slider's body twist about the centre per unit normal travel of the finger."""
+        """The slider's body twist about the centre per unit normal travel of the finger, the
+        finger following the contact point (see :meth:`twist1`)."""
         face = np.asarray(face)
         r = self.contact_point(face, s) - self.centre
         n = -self.normal_out[face]
-        m = _cross(r, n)
-        lam = 1.0 / (1.0 + m * m / self.c2)
-        return np.stack([lam * n[..., 0], lam * n[..., 1], lam * m / self.c2], -1)
+        t = self.tangent[face]
+        J = np.stack([-r[..., 1], r[..., 0]], -1)  # the contact point's velocity per unit spin
+        jn = np.sum(J * n, -1)
+        f = n - J * (jn / (self.c2 + np.sum(J * J, -1)))[..., None]  # sticking: A^-1 n
+        fn, ft = np.sum(f * n, -1), np.sum(f * t, -1)
+        slide = np.abs(ft) > self.mu * fn
+        edge = n + (np.sign(ft) * self.mu)[..., None] * t
+        f = np.where(slide[..., None], edge, f)
+        jf = np.sum(J * f, -1)
+        k = 1.0 / (np.sum(f * n, -1) + jf * jn / self.c2)
+        return np.stack([k * f[..., 0], k * f[..., 1], k * jf / self.c2], -1)
 
     def twist1(self, face: int, s: float) -> tuple[float, float, float]:
-        """:meth:`twist` of one contact, in plain floats (the refinement's inner loop)."""
+        """The twist of one contact, in plain floats (the refinement's inner loop).
+
+        The force of the ellipsoidal limit surface that makes the contact point move with the
+        finger along the face's normal ``n`` (sticking) is ``f = A^-1 n`` with
+        ``A = I + J J^T / c^2`` and ``J = z x r``; inside the friction cone (``|f_t| <= mu
+        f_n``) it is the contact force, else the cone's edge on that side is (sliding). The
+        twist is ``k (f, J.f / c^2)``, ``k`` such that the contact point's normal velocity is
+        the finger's. Without friction ``f = n`` and the twist is ``(n, r x n / c^2) / (1 +
+        (r x n)^2 / c^2)``.
+        """
         ax, ay = self.vertices[face]
         tx, ty = self.tangent[face]
         nx, ny = -self.normal_out[face]
         rx, ry = ax + s * tx - self.centre[0], ay + s * ty - self.centre[1]
-        m = rx * ny - ry * nx
-        lam = 1.0 / (1.0 + m * m / self.c2)
-        return (lam * nx, lam * ny, lam * m / self.c2)
+        jx, jy = -ry, rx
+        jn = jx * nx + jy * ny
+        a = jn / (self.c2 + jx * jx + jy * jy)
+        fx, fy = nx - a * jx, ny - a * jy
+        fn, ft = fx * nx + fy * ny, fx * tx + fy * ty
+        if abs(ft) > self.mu * fn:
+            sg = self.mu if ft > 0 else -self.mu
+            fx, fy = nx + sg * tx, ny + sg * ty
+        jf = jx * fx + jy * fy
+        k = 1.0 / (fx * nx + fy * ny + jf * jn / self.c2)
+        return (k * fx, k * fy, k * jf / self.c2)
 
     # -- poses: the outline frame's (x, y, theta) and the centre's
 
@@ -574,7 +605,7 @@ class GoalPusher:
         self._allowance = 0.0
         if self.workspace is not None and not self._slider_fits(self.q_goal[None])[0]:
             raise SettingsError(f"goal: the goal pose {tuple(g)} puts the slider outside the workspace {tuple(workspace)}")
-        self.u_grid = np.concatenate([[0.0], np.geomspace(0.01 * L, 4.0 * L, st.lengths - 1)])
+        self.u_grid = np.concatenate([[0.0], np.geomspace(0.002 * L, 4.0 * L, st.lengths - 1)])
         # Poses one push away from the goal (its backward arcs), with that push's index.
         nc = len(geometry.c_face)
         nu = len(self.u_grid) - 1
@@ -679,12 +710,20 @@ class GoalPusher:
             raise PlanError("goal: no push keeps the slider in the workspace from this pose")
         score = _pose_mismatch(g, q1[live], self.pre_goal)
         np.sqrt(score, out=score)
+        # A plan that ends outside the tolerance pays `miss_penalty` (the grid's own
+        # resolution allowed for; the refined plans are judged exactly below).
+        loose = np.float32(2.0 * self.tol)
+        miss = (score > loose).astype(np.float32)
+        miss *= np.float32(st.miss_penalty)
         score *= np.float32(w)
+        score += miss
+        del miss
         score += time1[live, None]
         score += self.pre_time[None, :]
         score.reshape(len(live), nc, nu)[...] += self.between[c1[live]][:, :, None]
         # One push alone: the goal itself as the second push's start.
-        alone = time1[live] + np.float32(w) * np.sqrt(_pose_mismatch(g, q1[live], self.q_goal[None])[:, 0])
+        e_alone = np.sqrt(_pose_mismatch(g, q1[live], self.q_goal[None])[:, 0])
+        alone = time1[live] + np.float32(w) * e_alone + np.float32(st.miss_penalty) * (e_alone > loose)
         # The best second push of each first push; then the best first pushes.
         col_l = np.argmin(score, axis=1)
         best_l = score[np.arange(len(live)), col_l]
@@ -705,21 +744,38 @@ class GoalPusher:
                 continue
             cand = self._refine(q, int(c1[i]), float(u1[i]), int(c2[j]) if c2[j] >= 0 else int(c1[i]), float(u2[j]), float(t_reach[c1[i]]),
                                 touching, f_face, f_s)  # fmt: skip
-            if best is None or cand.time + w * cand.error < best.time + w * best.error:
+            if best is None or self._cost(cand) < self._cost(best):
                 best = cand
-        if best is None:
-            raise PlanError("goal: no push keeps the slider in the workspace from this pose")
+        if best is None or not math.isfinite(best.time):
+            # The refined plans stop where they are (a local minimum short of the tolerance):
+            # leave it by the grid's best plan whose first push is not short, re-planned from
+            # where that push ends.
+            far = np.where(u1 >= 0.05 * self.L, row_best, np.inf)
+            i = int(np.argmin(far))
+            if not math.isfinite(far[i]):
+                raise PlanError("goal: no push keeps the slider in the workspace from this pose")
+            j = int(col[i])
+            k2 = int(c2[j]) if c2[j] >= 0 else int(c1[i])
+            best = Plan((int(g.c_face[c1[i]]), int(g.c_face[k2])), (float(g.c_s[c1[i]]), float(g.c_s[k2])),
+                        (float(u1[i]), float(u2[j])), float(row_best[i]), math.inf)  # fmt: skip
+            self.plan_ = best
+            return best
         # Hysteresis: keep the last plan's first contact unless the new one saves enough.
         last = self.plan_
         if last is not None and (last.face[0], round(last.s[0], 6)) != (best.face[0], round(best.s[0], 6)):
             kept = self._refine_from(q, last, touching, f_face, f_s, allowed)
-            if kept is not None and kept.time + w * kept.error <= best.time + w * best.error + st.hysteresis:
+            if kept is not None and self._cost(kept) <= self._cost(best) + st.hysteresis:
                 best = kept
         if best.u[0] < 1e-3 * self.L and best.u[1] > 0.0:
             # The first push is done: the second is the one to go for.
             best = Plan((best.face[1], best.face[1]), (best.s[1], best.s[1]), (best.u[1], 0.0), best.time, best.error)
         self.plan_ = best
         return best
+
+    def _cost(self, plan: Plan) -> float:
+        """A plan's time, its residual error's weight and the penalty of missing the tolerance."""
+        st = self.geom.settings
+        return plan.time + st.error_weight / (0.01 * self.L) * plan.error + (st.miss_penalty if plan.error > self.tol else 0.0)
 
     def _reach_time(self, q: np.ndarray, face: int, s: float, touching: bool, f_face: int, f_s: float,
                     start: np.ndarray, allowed: np.ndarray | None) -> float:  # fmt: skip
@@ -807,8 +863,8 @@ class GoalPusher:
         else:
             t2 = float(g.contact_transit[c1, c2]) / (st.transit_speed * self.L) + st.switch_time + x[3] / (st.push_speed * self.L)
         time = t1 + x[1] / (st.push_speed * self.L) + t2
-        if not fits:
-            time = math.inf
+        if not fits or x[1] + (0.0 if one else x[3]) < 1e-3 * self.L:
+            time = math.inf  # outside the workspace, or no push at all (the goal is not reached)
         return Plan((k1, k2), (float(x[0]), float(x[2])), (float(x[1]), float(x[3])), float(time), err)
 
     # -- the finger's reference
@@ -836,7 +892,7 @@ class GoalPusher:
         rel = f_body - g.vertices[k1]
         s_k = float(rel @ g.tangent[k1])
         h_k = float(rel @ g.normal_out[k1]) - g.radius
-        on_face = 0.0 <= s_k <= g.face_length[k1] and -0.5 * g.radius < h_k < 1.5 * st.gap * self.L
+        on_face = 0.0 <= s_k <= g.face_length[k1] and -max(0.5 * g.radius, 0.02 * self.L) < h_k < 1.5 * st.gap * self.L
         if on_face and (h_k < 0.02 * self.L or abs(s_k - s1) < 0.05 * self.L):
             f_face, f_s, clear = k1, s_k, h_k
             # Push: slide towards s1 while pressing along the normal; slow for the last length.
@@ -852,7 +908,10 @@ class GoalPusher:
             if abs(s1 - f_s) > 0.03 * self.L:
                 du = 0.0  # slide first, without pushing, to where the push starts
             q_next = advance(q, g.twist(f_face, s_next), np.asarray(max(0.0, du - gap)))
-            target_b = g.finger_point(f_face, s_next) + max(0.0, gap - du) * g.normal_out[f_face]
+            # A finger that presses into a soft contact keeps its depth (the plant's compliance
+            # is not the slider's motion).
+            depth = min(0.0, clear)
+            target_b = g.finger_point(f_face, s_next) + (max(0.0, gap - du) + depth) * g.normal_out[f_face]
             p = g.world(q_next, target_b)
             # At rest at the push's end, so that the next transit does not start into the face.
             v = (p - finger_a) / dt if 0 < du < u1 - 1e-9 * self.L else np.zeros(2)

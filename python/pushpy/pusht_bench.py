@@ -208,10 +208,12 @@ def table(s: dict[str, Any], machine: str = "") -> str:
 
 
 def _machine() -> str:
+    cpu = "unknown CPU"
     try:
-        cpu = next(ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name"))
-    except (OSError, StopIteration):
-        cpu = "unknown CPU"
+        with open("/proc/cpuinfo") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+    except OSError:
+        pass
     return f"{cpu}, {os.cpu_count()} cores"
 
 

@@ -1,0 +1,249 @@
+"""Goal poses on pushpy's own plants (``pushpy goal``): the T or the square at real scale, with
+friction at the finger, from random start poses to a goal at the centre (model §15).
+
+Each episode: the slider starts within a square of ``start_half`` about the goal, at any
+heading, the finger touching the middle of face 0 (the built-in plant starts a contact there);
+the :class:`pushpy.goal.GoalPusher` plans from the plant's pose measurements at ``rate`` and
+its finger reference becomes the velocity command. Success: the pose within ``e_pos`` and
+``e_theta`` of the goal and the finger stopped (the planner done), within ``time_limit``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pushpy._extras import require
+from pushpy._files import write_atomic
+from pushpy._native import Plant, PointPusher, SettingsError, Slider
+from pushpy.goal import GoalPusher, PlanError, PushGeometry, Settings
+
+PLANTS = ("builtin", "mujoco")
+SHAPES = ("tee", "square")
+
+
+def slider_for(shape: str) -> Slider:
+    """The T of Push-T at 1 px = 1 mm, or the paper's square as a polygon (every face)."""
+    if shape == "tee":
+        return Slider.tee(0)
+    if shape == "square":
+        h = 0.045
+        return Slider.polygon([[-h, -h], [h, -h], [h, h], [-h, h]])
+    raise SettingsError(f"goal: unknown shape {shape!r}; known: {', '.join(SHAPES)}")
+
+
+@dataclass(frozen=True)
+class GoalTask:
+    """One benchmark's settings (SI units)."""
+
+    plant: str = "builtin"
+    shape: str = "tee"
+    goal: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [m, m, rad]
+    e_pos: float = 0.002  # [m]
+    e_theta: float = math.radians(2.0)  # [rad]
+    start_half: float = 0.15  # [m] half the side of the start square
+    time_limit: float = 60.0  # [s]
+    rate: float = 20.0  # [Hz] the planner's
+    mu_p: float = 0.3  # finger-slider friction (the plant's and the planner's)
+    tip_radius: float = 0.005  # [m] the MuJoCo finger's (the built-in plant's finger is a point)
+    planner: dict[str, Any] = field(default_factory=dict)  # goal.Settings fields
+
+    def validate(self) -> None:
+        if self.plant not in PLANTS:
+            raise SettingsError(f"goal: unknown plant {self.plant!r}; known: {', '.join(PLANTS)}")
+        slider_for(self.shape)
+        for name in ("e_pos", "e_theta", "start_half", "time_limit", "rate", "tip_radius"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise SettingsError(f"goal: {name} must be a positive number, got {v!r}")
+        if not (math.isfinite(self.mu_p) and self.mu_p >= 0):
+            raise SettingsError(f"goal: mu_p must be >= 0, got {self.mu_p!r}")
+        if len(self.goal) != 3 or not all(math.isfinite(v) for v in self.goal):
+            raise SettingsError(f"goal: the goal pose must be 3 finite numbers, got {self.goal!r}")
+        Settings.from_dict(self.planner)
+
+
+def start_state(seed: int, task: GoalTask) -> tuple[np.ndarray, float]:
+    """The episode's start pose (from ``seed``)."""
+    rng = np.random.default_rng([seed, 15])
+    xy = np.asarray(task.goal[:2]) + rng.uniform(-task.start_half, task.start_half, 2)
+    return np.array([xy[0], xy[1], rng.uniform(-math.pi, math.pi)]), 0.0
+
+
+class _BuiltinPlant:
+    def __init__(self, slider: Slider, pose: np.ndarray, mu_p: float) -> None:
+        self.pusher = PointPusher(slider=slider, mu_p=mu_p)
+        self.plant = Plant([pose[0], pose[1], pose[2], 0.0], self.pusher)
+        self.radius = 0.0
+
+    def poses(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.plant.slider_pose), np.asarray(self.plant.pusher_pose)[:2]
+
+    def step(self, v: np.ndarray, dt: float) -> bool:
+        return bool(self.plant.step([float(v[0]), float(v[1]), 0.0], dt).in_contact)
+
+
+class _MujocoPlant:
+    def __init__(self, slider: Slider, pose: np.ndarray, mu_p: float, tip_radius: float) -> None:
+        from pushpy.mujoco_plant import MujocoPlant
+
+        fr = slider.frame(0.0)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        off = tip_radius + 0.002
+        bx, by = fr["r"][0] - fr["n"][0] * off, fr["r"][1] - fr["n"][1] * off
+        finger = (pose[0] + c * bx - s * by, pose[1] + s * bx + c * by, 0.0)
+        self.plant = MujocoPlant("point", tuple(pose), finger, slider=slider,
+                                 settings={"mu_p": mu_p, "tip_radius": tip_radius})  # fmt: skip
+        self.radius = tip_radius
+
+    def poses(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.plant.slider_pose()), np.asarray(self.plant.pusher_pose())[:2]
+
+    def step(self, v: np.ndarray, dt: float) -> bool:
+        return int(self.plant.step([float(v[0]), float(v[1]), 0.0], dt)) >= 0
+
+
+def run_episode(seed: int, task: GoalTask | None = None) -> dict[str, Any]:
+    """One episode; its record (``trace`` the poses at each control step)."""
+    task = task or GoalTask()
+    task.validate()
+    slider = slider_for(task.shape)
+    pose0, _ = start_state(seed, task)
+    if task.plant == "mujoco":
+        require("mujoco", "mujoco", "the MuJoCo plant")
+        plant: Any = _MujocoPlant(slider, pose0, task.mu_p, task.tip_radius)
+    else:
+        plant = _BuiltinPlant(slider, pose0, task.mu_p)
+    geom = PushGeometry(np.asarray(slider.vertices), (0.0, 0.0), slider.c, plant.radius,
+                        Settings.from_dict(task.planner), mu=task.mu_p)  # fmt: skip
+    dt = 1.0 / task.rate
+    # The planner's own stop: a point-distance RMS below what the task's tolerances allow.
+    tol = 0.25 * min(task.e_pos, task.e_theta * math.sqrt(geom.gyration2))
+    pusher = GoalPusher(geom, task.goal, dt, tolerance=tol)
+    steps = int(round(task.time_limit * task.rate))
+    trace: dict[str, list[Any]] = {"slider": [], "finger": [], "phase": [], "contact": [], "compute_s": []}
+    success, cause, t_success = False, None, None
+    for k in range(steps):
+        s_pose, finger = plant.poses()
+        t0 = time.perf_counter()
+        try:
+            ref = pusher.step(s_pose, finger)
+        except PlanError:
+            cause = "planner gave up"
+            break
+        trace["compute_s"].append(time.perf_counter() - t0)
+        e_p = float(np.hypot(*(s_pose[:2] - np.asarray(task.goal[:2]))))
+        e_t = abs(math.remainder(float(s_pose[2]) - task.goal[2], 2 * math.pi))
+        trace["slider"].append(s_pose.tolist())
+        trace["finger"].append(finger.tolist())
+        trace["phase"].append(ref.phase)
+        if ref.phase == "done" and e_p <= task.e_pos and e_t <= task.e_theta:
+            success, t_success = True, k * dt
+            trace["contact"].append(False)
+            break
+        v = (np.asarray(ref.position) - finger) / dt
+        trace["contact"].append(plant.step(v, dt))
+    if not success and cause is None:
+        cause = "time out"
+    s_pose, _ = plant.poses()
+    return {
+        "seed": int(seed),
+        "success": success,
+        "time_to_success": t_success,
+        "cause": cause,
+        "final_position_error": float(np.hypot(*(s_pose[:2] - np.asarray(task.goal[:2])))),
+        "final_angle_error": abs(math.remainder(float(s_pose[2]) - task.goal[2], 2 * math.pi)),
+        "face_changes": sum(1 for a, b in zip(["push", *trace["phase"][:-1]], trace["phase"]) if b == "transit" and a != "transit"),
+        "trace": trace,
+    }  # fmt: skip
+
+
+def _episodes(seeds: Sequence[int], task: GoalTask, workers: int) -> Iterable[dict[str, Any]]:
+    if workers == 1:
+        for s in seeds:
+            yield run_episode(s, task)
+        return
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+        futures = [ex.submit(run_episode, s, task) for s in seeds]
+        for f in as_completed(futures):
+            yield f.result()
+
+
+def summarize(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    n = len(episodes)
+    wins = [e for e in episodes if e["success"]]
+    tts = np.array([e["time_to_success"] for e in wins], dtype=float)
+    comp = np.concatenate([np.asarray(e["trace"]["compute_s"]) for e in episodes]) if n else np.zeros(0)
+    return {
+        "episodes": n,
+        "success_rate": len(wins) / n if n else math.nan,
+        "time_to_success_median_s": float(np.median(tts)) if len(tts) else math.nan,
+        "time_to_success_p90_s": float(np.percentile(tts, 90)) if len(tts) else math.nan,
+        "final_position_error_median_mm": 1e3 * float(np.median([e["final_position_error"] for e in episodes])),
+        "final_angle_error_median_deg": math.degrees(float(np.median([e["final_angle_error"] for e in episodes]))),
+        "compute_p50_ms": float(1e3 * np.percentile(comp, 50)) if len(comp) else math.nan,
+        "compute_p99_ms": float(1e3 * np.percentile(comp, 99)) if len(comp) else math.nan,
+        "face_changes_median": float(np.median([e["face_changes"] for e in wins])) if wins else math.nan,
+        "failures": {c: sum(1 for e in episodes if e["cause"] == c) for c in ("planner gave up", "time out")},
+        "failed_seeds": sorted(e["seed"] for e in episodes if not e["success"]),
+    }
+
+
+def table(rows: Sequence[tuple[GoalTask, dict[str, Any]]]) -> str:
+    out = ["| plant | shape | episodes | success | time to success, median / p90 | final error, median | "
+           "compute p50 / p99 | face changes | failures (gave up / time out) |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for task, s in rows:
+        out.append(
+            f"| {task.plant} | {task.shape} | {s['episodes']} | {100 * s['success_rate']:.1f} % | "
+            f"{s['time_to_success_median_s']:.1f} s / {s['time_to_success_p90_s']:.1f} s | "
+            f"{s['final_position_error_median_mm']:.2f} mm, {s['final_angle_error_median_deg']:.2f} deg | "
+            f"{s['compute_p50_ms']:.1f} / {s['compute_p99_ms']:.1f} ms | {s['face_changes_median']:.0f} | "
+            f"{s['failures']['planner gave up']} / {s['failures']['time out']} |"
+        )
+    return "\n".join(out) + "\n"
+
+
+def benchmark(tasks: Sequence[GoalTask], episodes: int = 200, *, first_seed: int = 0,
+              out: str | os.PathLike[str] | None = None, workers: int | None = None,
+              progress: bool = True) -> dict[str, Any]:  # fmt: skip
+    """Runs every task on seeds ``first_seed ..``; returns (and writes) the report."""
+    if not (isinstance(episodes, int) and episodes > 0):
+        raise SettingsError(f"goal: episodes must be a positive integer, got {episodes!r}")
+    for t in tasks:
+        t.validate()
+    from tqdm import tqdm
+
+    workers = workers or os.cpu_count() or 1
+    rows, report = [], {"tasks": []}
+    for task in tasks:
+        eps = []
+        bar = tqdm(total=episodes, desc=f"goal {task.plant} {task.shape}", unit="ep", disable=not progress)
+        for e in _episodes(list(range(first_seed, first_seed + episodes)), task, workers):
+            eps.append(e)
+            bar.update(1)
+        bar.close()
+        eps.sort(key=lambda e: e["seed"])
+        s = summarize(eps)
+        rows.append((task, s))
+        for e in eps:
+            e.pop("trace")
+        report["tasks"].append({"task": asdict(task), "summary": s, "episodes": eps})
+    report["table"] = table(rows)
+    if out is not None:
+        p = Path(out)
+        p.mkdir(parents=True, exist_ok=True)
+        write_atomic(p / "goal.md", report["table"])
+        write_atomic(p / "goal.json", json.dumps(report, indent=1))
+    return report
