@@ -7,7 +7,7 @@
 #   make node         - the controller node, target/release/pushpy-node (`pushpy serve`)
 #   make lint / fmt / bench / bench-node
 # Dependencies come from pyproject.toml only: `dependencies` and the extras
-# (mujoco for the demo; mujoco, train, ref, node, test, dev for the tests and lint). The node
+# (mujoco for the demo; mujoco, train, ref, node, pusht, test, dev for the tests and lint). The node
 # extra's pushpy-node is this tree's own build (target/release/pushpy-node), not installed.
 SHELL := /bin/bash
 PYTHON ?= python3

@@ -26,7 +26,7 @@ def test_a_push_moves_the_contact_point_by_the_finger_s_normal_travel() -> None:
     """The twist per unit normal travel: the contact point's velocity along the face's normal is
     the finger's (1), and the force line's torque balance holds (omega c^2 = (r x n) |v|)."""
     g = tee()
-    for k, s in zip(g.c_face, g.c_s):
+    for k, s in zip(g.c_face, g.c_s, strict=True):
         xi = g.twist(k, s)
         r = g.contact_point(k, s) - g.centre
         n = -g.normal_out[k]
@@ -41,7 +41,7 @@ def test_a_push_with_friction_is_the_limit_surface_s(mu: float) -> None:
     force lies in the friction cone, the twist is the limit surface's for that force, and a
     sticking contact moves with the finger (no slip)."""
     g = PushGeometry(TEE, TEE_COG, TEE_C, 15.0, mu=mu)
-    for k, s in zip(g.c_face, g.c_s):
+    for k, s in zip(g.c_face, g.c_s, strict=True):
         xi = np.array(g.twist1(int(k), float(s)))
         assert np.allclose(xi, g.twist(k, s), atol=1e-15)
         r = g.contact_point(k, s) - g.centre
@@ -74,7 +74,7 @@ def test_contacts_keep_clear_of_the_inner_corners() -> None:
     """Where the stem meets the bar, the round finger cannot touch one face alone: the sampled
     contacts of those faces start a radius (and the clearance) away from the corner."""
     g = tee()
-    for k, s in zip(g.c_face, g.c_s):
+    for k, s in zip(g.c_face, g.c_s, strict=True):
         centre = g.finger_point(k, s)
         clear, _, _ = g.clearance_of(centre)
         assert clear == pytest.approx(0.0, abs=1e-9)  # touching its face, inside no other
@@ -92,7 +92,7 @@ def test_a_transit_path_keeps_its_clearance() -> None:
     start = np.array([0.0, -60.0])  # below the bar
     for target in g.c_pre:
         path = g.transit_path(start, target)
-        for a, b in zip(path[:-1], path[1:]):
+        for a, b in zip(path[:-1], path[1:], strict=True):
             for t in np.linspace(0, 1, 50):
                 clear, _, _ = g.clearance_of(a + t * (b - a))
                 assert clear > 0.0, (target, a, b, t)

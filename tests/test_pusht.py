@@ -140,7 +140,7 @@ def test_an_episode_record_is_the_environment_s_verdict() -> None:
     obs, _ = env.reset(seed=4)
     policy = PushTPolicy.from_env(env)
     policy.reset(obs)
-    for k in range(rec["steps"]):
+    for _k in range(rec["steps"]):
         obs, _, _, _, info = env.step(policy(obs))
     env.close()
     assert bool(info["is_success"]) == rec["success"]
@@ -155,6 +155,6 @@ def test_pool_ray_and_serial_give_the_same_episodes(tmp_path: Path) -> None:
     for ex in ("pool", "ray"):
         eps = runs[ex]["episodes"]
         assert [e["seed"] for e in eps] == [20, 21], ex
-        for a, b in zip(eps, ref):
+        for a, b in zip(eps, ref, strict=True):
             assert (a["success"], a["steps"], a["face_changes"]) == (b["success"], b["steps"], b["face_changes"]), ex
             assert np.allclose(a["coverage"], b["coverage"], atol=1e-6), ex

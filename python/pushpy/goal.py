@@ -37,7 +37,12 @@ import numpy as np
 
 from pushpy._native import SettingsError
 
-__all__ = ["GoalPusher", "Plan", "PushGeometry", "Reference", "Settings"]
+#: A point, a pose or a list of numbers, as a sequence or an array.
+Vec = Sequence[float] | np.ndarray
+#: A list of points, as nested sequences or an array.
+Points = Sequence[Sequence[float]] | np.ndarray
+
+__all__ = ["GoalPusher", "Plan", "PlanError", "PushGeometry", "Reference", "Settings", "face_changes"]
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -197,7 +202,7 @@ class PushGeometry:
     finger pushes along the normal only, as in Push-T).
     """
 
-    def __init__(self, vertices: Sequence[Sequence[float]], centre: Sequence[float], c: float, radius: float,
+    def __init__(self, vertices: Points, centre: Vec, c: float, radius: float,
                  settings: Settings | None = None, *, mu: float = 0.0) -> None:  # fmt: skip
         v = np.asarray(vertices, dtype=float)
         if v.ndim != 2 or v.shape[1] != 2 or len(v) < 3 or not np.all(np.isfinite(v)):
@@ -586,8 +591,8 @@ class GoalPusher:
     None; ``finger_box``: the same for the finger's centre (what the robot can reach), or None.
     """
 
-    def __init__(self, geometry: PushGeometry, goal: Sequence[float], dt: float, *,
-                 workspace: Sequence[float] | None = None, finger_box: Sequence[float] | None = None,
+    def __init__(self, geometry: PushGeometry, goal: Vec, dt: float, *,
+                 workspace: Vec | None = None, finger_box: Vec | None = None,
                  tolerance: float | None = None) -> None:  # fmt: skip
         g = np.asarray(goal, dtype=float)
         if g.shape != (3,) or not np.all(np.isfinite(g)):
@@ -604,7 +609,7 @@ class GoalPusher:
         self.q_goal = geometry.to_centre(g)
         self._allowance = 0.0
         if self.workspace is not None and not self._slider_fits(self.q_goal[None])[0]:
-            raise SettingsError(f"goal: the goal pose {tuple(g)} puts the slider outside the workspace {tuple(workspace)}")
+            raise SettingsError(f"goal: the goal pose {tuple(g)} puts the slider outside the workspace {workspace!r}")
         self.u_grid = np.concatenate([[0.0], np.geomspace(0.002 * L, 4.0 * L, st.lengths - 1)])
         # Poses one push away from the goal (its backward arcs), with that push's index.
         nc = len(geometry.c_face)
@@ -619,8 +624,9 @@ class GoalPusher:
         # Between a first push on contact a and a second on contact b: a slide on one face, a
         # transit (and its switch time) between two.
         same = geometry.c_face[:, None] == geometry.c_face[None, :]
-        self.between = np.where(same, np.abs(geometry.c_s[:, None] - geometry.c_s[None, :]) / (st.slide_speed * L),
-                                geometry.contact_transit / (st.transit_speed * L) + st.switch_time).astype(np.float32)  # fmt: skip
+        slide = np.abs(geometry.c_s[:, None] - geometry.c_s[None, :]) / (st.slide_speed * L)
+        hop = geometry.contact_transit / (st.transit_speed * L) + st.switch_time
+        self.between = np.where(same, slide, hop).astype(np.float32)
         self.plan_: Plan | None = None
         self._since_search = 0
         self.done = False
@@ -633,7 +639,9 @@ class GoalPusher:
             return np.zeros(q.shape[:-1])
         pts = self.geom.world(q[..., None, :], self.geom.vertices)
         x0, y0, x1, y1 = self.workspace
-        out = np.maximum.reduce([x0 - pts[..., 0], y0 - pts[..., 1], pts[..., 0] - x1, pts[..., 1] - y1, np.zeros(pts.shape[:-1])])
+        out = np.maximum.reduce(
+            [x0 - pts[..., 0], y0 - pts[..., 1], pts[..., 0] - x1, pts[..., 1] - y1, np.zeros(pts.shape[:-1])]
+        )
         return np.max(out, axis=-1)
 
     def _slider_fits(self, q: np.ndarray) -> np.ndarray:
@@ -656,12 +664,12 @@ class GoalPusher:
 
     # -- planning
 
-    def error(self, pose: Sequence[float]) -> float:
+    def error(self, pose: Vec) -> float:
         """The RMS distance of the slider's points from their goal positions."""
         q = self.geom.to_centre(np.asarray(pose, dtype=float))
         return float(math.sqrt(max(0.0, float(self.geom.error2(q, self.q_goal)))))
 
-    def plan(self, pose: Sequence[float], finger: Sequence[float]) -> Plan:
+    def plan(self, pose: Vec, finger: Vec) -> Plan:
         """The best two pushes from ``pose`` with the finger at ``finger`` (world frame)."""
         g, st = self.geom, self.geom.settings
         q = g.to_centre(np.asarray(pose, dtype=float))
@@ -742,7 +750,8 @@ class GoalPusher:
             i, j = int(i), int(col[i])
             if not math.isfinite(row_best[i]):
                 continue
-            cand = self._refine(q, int(c1[i]), float(u1[i]), int(c2[j]) if c2[j] >= 0 else int(c1[i]), float(u2[j]), float(t_reach[c1[i]]),
+            k2 = int(c2[j]) if c2[j] >= 0 else int(c1[i])
+            cand = self._refine(q, int(c1[i]), float(u1[i]), k2, float(u2[j]), float(t_reach[c1[i]]),
                                 touching, f_face, f_s)  # fmt: skip
             if best is None or self._cost(cand) < self._cost(best):
                 best = cand
@@ -775,7 +784,9 @@ class GoalPusher:
     def _cost(self, plan: Plan) -> float:
         """A plan's time, its residual error's weight and the penalty of missing the tolerance."""
         st = self.geom.settings
-        return plan.time + st.error_weight / (0.01 * self.L) * plan.error + (st.miss_penalty if plan.error > self.tol else 0.0)
+        return (
+            plan.time + st.error_weight / (0.01 * self.L) * plan.error + (st.miss_penalty if plan.error > self.tol else 0.0)
+        )
 
     def _reach_time(self, q: np.ndarray, face: int, s: float, touching: bool, f_face: int, f_s: float,
                     start: np.ndarray, allowed: np.ndarray | None) -> float:  # fmt: skip
@@ -784,7 +795,10 @@ class GoalPusher:
             return abs(s - f_s) / (st.slide_speed * self.L)
         pre = g.finger_point(face, s) + st.gap * self.L * g.normal_out[face]
         path = g.transit_path(start, pre, allowed)
-        return float(sum(np.linalg.norm(b - a) for a, b in zip(path[:-1], path[1:]))) / (st.transit_speed * self.L) + st.switch_time
+        return (
+            float(sum(np.linalg.norm(b - a) for a, b in zip(path[:-1], path[1:], strict=True))) / (st.transit_speed * self.L)
+            + st.switch_time
+        )
 
     def _refine_from(self, q: np.ndarray, last: Plan, touching: bool, f_face: int, f_s: float,
                      allowed: np.ndarray | None) -> Plan | None:  # fmt: skip
@@ -861,7 +875,11 @@ class GoalPusher:
         elif k2 == k1:
             t2 = abs(x[2] - x[0]) / (st.slide_speed * self.L) + x[3] / (st.push_speed * self.L)
         else:
-            t2 = float(g.contact_transit[c1, c2]) / (st.transit_speed * self.L) + st.switch_time + x[3] / (st.push_speed * self.L)
+            t2 = (
+                float(g.contact_transit[c1, c2]) / (st.transit_speed * self.L)
+                + st.switch_time
+                + x[3] / (st.push_speed * self.L)
+            )
         time = t1 + x[1] / (st.push_speed * self.L) + t2
         if not fits or x[1] + (0.0 if one else x[3]) < 1e-3 * self.L:
             time = math.inf  # outside the workspace, or no push at all (the goal is not reached)
@@ -869,12 +887,16 @@ class GoalPusher:
 
     # -- the finger's reference
 
-    def step(self, pose: Sequence[float], finger: Sequence[float]) -> Reference:
+    def step(self, pose: Vec, finger: Vec) -> Reference:
         """Plans from the measured ``pose`` and finger position and returns the finger's
         reference at the next sample."""
         pose_a = np.asarray(pose, dtype=float)
         finger_a = np.asarray(finger, dtype=float)
-        if pose_a.shape != (3,) or finger_a.shape != (2,) or not (np.all(np.isfinite(pose_a)) and np.all(np.isfinite(finger_a))):
+        if (
+            pose_a.shape != (3,)
+            or finger_a.shape != (2,)
+            or not (np.all(np.isfinite(pose_a)) and np.all(np.isfinite(finger_a)))
+        ):
             raise SettingsError("goal: pose must be 3 finite numbers and finger 2")
         g, st = self.geom, self.geom.settings
         q = g.to_centre(pose_a)
@@ -883,7 +905,11 @@ class GoalPusher:
         err = math.sqrt(max(0.0, float(g.error2(q, self.q_goal))))
         if err <= self.tol or self.done:
             self.done = err <= 2.0 * self.tol  # leave the goal only if pushed well away
-            away = finger_a if clear > st.margin * self.L else g.world(q, f_body + (st.gap * self.L - clear) * g.normal_out[f_face])
+            away = (
+                finger_a
+                if clear > st.margin * self.L
+                else g.world(q, f_body + (st.gap * self.L - clear) * g.normal_out[f_face])
+            )
             return Reference(np.asarray(away), np.zeros(2), "done")
         plan = self.plan(pose_a, finger_a)
         k1, s1, u1 = plan.first()
@@ -931,6 +957,11 @@ class GoalPusher:
         return Reference(p, v, "transit", plan, world)
 
 
+def face_changes(phases: Sequence[str]) -> int:
+    """Transits begun in a sequence of :attr:`Reference.phase` (each is a change of face)."""
+    return sum(1 for a, b in zip(["push", *phases[:-1]], phases, strict=True) if b == "transit" and a != "transit")
+
+
 class PlanError(SettingsError):
     """No plan exists from this pose (the slider would leave the workspace)."""
 
@@ -961,16 +992,16 @@ def _along(path: list[np.ndarray], here: np.ndarray, speed: float, dt: float) ->
     """The point one step further along the polyline from its start (the finger is near it),
     and the velocity there (slowing to stop at its end)."""
     pts = [np.asarray(here)] + [np.asarray(p) for p in path[1:]]
-    seg = [np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:])]
+    seg = [np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:], strict=True)]
     total = float(sum(seg))
     step = min(speed * dt, total)
     # Decelerate over the last stretch (a critically damped finger stops in about 2 steps).
     step = min(step, max(0.4 * total, 0.0))
     left = step
-    for a, b, L in zip(pts[:-1], pts[1:], seg):
+    for a, b, L in zip(pts[:-1], pts[1:], seg, strict=True):
         if left <= L or b is pts[-1]:
             d = (b - a) / L if L > 0 else np.zeros(2)
-            p = a + min(left, L) * d
+            p = a + min(left, float(L)) * d
             remaining = total - step
             v = d * min(speed, remaining / (2 * dt)) if remaining > 0 else np.zeros(2)
             return p, v

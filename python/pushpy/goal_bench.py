@@ -26,7 +26,7 @@ import numpy as np
 from pushpy._extras import require
 from pushpy._files import write_atomic
 from pushpy._native import Plant, PointPusher, SettingsError, Slider
-from pushpy.goal import GoalPusher, PlanError, PushGeometry, Settings
+from pushpy.goal import GoalPusher, PlanError, PushGeometry, Settings, face_changes
 
 PLANTS = ("builtin", "mujoco")
 SHAPES = ("tee", "square")
@@ -163,7 +163,7 @@ def run_episode(seed: int, task: GoalTask | None = None) -> dict[str, Any]:
         "cause": cause,
         "final_position_error": float(np.hypot(*(s_pose[:2] - np.asarray(task.goal[:2])))),
         "final_angle_error": abs(math.remainder(float(s_pose[2]) - task.goal[2], 2 * math.pi)),
-        "face_changes": sum(1 for a, b in zip(["push", *trace["phase"][:-1]], trace["phase"]) if b == "transit" and a != "transit"),
+        "face_changes": face_changes(trace["phase"]),
         "trace": trace,
     }  # fmt: skip
 
@@ -202,8 +202,11 @@ def summarize(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 
 def table(rows: Sequence[tuple[GoalTask, dict[str, Any]]]) -> str:
-    out = ["| plant | shape | episodes | success | time to success, median / p90 | final error, median | "
-           "compute p50 / p99 | face changes | failures (gave up / time out) |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    out = [
+        "| plant | shape | episodes | success | time to success, median / p90 | final error, median | "
+        "compute p50 / p99 | face changes | failures (gave up / time out) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for task, s in rows:
         out.append(
             f"| {task.plant} | {task.shape} | {s['episodes']} | {100 * s['success_rate']:.1f} % | "
@@ -226,7 +229,8 @@ def benchmark(tasks: Sequence[GoalTask], episodes: int = 200, *, first_seed: int
     from tqdm import tqdm
 
     workers = workers or os.cpu_count() or 1
-    rows, report = [], {"tasks": []}
+    rows: list[tuple[GoalTask, dict[str, Any]]] = []
+    report: dict[str, Any] = {"tasks": []}
     for task in tasks:
         eps = []
         bar = tqdm(total=episodes, desc=f"goal {task.plant} {task.shape}", unit="ep", disable=not progress)

@@ -60,7 +60,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import shutil
 import subprocess
 import tempfile
 from collections import deque

@@ -168,8 +168,8 @@ def coverage_over_time(path: str | os.PathLike[str], coverage: Sequence[Sequence
     median over episodes (an ended episode holds its last value) and the fraction succeeded."""
     fig, ax = plt.subplots(figsize=(7, 4))
     grid = np.full((len(coverage), steps), np.nan)
-    for i, (c, ok) in enumerate(zip(coverage, success)):
-        c = np.asarray(c, dtype=float)[:steps]
+    for i, (cov, ok) in enumerate(zip(coverage, success, strict=True)):
+        c = np.asarray(cov, dtype=float)[:steps]
         grid[i, : len(c)] = c
         if len(c):
             grid[i, len(c) :] = c[-1]

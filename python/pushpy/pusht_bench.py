@@ -25,6 +25,7 @@ import numpy as np
 from pushpy._extras import MissingExtraError, ffmpeg_exe, require
 from pushpy._files import write_atomic
 from pushpy._native import SettingsError
+from pushpy.goal import face_changes
 
 #: The environment's id and episode length (its registration's ``max_episode_steps``).
 ENV_ID = "gym_pusht/PushT-v0"
@@ -34,7 +35,7 @@ MAX_STEPS = 300
 CAUSES = ("wall", "stuck at a corner", "planner gave up", "time out")
 
 #: Published results on the same environment and protocol, for the table.
-ANCHOR = {"name": "Diffusion Policy (LeRobot diffusion_pusht, 200 demonstrations)", "success": 0.642,
+ANCHOR: dict[str, Any] = {"name": "Diffusion Policy (LeRobot diffusion_pusht, 200 demonstrations)", "success": 0.642,
           "max_reward": 0.957}  # fmt: skip
 
 
@@ -91,7 +92,7 @@ def run_episode(seed: int, settings: dict[str, Any] | None = None, *, frames: bo
             "max_reward": min(1.0, max(coverage, default=0.0) / 0.95),
             "coverage": coverage,
             "compute_s": compute,
-            "face_changes": _face_changes(phases),
+            "face_changes": face_changes(phases),
             "cause": cause,
             "final_error": policy._pusher.error(obs[2:5]) if policy._pusher is not None else math.nan,
             **({"frames": images} if frames else {}),
@@ -106,11 +107,6 @@ def _wall_gap(policy: Any, obs: np.ndarray) -> float:
     pts = g.world(g.to_centre(obs[2:5]), g.vertices)
     x0, y0, x1, y1 = policy.workspace
     return float(min(pts[:, 0].min() - x0, pts[:, 1].min() - y0, x1 - pts[:, 0].max(), y1 - pts[:, 1].max()))
-
-
-def _face_changes(phases: Sequence[str]) -> int:
-    """Transits begun (each is a change of face)."""
-    return sum(1 for a, b in zip(["push", *phases[:-1]], phases) if b == "transit" and a != "transit")
 
 
 def _cause(policy: Any, obs: np.ndarray, coverage: Sequence[float], walls: Sequence[float]) -> str:
@@ -221,7 +217,9 @@ def write_video(frames: Sequence[np.ndarray], path: Path, fps: int = 10) -> Path
     """An H.264 MP4 of RGB frames, written whole or not at all."""
     exe = ffmpeg_exe()
     if exe is None:
-        raise MissingExtraError("Push-T videos need ffmpeg: pip install 'pushpy[mujoco]' (imageio-ffmpeg) or apt-get install ffmpeg")
+        raise MissingExtraError(
+            "Push-T videos need ffmpeg: pip install 'pushpy[mujoco]' (imageio-ffmpeg) or apt-get install ffmpeg"
+        )
     h, w = frames[0].shape[:2]
     tmp = path.with_name("." + path.name + ".tmp.mp4")
     cmd = [exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}", "-r", str(fps),

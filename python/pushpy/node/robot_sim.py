@@ -172,7 +172,7 @@ class Camera:
         self.rate = rate
         # The run's instants are k / rate for k < n_frames: a last loop step that runs late past
         # the end does not count the instant at the end itself as skipped.
-        self.n_frames = math.inf if duration is None else math.ceil(duration * rate - 1e-9)
+        self.n_frames: float = math.inf if duration is None else math.ceil(duration * rate - 1e-9)
         self.latency = float(sensing["latency"])
         self.drop_rate = float(sensing["drop_rate"])
         sp, sa = float(sensing["slider_position_std"]), float(sensing["slider_angle_std"])
@@ -190,7 +190,7 @@ class Camera:
             return
         k_now = math.floor((now - t0) * self.rate)
         if k_now >= self.n_frames:
-            self.skipped += max(0, self.n_frames - self._k)
+            self.skipped += max(0, int(self.n_frames) - self._k)
             self._k = k_now + 1
             return
         self.skipped += max(0, k_now - self._k)

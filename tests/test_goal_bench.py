@@ -1,0 +1,75 @@
+"""Goal poses on pushpy's own plants (model §15): the built-in plant's contact log, face
+changes, MuJoCo, bad settings."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pushpy import Plant, PointPusher, SettingsError
+from pushpy.goal import GoalPusher, PushGeometry, face_changes
+from pushpy.goal_bench import GoalTask, benchmark, run_episode, slider_for
+
+
+@pytest.mark.parametrize(("shape", "seed"), [("tee", 0), ("tee", 1), ("square", 2)])
+def test_builtin_plant_reaches_the_goal_and_transits_touch_nothing(shape: str, seed: int) -> None:
+    """Success inside 2 mm and 2 degrees with the finger stopped; the plant's contact log is
+    empty on every transit step (past the step that leaves a face)."""
+    rec = run_episode(seed, GoalTask(plant="builtin", shape=shape))
+    assert rec["success"], rec["cause"]
+    assert rec["final_position_error"] <= 0.002 and rec["final_angle_error"] <= math.radians(2)
+    tr = rec["trace"]
+    phases, contact = tr["phase"], tr["contact"]
+    touched = [k for k in range(1, len(phases)) if phases[k] == "transit" and phases[k - 1] == "transit" and contact[k]]
+    assert touched == [], touched
+    assert any(contact) and "transit" in phases
+
+
+def test_an_upside_down_start_needs_face_changes() -> None:
+    """The T at the goal's place turned by pi, friction 0.3 at the finger: done through at
+    least two changes of face."""
+    slider = slider_for("tee")
+    plant = Plant([0.0, 0.0, math.pi, 0.0], PointPusher(slider=slider, mu_p=0.3))
+    geom = PushGeometry(np.asarray(slider.vertices), (0.0, 0.0), slider.c, 0.0, mu=0.3)
+    pusher = GoalPusher(geom, (0.0, 0.0, 0.0), 0.05, tolerance=0.0004)
+    phases = []
+    for _ in range(1200):
+        ref = pusher.step(plant.slider_pose, plant.pusher_pose[:2])
+        phases.append(ref.phase)
+        if ref.phase == "done":
+            break
+        v = (ref.position - plant.pusher_pose[:2]) / 0.05
+        plant.step([v[0], v[1], 0.0], 0.05)
+    assert phases[-1] == "done"
+    pose = plant.slider_pose
+    assert math.hypot(pose[0], pose[1]) < 0.002 and abs(math.remainder(pose[2], 2 * math.pi)) < math.radians(2)
+    assert face_changes(phases) >= 2
+
+
+def test_mujoco_reaches_the_goal() -> None:
+    rec = run_episode(0, GoalTask(plant="mujoco", shape="tee"))
+    assert rec["success"], (rec["cause"], rec["final_position_error"], rec["final_angle_error"])
+
+
+def test_benchmark_writes_its_table(tmp_path: Path) -> None:
+    rep = benchmark([GoalTask(plant="builtin", shape="square")], 2, out=tmp_path, workers=1, progress=False)
+    s = rep["tasks"][0]["summary"]
+    assert s["episodes"] == 2 and s["success_rate"] == 1.0
+    assert "| builtin | square | 2 | 100.0 %" in (tmp_path / "goal.md").read_text()
+    assert (tmp_path / "goal.json").stat().st_size > 0
+
+
+def test_bad_tasks_are_refused() -> None:
+    with pytest.raises(SettingsError, match="plant"):
+        run_episode(0, GoalTask(plant="gazebo"))
+    with pytest.raises(SettingsError, match="shape"):
+        run_episode(0, GoalTask(shape="star"))
+    with pytest.raises(SettingsError, match="e_pos"):
+        run_episode(0, GoalTask(e_pos=-1.0))
+    with pytest.raises(SettingsError, match="unknown key"):
+        run_episode(0, GoalTask(planner={"speed": 1.0}))
+    with pytest.raises(SettingsError, match="episodes"):
+        benchmark([GoalTask()], 0)
