@@ -150,5 +150,5 @@ def test_one_push_reaches_a_goal_on_its_arc_exactly() -> None:
     p = GoalPusher(g, goal, 0.1, workspace=BOX)
     finger = g.world(g.to_centre(start), g.c_pre[3])
     plan = p.plan(start, finger)
-    assert plan.error < 0.05
+    assert plan.error < p.tol
     assert plan.time < 60.0 / (p.geom.settings.push_speed * p.L) + 2.0

@@ -14,7 +14,7 @@ from pushpy.goal import GoalPusher, PushGeometry, face_changes
 from pushpy.goal_bench import GoalTask, benchmark, run_episode, slider_for
 
 
-@pytest.mark.parametrize(("shape", "seed"), [("tee", 0), ("tee", 1), ("square", 2)])
+@pytest.mark.parametrize(("shape", "seed"), [("tee", 1), ("tee", 2), ("square", 1)])
 def test_builtin_plant_reaches_the_goal_and_transits_touch_nothing(shape: str, seed: int) -> None:
     """Success inside 2 mm and 2 degrees with the finger stopped; the plant's contact log is
     empty on every transit step (past the step that leaves a face)."""
@@ -25,7 +25,7 @@ def test_builtin_plant_reaches_the_goal_and_transits_touch_nothing(shape: str, s
     phases, contact = tr["phase"], tr["contact"]
     touched = [k for k in range(1, len(phases)) if phases[k] == "transit" and phases[k - 1] == "transit" and contact[k]]
     assert touched == [], touched
-    assert any(contact) and "transit" in phases
+    assert any(contact) and face_changes(phases) >= 1  # these seeds change faces
 
 
 def test_an_upside_down_start_needs_face_changes() -> None:

@@ -48,6 +48,7 @@ import numpy as np  # noqa: E402
 
 import pushpy  # noqa: E402
 from pushpy import shipped  # noqa: E402
+from pushpy._host import machine  # noqa: E402
 
 RATE = 250.0
 START_OFFSET = np.array([0.0, 0.02, 0.1, 0.0])
@@ -357,18 +358,6 @@ def dataset_table(kinds, n_labels: int, workers: int = 2, shard: int = 100):
         "|---|---|---|---|",
     ]
     return head + rows
-
-
-def machine() -> str:
-    """The CPU model and core count (Linux: ``/proc/cpuinfo``), so a reader can tell a slower
-    machine from a slower build."""
-    model = "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as f:
-            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), model)
-    except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} cores"
 
 
 def main(argv=None) -> int:

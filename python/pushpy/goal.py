@@ -158,8 +158,8 @@ class Settings:
     tolerance: float = 0.004  # [L] the pose error (area RMS distance) that ends the task
     samples: int = 9  # contacts sampled per face
     search_every: int = 3  # control steps per full search (the others refine the last plan)
-    candidates: int = 3  # the best plans of a search refined continuously
-    lengths: int = 16  # push lengths sampled per contact
+    candidates: int = 2  # the best plans of a search refined continuously
+    lengths: int = 12  # push lengths sampled per contact
 
     def validate(self) -> None:
         for name in ("push_speed", "approach_speed", "transit_speed", "slide_speed", "margin", "gap", "tolerance"):
@@ -721,11 +721,10 @@ class GoalPusher:
         # A plan that ends outside the tolerance pays `miss_penalty` (the grid's own
         # resolution allowed for; the refined plans are judged exactly below).
         loose = np.float32(2.0 * self.tol)
-        miss = (score > loose).astype(np.float32)
-        miss *= np.float32(st.miss_penalty)
+        missed = score > loose
         score *= np.float32(w)
-        score += miss
-        del miss
+        np.add(score, np.float32(st.miss_penalty), out=score, where=missed)
+        del missed
         score += time1[live, None]
         score += self.pre_time[None, :]
         score.reshape(len(live), nc, nu)[...] += self.between[c1[live]][:, :, None]

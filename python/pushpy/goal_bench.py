@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing as mp
 import os
 import time
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +23,7 @@ import numpy as np
 
 from pushpy._extras import require
 from pushpy._files import write_atomic
+from pushpy._host import pool_map
 from pushpy._native import Plant, PointPusher, SettingsError, Slider
 from pushpy.goal import GoalPusher, PlanError, PushGeometry, Settings, face_changes
 
@@ -173,12 +172,7 @@ def _episodes(seeds: Sequence[int], task: GoalTask, workers: int) -> Iterable[di
         for s in seeds:
             yield run_episode(s, task)
         return
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-        futures = [ex.submit(run_episode, s, task) for s in seeds]
-        for f in as_completed(futures):
-            yield f.result()
+    yield from pool_map(run_episode, [(s, task) for s in seeds], workers)
 
 
 def summarize(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:

@@ -11,12 +11,10 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing as mp
 import os
 import subprocess
 import time
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +22,7 @@ import numpy as np
 
 from pushpy._extras import MissingExtraError, ffmpeg_exe, require
 from pushpy._files import write_atomic
+from pushpy._host import machine, pool_map
 from pushpy._native import SettingsError
 from pushpy.goal import face_changes
 
@@ -147,15 +146,7 @@ def _episodes(seeds: Sequence[int], settings: dict[str, Any] | None, executor: s
         return
     if executor != "pool":
         raise SettingsError(f"pusht: unknown executor {executor!r}; known: pool, ray, serial")
-    # One core per episode: the workers' BLAS does not start threads of its own.
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-        from concurrent.futures import as_completed
-
-        futures = [ex.submit(run_episode, s, settings) for s in seeds]
-        for f in as_completed(futures):
-            yield f.result()
+    yield from pool_map(run_episode, [(s, settings) for s in seeds], workers)
 
 
 def summarize(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -201,16 +192,6 @@ def table(s: dict[str, Any], machine: str = "") -> str:
     if machine:
         lines.append(f"\nCompute measured on {machine} (one core per episode).")
     return "\n".join(lines) + "\n"
-
-
-def _machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores"
 
 
 def write_video(frames: Sequence[np.ndarray], path: Path, fps: int = 10) -> Path:
@@ -261,7 +242,7 @@ def benchmark(episodes: int = 500, *, first_seed: int = 0, out: str | os.PathLik
     eps.sort(key=lambda e: e["seed"])
     summary = summarize(eps)
     summary["wall_time_s"] = time.perf_counter() - t0
-    summary["machine"] = _machine()
+    summary["machine"] = machine()
     summary["executor"] = executor
     summary["workers"] = workers
     report: dict[str, Any] = {"summary": summary, "episodes": eps}
