@@ -71,5 +71,7 @@ def test_bad_tasks_are_refused() -> None:
         run_episode(0, GoalTask(e_pos=-1.0))
     with pytest.raises(SettingsError, match="unknown key"):
         run_episode(0, GoalTask(planner={"speed": 1.0}))
+    with pytest.raises(SettingsError, match="noise"):
+        run_episode(0, GoalTask(noise=(-0.001, 0.0)))
     with pytest.raises(SettingsError, match="episodes"):
         benchmark([GoalTask()], 0)

@@ -182,7 +182,8 @@ def _goal(args: argparse.Namespace) -> int:
 
     plants = ["builtin", "mujoco"] if args.plant == "both" else [args.plant]
     shapes = ["tee", "square"] if args.shape == "both" else [args.shape]
-    tasks = [GoalTask(plant=p, shape=s, mu_p=args.mu_p, rate=args.rate) for p in plants for s in shapes]
+    noise = (float(args.noise[0]), float(args.noise[1]))
+    tasks = [GoalTask(plant=p, shape=s, mu_p=args.mu_p, rate=args.rate, noise=noise) for p in plants for s in shapes]
     rep = benchmark(tasks, args.episodes, first_seed=args.first_seed, out=args.out, workers=args.workers,
                     progress=not args.quiet)  # fmt: skip
     print(rep["table"])
@@ -677,6 +678,8 @@ def build_parser() -> argparse.ArgumentParser:
     gl.add_argument("--first-seed", type=int, default=0)
     gl.add_argument("--mu-p", type=float, default=0.3, help="finger-slider friction (plant and planner)")
     gl.add_argument("--rate", type=float, default=20.0, help="the planner's rate [Hz]")
+    gl.add_argument("--noise", type=float, nargs=2, default=(0.0, 0.0), metavar=("POS", "ANGLE"),
+                    help="std of the slider pose the planner is given [m, rad] (default exact)")  # fmt: skip
     gl.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     gl.add_argument("--out", default="out/goal")
     gl.add_argument("--quiet", action="store_true", help="no progress bar")

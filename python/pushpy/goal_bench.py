@@ -55,6 +55,7 @@ class GoalTask:
     rate: float = 20.0  # [Hz] the planner's
     mu_p: float = 0.3  # finger-slider friction (the plant's and the planner's)
     tip_radius: float = 0.005  # [m] the MuJoCo finger's (the built-in plant's finger is a point)
+    noise: tuple[float, float] = (0.0, 0.0)  # [m, rad] std of the slider pose the planner is given
     planner: dict[str, Any] = field(default_factory=dict)  # goal.Settings fields
 
     def validate(self) -> None:
@@ -65,6 +66,8 @@ class GoalTask:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise SettingsError(f"goal: {name} must be a positive number, got {v!r}")
+        if len(self.noise) != 2 or not all(math.isfinite(v) and v >= 0 for v in self.noise):
+            raise SettingsError(f"goal: noise must be two numbers >= 0 (position [m], angle [rad]), got {self.noise!r}")
         if not (math.isfinite(self.mu_p) and self.mu_p >= 0):
             raise SettingsError(f"goal: mu_p must be >= 0, got {self.mu_p!r}")
         if len(self.goal) != 3 or not all(math.isfinite(v) for v in self.goal):
@@ -126,17 +129,23 @@ def run_episode(seed: int, task: GoalTask | None = None) -> dict[str, Any]:
     geom = PushGeometry(np.asarray(slider.vertices), (0.0, 0.0), slider.c, plant.radius,
                         Settings.from_dict(task.planner), mu=task.mu_p)  # fmt: skip
     dt = 1.0 / task.rate
-    # The planner's own stop: a point-distance RMS below what the task's tolerances allow.
-    tol = 0.25 * min(task.e_pos, task.e_theta * math.sqrt(geom.gyration2))
+    # The planner's own stop: a point-distance RMS below what the task's tolerances allow, and
+    # above what the measurement noise alone makes of a slider at rest at the goal.
+    rg = math.sqrt(geom.gyration2)
+    noise_rms = math.sqrt(2.0 * task.noise[0] ** 2 + (rg * task.noise[1]) ** 2)
+    tol = max(0.25 * min(task.e_pos, task.e_theta * rg), 1.5 * noise_rms)
+    rng = np.random.default_rng([seed, 16])
+    std = np.array([task.noise[0], task.noise[0], task.noise[1]])
     pusher = GoalPusher(geom, task.goal, dt, tolerance=tol)
     steps = int(round(task.time_limit * task.rate))
     trace: dict[str, list[Any]] = {"slider": [], "finger": [], "phase": [], "contact": [], "compute_s": []}
     success, cause, t_success = False, None, None
     for k in range(steps):
         s_pose, finger = plant.poses()
+        measured = s_pose + rng.standard_normal(3) * std if task.noise != (0.0, 0.0) else s_pose
         t0 = time.perf_counter()
         try:
-            ref = pusher.step(s_pose, finger)
+            ref = pusher.step(measured, finger)
         except PlanError:
             cause = "planner gave up"
             break
@@ -203,13 +212,19 @@ def table(rows: Sequence[tuple[GoalTask, dict[str, Any]]]) -> str:
     ]
     for task, s in rows:
         out.append(
-            f"| {task.plant} | {task.shape} | {s['episodes']} | {100 * s['success_rate']:.1f} % | "
+            f"| {task.plant}{_noise_label(task)} | {task.shape} | {s['episodes']} | {100 * s['success_rate']:.1f} % | "
             f"{s['time_to_success_median_s']:.1f} s / {s['time_to_success_p90_s']:.1f} s | "
             f"{s['final_position_error_median_mm']:.2f} mm, {s['final_angle_error_median_deg']:.2f} deg | "
             f"{s['compute_p50_ms']:.1f} / {s['compute_p99_ms']:.1f} ms | {s['face_changes_median']:.0f} | "
             f"{s['failures']['planner gave up']} / {s['failures']['time out']} |"
         )
     return "\n".join(out) + "\n"
+
+
+def _noise_label(task: GoalTask) -> str:
+    if task.noise == (0.0, 0.0):
+        return ""
+    return f", pose noise {1e3 * task.noise[0]:g} mm / {task.noise[1]:g} rad"
 
 
 def benchmark(tasks: Sequence[GoalTask], episodes: int = 200, *, first_seed: int = 0,
