@@ -441,11 +441,9 @@ class PushGeometry:
         self.contact_transit = np.where(direct, dd, via)
         self.node_all = full
 
-    def transit(self, start: np.ndarray, targets: np.ndarray, allowed: np.ndarray | None = None,
-                ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    def transit(self, start: np.ndarray, targets: np.ndarray, allowed: np.ndarray | None = None) -> np.ndarray:
         """Transit lengths from ``start`` to each of ``targets`` (outline frame; targets among
-        the sampled pre-contact points, by index) and the index of the first graph node of
-        each path (-1: straight)."""
+        the sampled pre-contact points, by index)."""
         n = len(self.nodes)
         D = self.node_dist if allowed is None else np.where(allowed[:, None] & allowed[None, :], self.node_dist, np.inf)
         full = self.node_all if allowed is None else _all_pairs(D)
@@ -464,9 +462,7 @@ class PushGeometry:
         flat = tot.reshape(n * n, -1)
         best = np.argmin(flat, axis=0)
         length_via = flat[best, np.arange(flat.shape[1])]
-        length = np.where(direct, np.linalg.norm(pre - start, axis=1), length_via)
-        first = np.where(direct, -1, best // n)
-        return length, first
+        return np.where(direct, np.linalg.norm(pre - start, axis=1), length_via)
 
     def transit_path(self, start: np.ndarray, target: np.ndarray, allowed: np.ndarray | None = None) -> list[np.ndarray]:
         """The finger's way (outline frame) from ``start`` to ``target`` around the slider."""
@@ -694,7 +690,7 @@ class GoalPusher:
                 self.plan_ = warm
                 return warm
         self._since_search = 0
-        length, _ = g.transit(start, np.arange(nc), allowed)
+        length = g.transit(start, np.arange(nc), allowed)
         t_reach = length / (st.transit_speed * self.L) + st.switch_time
         if touching:
             same = g.c_face == f_face
@@ -920,12 +916,11 @@ class GoalPusher:
         on_face = 0.0 <= s_k <= g.face_length[k1] and -max(0.5 * g.radius, 0.02 * self.L) < h_k < 1.5 * st.gap * self.L
         if on_face and (h_k < 0.02 * self.L or abs(s_k - s1) < 0.05 * self.L):
             f_face, f_s, clear = k1, s_k, h_k
-            # Push: slide towards s1 while pressing along the normal; slow for the last length.
-            remaining = u1 + (plan.u[1] if plan.face[1] == k1 and abs(plan.s[1] - s1) < 1e-6 else 0.0)
-            final = plan.u[1] == 0.0 or plan.face[1] != k1
+            # Push: slide towards s1 while pressing along the normal; slow for the plan's last
+            # length (a one-push plan).
             v_n = st.push_speed * self.L
-            if final and plan.u[1] == 0.0:
-                v_n = min(v_n, max(st.approach_speed * self.L, remaining / (3 * dt)))
+            if plan.u[1] == 0.0:
+                v_n = min(v_n, max(st.approach_speed * self.L, u1 / (3 * dt)))
             du = min(u1, v_n * dt)
             ds = float(np.clip(s1 - f_s, -st.slide_speed * self.L * dt, st.slide_speed * self.L * dt))
             s_next = f_s + ds
@@ -940,7 +935,6 @@ class GoalPusher:
             p = g.world(q_next, target_b)
             # At rest at the push's end, so that the next transit does not start into the face.
             v = (p - finger_a) / dt if 0 < du < u1 - 1e-9 * self.L else np.zeros(2)
-            del remaining
             return Reference(p, v, "push", plan)
         # Transit to the first push's pre-contact point, around the slider.
         pre = g.finger_point(k1, s1) + st.gap * self.L * g.normal_out[k1]

@@ -75,11 +75,11 @@ class GoalTask:
         Settings.from_dict(self.planner)
 
 
-def start_state(seed: int, task: GoalTask) -> tuple[np.ndarray, float]:
+def start_pose(seed: int, task: GoalTask) -> np.ndarray:
     """The episode's start pose (from ``seed``)."""
     rng = np.random.default_rng([seed, 15])
     xy = np.asarray(task.goal[:2]) + rng.uniform(-task.start_half, task.start_half, 2)
-    return np.array([xy[0], xy[1], rng.uniform(-math.pi, math.pi)]), 0.0
+    return np.array([xy[0], xy[1], rng.uniform(-math.pi, math.pi)])
 
 
 class _BuiltinPlant:
@@ -120,7 +120,7 @@ def run_episode(seed: int, task: GoalTask | None = None) -> dict[str, Any]:
     task = task or GoalTask()
     task.validate()
     slider = slider_for(task.shape)
-    pose0, _ = start_state(seed, task)
+    pose0 = start_pose(seed, task)
     if task.plant == "mujoco":
         require("mujoco", "mujoco", "the MuJoCo plant")
         plant: Any = _MujocoPlant(slider, pose0, task.mu_p, task.tip_radius)

@@ -38,8 +38,8 @@ ANCHOR: dict[str, Any] = {"name": "Diffusion Policy (LeRobot diffusion_pusht, 20
           "max_reward": 0.957}  # fmt: skip
 
 
-def make_env(render: bool = False) -> Any:
-    """gym-pusht's environment, unmodified (``render``: with 680 x 680 RGB frames)."""
+def make_env() -> Any:
+    """gym-pusht's environment, unmodified (its ``render()`` gives 680 x 680 RGB frames)."""
     gym = require("gymnasium", "pusht", "the Push-T benchmark")
     require("gym_pusht", "pusht", "the Push-T benchmark")
     return gym.make(ENV_ID, obs_type="state", render_mode="rgb_array")
@@ -50,7 +50,7 @@ def run_episode(seed: int, settings: dict[str, Any] | None = None, *, frames: bo
     from pushpy.goal import PlanError
     from pushpy.pusht import PushTPolicy
 
-    env = make_env(render=frames)
+    env = make_env()
     try:
         obs, info = env.reset(seed=seed)
         policy = PushTPolicy.from_env(env, settings)
