@@ -1,15 +1,19 @@
 //! Conversions between Python objects and `pushcore` types: keyword settings through serde
-//! (so unknown keys are errors), and numpy arrays of checked shape.
+//! (so unknown keys are errors), and numpy arrays of checked shape. A settings value may be
+//! a dict, any other mapping, or an object with a `to_dict()` method (the typed settings of
+//! `pushpy.settings` are read-only dicts of the keys they set), so every one of them takes
+//! the same path through serde.
 
 use crate::error::{input_err, settings_err};
 use numpy::ndarray::{ArrayViewD, IxDyn};
 use numpy::{AllowTypeChange, PyArrayLikeDyn};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyMapping, PyMappingMethods, PyString, PyTuple};
 use serde::de::DeserializeOwned;
 use serde_json::Value;
 
-/// Converts a Python value made of dicts, lists, numbers, strings and bools to JSON.
+/// Converts a Python value made of dicts (or other mappings, or objects with `to_dict()`),
+/// lists, numbers, strings and bools to JSON.
 pub fn to_json(obj: &Bound<'_, PyAny>) -> PyResult<Value> {
     if obj.is_none() {
         Ok(Value::Null)
@@ -31,8 +35,19 @@ pub fn to_json(obj: &Bound<'_, PyAny>) -> PyResult<Value> {
         Ok(Value::Object(map))
     } else if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
         obj.try_iter()?.map(|x| to_json(&x?)).collect::<PyResult<Vec<_>>>().map(Value::Array)
+    } else if let Ok(m) = obj.cast::<PyMapping>() {
+        let mut map = serde_json::Map::new();
+        for item in m.items()?.iter() {
+            let (k, v): (Bound<'_, PyAny>, Bound<'_, PyAny>) = item.extract()?;
+            let k = k.extract::<String>().map_err(|_| settings_err(format!("settings keys must be strings, got {k}")))?;
+            map.insert(k, to_json(&v)?);
+        }
+        Ok(Value::Object(map))
     } else if obj.hasattr("tolist")? {
         to_json(&obj.call_method0("tolist")?)
+    } else if obj.hasattr("to_dict")? {
+        // After `tolist`, so arrays (and anything else with both) convert as before.
+        to_json(&obj.call_method0("to_dict")?)
     } else if let Ok(v) = obj.extract::<f64>() {
         Ok(serde_json::Number::from_f64(v).map(Value::Number).unwrap_or(Value::String(v.to_string())))
     } else {
