@@ -37,28 +37,34 @@ from pushpy._native import (
     resolve_velocity,
     write_mcap,
 )
+from pushpy.settings import EstimatorSettings, MpcSettings, OffsetFreeSettings, RobotSettings, SensingSettings
 from pushpy.sliders import make_pusher, make_slider
 
 __version__: str = _native.__version__
 
 __all__ = [
     "Estimator",
+    "EstimatorSettings",
     "HybridMpc",
     "LearnedMpc",
     "Mpc",
     "MpcResult",
+    "MpcSettings",
     "InputError",
     "LinePusher",
     "MissingExtraError",
     "ModelMismatchError",
     "ModelMismatchWarning",
+    "OffsetFreeSettings",
     "Plant",
     "PlantStep",
     "PointPusher",
     "PushError",
     "Robot",
     "RobotOutput",
+    "RobotSettings",
     "SearchResult",
+    "SensingSettings",
     "SettingsError",
     "Sim",
     "Slider",
