@@ -26,8 +26,8 @@ FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
 
 #: (file, index of the Python block in that file): the docs' quickstarts that run here.
 DOC_BLOCKS = [
-    ("docs/robot.md", 0), ("docs/robot.md", 1), ("docs/exact-search.md", 0), ("docs/datasets.md", 0), ("docs/experiments.md", 1),
-    ("docs/shapes.md", 0), ("docs/goals.md", 0),
+    ("docs/robot.md", 0), ("docs/robot.md", 1), ("docs/exact-search.md", 0), ("docs/datasets.md", 0),
+    ("docs/experiments.md", 1), ("docs/shapes.md", 0), ("docs/goals.md", 0),
 ]  # fmt: skip
 
 
