@@ -19,6 +19,7 @@
 //!   warm, interleaved.
 
 use pushcore::classifier::Classifier;
+use pushcore::clock::Monotonic;
 use pushcore::hybrid::{HybridMpc, SearchSettings, WarmStart};
 use pushcore::mlp::{Expect, Mlp};
 use pushcore::model::{wrap_angle, Model, PusherKind};
@@ -120,7 +121,7 @@ fn compare(
             if !sequential {
                 h.forget();
             }
-            let sol = h.solve(*t, x).unwrap();
+            let sol = h.solve_on(*t, x, &Monotonic).unwrap();
             st.ms.push(sol.seconds * 1e3);
             st.nodes.push(sol.search.nodes as f64);
             st.certified += sol.search.certified as usize;
@@ -280,7 +281,7 @@ fn miqp(kind: PusherKind, search: SearchSettings, cls: bool) -> HybridMpc {
 
 fn miqp_step(h: &mut HybridMpc) -> impl FnMut(f64, &State) -> StepOut + '_ {
     move |t, x| {
-        let (r, sol) = h.plan(t, x).unwrap();
+        let (r, sol) = h.plan_on(t, x, &Monotonic).unwrap();
         let gap = sol.search.gap() / sol.search.objective.abs().max(1e-12);
         StepOut { command: r.command, search: Some((sol.search.certified, gap, sol.search.nodes)) }
     }
@@ -330,7 +331,7 @@ fn closed_loop(kind: PusherKind, laps: f64, max_states: usize, charge: Charge, p
             if *forget {
                 h.forget();
             }
-            let sol = h.solve(*t, x).unwrap();
+            let sol = h.solve_on(*t, x, &Monotonic).unwrap();
             st.ms.push(sol.seconds * 1e3);
             st.nodes.push(sol.search.nodes as f64);
             st.certified += sol.search.certified as usize;

@@ -9,6 +9,7 @@
 //! or measurements.
 
 use crate::classifier::Classifier;
+use crate::clock::Monotonic;
 use crate::error::{InputError, SettingsError};
 use crate::estimator::{Estimator, EstimatorSettings};
 use crate::hybrid::HybridMpc;
@@ -319,7 +320,8 @@ impl Controller {
                 Ok(best)
             }
             Controller::Miqp(h) => {
-                let (r, sol) = h.plan(t, x)?;
+                // The search's budget runs on the monotonic clock, read from here.
+                let (r, sol) = h.plan_on(t, x, &Monotonic)?;
                 // Every QP the step solved: the search's nodes, their re-solves, the MPC's own.
                 let nodes = (sol.search.nodes + sol.resolves) as u32 + r.qp_solves;
                 let mut out = output(r, nodes, start.elapsed().as_secs_f64());

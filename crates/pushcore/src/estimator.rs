@@ -15,7 +15,7 @@
 //! ```
 //!
 //! where `v = [v_x, v_y, ω]` is the commanded world pusher velocity (zero-order hold from
-//! the time it was recorded) and `(t, ṗ) = plant::resolve_velocity(model, [x, y, θ, p̄], v)`
+//! the time it was recorded) and `(t, ṗ) = contact::resolve_velocity(model, [x, y, θ, p̄], v)`
 //! the controller's own quasi-static resolution of it for a flush pusher, `p̄ = clamp(p,
 //! ±p_max)` (a failed resolution counts as `t = 0, ṗ = 0`). For a command the MPC planned
 //! from `u`, `resolve_velocity` returns `f(x, u)`, so this is the MPC's `f(x, u) + D(θ) d`.
@@ -99,9 +99,9 @@
 //! Switched off (`enabled = false`), the estimator passes the newest frame's state through
 //! with `d = 0`, as the paper's controller reads a measurement.
 
+use crate::contact::resolve_velocity;
 use crate::error::SettingsError;
 use crate::model::{wrap_angle, Model, PusherKind, State, NX};
-use crate::plant::resolve_velocity;
 use nalgebra::{SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 

@@ -10,7 +10,7 @@
 //! Each module uses only modules below it (bottom to top), and only those
 //! `tests/architecture.rs` lists for it (a directed acyclic graph, not a chain):
 //!
-//! error -> counting -> rng -> outline -> geometry -> model -> trajectory -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
+//! error -> counting -> rng -> clock -> outline -> geometry -> model -> goal -> contact -> trajectory -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
 //!
 //! `tests/architecture.rs` reads every `crate::` path and fails on an edge it does not list;
 //! `docs/architecture.md` says what each module may use and know. The equations live in each
@@ -19,11 +19,14 @@
 #![deny(missing_docs)]
 
 pub mod classifier;
+pub mod clock;
+pub mod contact;
 pub mod controller;
 pub mod counting;
 pub mod error;
 pub mod estimator;
 pub mod geometry;
+pub mod goal;
 pub mod hybrid;
 pub mod log;
 pub mod mlp;
@@ -38,11 +41,12 @@ pub mod sensing;
 pub mod sim;
 pub mod trajectory;
 
+pub use contact::{resolve_velocity, ContactMode};
 pub use error::{Error, InputError, Result, SettingsError};
 pub use geometry::{Frame, LimitSurface, Located, Shape, Slider, SliderParams, Vertices};
 pub use model::{Mode, Model, PusherKind, PusherParams, State};
 pub use mpc::{Fallback, Mpc, MpcSettings, QpOutcome, Schedule, ScheduleSource, SolveStatus, StepResult};
 pub use nalgebra;
 pub use outline::{Face, Outline};
-pub use plant::{resolve_velocity, ContactInfo, ContactMode, Plant, PlantSettings, StepInfo};
+pub use plant::{ContactInfo, Plant, PlantSettings, StepInfo};
 pub use trajectory::{nominal, PathTrack, Track, TrackPoint};

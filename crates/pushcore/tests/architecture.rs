@@ -13,27 +13,42 @@ use std::path::{Path, PathBuf};
 /// chain (siblings such as `plant` and `sensing` need not know each other; each edge is one
 /// the design means). A module may use only modules listed before it. Keep in step with
 /// `docs/architecture.md` and `src/lib.rs`, which state the order.
-const USES: [(&str, &[&str]); 19] = [
-    ("error", &[]),                                    // error types every module may use
-    ("counting", &[]),                                 // the counting allocator of the allocation checks
-    ("rng", &[]),                                      // seedable noise of the plant and the camera
-    ("outline", &["error"]),                           // slider outlines: polygons, faces, limit surface
-    ("geometry", &["error", "outline"]),               // slider shapes and frames, limit surface
-    ("model", &["error", "geometry"]),                 // pusher-slider dynamics, pusher velocity
-    ("trajectory", &["error", "geometry", "model"]),   // nominal trajectories
-    ("plant", &["error", "geometry", "model", "rng"]), // the built-in quasi-static plant
-    ("sensing", &["error", "model", "rng"]),           // camera frames: rate, noise, latency, loss
-    // The estimator predicts with the plant's contact resolution (`resolve_velocity`).
-    ("estimator", &["error", "model", "plant", "sensing"]),
+const USES: [(&str, &[&str]); 22] = [
+    ("error", &[]),                                               // error types every module may use
+    ("counting", &[]),                                            // the counting allocator of the allocation checks
+    ("rng", &[]),                                                 // seedable noise of the plant and the camera
+    ("clock", &[]),                                               // the time a budgeted search is handed
+    ("outline", &["error"]),                                      // slider outlines: polygons, faces, limit surface
+    ("geometry", &["error", "outline"]),                          // slider shapes and frames, limit surface
+    ("model", &["error", "geometry"]),                            // pusher-slider dynamics, pusher velocity
+    ("goal", &["error"]),                                         // the goal-pose planner: pushes, transits
+    ("contact", &["error", "model"]), // the contact LCP, the resolution of a pusher velocity
+    ("trajectory", &["error", "geometry", "model"]), // nominal trajectories
+    ("plant", &["contact", "error", "geometry", "model", "rng"]), // the built-in quasi-static plant
+    ("sensing", &["error", "model", "rng"]), // camera frames: rate, noise, latency, loss
+    // The estimator predicts with the contact resolution the plant uses (`resolve_velocity`).
+    ("estimator", &["contact", "error", "model", "sensing"]),
     ("mpc", &["error", "estimator", "geometry", "model", "sensing", "trajectory"]), // convex MPC, observer
     ("provenance", &["error", "geometry", "model", "mpc"]), // which settings a model's labels were made with
     ("mlp", &["error", "geometry", "model", "mpc", "provenance"]), // weights file, inference
     ("classifier", &["error", "geometry", "mlp", "model", "trajectory"]), // the learned mode schedule
-    ("hybrid", &["classifier", "error", "model", "mpc", "trajectory"]), // exact mode-schedule search
+    ("hybrid", &["classifier", "clock", "error", "model", "mpc", "trajectory"]), // exact mode-schedule search
     // The controller kinds behind one step, and the spec every entry point builds them from.
     (
         "controller",
-        &["classifier", "error", "estimator", "geometry", "hybrid", "mlp", "model", "mpc", "provenance", "trajectory"],
+        &[
+            "classifier",
+            "clock",
+            "error",
+            "estimator",
+            "geometry",
+            "hybrid",
+            "mlp",
+            "model",
+            "mpc",
+            "provenance",
+            "trajectory",
+        ],
     ),
     ("robot", &["controller", "error", "geometry", "model", "mpc", "sensing", "trajectory"]), // measurements, approach, limits
     (
@@ -267,4 +282,5 @@ fn the_checker_sees_a_back_edge() {
     assert_eq!(refs, vec!["error", "model", "sim"]);
     assert!(!allowed("model", "sim") && allowed("sim", "model"), "a model -> sim edge would be reported");
     assert!(!allowed("sensing", "plant"), "siblings need not know each other");
+    assert!(!allowed("estimator", "plant"), "the estimator shares the contact physics, not the plant");
 }

@@ -133,7 +133,7 @@ fn the_frictionless_exact_search_solves_one_qp() {
     let mut plain = mpc(PusherKind::Point, 0.0);
     let (xs, _) = nominal(&m, &Track::paper(), 4.0);
     let x = State::new(xs[0] + 0.003, xs[1] - 0.002, xs[2] + 0.04, xs[3]);
-    let (res, sol) = h.plan(4.0, &x).unwrap();
+    let (res, sol) = h.plan_on(4.0, &x, &pushcore::clock::Monotonic).unwrap();
     assert!(sol.search.certified && sol.search.nodes == 1, "{:?}", sol.search);
     assert_eq!(sol.schedule, Some(Schedule::RELAXED));
     let want = plain.plan(4.0, &x, ScheduleSource::Given(Schedule::RELAXED)).unwrap();

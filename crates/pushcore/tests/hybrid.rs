@@ -3,6 +3,7 @@
 //! short one (eight one-step segments, the same 6561 schedules and the same search over QPs a
 //! quarter the size), so the enumeration costs about a minute, not six, on two cores.
 
+use pushcore::clock::Monotonic;
 use pushcore::hybrid::{HybridMpc, SearchSettings};
 use pushcore::model::{wrap_angle, Model, PusherKind};
 use pushcore::mpc::{MpcSettings, Schedule};
@@ -44,7 +45,7 @@ fn check(kind: PusherKind, settings: MpcSettings, instances: usize, seed: u64) {
     let mut labels_compared = 0;
     for _ in 0..instances {
         let (t, x) = sample(&model, &track, &mut rng);
-        let sol = h.solve(t, &x).unwrap();
+        let sol = h.solve_on(t, &x, &Monotonic).unwrap();
         let brute = h.enumerate(t, &x).unwrap();
         match brute {
             None => assert!(sol.schedule.is_none(), "search found {:?} where nothing is feasible", sol.schedule),
@@ -85,9 +86,9 @@ fn bad_states_are_errors_not_labels() {
     let kind = PusherKind::Point;
     let mut h = HybridMpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind), SearchSettings::default())
         .unwrap();
-    assert!(h.solve(1.0, &State::new(0.0, 0.0, f64::NAN, 0.0)).is_err());
-    assert!(h.solve(1.0, &State::new(0.0, 0.0, 0.0, 0.06)).is_err());
-    assert!(h.solve(f64::INFINITY, &State::zeros()).is_err());
+    assert!(h.solve_on(1.0, &State::new(0.0, 0.0, f64::NAN, 0.0), &Monotonic).is_err());
+    assert!(h.solve_on(1.0, &State::new(0.0, 0.0, 0.0, 0.06), &Monotonic).is_err());
+    assert!(h.solve_on(f64::INFINITY, &State::zeros(), &Monotonic).is_err());
 }
 
 /// States of a closed-loop run of the family-of-modes controller at 100 Hz on the built-in
@@ -128,11 +129,11 @@ fn warm_matches_cold(kind: PusherKind) {
     let mut plain = new(SearchSettings::plain());
     let (mut warm_nodes, mut cold_nodes) = (0, 0);
     for (t, x) in &states {
-        let w = warm.solve(*t, x).unwrap();
+        let w = warm.solve_on(*t, x, &Monotonic).unwrap();
         cold.forget();
-        let c = cold.solve(*t, x).unwrap();
+        let c = cold.solve_on(*t, x, &Monotonic).unwrap();
         plain.forget();
-        let p = plain.solve(*t, x).unwrap();
+        let p = plain.solve_on(*t, x, &Monotonic).unwrap();
         assert!(w.search.certified && c.search.certified && p.search.certified);
         for (name, s) in [("warm", &w), ("plain", &p)] {
             assert_eq!(s.schedule, c.schedule, "{kind:?} t={t}: {name} label differs from cold");
@@ -178,10 +179,10 @@ fn a_budget_reports_a_gap_that_bounds_the_true_gap() {
         let mut stopped = 0;
         for _ in 0..15 {
             let (t, x) = sample(&model, &track, &mut rng);
-            let opt = exact.solve(t, &x).unwrap().search;
+            let opt = exact.solve_on(t, &x, &Monotonic).unwrap().search;
             assert!(opt.certified && opt.feasible);
             for h in &mut limited {
-                let r = h.solve(t, &x).unwrap().search;
+                let r = h.solve_on(t, &x, &Monotonic).unwrap().search;
                 let tol = 1e-9 * (1.0 + opt.objective.abs());
                 assert!(
                     r.lower_bound <= opt.objective + tol,
@@ -214,7 +215,7 @@ fn the_budgeted_controller_applies_a_schedule_and_reports_its_gap() {
     let mut h = HybridMpc::new(Model::paper(kind), Track::paper(), MpcSettings::paper(kind), s).unwrap();
     let mut rng = Rng::new(5);
     let (t, x) = sample(&Model::paper(kind), &Track::paper(), &mut rng);
-    let (r, sol) = h.plan(t, &x).unwrap();
+    let (r, sol) = h.plan_on(t, &x, &Monotonic).unwrap();
     assert!(!sol.search.certified);
     assert!(r.objective.is_finite() && r.command.iter().all(|v| v.is_finite()));
     assert!(sol.search.gap() >= 0.0);
@@ -243,7 +244,7 @@ fn an_uncertified_label_goes_on_shifting_at_the_control_rate() {
     let (t0, x, first) = loop {
         let (t, x) = sample(&model, &track, &mut rng);
         h.forget();
-        let sol = h.solve(t, &x).unwrap();
+        let sol = h.solve_on(t, &x, &Monotonic).unwrap();
         let m = *sol.schedule.expect("feasible").modes();
         if sol.search.certified && m[1..].iter().any(|v| *v != m[1]) {
             break (t, x, m);
@@ -269,7 +270,7 @@ fn an_uncertified_label_goes_on_shifting_at_the_control_rate() {
             }
             stamp += n as f64 * settings.step;
         }
-        let sol = h.solve(t, &x).unwrap();
+        let sol = h.solve_on(t, &x, &Monotonic).unwrap();
         assert!(!sol.search.certified && sol.search.feasible, "t={t}: the node limit must stop the search");
         let got = *sol.schedule.unwrap().modes();
         assert_eq!(got, want, "t={t} (j={j}): not the first label shifted by its whole MPC steps");
@@ -297,17 +298,20 @@ fn a_stopped_search_keeps_the_priors_it_did_not_reach() {
         // The same first and last search; in between, one stopped at its warm start or not.
         let mut a = new(SearchSettings::default());
         let mut b = new(SearchSettings::default());
-        assert!(a.solve(t0, &x0).unwrap().search.certified && b.solve(t0, &x0).unwrap().search.certified);
+        assert!(
+            a.solve_on(t0, &x0, &Monotonic).unwrap().search.certified
+                && b.solve_on(t0, &x0, &Monotonic).unwrap().search.certified
+        );
         a.set_search_settings(limited).unwrap();
-        assert!(!a.solve(t1, &x1).unwrap().search.certified);
+        assert!(!a.solve_on(t1, &x1, &Monotonic).unwrap().search.certified);
         a.set_search_settings(SearchSettings::default()).unwrap();
-        b.solve(t1, &x1).unwrap();
-        let (ra, rb) = (a.solve(t2, &x2).unwrap(), b.solve(t2, &x2).unwrap());
+        b.solve_on(t1, &x1, &Monotonic).unwrap();
+        let (ra, rb) = (a.solve_on(t2, &x2, &Monotonic).unwrap(), b.solve_on(t2, &x2, &Monotonic).unwrap());
         assert_eq!(ra.schedule, rb.schedule);
         after_stop += ra.search.nodes;
         after_full += rb.search.nodes;
         let mut c = new(SearchSettings::default());
-        cold += c.solve(t2, &x2).unwrap().search.nodes;
+        cold += c.solve_on(t2, &x2, &Monotonic).unwrap().search.nodes;
     }
     println!(
         "QPs over 20 searches: after a stopped search {after_stop}, after a complete one {after_full}, cold {cold}"

@@ -8,6 +8,7 @@ use crate::error::{input_err, settings_err, PushErr};
 use crate::track::PyTrack;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pushcore::classifier::{features, mirror_features, mirrors_at};
+use pushcore::clock::Monotonic;
 use pushcore::controller::{ControlOutput, Controller, ControllerKind, ControllerSpec};
 use pushcore::estimator::EstimatorSettings;
 use pushcore::hybrid::{HybridMpc, HybridSolution, SearchSettings};
@@ -663,7 +664,7 @@ impl PyHybridMpc {
     fn search(&mut self, py: Python<'_>, t: f64, x: &Bound<'_, PyAny>) -> PyResult<PySearchResult> {
         let x = state_arg(x)?;
         let h = self.hybrid()?;
-        let s = py.detach(|| h.solve(t, &x)).map_err(|e| PushErr(e.into()))?;
+        let s = py.detach(|| h.solve_on(t, &x, &Monotonic)).map_err(|e| PushErr(e.into()))?;
         let stats = solution_stats(py, &s)?.unbind();
         Ok(PySearchResult {
             schedule: s.schedule.map(|s| s.to_string()),
@@ -774,7 +775,7 @@ impl PyHybridMpc {
                         inner.forget();
                         let d = ds.as_ref().map(|ds| [ds[4 * i], ds[4 * i + 1], ds[4 * i + 2], ds[4 * i + 3]]);
                         let x = State::from_column_slice(&xs[4 * i..4 * i + 4]);
-                        with_disturbance(inner, |h| h.mpc(), d, |h| h.solve(t, &x))
+                        with_disturbance(inner, |h| h.mpc(), d, |h| h.solve_on(t, &x, &Monotonic))
                     })
                     .collect::<Result<Vec<_>, _>>()
             })

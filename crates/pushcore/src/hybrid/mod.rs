@@ -19,11 +19,11 @@ pub use search::{
 };
 
 use crate::classifier::Classifier;
+use crate::clock::{Clock, Monotonic, Stamp};
 use crate::error::{Error, InputError, SettingsError};
 use crate::model::{Mode, Model, State};
 use crate::mpc::{Mpc, MpcSettings, QpOutcome, Schedule, ScheduleSource, SolveStatus, StepResult, N_SEGMENTS};
 use crate::trajectory::Track;
-use std::time::Instant;
 
 /// An exact solve: the label and how it was found.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,7 +35,7 @@ pub struct HybridSolution {
     pub search: SearchResult,
     /// QPs solved a second time because a cutoff stop could not be proven.
     pub resolves: usize,
-    /// Wall time of the search [s].
+    /// Time the search took [s], on the clock it was handed.
     pub seconds: f64,
 }
 
@@ -149,13 +149,16 @@ struct NodeQps<'a> {
     leaf_z: &'a mut Vec<f64>,
     prior: &'a Duals,
     next: Option<&'a mut Duals>,
+    /// The search's clock: whether a deadline has passed.
+    clock: &'a dyn Clock,
 }
 
 impl NodeQps<'_> {
     fn solve_node(&mut self, sched: Schedule, ask: Ask) -> QpValue {
         let relaxed = sched.has_relaxed();
         let bound_tol = if relaxed && self.dual_bound { self.bound_tol } else { 0.0 };
-        let Ok(o) = self.mpc.solve_qp_bounded(self.t, &self.x, &sched, ask.cutoff, ask.deadline, bound_tol) else {
+        let deadline = ask.deadline.map(Stamp::instant);
+        let Ok(o) = self.mpc.solve_qp_bounded(self.t, &self.x, &sched, ask.cutoff, deadline, bound_tol) else {
             return QpValue::Failed;
         };
         if o.status != SolveStatus::TimeLimit {
@@ -168,17 +171,17 @@ impl NodeQps<'_> {
             if lb > ask.cutoff {
                 return QpValue::Above(lb);
             }
-            if bound_tol > 0.0 && ask.deadline.is_none_or(|d| Instant::now() < d) {
+            if bound_tol > 0.0 && ask.deadline.is_none_or(|d| self.clock.now() < d) {
                 // Stopped at the bound accuracy (or on a cutoff it could not prove).
                 return QpValue::Optimal(lb);
             }
         }
-        if ask.deadline.is_some_and(|d| Instant::now() >= d) {
+        if ask.deadline.is_some_and(|d| self.clock.now() >= d) {
             return QpValue::Failed;
         }
         // The solver stopped on its own dual cost but the proof fell short: solve it out.
         self.resolves += 1;
-        match self.mpc.solve_qp_limited(self.t, &self.x, &sched, f64::INFINITY, ask.deadline) {
+        match self.mpc.solve_qp_limited(self.t, &self.x, &sched, f64::INFINITY, deadline) {
             Ok(o) => {
                 if !relaxed && o.status.is_ok() && o.qp_objective.is_finite() {
                     self.keep_leaf(sched, &o);
@@ -368,18 +371,31 @@ impl HybridMpc {
         Some((Schedule::new(out), t0 + steps * s.step))
     }
 
+    /// [`HybridMpc::solve_on`] on the machine's monotonic clock.
+    ///
+    /// # Errors
+    /// As [`HybridMpc::solve_on`].
+    #[deprecated(since = "0.3.0", note = "use `solve_on`, handing the search its clock")]
+    pub fn solve(&mut self, t: f64, x: &State) -> Result<HybridSolution, InputError> {
+        self.solve_on(t, x, &Monotonic)
+    }
+
     /// Exact optimal schedule at `(t, x)`. Warm incumbents, as [`SearchSettings::warm`]
     /// says: the previous label shifted to `t`, the classifier's prediction, the family of
     /// modes. They change the work, never the label.
     ///
+    /// `clock` is the only time the search reads: its budget ([`SearchSettings::budget`])
+    /// and [`HybridSolution::seconds`] run on it ([`crate::clock`]). Without a budget it
+    /// changes no label.
+    ///
     /// # Errors
     /// NaN/inf state or time, a pusher off the face.
-    pub fn solve(&mut self, t: f64, x: &State) -> Result<HybridSolution, InputError> {
-        let start = Instant::now();
+    pub fn solve_on(&mut self, t: f64, x: &State, clock: &dyn Clock) -> Result<HybridSolution, InputError> {
+        let start = clock.now();
         // Validates once; the oracle below cannot fail on input any more.
         self.mpc.check_input(t, x)?;
         if self.mpc.model().frictionless() {
-            return self.solve_frictionless(t, x, start);
+            return self.solve_frictionless(t, x, start, clock);
         }
         let warm_cfg = self.search.settings().warm;
         let mut warm_buf = [[Mode::Stick; N_SEGMENTS]; 8];
@@ -436,8 +452,9 @@ impl HybridMpc {
             leaf_z: &mut mem.leaf_z,
             prior: &mem.duals,
             next: reuse.then_some(&mut mem.duals_next),
+            clock,
         };
-        let result = self.search.solve_warm(&weights, &warm[..n_warm], exempt, &mut oracle);
+        let result = self.search.solve_on(&weights, &warm[..n_warm], exempt, &mut oracle, clock);
         let resolves = oracle.resolves;
         if reuse {
             mem.duals_next.best = result.objective;
@@ -467,13 +484,19 @@ impl HybridMpc {
             };
             mem.previous = Some((stamp, s));
         }
-        Ok(HybridSolution { schedule, search: result, resolves, seconds: start.elapsed().as_secs_f64() })
+        Ok(HybridSolution { schedule, search: result, resolves, seconds: clock.now().seconds_since(start) })
     }
 
     /// Frictionless contact has one mode (model §14): nothing to search. One QP of the relaxed
     /// schedule, certified, and [`Schedule::RELAXED`] is the schedule applied; the search
     /// result's label ("slide left" in every segment) only fills its place.
-    fn solve_frictionless(&mut self, t: f64, x: &State, start: Instant) -> Result<HybridSolution, InputError> {
+    fn solve_frictionless(
+        &mut self,
+        t: f64,
+        x: &State,
+        start: Stamp,
+        clock: &dyn Clock,
+    ) -> Result<HybridSolution, InputError> {
         self.memory.leaf = None;
         let o = self.mpc.solve_qp(t, x, &Schedule::RELAXED)?;
         let feasible = o.status.is_ok();
@@ -497,13 +520,13 @@ impl HybridMpc {
             runner_up: f64::INFINITY,
         };
         let schedule = feasible.then_some(Schedule::RELAXED);
-        Ok(HybridSolution { schedule, search, resolves: 0, seconds: start.elapsed().as_secs_f64() })
+        Ok(HybridSolution { schedule, search, resolves: 0, seconds: clock.now().seconds_since(start) })
     }
 
     /// Brute-force enumeration of all schedules (the reference for tests).
     ///
     /// # Errors
-    /// As [`HybridMpc::solve`].
+    /// As [`HybridMpc::solve_on`].
     pub fn enumerate(&mut self, t: f64, x: &State) -> Result<Option<(Schedule, f64, f64)>, InputError> {
         self.mpc.solve_qp(t, x, &Schedule::RELAXED)?;
         let weights = self.mpc.settings().mode_cost;
@@ -526,10 +549,10 @@ impl HybridMpc {
 
     /// The plan of the "MPC (MIQP)" controller for one state, stateless: the exact label,
     /// then the convex MPC with it (which falls back to the family of modes and a safe stop
-    /// like every controller).
+    /// like every controller). The search runs on `clock`, as in [`HybridMpc::solve_on`].
     ///
     /// # Errors
-    /// As [`HybridMpc::solve`].
+    /// As [`HybridMpc::solve_on`].
     ///
     /// With a budget ([`SearchSettings::budget`]) the search stops when it runs out and the
     /// best schedule found so far is applied; [`SearchResult::certified`] and
@@ -541,8 +564,13 @@ impl HybridMpc {
     /// measured: that solve was needed on 0 of 18 850 steps, MuJoCo line pusher,
     /// 250 Hz, 2 laps, and without the reserve the search certified 91.0 / 91.7 % of the
     /// steps against 59.6 / 74.1 % with it, alternating runs, MuJoCo line pusher.)
-    pub fn plan(&mut self, t: f64, x: &State) -> Result<(&StepResult, HybridSolution), InputError> {
-        let sol = self.solve(t, x)?;
+    pub fn plan_on(
+        &mut self,
+        t: f64,
+        x: &State,
+        clock: &dyn Clock,
+    ) -> Result<(&StepResult, HybridSolution), InputError> {
+        let sol = self.solve_on(t, x, clock)?;
         let sched = sol.schedule.unwrap_or(Schedule::STICK);
         let res = match self.memory.leaf {
             Some((s, o)) if s == sched => self.mpc.plan_solved(t, x, &sched, &o, &self.memory.leaf_z)?,
@@ -551,10 +579,19 @@ impl HybridMpc {
         Ok((res, sol))
     }
 
-    /// [`HybridMpc::plan`] under its old name (it never observed nor remembered: the
+    /// [`HybridMpc::plan_on`] on the machine's monotonic clock.
+    ///
+    /// # Errors
+    /// As [`HybridMpc::solve_on`].
+    #[deprecated(since = "0.3.0", note = "use `plan_on`, handing the search its clock")]
+    pub fn plan(&mut self, t: f64, x: &State) -> Result<(&StepResult, HybridSolution), InputError> {
+        self.plan_on(t, x, &Monotonic)
+    }
+
+    /// [`HybridMpc::plan_on`] under its old name (it never observed nor remembered: the
     /// stateful step is [`crate::controller::Controller::step`]).
-    #[deprecated(since = "0.3.0", note = "use `plan`; the stateful step is `Controller::step`")]
+    #[deprecated(since = "0.3.0", note = "use `plan_on`; the stateful step is `Controller::step`")]
     pub fn step(&mut self, t: f64, x: &State) -> Result<(&StepResult, HybridSolution), InputError> {
-        self.plan(t, x)
+        self.plan_on(t, x, &Monotonic)
     }
 }

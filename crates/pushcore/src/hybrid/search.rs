@@ -38,22 +38,23 @@
 //!   so a node's dual solution from the previous control step, evaluated on the new data,
 //!   is a proven bound that often prunes the node again without a QP.
 //!
-//! A compute budget ([`SearchSettings::budget`]) turns the search into an anytime algorithm:
+//! A compute budget ([`SearchSettings::budget`], on the [`Clock`] the caller hands the search)
+//! turns the search into an anytime algorithm:
 //! when it runs out, the result is the best schedule found so far, not certified, with a
 //! lower bound (the smallest bound of any unexplored subtree) that bounds the optimality gap.
 //! The budget starts to apply once a warm schedule has a value, and not before the warm
-//! starts the caller exempts ([`Search::solve_warm`]; `HybridMpc` exempts the previous label
+//! starts the caller exempts ([`Search::solve_on`]; `HybridMpc` exempts the previous label
 //! shifted and the classifier's guess), so a budgeted search with a warm start is never
 //! without a schedule. A later warm start whose prior bound already lies above the incumbent
 //! is not solved. Measured before this rule, on 2 loaded cores: the real-time search at
 //! 250 Hz ran out of its 2.4 ms before its first QP on most steps, applied sticking-only, and
 //! lost the track (144 mm).
 
+use crate::clock::{Clock, Monotonic, Stamp};
 use crate::error::SettingsError;
 use crate::model::Mode;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
-use std::time::{Duration, Instant};
 
 /// Most segments a schedule can have.
 pub const MAX_SEGMENTS: usize = 16;
@@ -79,9 +80,9 @@ pub struct Ask {
     /// Values above this (without mode cost) no longer matter: the oracle may stop once it
     /// proves the optimum exceeds it. `+∞` = solve to optimality.
     pub cutoff: f64,
-    /// The search's deadline, if it has a budget: a QP still running then may give up
-    /// ([`QpValue::Failed`]).
-    pub deadline: Option<Instant>,
+    /// The search's deadline on the clock it was handed, if it has a budget: a QP still
+    /// running then may give up ([`QpValue::Failed`]).
+    pub deadline: Option<Stamp>,
 }
 
 /// Prior knowledge of a node's QP ([`Oracle::prior`]).
@@ -433,14 +434,14 @@ impl Search {
     /// `oracle` solves the QP of a schedule in which `None` marks a relaxed segment. `warm`
     /// are complete schedules tried first as incumbents (e.g. the previous step's shifted
     /// label, the classifier's prediction); they change how much work the search does,
-    /// never its result.
+    /// never its result. A budget runs on the machine's monotonic clock.
+    #[deprecated(since = "0.3.0", note = "use `solve_on`, handing the search its clock")]
     pub fn solve<O: Oracle + ?Sized>(&mut self, mode_cost: &[f64], warm: &[&[Mode]], oracle: &mut O) -> SearchResult {
-        self.solve_warm(mode_cost, warm, 1, oracle)
+        self.solve_on(mode_cost, warm, 1, oracle, &Monotonic)
     }
 
-    /// As [`Search::solve`], with the first `exempt` warm starts solved whatever the budget
-    /// (unless a prior bound proves they cannot be the incumbent); the budget applies to the
-    /// rest once a warm start has a value.
+    /// As [`Search::solve_on`] on the machine's monotonic clock.
+    #[deprecated(since = "0.3.0", note = "use `solve_on`, handing the search its clock")]
     pub fn solve_warm<O: Oracle + ?Sized>(
         &mut self,
         mode_cost: &[f64],
@@ -448,11 +449,34 @@ impl Search {
         exempt: usize,
         oracle: &mut O,
     ) -> SearchResult {
-        let start = Instant::now();
+        self.solve_on(mode_cost, warm, exempt, oracle, &Monotonic)
+    }
+
+    /// Finds the exact optimum over all `3^M` schedules, `M = mode_cost.len()`.
+    ///
+    /// `oracle` solves the QP of a schedule in which `None` marks a relaxed segment. `warm`
+    /// are complete schedules tried first as incumbents (e.g. the previous step's shifted
+    /// label, the classifier's prediction); they change how much work the search does,
+    /// never its result. The first `exempt` of them are solved whatever the budget (unless
+    /// a prior bound proves they cannot be the incumbent); the budget applies to the rest
+    /// once a warm start has a value.
+    ///
+    /// `clock` is the only time the search reads: the budget ([`SearchSettings::budget`])
+    /// runs from the clock's time at the call, and each QP is told the deadline on it
+    /// ([`Ask::deadline`]). Without a budget the clock changes nothing.
+    pub fn solve_on<O: Oracle + ?Sized>(
+        &mut self,
+        mode_cost: &[f64],
+        warm: &[&[Mode]],
+        exempt: usize,
+        oracle: &mut O,
+        clock: &dyn Clock,
+    ) -> SearchResult {
+        let start = clock.now();
         let m = mode_cost.len().min(MAX_SEGMENTS);
         let s = self.settings;
-        let deadline = s.budget.map(|b| start + Duration::from_secs_f64(b));
-        let out_of_time = |now: Instant| deadline.is_some_and(|d| now >= d);
+        let deadline = s.budget.map(|b| start.after(b));
+        let out_of_time = |now: Stamp| deadline.is_some_and(|d| now >= d);
         let cost_of = |sched: &[Mode]| -> f64 {
             sched.iter().zip(mode_cost).map(|(md, w)| if *md == Mode::Stick { 0.0 } else { *w }).sum()
         };
@@ -491,7 +515,7 @@ impl Search {
             // label shifted, the classifier's guess), never none.
             let have = inc.best.is_finite();
             let timed = have && i >= exempt;
-            if (timed && out_of_time(Instant::now())) || nodes >= s.max_nodes {
+            if (timed && out_of_time(clock.now())) || nodes >= s.max_nodes {
                 break;
             }
             for (p, md) in self.partial.iter_mut().zip(w.iter()) {
@@ -550,7 +574,7 @@ impl Search {
                 }
             }
             let solve = !node.inherited || node.depth == m;
-            if solve && (nodes >= s.max_nodes || out_of_time(Instant::now())) {
+            if solve && (nodes >= s.max_nodes || out_of_time(clock.now())) {
                 unresolved = true;
                 timed_out = nodes < s.max_nodes;
                 self.heap.push(node);
@@ -799,7 +823,7 @@ mod tests {
             let warm: Vec<Mode> = warm.iter().map(|&i| Mode::from_index(i).unwrap()).collect();
             let mut search = Search::new(settings);
             let mut oracle = Rich { costs: &costs, lie, slack: 0.25, last: [0; MAX_SEGMENTS], calls: 0 };
-            let res = search.solve(&mode_cost, &[&warm], &mut oracle);
+            let res = search.solve_on(&mode_cost, &[&warm], 1, &mut oracle, &Monotonic);
             let (label, best, _) = enumerate(&mode_cost, &settings, synthetic(&costs, None)).unwrap();
             prop_assert!(res.certified && res.feasible);
             prop_assert!((res.objective - best).abs() <= 1e-9);
@@ -817,7 +841,7 @@ mod tests {
             let settings = SearchSettings { max_nodes: limit, ..SearchSettings::default() };
             let warm: Vec<Mode> = warm.iter().map(|&i| Mode::from_index(i).unwrap()).collect();
             let mut oracle = Rich { costs: &costs, lie: None, slack: 0.0, last: [0; MAX_SEGMENTS], calls: 0 };
-            let res = Search::new(settings).solve(&mode_cost, &[&warm], &mut oracle);
+            let res = Search::new(settings).solve_on(&mode_cost, &[&warm], 1, &mut oracle, &Monotonic);
             let (_, best, _) = enumerate(&mode_cost, &settings, synthetic(&costs, None)).unwrap();
             prop_assert!(res.lower_bound <= best + 1e-9, "lower bound {} above the optimum {}", res.lower_bound, best);
             if res.feasible {
@@ -839,7 +863,7 @@ mod tests {
             let mode_cost: Vec<f64> = w.iter().map(|x| *x as f64 * 0.5).collect();
             let settings = SearchSettings::default();
             let mut search = Search::new(settings);
-            let res = search.solve(&mode_cost, &[], &mut synthetic(&costs, None));
+            let res = search.solve_on(&mode_cost, &[], 1, &mut synthetic(&costs, None), &Monotonic);
             let (label, best, _) = enumerate(&mode_cost, &settings, synthetic(&costs, None)).unwrap();
             prop_assert!(res.certified && res.feasible);
             prop_assert!((res.objective - best).abs() <= 1e-9);
@@ -853,7 +877,8 @@ mod tests {
         let mode_cost = vec![0.0, 0.3, 0.1, 0.1, 0.1, 0.0, 0.0, 0.0];
         let mut search = Search::new(SearchSettings::default());
         let warm = [Mode::Stick; 8];
-        let res = search.solve(&mode_cost, &[&warm], &mut synthetic(&costs, Some((0, Mode::SlideLeft))));
+        let res =
+            search.solve_on(&mode_cost, &[&warm], 1, &mut synthetic(&costs, Some((0, Mode::SlideLeft))), &Monotonic);
         let (label, best, _) =
             enumerate(&mode_cost, &SearchSettings::default(), synthetic(&costs, Some((0, Mode::SlideLeft)))).unwrap();
         assert_eq!(res.label(), &label[..]);
@@ -874,7 +899,7 @@ mod tests {
     #[test]
     fn nothing_feasible_is_reported() {
         let mut search = Search::new(SearchSettings::default());
-        let res = search.solve(&[0.0; 8], &[], &mut |_: &[Option<Mode>]| QpValue::Infeasible);
+        let res = search.solve_on(&[0.0; 8], &[], 1, &mut |_: &[Option<Mode>]| QpValue::Infeasible, &Monotonic);
         assert!(!res.feasible);
         assert!(res.objective.is_infinite());
     }

@@ -19,37 +19,10 @@
 //! # Mechanics, per substep of length `h`
 //!
 //! The command is the world velocity `v` of `P` and the bar's rate `ω_p` (ignored by the
-//! point pusher). End point velocity in body axes: `v_c = R(θ)ᵀ (v + ω_p perp(R(θ_p)(0, o_c)))`,
-//! `perp(a, b) = (-b, a)`. Per contact the unknowns are `z_c = (f_n, β⁺, β⁻, λ)`,
-//! `f_t = β⁺ - β⁻`, and
-//!
-//! ```text
-//! t        = A Σ_c J_cᵀ (n f_nc + d f_tc),   J_c = [[1, 0, -q_c.y], [0, 1, q_c.x]]
-//! v_rel,c  = v_c - J_c t                     (pusher relative to the slider's material point)
-//! g_c/h - v_rel,c.x  >= 0  ⟂  f_nc >= 0       (no penetration at the end of the substep)
-//! λ_c - v_rel,c.y    >= 0  ⟂  β⁺_c >= 0
-//! λ_c + v_rel,c.y    >= 0  ⟂  β⁻_c >= 0
-//! mu_p f_nc - β⁺_c - β⁻_c >= 0 ⟂ λ_c >= 0    (Coulomb cone, maximal dissipation)
-//! ```
-//!
-//! a Stewart-Trinkle style linear complementarity problem of size 4 (point) or 8 (line),
-//! solved by Lemke's method (`lcp.rs`). A pusher sliding towards `+d` relative to the slider
-//! (`v_rel.y > 0`, `ṗ > 0`) gets `f_t = +mu_p f_n`: model §3's "sliding left". The slider
-//! pose then follows the exact SE(2) exponential of the body twist `t` over `h`, and the
-//! pusher moves kinematically (`P += v h`, `θ_p += ω_p h`).
-//!
-//! Two details keep the problem well posed. When both contacts of the line pusher stick, the
-//! split of the force between them along the line joining them is indeterminate (`J A Jᵀ`
-//! is singular). Lemke's method copes with that as it stands: its pivots are never on the
-//! singular direction, and it returns a vertex solution (e.g. all the tangential force on
-//! one contact when its cone allows); the twist is unique. No regularisation is used in the
-//! first attempt (an `ε` small enough to leave the twist untouched, ~1e-10, makes the pivots
-//! lose ~6 digits). Every result is checked against the LCP's conditions; if it fails, the
-//! solve is retried with the right-hand side perturbed to break exact ties, then also
-//! regularised (`1e-6 max diag(J A Jᵀ)` on the `β` block), then by enumerating the contact
-//! modes (at most 16 small linear systems). A penetration (from a disturbance, or a pusher
-//! coming back onto the face from beside the slider) is removed at most at
-//! [`MAX_DEPENETRATION_SPEED`].
+//! point pusher). The contact LCP of [`crate::contact`] gives the slider's body twist `t`
+//! from the contacts' geometry and end point velocities; the slider pose then follows the
+//! exact SE(2) exponential of `t` over `h` (`pose.rs`), and the pusher moves kinematically
+//! (`P += v h`, `θ_p += ω_p h`).
 //!
 //! Each substep is an explicit midpoint step (see `Plant::substep`), so a sticking contact
 //! does not creep along the face.
@@ -57,19 +30,20 @@
 //! Separation falls out of the complementarity: a pusher moving away gets `f_n = 0`, the
 //! slider stays put and the gap opens; contact resumes when the pusher reaches the face.
 
-mod contact;
 mod disturbance;
-mod lcp;
+mod pose;
 
+use crate::contact::{in_contact_axes, solve_contacts, ContactGeom, ContactSolution};
+pub use crate::contact::{
+    resolve_velocity, ContactMode, LcpStatus, Resolution, FORCE_TOL, MAX_DEPENETRATION_SPEED, SLIP_TOL,
+};
 pub use crate::rng::Rng;
-use contact::{in_contact_axes, integrate_pose, solve_contacts, ContactGeom, ContactSolution};
-pub use contact::{resolve_velocity, Resolution};
 use disturbance::CommandQueue;
+use pose::integrate_pose;
 
 use crate::error::{check_finite, InputError, SettingsError};
 use crate::geometry::SliderParams;
-use crate::model::{wrap_angle, Input, Mode, Model, PusherKind, PusherParams, State, MAX_NC};
-use lcp::{Mat, Vec8, MAX_N};
+use crate::model::{wrap_angle, Mode, Model, PusherKind, PusherParams, State, MAX_NC};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -82,19 +56,6 @@ pub const MAX_LATENCY: f64 = 1.0;
 pub const COMMAND_BUFFER: usize = 1024;
 /// Longest `duration` accepted by [`Plant::step`] \[s\].
 pub const MAX_STEP_DURATION: f64 = 60.0;
-/// Fastest rate at which the plant pushes a penetrating pusher back out \[m/s\].
-pub const MAX_DEPENETRATION_SPEED: f64 = 0.1;
-/// A contact whose normal force is at most this is separated \[N\].
-pub const FORCE_TOL: f64 = 1e-9;
-/// A contact whose tangential relative speed is at most this sticks \[m/s\].
-/// (1e-7 m/s: Lemke on the line pusher's degenerate LCP resolves slip only to ~1e-8.)
-pub const SLIP_TOL: f64 = 1e-7;
-
-/// Relative regularisation of the `β` block of the LCP in the retry after a failed solve
-/// (the first attempt has none; see the module docs).
-const REGULARISATION_RETRY: f64 = 1e-6;
-/// Accepted relative LCP residual.
-const LCP_RESIDUAL_TOL: f64 = 1e-4;
 /// Times closer than this are the same instant \[s\].
 const TIME_EPS: f64 = 1e-12;
 
@@ -160,42 +121,6 @@ impl PlantSettings {
         s.validate()?;
         Ok(s)
     }
-}
-
-/// The state of one contact.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum ContactMode {
-    /// No normal force (moving away, or off the face).
-    Separated,
-    /// Loaded, no relative sliding.
-    Stick,
-    /// Loaded, the pusher slides towards `+d` relative to the slider (`ṗ > 0`,
-    /// `f_t = +mu_p f_n`).
-    SlideLeft,
-    /// Loaded, the pusher slides towards `-d` (`ṗ < 0`, `f_t = -mu_p f_n`).
-    SlideRight,
-}
-
-impl ContactMode {
-    /// The model §3 mode of a loaded contact; `None` when separated.
-    pub fn mode(self) -> Option<Mode> {
-        match self {
-            ContactMode::Separated => None,
-            ContactMode::Stick => Some(Mode::Stick),
-            ContactMode::SlideLeft => Some(Mode::SlideLeft),
-            ContactMode::SlideRight => Some(Mode::SlideRight),
-        }
-    }
-}
-
-/// Outcome of the contact LCP.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum LcpStatus {
-    /// Solved (possibly trivially: no contact can be loaded).
-    Solved,
-    /// Lemke's method failed in every attempt (as posed, with ties broken, regularised) and
-    /// so did the enumeration of contact modes; the contacts were treated as separated.
-    Failed,
 }
 
 /// One contact after a substep.
@@ -558,7 +483,6 @@ impl Plant {
 
 #[cfg(test)]
 mod tests {
-    use super::contact::enumerate_modes;
     use super::*;
     use approx::assert_relative_eq;
 
@@ -614,20 +538,6 @@ mod tests {
     }
 
     #[test]
-    fn point_push_straight_sticks() {
-        let m = Model::paper(PusherKind::Point);
-        let r = resolve_velocity(&m, &State::zeros(), &Vector3::new(0.05, 0.0, 0.0)).unwrap();
-        assert_eq!(r.modes[0], ContactMode::Stick);
-        assert_relative_eq!(r.twist, Vector3::new(0.05, 0.0, 0.0), epsilon = 1e-12);
-        assert_relative_eq!(r.input[0], 0.05 / m.ls().a11, max_relative = 1e-9);
-        // Moving away: nothing happens.
-        let r = resolve_velocity(&m, &State::zeros(), &Vector3::new(-0.05, 0.01, 0.0)).unwrap();
-        assert_eq!(r.modes[0], ContactMode::Separated);
-        assert_eq!(r.twist, Vector3::zeros());
-        assert_relative_eq!(r.pdot, 0.01);
-    }
-
-    #[test]
     fn almost_flush_line_pusher_sequence_solves() {
         // Found by the random-command property test: a near-singular J A Jᵀ on which
         // pivoting alone loses its way.
@@ -645,40 +555,6 @@ mod tests {
             let info = plant.step(&v, 0.004).unwrap();
             assert_eq!(info.lcp_failures, 0);
             assert!(plant.gap() > -1e-9);
-        }
-    }
-
-    #[test]
-    fn mode_enumeration_agrees_with_lemke() {
-        let m = Model::paper(PusherKind::Line);
-        let ls = m.ls();
-        let a = [ls.a11, ls.a11, ls.a33];
-        for (i, v) in [[0.05, 0.0], [0.05, 0.03], [0.02, -0.05], [-0.01, 0.02], [0.04, 0.011]].into_iter().enumerate() {
-            let omega = 0.3 * (i as f64 - 2.0);
-            let x = State::new(0.0, 0.0, 0.0, 0.01);
-            let r = resolve_velocity(&m, &x, &Vector3::new(v[0], v[1], omega)).unwrap();
-            let mut w = [[[[0.0; 2]; 2]; MAX_NC]; MAX_NC];
-            let mut vk = [[0.0; 2]; MAX_NC];
-            let jac = |c: usize| [[1.0, 0.0, -(0.01 + m.contact_offset(c))], [0.0, 1.0, -0.045]];
-            let mut wmax = 0.0f64;
-            for k in 0..2 {
-                vk[k] = [v[0] - omega * m.contact_offset(k), v[1]];
-                for l in 0..2 {
-                    for ii in 0..2 {
-                        for jj in 0..2 {
-                            w[k][l][ii][jj] = (0..3).map(|q| jac(k)[ii][q] * a[q] * jac(l)[jj][q]).sum();
-                            wmax = wmax.max(w[k][l][ii][jj].abs());
-                        }
-                    }
-                }
-            }
-            let f = enumerate_modes(&w, &vk, &[0.0; 2], m.pusher().mu_p, 2, wmax).unwrap();
-            let twist = |f_n: [f64; 2], f_t: [f64; 2]| {
-                let u = [f_n[0], f_n[1], f_t[0], f_t[1], 0.0];
-                m.twist(0.01, &u)
-            };
-            let te = twist([f[0], f[2]], [f[1], f[3]]);
-            assert_relative_eq!(te, r.twist, epsilon = 1e-8);
         }
     }
 }

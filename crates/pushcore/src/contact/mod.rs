@@ -1,8 +1,104 @@
-//! Contact resolution: the pusher-slider LCP of one substep (module docs of [`super`]), its
-//! retries and mode enumeration, the instantaneous resolution [`resolve_velocity`], and the
-//! SE(2) exponential that moves the slider.
+//! The pusher-slider contact, the physics the plant and the state estimator share: the
+//! linear complementarity problem of one substep (below), solved by Lemke's method
+//! (`lcp.rs`) with its retries and a fallback enumeration of contact modes, and the
+//! instantaneous resolution [`resolve_velocity`] of a pusher velocity into the slider's
+//! twist and the contact modes (the inverse of [`Model::pusher_velocity`]).
+//!
+//! The geometry (contacts `q_c`, normals, gaps, end point velocities `v_c`) is the
+//! plant's (module docs of [`crate::plant`]); this module takes it per contact.
+//!
+//! # The LCP of a substep of length `h`
+//!
+//! The command is the world velocity `v` of `P` and the bar's rate `ω_p` (ignored by the
+//! point pusher). End point velocity in body axes: `v_c = R(θ)ᵀ (v + ω_p perp(R(θ_p)(0, o_c)))`,
+//! `perp(a, b) = (-b, a)`. Per contact the unknowns are `z_c = (f_n, β⁺, β⁻, λ)`,
+//! `f_t = β⁺ - β⁻`, and
+//!
+//! ```text
+//! t        = A Σ_c J_cᵀ (n f_nc + d f_tc),   J_c = [[1, 0, -q_c.y], [0, 1, q_c.x]]
+//! v_rel,c  = v_c - J_c t                     (pusher relative to the slider's material point)
+//! g_c/h - v_rel,c.x  >= 0  ⟂  f_nc >= 0       (no penetration at the end of the substep)
+//! λ_c - v_rel,c.y    >= 0  ⟂  β⁺_c >= 0
+//! λ_c + v_rel,c.y    >= 0  ⟂  β⁻_c >= 0
+//! mu_p f_nc - β⁺_c - β⁻_c >= 0 ⟂ λ_c >= 0    (Coulomb cone, maximal dissipation)
+//! ```
+//!
+//! a Stewart-Trinkle style linear complementarity problem of size 4 (point) or 8 (line),
+//! solved by Lemke's method (`lcp.rs`). A pusher sliding towards `+d` relative to the slider
+//! (`v_rel.y > 0`, `ṗ > 0`) gets `f_t = +mu_p f_n`: model §3's "sliding left". The slider
+//! pose then follows the exact SE(2) exponential of the body twist `t` over `h` (in the
+//! plant).
+//!
+//! Two details keep the problem well posed. When both contacts of the line pusher stick, the
+//! split of the force between them along the line joining them is indeterminate (`J A Jᵀ`
+//! is singular). Lemke's method copes with that as it stands: its pivots are never on the
+//! singular direction, and it returns a vertex solution (e.g. all the tangential force on
+//! one contact when its cone allows); the twist is unique. No regularisation is used in the
+//! first attempt (an `ε` small enough to leave the twist untouched, ~1e-10, makes the pivots
+//! lose ~6 digits). Every result is checked against the LCP's conditions; if it fails, the
+//! solve is retried with the right-hand side perturbed to break exact ties, then also
+//! regularised (`1e-6 max diag(J A Jᵀ)` on the `β` block), then by enumerating the contact
+//! modes (at most 16 small linear systems). A penetration (from a disturbance, or a pusher
+//! coming back onto the face from beside the slider) is removed at most at
+//! [`MAX_DEPENETRATION_SPEED`].
+//!
 
-use super::*;
+mod lcp;
+
+use crate::error::InputError;
+use crate::model::{Input, Mode, Model, PusherKind, State, MAX_NC, MAX_NU};
+use lcp::{Mat, Vec8, MAX_N};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// Fastest rate at which the plant pushes a penetrating pusher back out \[m/s\].
+pub const MAX_DEPENETRATION_SPEED: f64 = 0.1;
+/// A contact whose normal force is at most this is separated \[N\].
+pub const FORCE_TOL: f64 = 1e-9;
+/// A contact whose tangential relative speed is at most this sticks \[m/s\].
+/// (1e-7 m/s: Lemke on the line pusher's degenerate LCP resolves slip only to ~1e-8.)
+pub const SLIP_TOL: f64 = 1e-7;
+
+/// Relative regularisation of the `β` block of the LCP in the retry after a failed solve
+/// (the first attempt has none; see the module docs).
+const REGULARISATION_RETRY: f64 = 1e-6;
+/// Accepted relative LCP residual.
+const LCP_RESIDUAL_TOL: f64 = 1e-4;
+/// The state of one contact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum ContactMode {
+    /// No normal force (moving away, or off the face).
+    Separated,
+    /// Loaded, no relative sliding.
+    Stick,
+    /// Loaded, the pusher slides towards `+d` relative to the slider (`ṗ > 0`,
+    /// `f_t = +mu_p f_n`).
+    SlideLeft,
+    /// Loaded, the pusher slides towards `-d` (`ṗ < 0`, `f_t = -mu_p f_n`).
+    SlideRight,
+}
+
+impl ContactMode {
+    /// The model §3 mode of a loaded contact; `None` when separated.
+    pub fn mode(self) -> Option<Mode> {
+        match self {
+            ContactMode::Separated => None,
+            ContactMode::Stick => Some(Mode::Stick),
+            ContactMode::SlideLeft => Some(Mode::SlideLeft),
+            ContactMode::SlideRight => Some(Mode::SlideRight),
+        }
+    }
+}
+
+/// Outcome of the contact LCP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum LcpStatus {
+    /// Solved (possibly trivially: no contact can be loaded).
+    Solved,
+    /// Lemke's method failed in every attempt (as posed, with ties broken, regularised) and
+    /// so did the enumeration of contact modes; the contacts were treated as separated.
+    Failed,
+}
 
 /// An instantaneous contact resolution, from [`resolve_velocity`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -52,7 +148,7 @@ pub fn resolve_velocity(model: &Model, x: &State, v_pusher: &Vector3<f64>) -> Re
         *g = ContactGeom { q: fr.r, n: fr.n, d: fr.d, gap: 0.0, v: in_contact_axes(&fr.n, &fr.d, ve), on_face: true };
     }
     let sol = solve_contacts(model, &geom, 1.0);
-    let mut input = [0.0; crate::model::MAX_NU];
+    let mut input = [0.0; MAX_NU];
     for k in 0..model.n_contacts() {
         input[model.fn_index(k)] = sol.f_n[k];
         input[model.ft_index(k)] = sol.f_t[k];
@@ -67,42 +163,42 @@ pub fn resolve_velocity(model: &Model, x: &State, v_pusher: &Vector3<f64>) -> Re
 }
 
 /// A body-axes vector in contact axes `(n, d)`.
-pub(super) fn in_contact_axes(n: &[f64; 2], d: &[f64; 2], v: [f64; 2]) -> [f64; 2] {
+pub(crate) fn in_contact_axes(n: &[f64; 2], d: &[f64; 2], v: [f64; 2]) -> [f64; 2] {
     [n[0] * v[0] + n[1] * v[1], d[0] * v[0] + d[1] * v[1]]
 }
 
 /// Geometry of one contact for the LCP.
 #[derive(Debug, Clone, Copy, Default)]
-pub(super) struct ContactGeom {
+pub(crate) struct ContactGeom {
     /// Contact point in the body frame.
-    pub(super) q: [f64; 2],
+    pub(crate) q: [f64; 2],
     /// Inward normal at the contact (body frame).
-    pub(super) n: [f64; 2],
+    pub(crate) n: [f64; 2],
     /// Tangent at the contact (body frame).
-    pub(super) d: [f64; 2],
+    pub(crate) d: [f64; 2],
     /// Gap.
-    pub(super) gap: f64,
+    pub(crate) gap: f64,
     /// Pusher end point velocity in contact axes `(n, d)`.
-    pub(super) v: [f64; 2],
+    pub(crate) v: [f64; 2],
     /// Whether the contact can carry force.
-    pub(super) on_face: bool,
+    pub(crate) on_face: bool,
 }
 
 /// Result of the contact LCP of one substep.
 #[derive(Debug, Clone, Copy)]
-pub(super) struct ContactSolution {
-    pub(super) twist: Vector3<f64>,
-    pub(super) f_n: [f64; MAX_NC],
-    pub(super) f_t: [f64; MAX_NC],
-    pub(super) v_rel: [[f64; 2]; MAX_NC],
-    pub(super) modes: [ContactMode; MAX_NC],
-    pub(super) status: LcpStatus,
-    pub(super) retried: bool,
-    pub(super) pivots: usize,
+pub(crate) struct ContactSolution {
+    pub(crate) twist: Vector3<f64>,
+    pub(crate) f_n: [f64; MAX_NC],
+    pub(crate) f_t: [f64; MAX_NC],
+    pub(crate) v_rel: [[f64; 2]; MAX_NC],
+    pub(crate) modes: [ContactMode; MAX_NC],
+    pub(crate) status: LcpStatus,
+    pub(crate) retried: bool,
+    pub(crate) pivots: usize,
 }
 
 /// Builds and solves the LCP of the module docs for the contacts in `geom` over a substep `h`.
-pub(super) fn solve_contacts(model: &Model, geom: &[ContactGeom; MAX_NC], h: f64) -> ContactSolution {
+pub(crate) fn solve_contacts(model: &Model, geom: &[ContactGeom; MAX_NC], h: f64) -> ContactSolution {
     let nc = model.n_contacts();
     let ls = model.ls();
     let a_diag = [ls.a11, ls.a11, ls.a33];
@@ -273,7 +369,7 @@ pub(super) fn solve_contacts(model: &Model, geom: &[ContactGeom; MAX_NC], h: f64
 /// linear equations each implies by Gaussian elimination with partial pivoting, and returns
 /// the forces `[f_n1, f_t1, f_n2, f_t2]` of the first combination that satisfies every
 /// condition of the LCP. `gh[k] = g_k / h`, `v[k]` the end point velocities in body axes.
-pub(super) fn enumerate_modes(
+pub(crate) fn enumerate_modes(
     w: &[[[[f64; 2]; 2]; MAX_NC]; MAX_NC],
     v: &[[f64; 2]; MAX_NC],
     gh: &[f64; MAX_NC],
@@ -367,7 +463,7 @@ pub(super) fn enumerate_modes(
 
 /// Solves the `n x n` system in the augmented matrix `a` by Gaussian elimination with partial
 /// pivoting; `None` if singular.
-pub(super) fn solve_dense<const N: usize>(a: &mut [[f64; 2 * MAX_NC + 1]; N], n: usize) -> Option<[f64; N]> {
+pub(crate) fn solve_dense<const N: usize>(a: &mut [[f64; 2 * MAX_NC + 1]; N], n: usize) -> Option<[f64; N]> {
     for col in 0..n {
         let piv = (col..n).max_by(|&r, &s| a[r][col].abs().total_cmp(&a[s][col].abs()))?;
         if a[piv][col].abs() < 1e-300 {
@@ -392,20 +488,56 @@ pub(super) fn solve_dense<const N: usize>(a: &mut [[f64; 2 * MAX_NC + 1]; N], n:
     Some(x)
 }
 
-/// Moves `pose` by the exact SE(2) exponential of body twist `t` over `h`.
-pub(super) fn integrate_pose(pose: &mut Vector3<f64>, t: &Vector3<f64>, h: f64) {
-    let phi = t[2] * h;
-    let (vx, vy) = (t[0] * h, t[1] * h);
-    // sin φ / φ and (1 - cos φ) / φ, by their series near 0.
-    let (sc, cc) = if phi.abs() < 1e-4 {
-        let p2 = phi * phi;
-        (1.0 - p2 / 6.0, phi * (0.5 - p2 / 24.0))
-    } else {
-        (phi.sin() / phi, (1.0 - phi.cos()) / phi)
-    };
-    let (dx, dy) = (sc * vx - cc * vy, cc * vx + sc * vy);
-    let (s, c) = pose[2].sin_cos();
-    pose[0] += c * dx - s * dy;
-    pose[1] += s * dx + c * dy;
-    pose[2] += phi;
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn point_push_straight_sticks() {
+        let m = Model::paper(PusherKind::Point);
+        let r = resolve_velocity(&m, &State::zeros(), &Vector3::new(0.05, 0.0, 0.0)).unwrap();
+        assert_eq!(r.modes[0], ContactMode::Stick);
+        assert_relative_eq!(r.twist, Vector3::new(0.05, 0.0, 0.0), epsilon = 1e-12);
+        assert_relative_eq!(r.input[0], 0.05 / m.ls().a11, max_relative = 1e-9);
+        // Moving away: nothing happens.
+        let r = resolve_velocity(&m, &State::zeros(), &Vector3::new(-0.05, 0.01, 0.0)).unwrap();
+        assert_eq!(r.modes[0], ContactMode::Separated);
+        assert_eq!(r.twist, Vector3::zeros());
+        assert_relative_eq!(r.pdot, 0.01);
+    }
+
+    #[test]
+    fn mode_enumeration_agrees_with_lemke() {
+        let m = Model::paper(PusherKind::Line);
+        let ls = m.ls();
+        let a = [ls.a11, ls.a11, ls.a33];
+        for (i, v) in [[0.05, 0.0], [0.05, 0.03], [0.02, -0.05], [-0.01, 0.02], [0.04, 0.011]].into_iter().enumerate() {
+            let omega = 0.3 * (i as f64 - 2.0);
+            let x = State::new(0.0, 0.0, 0.0, 0.01);
+            let r = resolve_velocity(&m, &x, &Vector3::new(v[0], v[1], omega)).unwrap();
+            let mut w = [[[[0.0; 2]; 2]; MAX_NC]; MAX_NC];
+            let mut vk = [[0.0; 2]; MAX_NC];
+            let jac = |c: usize| [[1.0, 0.0, -(0.01 + m.contact_offset(c))], [0.0, 1.0, -0.045]];
+            let mut wmax = 0.0f64;
+            for k in 0..2 {
+                vk[k] = [v[0] - omega * m.contact_offset(k), v[1]];
+                for l in 0..2 {
+                    for ii in 0..2 {
+                        for jj in 0..2 {
+                            w[k][l][ii][jj] = (0..3).map(|q| jac(k)[ii][q] * a[q] * jac(l)[jj][q]).sum();
+                            wmax = wmax.max(w[k][l][ii][jj].abs());
+                        }
+                    }
+                }
+            }
+            let f = enumerate_modes(&w, &vk, &[0.0; 2], m.pusher().mu_p, 2, wmax).unwrap();
+            let twist = |f_n: [f64; 2], f_t: [f64; 2]| {
+                let u = [f_n[0], f_n[1], f_t[0], f_t[1], 0.0];
+                m.twist(0.01, &u)
+            };
+            let te = twist([f[0], f[2]], [f[1], f[3]]);
+            assert_relative_eq!(te, r.twist, epsilon = 1e-8);
+        }
+    }
 }
