@@ -213,14 +213,7 @@ impl Controller {
     /// As [`Controller::step`].
     pub fn step_sampled(&mut self, t: f64, t_sample: f64, x: &State) -> Result<ControlOutput, InputError> {
         let start = Instant::now();
-        if t.is_finite() && x.iter().all(|v| v.is_finite()) {
-            self.mpc().observe_sampled(t, t_sample, x);
-        }
-        let out = self.plan_inner(t, x, start);
-        if let Ok(o) = &out {
-            self.mpc().remember(t, x, &o.u0);
-        }
-        out
+        Mpc::step_around(self, Controller::mpc, t, t_sample, x, |c| c.plan_inner(t, x, start), |o| o.u0)
     }
 
     /// [`Controller::step_sampled`] for a caller that applies the command as planned, with

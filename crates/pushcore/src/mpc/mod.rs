@@ -615,13 +615,34 @@ impl Mpc {
         x: &State,
         source: ScheduleSource,
     ) -> Result<&StepResult, InputError> {
-        if t.is_finite() && x.iter().all(|v| v.is_finite()) {
-            self.observe_sampled(t, t_sample, x);
+        fn itself(m: &mut Mpc) -> &mut Mpc {
+            m
         }
-        self.run(t, x, source)?;
-        let u0 = self.result.u0;
-        self.remember(t, x, &u0);
+        Mpc::step_around(self, itself, t, t_sample, x, |m| m.run(t, x, source).map(|r| r.u0), |u0| *u0)?;
         Ok(&self.result)
+    }
+
+    /// The stateful step around any plan, the one body of [`Mpc::step_sampled`] and
+    /// [`crate::controller::Controller::step_sampled`]: the offset-free MPC that `mpc` finds
+    /// in `host` observes the measurement `x` sampled at `t_sample` (when it is finite),
+    /// `plan` plans on `host`, and on success the MPC remembers the first input it planned
+    /// (`u0` of the plan) for the next observation.
+    pub(crate) fn step_around<H: ?Sized, R>(
+        host: &mut H,
+        mpc: fn(&mut H) -> &mut Mpc,
+        t: f64,
+        t_sample: f64,
+        x: &State,
+        plan: impl FnOnce(&mut H) -> Result<R, InputError>,
+        u0: impl FnOnce(&R) -> Input,
+    ) -> Result<R, InputError> {
+        if t.is_finite() && x.iter().all(|v| v.is_finite()) {
+            mpc(host).observe_sampled(t, t_sample, x);
+        }
+        let out = plan(host)?;
+        let u = u0(&out);
+        mpc(host).remember(t, x, &u);
+        Ok(out)
     }
 
     /// [`Mpc::step_sampled`] for a caller that applies the command as planned, with no robot
