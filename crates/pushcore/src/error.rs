@@ -64,6 +64,17 @@ pub enum InputError {
     Invalid(&'static str),
 }
 
+/// Why the goal planner (`crate::goal`) gives no reference.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum PlanError {
+    /// A pose or finger position that is not finite.
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// Every push from this pose takes the slider out of the workspace.
+    #[error("goal: no push keeps the slider in the workspace from this pose")]
+    NoPush,
+}
+
 /// Checks that a slice has the expected length and only finite values.
 pub fn check_vec(what: &'static str, v: &[f64], expected: usize) -> Result<(), InputError> {
     if v.len() != expected {
