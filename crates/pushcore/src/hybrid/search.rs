@@ -472,86 +472,8 @@ impl Search {
         oracle: &mut O,
         clock: &dyn Clock,
     ) -> SearchResult {
-        let start = clock.now();
-        let m = mode_cost.len().min(MAX_SEGMENTS);
-        let s = self.settings;
-        let deadline = s.budget.map(|b| start.after(b));
-        let out_of_time = |now: Stamp| deadline.is_some_and(|d| now >= d);
-        let cost_of = |sched: &[Mode]| -> f64 {
-            sched.iter().zip(mode_cost).map(|(md, w)| if *md == Mode::Stick { 0.0 } else { *w }).sum()
-        };
-        let prune_level = |best: f64| best + s.tie(best) + s.prune_margin_rel * best.abs();
-        self.ties.clear();
-        let mut inc = Incumbent { best: f64::INFINITY, ties: &mut self.ties, runner_up: f64::INFINITY };
-        let (mut nodes, mut warm_nodes, mut inherited, mut cut_off, mut failures) = (0usize, 0usize, 0usize, 0, 0);
-        let (mut prior_pruned, mut prior_expanded) = (0usize, 0usize);
-        let expand = |heap: &mut BinaryHeap<Node>, node: &Node, bound: f64, satisfied: &[u8; MAX_SEGMENTS]| {
-            for md in Mode::ALL {
-                let mut child = *node;
-                child.prefix[node.depth] = md;
-                child.depth = node.depth + 1;
-                child.bound = bound + if md == Mode::Stick { 0.0 } else { mode_cost[node.depth] };
-                child.inherited = satisfied[node.depth] & (1 << md as u8) != 0;
-                child.satisfied = *satisfied;
-                heap.push(child);
-            }
-        };
-        let mut unresolved = false;
-        let mut timed_out = false;
-        let ask = |best: f64, fixed_cost: f64| Ask {
-            cutoff: if s.cutoff { prune_level(best) - fixed_cost } else { f64::INFINITY },
-            deadline,
-        };
-
-        // Warm leaves solved above, reused when the tree reaches them (no second QP).
-        let mut warm_values: [([Mode; MAX_SEGMENTS], QpValue); 8] = [([Mode::Stick; MAX_SEGMENTS], QpValue::Failed); 8];
-        let mut n_warm_values = 0usize;
-        for (i, w) in warm.iter().enumerate().filter(|(_, w)| w.len() == m) {
-            if warm[..i].contains(w) {
-                continue;
-            }
-            // Until one warm schedule has a value the budget does not apply: a budgeted search
-            // always returns a schedule at least as good as its first warm start (the previous
-            // label shifted, the classifier's guess), never none.
-            let have = inc.best.is_finite();
-            let timed = have && i >= exempt;
-            if (timed && out_of_time(clock.now())) || nodes >= s.max_nodes {
-                break;
-            }
-            for (p, md) in self.partial.iter_mut().zip(w.iter()) {
-                *p = Some(*md);
-            }
-            let fixed_cost = cost_of(w);
-            // A later warm start whose prior bound already lies above the prune level cannot
-            // become the incumbent: no QP (the tree prunes its leaf the same way).
-            if have && s.prior {
-                if let Some(p) = oracle.prior(&self.partial[..m]) {
-                    if p.bound + fixed_cost > prune_level(inc.best) {
-                        prior_pruned += 1;
-                        continue;
-                    }
-                }
-            }
-            nodes += 1;
-            warm_nodes += 1;
-            let mut full = [Mode::Stick; MAX_SEGMENTS];
-            full[..m].copy_from_slice(w);
-            let mut a = ask(inc.best, fixed_cost);
-            if !timed {
-                a.deadline = None;
-            }
-            let value = oracle.qp(&self.partial[..m], a);
-            if n_warm_values < warm_values.len() {
-                warm_values[n_warm_values] = (full, value);
-                n_warm_values += 1;
-            }
-            match value {
-                QpValue::Optimal(v) => inc.offer(&s, &full, v + fixed_cost),
-                QpValue::Above(v) => inc.runner_up = inc.runner_up.min(v + fixed_cost),
-                _ => {}
-            }
-        }
-
+        let mut run = Run::start(self.settings, mode_cost, clock, &mut self.ties, &mut self.partial);
+        run.warm_starts(warm, exempt, oracle);
         self.heap.clear();
         self.heap.push(Node {
             bound: f64::NEG_INFINITY,
@@ -560,141 +482,329 @@ impl Search {
             inherited: false,
             satisfied: [0; MAX_SEGMENTS],
         });
-        let mut lower_bound = f64::INFINITY;
-        while let Some(node) = self.heap.pop() {
-            if node.bound > prune_level(inc.best) {
-                lower_bound = lower_bound.min(node.bound);
+        run.tree(&mut self.heap, oracle);
+        run.result(&mut self.heap)
+    }
+}
+
+/// The work counters of a search (those of [`SearchResult`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct Counts {
+    nodes: usize,
+    warm_nodes: usize,
+    inherited: usize,
+    prior_pruned: usize,
+    prior_expanded: usize,
+    cut_off: usize,
+    failures: usize,
+}
+
+/// One search while it runs ([`Search::solve_on`]), in its steps: set-up ([`Run::start`]),
+/// the warm incumbents ([`Run::warm_starts`]), the tree ([`Run::tree`]: bounding each
+/// popped node, evaluating it by [`Run::evaluate`], offering leaves to the incumbent,
+/// expanding the rest by [`expand`]) and the result ([`Run::result`]).
+struct Run<'a> {
+    s: SearchSettings,
+    /// Segments.
+    m: usize,
+    mode_cost: &'a [f64],
+    clock: &'a dyn Clock,
+    deadline: Option<Stamp>,
+    inc: Incumbent<'a>,
+    partial: &'a mut [Option<Mode>; MAX_SEGMENTS],
+    /// Warm leaves solved before the tree, reused when the tree reaches them (no second QP).
+    warm_values: [([Mode; MAX_SEGMENTS], QpValue); 8],
+    n_warm_values: usize,
+    /// The smallest bound of any subtree left unexplored.
+    lower_bound: f64,
+    /// A node or leaf was left without a resolved value (limit, budget, failure).
+    unresolved: bool,
+    timed_out: bool,
+    counts: Counts,
+}
+
+impl<'a> Run<'a> {
+    /// Set-up: the deadline (the budget from the clock's time now) and an empty incumbent.
+    fn start(
+        s: SearchSettings,
+        mode_cost: &'a [f64],
+        clock: &'a dyn Clock,
+        ties: &'a mut Vec<(f64, [Mode; MAX_SEGMENTS])>,
+        partial: &'a mut [Option<Mode>; MAX_SEGMENTS],
+    ) -> Self {
+        let start = clock.now();
+        ties.clear();
+        Run {
+            s,
+            m: mode_cost.len().min(MAX_SEGMENTS),
+            mode_cost,
+            clock,
+            deadline: s.budget.map(|b| start.after(b)),
+            inc: Incumbent { best: f64::INFINITY, ties, runner_up: f64::INFINITY },
+            partial,
+            warm_values: [([Mode::Stick; MAX_SEGMENTS], QpValue::Failed); 8],
+            n_warm_values: 0,
+            lower_bound: f64::INFINITY,
+            unresolved: false,
+            timed_out: false,
+            counts: Counts::default(),
+        }
+    }
+
+    fn out_of_time(&self) -> bool {
+        let now = self.clock.now();
+        self.deadline.is_some_and(|d| now >= d)
+    }
+
+    /// The mode cost of a (partial) schedule.
+    fn cost_of(&self, sched: &[Mode]) -> f64 {
+        sched.iter().zip(self.mode_cost).map(|(md, w)| if *md == Mode::Stick { 0.0 } else { *w }).sum()
+    }
+
+    /// Bounds above this cannot reach the incumbent `best` (tie tolerance plus a margin).
+    fn prune_level(&self, best: f64) -> f64 {
+        best + self.s.tie(best) + self.s.prune_margin_rel * best.abs()
+    }
+
+    /// What the QP of a node with mode cost `fixed_cost` is asked, given the incumbent.
+    fn ask(&self, fixed_cost: f64) -> Ask {
+        let best = self.inc.best;
+        Ask {
+            cutoff: if self.s.cutoff { self.prune_level(best) - fixed_cost } else { f64::INFINITY },
+            deadline: self.deadline,
+        }
+    }
+
+    /// A bound that pruned or cut off a node: a leaf's bounds the runner-up, a subtree's the
+    /// unexplored part.
+    fn set_aside(&mut self, node: &Node, bound: f64) {
+        if node.depth == self.m {
+            self.inc.runner_up = self.inc.runner_up.min(bound);
+        } else {
+            self.lower_bound = self.lower_bound.min(bound);
+        }
+    }
+
+    /// The warm incumbents, solved before the tree (the module docs on the budget).
+    fn warm_starts<O: Oracle + ?Sized>(&mut self, warm: &[&[Mode]], exempt: usize, oracle: &mut O) {
+        let m = self.m;
+        for (i, w) in warm.iter().enumerate().filter(|(_, w)| w.len() == m) {
+            if warm[..i].contains(w) {
                 continue;
             }
-            if s.lex_prune && node.bound >= inc.best - s.accuracy(inc.best) {
-                if let Some(label) = inc.label(m) {
+            // Until one warm schedule has a value the budget does not apply: a budgeted search
+            // always returns a schedule at least as good as its first warm start (the previous
+            // label shifted, the classifier's guess), never none.
+            let have = self.inc.best.is_finite();
+            let timed = have && i >= exempt;
+            if (timed && self.out_of_time()) || self.counts.nodes >= self.s.max_nodes {
+                break;
+            }
+            for (p, md) in self.partial.iter_mut().zip(w.iter()) {
+                *p = Some(*md);
+            }
+            let fixed_cost = self.cost_of(w);
+            // A later warm start whose prior bound already lies above the prune level cannot
+            // become the incumbent: no QP (the tree prunes its leaf the same way).
+            if have && self.s.prior {
+                if let Some(p) = oracle.prior(&self.partial[..m]) {
+                    if p.bound + fixed_cost > self.prune_level(self.inc.best) {
+                        self.counts.prior_pruned += 1;
+                        continue;
+                    }
+                }
+            }
+            self.counts.nodes += 1;
+            self.counts.warm_nodes += 1;
+            let mut full = [Mode::Stick; MAX_SEGMENTS];
+            full[..m].copy_from_slice(w);
+            let mut a = self.ask(fixed_cost);
+            if !timed {
+                a.deadline = None;
+            }
+            let value = oracle.qp(&self.partial[..m], a);
+            if self.n_warm_values < self.warm_values.len() {
+                self.warm_values[self.n_warm_values] = (full, value);
+                self.n_warm_values += 1;
+            }
+            match value {
+                QpValue::Optimal(v) => self.inc.offer(&self.s, &full, v + fixed_cost),
+                QpValue::Above(v) => self.inc.runner_up = self.inc.runner_up.min(v + fixed_cost),
+                _ => {}
+            }
+        }
+    }
+
+    /// Best-first branch and bound from the root in `heap`, until the queue is empty or a
+    /// limit (nodes, budget) stops it with the node it would have solved put back.
+    fn tree<O: Oracle + ?Sized>(&mut self, heap: &mut BinaryHeap<Node>, oracle: &mut O) {
+        let (s, m) = (self.s, self.m);
+        while let Some(node) = heap.pop() {
+            // Bounding: nodes that cannot reach the incumbent, and (tie pruning) subtrees that
+            // sort after the smallest tie once the incumbent value is final.
+            if node.bound > self.prune_level(self.inc.best) {
+                self.lower_bound = self.lower_bound.min(node.bound);
+                continue;
+            }
+            if s.lex_prune && node.bound >= self.inc.best - s.accuracy(self.inc.best) {
+                if let Some(label) = self.inc.label(m) {
                     if node.prefix[..node.depth] > label[..node.depth] {
                         continue;
                     }
                 }
             }
             let solve = !node.inherited || node.depth == m;
-            if solve && (nodes >= s.max_nodes || out_of_time(clock.now())) {
-                unresolved = true;
-                timed_out = nodes < s.max_nodes;
-                self.heap.push(node);
+            if solve && (self.counts.nodes >= s.max_nodes || self.out_of_time()) {
+                self.unresolved = true;
+                self.timed_out = self.counts.nodes < s.max_nodes;
+                heap.push(node);
                 break;
             }
-            let fixed_cost = cost_of(&node.prefix[..node.depth]);
             let (bound, satisfied) = if solve {
-                for k in 0..m {
-                    self.partial[k] = if k < node.depth { Some(node.prefix[k]) } else { None };
-                }
-                let level = prune_level(inc.best);
-                let prior = if s.prior { oracle.prior(&self.partial[..m]) } else { None };
-                let mut skip = None;
-                if let Some(p) = prior {
-                    let b = (p.bound + fixed_cost).max(node.bound);
-                    if b > level {
-                        prior_pruned += 1;
-                        if node.depth == m {
-                            inc.runner_up = inc.runner_up.min(b);
-                        } else {
-                            lower_bound = lower_bound.min(b);
-                        }
-                        continue;
-                    }
-                    if p.expand && node.depth < m {
-                        skip = Some(b);
-                    }
-                }
-                if let Some(b) = skip {
-                    prior_expanded += 1;
-                    expand(&mut self.heap, &node, b, &[0; MAX_SEGMENTS]);
-                    continue;
-                }
-                let known = if node.depth == m {
-                    warm_values[..n_warm_values].iter().find(|(w, _)| w[..m] == node.prefix[..m]).map(|(_, v)| *v)
-                } else {
-                    None
-                };
-                // A warm leaf's value was proven for an incumbent at least as large as now,
-                // so an `Above` stays valid; a failure is retried.
-                let value = match known {
-                    Some(v @ (QpValue::Optimal(_) | QpValue::Above(_) | QpValue::Infeasible)) => v,
-                    _ => {
-                        nodes += 1;
-                        oracle.qp(&self.partial[..m], ask(inc.best, fixed_cost))
-                    }
-                };
-                match value {
-                    QpValue::Optimal(v) => {
-                        let mut sat = [0u8; MAX_SEGMENTS];
-                        if s.inherit && node.depth < m {
-                            sat[node.depth] = oracle.satisfied(node.depth);
-                            // Only the next segment is needed now; deeper ones are read
-                            // only if the child inherits this solution.
-                            if sat[node.depth] != 0 {
-                                for (k, v) in sat.iter_mut().enumerate().take(m).skip(node.depth + 1) {
-                                    *v = oracle.satisfied(k);
-                                }
-                            }
-                        }
-                        ((v + fixed_cost).max(node.bound), sat)
-                    }
-                    QpValue::Above(v) => {
-                        cut_off += 1;
-                        let b = (v + fixed_cost).max(node.bound);
-                        if node.depth == m {
-                            inc.runner_up = inc.runner_up.min(b);
-                        } else {
-                            lower_bound = lower_bound.min(b);
-                        }
-                        continue;
-                    }
-                    QpValue::Infeasible => continue,
-                    QpValue::Failed => {
-                        // No valid bound: keep the parent's and expand, so nothing is lost.
-                        failures += 1;
-                        if node.depth == m {
-                            unresolved = true;
-                            lower_bound = lower_bound.min(node.bound);
-                            continue;
-                        }
-                        (node.bound, [0; MAX_SEGMENTS])
-                    }
+                match self.evaluate(&node, heap, oracle) {
+                    Some(v) => v,
+                    None => continue,
                 }
             } else {
-                inherited += 1;
+                self.counts.inherited += 1;
                 (node.bound, node.satisfied)
             };
+            // Incumbent update at a leaf; expansion of a subtree still below the prune level.
             if node.depth == m {
-                inc.offer(&s, &node.prefix, bound);
+                self.inc.offer(&s, &node.prefix, bound);
                 continue;
             }
-            if bound > prune_level(inc.best) {
-                lower_bound = lower_bound.min(bound);
+            if bound > self.prune_level(self.inc.best) {
+                self.lower_bound = self.lower_bound.min(bound);
                 continue;
             }
-            expand(&mut self.heap, &node, bound, &satisfied);
+            expand(heap, self.mode_cost, &node, bound, &satisfied);
         }
-        for n in self.heap.drain() {
+    }
+
+    /// A node's bound and the modes its relaxed optimum satisfies per segment, from its prior
+    /// (which may prune it, or expand it without a QP) or its QP (a warm leaf's value when
+    /// known); `None` when the node is done with (pruned, cut off, infeasible, expanded on
+    /// its prior, or a failed leaf).
+    fn evaluate<O: Oracle + ?Sized>(
+        &mut self,
+        node: &Node,
+        heap: &mut BinaryHeap<Node>,
+        oracle: &mut O,
+    ) -> Option<(f64, [u8; MAX_SEGMENTS])> {
+        let (s, m) = (self.s, self.m);
+        let fixed_cost = self.cost_of(&node.prefix[..node.depth]);
+        for k in 0..m {
+            self.partial[k] = if k < node.depth { Some(node.prefix[k]) } else { None };
+        }
+        let level = self.prune_level(self.inc.best);
+        let prior = if s.prior { oracle.prior(&self.partial[..m]) } else { None };
+        let mut skip = None;
+        if let Some(p) = prior {
+            let b = (p.bound + fixed_cost).max(node.bound);
+            if b > level {
+                self.counts.prior_pruned += 1;
+                self.set_aside(node, b);
+                return None;
+            }
+            if p.expand && node.depth < m {
+                skip = Some(b);
+            }
+        }
+        if let Some(b) = skip {
+            self.counts.prior_expanded += 1;
+            expand(heap, self.mode_cost, node, b, &[0; MAX_SEGMENTS]);
+            return None;
+        }
+        let known = if node.depth == m {
+            self.warm_values[..self.n_warm_values].iter().find(|(w, _)| w[..m] == node.prefix[..m]).map(|(_, v)| *v)
+        } else {
+            None
+        };
+        // A warm leaf's value was proven for an incumbent at least as large as now, so an
+        // `Above` stays valid; a failure is retried.
+        let value = match known {
+            Some(v @ (QpValue::Optimal(_) | QpValue::Above(_) | QpValue::Infeasible)) => v,
+            _ => {
+                self.counts.nodes += 1;
+                oracle.qp(&self.partial[..m], self.ask(fixed_cost))
+            }
+        };
+        match value {
+            QpValue::Optimal(v) => {
+                let mut sat = [0u8; MAX_SEGMENTS];
+                if s.inherit && node.depth < m {
+                    sat[node.depth] = oracle.satisfied(node.depth);
+                    // Only the next segment is needed now; deeper ones are read only if the
+                    // child inherits this solution.
+                    if sat[node.depth] != 0 {
+                        for (k, v) in sat.iter_mut().enumerate().take(m).skip(node.depth + 1) {
+                            *v = oracle.satisfied(k);
+                        }
+                    }
+                }
+                Some(((v + fixed_cost).max(node.bound), sat))
+            }
+            QpValue::Above(v) => {
+                self.counts.cut_off += 1;
+                self.set_aside(node, (v + fixed_cost).max(node.bound));
+                None
+            }
+            QpValue::Infeasible => None,
+            QpValue::Failed => {
+                // No valid bound: keep the parent's and expand, so nothing is lost.
+                self.counts.failures += 1;
+                if node.depth == m {
+                    self.unresolved = true;
+                    self.lower_bound = self.lower_bound.min(node.bound);
+                    return None;
+                }
+                Some((node.bound, [0; MAX_SEGMENTS]))
+            }
+        }
+    }
+
+    /// The label (the smallest tie), its objective, the proven lower bound (with whatever
+    /// the tree left in `heap`) and the counters.
+    fn result(self, heap: &mut BinaryHeap<Node>) -> SearchResult {
+        let mut lower_bound = self.lower_bound;
+        for n in heap.drain() {
             lower_bound = lower_bound.min(n.bound);
         }
-        let label = inc.label(m);
-        let (best, runner_up) = (inc.best, inc.runner_up);
+        let label = self.inc.label(self.m);
+        let (best, runner_up) = (self.inc.best, self.inc.runner_up);
+        let c = self.counts;
         SearchResult {
             schedule: label.unwrap_or([Mode::Stick; MAX_SEGMENTS]),
-            segments: m,
+            segments: self.m,
             objective: best,
             lower_bound: best.min(lower_bound),
-            certified: !unresolved,
+            certified: !self.unresolved,
             feasible: label.is_some(),
-            out_of_time: timed_out,
-            nodes,
-            warm_nodes,
-            inherited,
-            prior_pruned,
-            prior_expanded,
-            cut_off,
-            failures,
+            out_of_time: self.timed_out,
+            nodes: c.nodes,
+            warm_nodes: c.warm_nodes,
+            inherited: c.inherited,
+            prior_pruned: c.prior_pruned,
+            prior_expanded: c.prior_expanded,
+            cut_off: c.cut_off,
+            failures: c.failures,
             runner_up,
         }
+    }
+}
+
+/// Node expansion: the three children of `node`, each with the parent's `bound` plus its own
+/// mode cost, inheriting the bound where the parent's relaxed optimum satisfies its mode.
+fn expand(heap: &mut BinaryHeap<Node>, mode_cost: &[f64], node: &Node, bound: f64, satisfied: &[u8; MAX_SEGMENTS]) {
+    for md in Mode::ALL {
+        let mut child = *node;
+        child.prefix[node.depth] = md;
+        child.depth = node.depth + 1;
+        child.bound = bound + if md == Mode::Stick { 0.0 } else { mode_cost[node.depth] };
+        child.inherited = satisfied[node.depth] & (1 << md as u8) != 0;
+        child.satisfied = *satisfied;
+        heap.push(child);
     }
 }
 
