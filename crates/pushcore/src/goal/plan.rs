@@ -118,6 +118,11 @@ impl GoalPusher {
             let between = &self.between[c1 * nc..(c1 + 1) * nc];
             let (mut best, mut col) = (f64::INFINITY, 0);
             for (k, (feat, pre_t)) in self.pre_feat.iter().zip(&self.pre_time).enumerate() {
+                // The times alone bound the score from below: most pairs need no mismatch.
+                let times = t1 + pre_t + between[k / nu];
+                if times >= best {
+                    continue;
+                }
                 let e = mismatch(pa, ca, sa, *feat);
                 let mut score = e * w;
                 if e > loose {
