@@ -21,6 +21,7 @@ __all__ = [
     "ModelMismatchWarning",
     "SettingsError",
     "InputError",
+    "PlanError",
     "Slider",
     "PointPusher",
     "LinePusher",
@@ -36,6 +37,7 @@ __all__ = [
     "RobotOutput",
     "PlantStep",
     "Estimator",
+    "GoalPlanner",
     "write_mcap",
     "sensing_settings",
     "estimator_for_camera",
@@ -53,6 +55,9 @@ class SettingsError(PushError, ValueError):
 
 class InputError(PushError, ValueError):
     """A state, input or array argument is invalid (NaN, wrong shape, off the face)."""
+
+class PlanError(SettingsError):
+    """No plan exists from this pose (every push takes the slider out of the workspace)."""
 
 class WeightsError(PushError):
     """A model weights file is invalid or does not match."""
@@ -598,3 +603,49 @@ class Estimator:
     def reset(self) -> None: ...
     @property
     def settings(self) -> dict[str, Any]: ...
+
+@final
+class GoalPlanner:
+    """The goal-pose planner of model §15 in Rust (``pushpy.goal.make_pusher(..., backend="rust")``).
+
+    ``vertices`` (or ``pieces``, convex polygons whose union is the outline) in the frame of the
+    poses, ``centre`` the limit surface's centre there, ``c`` its length, ``radius`` the
+    finger's, ``mu`` the finger-slider friction, ``settings`` the fields of
+    ``pushpy.goal.Settings``; ``goal`` the outline frame's pose, ``dt`` the control period,
+    ``workspace`` and ``finger_box`` ``(x_min, y_min, x_max, y_max)`` or None.
+    """
+
+    def __new__(
+        cls,
+        vertices: _ArrayLike | None,
+        centre: _ArrayLike,
+        c: float,
+        radius: float,
+        goal: _ArrayLike,
+        dt: float,
+        *,
+        mu: float = 0.0,
+        settings: dict[str, Any] | None = None,
+        workspace: _ArrayLike | None = None,
+        finger_box: _ArrayLike | None = None,
+        tolerance: float | None = None,
+        pieces: Sequence[_ArrayLike] | None = None,
+    ) -> Self: ...
+    def step(
+        self, pose: _ArrayLike, finger: _ArrayLike
+    ) -> tuple[_FloatArray, _FloatArray, Literal["transit", "push", "done"], dict[str, Any] | None, _FloatArray]:
+        """The finger's reference at the next sample: ``(position, velocity, phase, plan, path)``;
+        ``plan`` a dict (``face``, ``s``, ``u``, ``time``, ``error``), ``path`` the transit's
+        points (K, 2), world frame."""
+    def plan(self, pose: _ArrayLike, finger: _ArrayLike) -> dict[str, Any]:
+        """The best two pushes from ``pose`` with the finger at ``finger``."""
+    def error(self, pose: _ArrayLike) -> float:
+        """The RMS distance of the slider's points from their goal positions."""
+    def twist(self, face: int, s: float) -> tuple[float, float, float]:
+        """The slider's body twist per unit normal travel at the contact ``(face, s)``."""
+    @property
+    def tolerance(self) -> float: ...
+    @property
+    def size(self) -> float: ...
+    @property
+    def contacts(self) -> list[tuple[int, float]]: ...

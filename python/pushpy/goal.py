@@ -30,19 +30,33 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
 
 import numpy as np
 
-from pushpy._native import SettingsError
+from pushpy._native import GoalPlanner, PlanError, SettingsError
 
 #: A point, a pose or a list of numbers, as a sequence or an array.
 Vec = Sequence[float] | np.ndarray
 #: A list of points, as nested sequences or an array.
 Points = Sequence[Sequence[float]] | np.ndarray
 
-__all__ = ["GoalPusher", "Plan", "PlanError", "PushGeometry", "Reference", "Settings", "face_changes"]
+__all__ = [
+    "BACKENDS",
+    "GoalPusher",
+    "Plan",
+    "PlanError",
+    "PushGeometry",
+    "Reference",
+    "RustGoalPusher",
+    "Settings",
+    "face_changes",
+    "make_pusher",
+]
+
+#: The planner's implementations: this module's NumPy one, and pushcore's (``pushcore::goal``).
+BACKENDS = ("python", "rust")
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -955,10 +969,6 @@ def face_changes(phases: Sequence[str]) -> int:
     return sum(1 for a, b in zip(["push", *phases[:-1]], phases, strict=True) if b == "transit" and a != "transit")
 
 
-class PlanError(SettingsError):
-    """No plan exists from this pose (the slider would leave the workspace)."""
-
-
 def _pose_mismatch(g: PushGeometry, qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
     """``error2`` between every pose of ``qa`` (M, 3) and every pose of ``qb`` (K, 3), by one
     matrix product: |pa - pb|^2 + 2 rg^2 (1 - cos(tha - thb))."""
@@ -1000,3 +1010,64 @@ def _along(path: list[np.ndarray], here: np.ndarray, speed: float, dt: float) ->
             return p, v
         left -= L
     return pts[-1], np.zeros(2)
+
+
+def _pose_args(pose: Vec, finger: Vec) -> tuple[np.ndarray, np.ndarray]:
+    pose_a = np.asarray(pose, dtype=float)
+    finger_a = np.asarray(finger, dtype=float)
+    if pose_a.shape != (3,) or finger_a.shape != (2,) or not (np.all(np.isfinite(pose_a)) and np.all(np.isfinite(finger_a))):
+        raise SettingsError("goal: pose must be 3 finite numbers and finger 2")
+    return pose_a, finger_a
+
+
+def _plan_of(d: dict[str, Any]) -> Plan:
+    return Plan(tuple(d["face"]), tuple(d["s"]), tuple(d["u"]), float(d["time"]), float(d["error"]))  # type: ignore[arg-type]
+
+
+class RustGoalPusher:
+    """:class:`GoalPusher`'s contract (``step``, ``plan``, ``error``) on the Rust planner
+    (``pushcore::goal``, through :class:`pushpy._native.GoalPlanner`): the same settings, push
+    model, search and reference, in f64 throughout and without the GIL."""
+
+    def __init__(self, geometry: PushGeometry, goal: Vec, dt: float, *,
+                 workspace: Vec | None = None, finger_box: Vec | None = None,
+                 tolerance: float | None = None) -> None:  # fmt: skip
+        g = np.asarray(goal, dtype=float)
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise SettingsError(f"goal: the goal pose must be 3 finite numbers, got {goal!r}")
+        self.geom, self.dt = geometry, float(dt)
+        self._native = GoalPlanner(geometry.vertices, geometry.centre, math.sqrt(geometry.c2), geometry.radius, g, dt,
+                                   mu=geometry.mu, settings=asdict(geometry.settings), workspace=workspace,
+                                   finger_box=finger_box, tolerance=tolerance)  # fmt: skip
+        self.L = self._native.size
+        self.tol = self._native.tolerance
+        self.q_goal = geometry.to_centre(g)
+        self.plan_: Plan | None = None
+
+    def error(self, pose: Vec) -> float:
+        """The RMS distance of the slider's points from their goal positions."""
+        return self._native.error(np.asarray(pose, dtype=float))
+
+    def plan(self, pose: Vec, finger: Vec) -> Plan:
+        """The best two pushes from ``pose`` with the finger at ``finger`` (world frame)."""
+        self.plan_ = _plan_of(self._native.plan(*_pose_args(pose, finger)))
+        return self.plan_
+
+    def step(self, pose: Vec, finger: Vec) -> Reference:
+        """Plans from the measured ``pose`` and finger position and returns the finger's
+        reference at the next sample."""
+        position, velocity, phase, plan, path = self._native.step(*_pose_args(pose, finger))
+        p = None if plan is None else _plan_of(plan)
+        if p is not None:
+            self.plan_ = p
+        return Reference(position, velocity, phase, p, list(path))
+
+
+def make_pusher(geometry: PushGeometry, goal: Vec, dt: float, *, backend: Literal["python", "rust"] | str = "python",
+                workspace: Vec | None = None, finger_box: Vec | None = None,
+                tolerance: float | None = None) -> GoalPusher | RustGoalPusher:  # fmt: skip
+    """The planner on ``backend`` (:data:`BACKENDS`): :class:`GoalPusher` or :class:`RustGoalPusher`."""
+    if backend not in BACKENDS:
+        raise SettingsError(f"goal: unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    cls = GoalPusher if backend == "python" else RustGoalPusher
+    return cls(geometry, goal, dt, workspace=workspace, finger_box=finger_box, tolerance=tolerance)

@@ -25,7 +25,7 @@ from pushpy._extras import require
 from pushpy._files import write_atomic
 from pushpy._host import pool_map
 from pushpy._native import Plant, PointPusher, SettingsError, Slider
-from pushpy.goal import GoalPusher, PlanError, PushGeometry, Settings, face_changes
+from pushpy.goal import BACKENDS, PlanError, PushGeometry, Settings, face_changes, make_pusher
 
 PLANTS = ("builtin", "mujoco")
 SHAPES = ("tee", "square")
@@ -57,6 +57,7 @@ class GoalTask:
     tip_radius: float = 0.005  # [m] the MuJoCo finger's (the built-in plant's finger is a point)
     noise: tuple[float, float] = (0.0, 0.0)  # [m, rad] std of the slider pose the planner is given
     planner: dict[str, Any] = field(default_factory=dict)  # goal.Settings fields
+    backend: str = "python"  # the planner's implementation (goal.BACKENDS)
 
     def validate(self) -> None:
         if self.plant not in PLANTS:
@@ -73,6 +74,8 @@ class GoalTask:
         if len(self.goal) != 3 or not all(math.isfinite(v) for v in self.goal):
             raise SettingsError(f"goal: the goal pose must be 3 finite numbers, got {self.goal!r}")
         Settings.from_dict(self.planner)
+        if self.backend not in BACKENDS:
+            raise SettingsError(f"goal: unknown backend {self.backend!r}; known: {', '.join(BACKENDS)}")
 
 
 def start_pose(seed: int, task: GoalTask) -> np.ndarray:
@@ -136,7 +139,7 @@ def run_episode(seed: int, task: GoalTask | None = None) -> dict[str, Any]:
     tol = max(0.25 * min(task.e_pos, task.e_theta * rg), 1.5 * noise_rms)
     rng = np.random.default_rng([seed, 16])
     std = np.array([task.noise[0], task.noise[0], task.noise[1]])
-    pusher = GoalPusher(geom, task.goal, dt, tolerance=tol)
+    pusher = make_pusher(geom, task.goal, dt, tolerance=tol, backend=task.backend)
     steps = int(round(task.time_limit * task.rate))
     trace: dict[str, list[Any]] = {"slider": [], "finger": [], "phase": [], "contact": [], "compute_s": []}
     success, cause, t_success = False, None, None

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from pushpy._native import SettingsError
-from pushpy.goal import GoalPusher, PushGeometry, Reference, Settings
+from pushpy.goal import GoalPusher, PushGeometry, Reference, RustGoalPusher, Settings, make_pusher
 
 __all__ = ["AgentModel", "PushTPolicy"]
 
@@ -73,17 +73,20 @@ class PushTPolicy:
 
     def __init__(self, geometry: PushGeometry, goal: np.ndarray, agent: AgentModel, *,
                  workspace: tuple[float, float, float, float], action_box: tuple[float, float, float, float],
-                 ) -> None:  # fmt: skip
+                 backend: str = "python") -> None:  # fmt: skip
         self.geometry, self.goal, self.agent = geometry, np.asarray(goal, dtype=float), agent
         self.workspace, self.action_box = workspace, action_box
-        self._pusher: GoalPusher | None = None
+        self.backend = backend
+        self._pusher: GoalPusher | RustGoalPusher | None = None
         self._p = np.zeros(2)
         self._v = np.zeros(2)
         self.last: Reference | None = None
 
     @classmethod
-    def from_env(cls, env: Any, settings: Settings | dict[str, Any] | None = None) -> PushTPolicy:
-        """Reads the T, the agent, the walls and the goal from a gym-pusht environment."""
+    def from_env(cls, env: Any, settings: Settings | dict[str, Any] | None = None, *,
+                 backend: str = "python") -> PushTPolicy:  # fmt: skip
+        """Reads the T, the agent, the walls and the goal from a gym-pusht environment;
+        ``backend`` the planner's implementation (``pushpy.goal.BACKENDS``)."""
         import pymunk
         import shapely.geometry as sg
         from shapely.ops import unary_union
@@ -116,7 +119,8 @@ class PushTPolicy:
             workspace = (-math.inf, -math.inf, math.inf, math.inf)
         lo, hi = np.asarray(env.action_space.low, dtype=float), np.asarray(env.action_space.high, dtype=float)
         box = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
-        return cls(geometry, np.asarray(u.goal_pose, dtype=float), model, workspace=workspace, action_box=box)
+        return cls(geometry, np.asarray(u.goal_pose, dtype=float), model, workspace=workspace, action_box=box,
+                   backend=backend)  # fmt: skip
 
     def reset(self, obs: np.ndarray) -> None:
         """Starts an episode from its first observation (the agent at rest)."""
@@ -129,9 +133,9 @@ class PushTPolicy:
         # edge would not bring the agent where the plan wants it.
         r = self.geometry.radius
         a0, b0, a1, b1 = self.action_box
-        self._pusher = GoalPusher(self.geometry, self.goal, self.agent.period,
-                                  workspace=(x0 + margin, y0 + margin, x1 - margin, y1 - margin),
-                                  finger_box=(a0 + r, b0 + r, a1 - r, b1 - r))  # fmt: skip
+        self._pusher = make_pusher(self.geometry, self.goal, self.agent.period, backend=self.backend,
+                                   workspace=(x0 + margin, y0 + margin, x1 - margin, y1 - margin),
+                                   finger_box=(a0 + r, b0 + r, a1 - r, b1 - r))  # fmt: skip
         self.last = None
 
     def _check(self, obs: np.ndarray) -> np.ndarray:

@@ -45,15 +45,17 @@ def make_env() -> Any:
     return gym.make(ENV_ID, obs_type="state", render_mode="rgb_array")
 
 
-def run_episode(seed: int, settings: dict[str, Any] | None = None, *, frames: bool = False) -> dict[str, Any]:
-    """One episode from ``env.reset(seed=seed)``; its record (with RGB ``frames`` if asked)."""
+def run_episode(seed: int, settings: dict[str, Any] | None = None, backend: str = "python", *,
+                frames: bool = False) -> dict[str, Any]:  # fmt: skip
+    """One episode from ``env.reset(seed=seed)``; its record (with RGB ``frames`` if asked);
+    ``backend`` the planner's implementation (``pushpy.goal.BACKENDS``)."""
     from pushpy.goal import PlanError
     from pushpy.pusht import PushTPolicy
 
     env = make_env()
     try:
         obs, info = env.reset(seed=seed)
-        policy = PushTPolicy.from_env(env, settings)
+        policy = PushTPolicy.from_env(env, settings, backend=backend)
         policy.reset(obs)
         coverage, compute, phases, walls, images = [], [], [], [], []
         cause = None
@@ -119,10 +121,10 @@ def _cause(policy: Any, obs: np.ndarray, coverage: Sequence[float], walls: Seque
 
 
 def _episodes(seeds: Sequence[int], settings: dict[str, Any] | None, executor: str, workers: int,
-              address: str | None) -> Iterable[dict[str, Any]]:  # fmt: skip
+              address: str | None, backend: str = "python") -> Iterable[dict[str, Any]]:  # fmt: skip
     if executor == "serial" or workers == 1:
         for s in seeds:
-            yield run_episode(s, settings)
+            yield run_episode(s, settings, backend)
         return
     if executor == "ray":
         ray = require("ray", "train", "the Push-T benchmark on Ray")
@@ -135,7 +137,7 @@ def _episodes(seeds: Sequence[int], settings: dict[str, Any] | None, executor: s
                 ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         try:
             task = ray.remote(num_cpus=1)(run_episode)
-            refs = [task.remote(s, settings) for s in seeds]
+            refs = [task.remote(s, settings, backend) for s in seeds]
             pending = list(refs)
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
@@ -146,7 +148,7 @@ def _episodes(seeds: Sequence[int], settings: dict[str, Any] | None, executor: s
         return
     if executor != "pool":
         raise SettingsError(f"pusht: unknown executor {executor!r}; known: pool, ray, serial")
-    yield from pool_map(run_episode, [(s, settings) for s in seeds], workers)
+    yield from pool_map(run_episode, [(s, settings, backend) for s in seeds], workers)
 
 
 def summarize(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -218,14 +220,20 @@ def write_video(frames: Sequence[np.ndarray], path: Path, fps: int = 10) -> Path
 
 def benchmark(episodes: int = 500, *, first_seed: int = 0, out: str | os.PathLike[str] | None = None,
               executor: str = "pool", workers: int | None = None, address: str | None = None, videos: int = 3,
-              settings: dict[str, Any] | None = None, progress: bool = True) -> dict[str, Any]:  # fmt: skip
-    """Runs seeds ``first_seed .. first_seed + episodes - 1``; returns (and writes) the report."""
+              settings: dict[str, Any] | None = None, progress: bool = True,
+              backend: str = "python") -> dict[str, Any]:  # fmt: skip
+    """Runs seeds ``first_seed .. first_seed + episodes - 1``; returns (and writes) the report;
+    ``backend`` the planner's implementation (``pushpy.goal.BACKENDS``)."""
     if not (isinstance(episodes, int) and episodes > 0):
         raise SettingsError(f"pusht: episodes must be a positive integer, got {episodes!r}")
     if settings is not None:
         from pushpy.goal import Settings
 
         Settings.from_dict(settings)  # an unknown key fails here, not in every worker
+    from pushpy.goal import BACKENDS
+
+    if backend not in BACKENDS:
+        raise SettingsError(f"pusht: unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
     make_env().close()  # a missing extra fails before the pool starts
     workers = workers or os.cpu_count() or 1
     seeds = list(range(first_seed, first_seed + episodes))
@@ -234,7 +242,7 @@ def benchmark(episodes: int = 500, *, first_seed: int = 0, out: str | os.PathLik
 
     bar = tqdm(total=len(seeds), desc="Push-T episodes", unit="ep", disable=not progress)
     t0 = time.perf_counter()
-    for e in _episodes(seeds, settings, executor, workers, address):
+    for e in _episodes(seeds, settings, executor, workers, address, backend):
         eps.append(e)
         bar.update(1)
         bar.set_postfix(success=f"{sum(x['success'] for x in eps) / len(eps):.1%}")
@@ -245,6 +253,7 @@ def benchmark(episodes: int = 500, *, first_seed: int = 0, out: str | os.PathLik
     summary["machine"] = machine()
     summary["executor"] = executor
     summary["workers"] = workers
+    summary["backend"] = backend
     report: dict[str, Any] = {"summary": summary, "episodes": eps}
     if out is not None:
         out_p = Path(out)
@@ -258,7 +267,7 @@ def benchmark(episodes: int = 500, *, first_seed: int = 0, out: str | os.PathLik
         # environment and the policy are deterministic).
         chosen = [e["seed"] for e in eps if e["success"]][:videos] + summary["failed_seeds"]
         for s in chosen:
-            rec = run_episode(s, settings, frames=True)
+            rec = run_episode(s, settings, backend, frames=True)
             tag = "success" if rec["success"] else "failure"
             files.append(write_video(rec["frames"], out_p / f"pusht_seed{s:03d}_{tag}.mp4"))
         report["files"] = [str(f) for f in files] + [str(out_p / "pusht.json"), str(out_p / "pusht.md")]

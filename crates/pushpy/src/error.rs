@@ -27,6 +27,7 @@ pyo3::create_exception!(
 
 static SETTINGS_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static INPUT_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static PLAN_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
 fn value_error_subclass(py: Python<'_>, name: &str, doc: &str) -> PyResult<Py<PyType>> {
     let bases = PyTuple::new(py, [py.get_type::<PushError>().into_any(), py.get_type::<PyValueError>().into_any()])?;
@@ -57,6 +58,14 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
         )
     })?;
     m.add("InputError", i.bind(py))?;
+    let p = PLAN_ERROR.get_or_try_init(py, || -> PyResult<Py<PyType>> {
+        let bases = PyTuple::new(py, [s.bind(py).clone().into_any()])?;
+        let dict = PyDict::new(py);
+        dict.set_item("__doc__", "No plan exists from this pose (every push takes the slider out of the workspace).")?;
+        dict.set_item("__module__", "pushpy")?;
+        Ok(py.get_type::<PyType>().call1(("PlanError", bases, dict))?.cast_into::<PyType>()?.unbind())
+    })?;
+    m.add("PlanError", p.bind(py))?;
     Ok(())
 }
 
@@ -75,6 +84,11 @@ pub fn settings_err(msg: impl Into<String>) -> PyErr {
 /// An `InputError` with `msg`.
 pub fn input_err(msg: impl Into<String>) -> PyErr {
     raise(&INPUT_ERROR, msg.into())
+}
+
+/// A `PlanError` (a `SettingsError`) with `msg`.
+pub fn plan_err(msg: impl Into<String>) -> PyErr {
+    raise(&PLAN_ERROR, msg.into())
 }
 
 /// A `ModelMismatchError` with `msg`.

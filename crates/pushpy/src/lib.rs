@@ -5,6 +5,7 @@
 mod convert;
 mod error;
 mod estimator;
+mod goal;
 mod model;
 mod mpc;
 mod plant;
@@ -32,6 +33,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<record::PyRobotOutput>()?;
     m.add_class::<record::PyPlantStep>()?;
     m.add_class::<estimator::PyEstimator>()?;
+    m.add_class::<goal::PyGoalPlanner>()?;
     m.add_function(wrap_pyfunction!(sim::write_mcap, m)?)?;
     m.add_function(wrap_pyfunction!(sim::sensing_settings, m)?)?;
     m.add_function(wrap_pyfunction!(sim::estimator_for_camera, m)?)?;
