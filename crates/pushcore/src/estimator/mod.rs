@@ -115,7 +115,6 @@ use commands::{Command, Ring};
 pub use settings::EstimatorSettings;
 pub use status::{CommandStatus, Counters, Estimate, FrameStatus, ResetReason, Snapshot};
 
-
 /// Dimension of the augmented state `z`.
 pub const NZ: usize = 8;
 /// Rows of the measurement model.

@@ -71,7 +71,6 @@ mod settings;
 pub use measure::{contact_estimate, ContactEstimate};
 pub use settings::RobotSettings;
 
-
 /// Bit of [`RobotOutput::limited`]: the speed limit was active.
 pub const LIMIT_SPEED: u8 = 1;
 /// Bit of [`RobotOutput::limited`]: the acceleration limit was active.

@@ -31,7 +31,6 @@ pub use settings::{ComputeCharge, Push, SimSettings};
 use trace::status_code;
 pub use trace::{contact_code, Trace};
 
-
 pub use crate::controller::{ControlOutput, Controller, ControllerKind};
 
 /// A closed-loop run that can be advanced in chunks (for progress reporting).

@@ -26,7 +26,6 @@ pub use robot::PyRobot;
 use sensing::sensing_arg;
 pub use sensing::{estimator_for_camera, sensing_settings};
 
-
 /// The compute charge: `None` or `"none"` (not charged), `"measured"`, or a fixed charge in
 /// seconds.
 fn compute_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<ComputeCharge> {
