@@ -429,6 +429,7 @@ fn no_allocation_after_construction() {
 
 #[test]
 fn the_default_estimator_follows_the_camera_and_the_mpc() {
+    use pushcore::geometry::Shape;
     use pushcore::mpc::MpcSettings;
     use pushcore::sensing::SensingSettings;
     for kind in [PusherKind::Point, PusherKind::Line] {
@@ -437,16 +438,20 @@ fn the_default_estimator_follows_the_camera_and_the_mpc() {
         // A controller that does not know its camera: on with the offset-free MPC, off for paper.
         assert_eq!(of.default_estimator(), Some(EstimatorSettings::default_for(kind)));
         assert_eq!(paper.default_estimator(), None);
-        // A simulated run: none with the ideal camera, told the camera otherwise.
-        assert_eq!(of.estimator_for_camera(&SensingSettings::ideal(), 250.0), None);
-        assert_eq!(paper.estimator_for_camera(&SensingSettings::realistic(), 250.0), None);
-        let e = of.estimator_for_camera(&SensingSettings::realistic(), 250.0).expect("on");
+        // A simulated run: none with the ideal camera on the square and the disk, told the camera
+        // otherwise.
+        assert_eq!(of.estimator_for_camera(&SensingSettings::ideal(), 250.0, Shape::Rectangle), None);
+        assert_eq!(of.estimator_for_camera(&SensingSettings::ideal(), 250.0, Shape::Disk), None);
+        assert!(of.estimator_for_camera(&SensingSettings::ideal(), 250.0, Shape::Polygon).is_some());
+        assert_eq!(paper.estimator_for_camera(&SensingSettings::ideal(), 250.0, Shape::Polygon), None);
+        assert_eq!(paper.estimator_for_camera(&SensingSettings::realistic(), 250.0, Shape::Rectangle), None);
+        let e = of.estimator_for_camera(&SensingSettings::realistic(), 250.0, Shape::Rectangle).expect("on");
         assert_eq!((e.sigma_slider_pos, e.sigma_slider_angle, e.sigma_pusher_pos, e.rate), (5e-4, 0.01, 2e-4, 120.0));
         assert_eq!(e.time_constant, EstimatorSettings::default_for(kind).time_constant);
         // The plant's own pose noise makes an ideal camera a noisy one.
         let cam = SensingSettings::ideal().with_plant_noise([1e-3, 0.0, 0.02]);
         assert!(!cam.is_ideal());
-        let e = of.estimator_for_camera(&cam, 250.0).expect("on");
+        let e = of.estimator_for_camera(&cam, 250.0, Shape::Rectangle).expect("on");
         assert_eq!((e.sigma_slider_pos, e.sigma_slider_angle, e.rate), (1e-3, 0.02, 250.0));
         // The floors keep an almost perfect camera's filter well posed.
         let e = EstimatorSettings::default()

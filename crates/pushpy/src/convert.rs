@@ -39,7 +39,8 @@ pub fn to_json(obj: &Bound<'_, PyAny>) -> PyResult<Value> {
         let mut map = serde_json::Map::new();
         for item in m.items()?.iter() {
             let (k, v): (Bound<'_, PyAny>, Bound<'_, PyAny>) = item.extract()?;
-            let k = k.extract::<String>().map_err(|_| settings_err(format!("settings keys must be strings, got {k}")))?;
+            let k =
+                k.extract::<String>().map_err(|_| settings_err(format!("settings keys must be strings, got {k}")))?;
             map.insert(k, to_json(&v)?);
         }
         Ok(Value::Object(map))

@@ -4,6 +4,7 @@ use super::observer::OffsetFree;
 use super::schedule::{Schedule, N_SEGMENTS};
 use crate::error::SettingsError;
 use crate::estimator::EstimatorSettings;
+use crate::geometry::Shape;
 use crate::model::{Mode, PusherKind, NX};
 use crate::sensing::SensingSettings;
 use serde::{Deserialize, Serialize};
@@ -317,12 +318,19 @@ impl MpcSettings {
     }
 
     /// The project's state estimator for a simulated run whose controller reads `camera` at
-    /// `control_rate` (`Sim`, `pushpy laps`): none with the ideal camera (the measurement is
-    /// the plant's state at every control instant, and the observer tracks it better over 7
-    /// laps on two of the four plant-pusher pairs: docs/realtime.md), else
-    /// [`MpcSettings::default_estimator`] told the camera ([`EstimatorSettings::told_camera`]).
-    pub fn estimator_for_camera(&self, camera: &SensingSettings, control_rate: f64) -> Option<EstimatorSettings> {
-        if camera.is_ideal() {
+    /// `control_rate` and pushes a slider of `shape` (`Sim`, `pushpy laps`):
+    /// [`MpcSettings::default_estimator`] told the camera ([`EstimatorSettings::told_camera`]),
+    /// except with the ideal camera on the square and the disk, which keep none. With a
+    /// measurement that is the plant's state at every control instant, the observer tracks the
+    /// disk and two of the square's four plant-pusher pairs better over 7 laps; on a polygon
+    /// (the T) the estimator tracks better on both plants (docs/realtime.md).
+    pub fn estimator_for_camera(
+        &self,
+        camera: &SensingSettings,
+        control_rate: f64,
+        shape: Shape,
+    ) -> Option<EstimatorSettings> {
+        if camera.is_ideal() && shape != Shape::Polygon {
             return None;
         }
         self.default_estimator().map(|e| e.told_camera(camera, control_rate))

@@ -174,7 +174,11 @@ impl PySim {
         // noise (its latency, model §9's, delays commands, not frames): without an estimator
         // setting it takes the project's for that camera.
         let camera = s.sensing.with_plant_noise(s.plant.pose_noise_std);
-        s.estimator = crate::mpc::estimator_arg(&model, settings.estimator_for_camera(&camera, s.rate), estimator)?;
+        s.estimator = crate::mpc::estimator_arg(
+            &model,
+            settings.estimator_for_camera(&camera, s.rate, model.slider().shape()),
+            estimator,
+        )?;
         let est = match &s.estimator {
             Some(e) => serde_json::to_value(e).map_err(|e| settings_err(e.to_string()))?,
             None => serde_json::Value::Bool(false),
