@@ -1,9 +1,13 @@
 //! The goal planner (model §15) on the built-in plant: a goal reached through face changes,
 //! transits that never touch the slider, bad input refused.
 
+use pushcore::counting::{self, Counting};
 use pushcore::goal::{GoalPusher, Phase, PushGeometry, Settings};
 use pushcore::nalgebra::{Vector3, Vector4};
 use pushcore::{InputError, Plant, PlantSettings, PusherParams, Slider, SliderParams};
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
 
 /// The T of Push-T in metres, pushed by a point finger with friction 0.3 (the plant's and the
 /// planner's).
@@ -32,9 +36,12 @@ fn an_upside_down_start_is_pushed_to_the_goal_through_face_changes() {
     let mut pusher = GoalPusher::new(geom, [0.0, 0.0, 0.0], dt, None, None, Some(0.0004)).unwrap();
     let mut phases = Vec::new();
     let mut touched_in_transit = Vec::new();
+    let mut allocations = 0;
     for k in 0..1200 {
         let (s, f) = (plant.slider_pose(), plant.pusher_pose());
-        let r = pusher.step([s.x, s.y, s.z], [f.x, f.y]).unwrap();
+        let (r, n, _) = counting::counted(|| pusher.step([s.x, s.y, s.z], [f.x, f.y]));
+        let r = r.unwrap();
+        allocations += n;
         phases.push(r.phase);
         if r.phase == Phase::Done {
             break;
@@ -52,6 +59,8 @@ fn an_upside_down_start_is_pushed_to_the_goal_through_face_changes() {
     let changes = phases.windows(2).filter(|w| w[1] == Phase::Transit && w[0] != Phase::Transit).count();
     assert!(changes >= 2, "{changes} face changes");
     assert!(touched_in_transit.is_empty(), "transit steps in contact: {touched_in_transit:?}");
+    assert_eq!(allocations, 0, "the planner's steps allocated");
+    assert_eq!(counting::counted(|| Vec::<u8>::with_capacity(8)).1, 1, "the counter counts");
 }
 
 #[test]

@@ -28,7 +28,8 @@
 //!
 //! Beside the control loop, at the planner's rate (10-20 Hz): [`GoalPusher::step`] takes the
 //! measured slider pose and finger position and returns the finger's reference at the next
-//! sample ([`Reference`]). Its scratch is allocated on the first steps and reused after.
+//! sample ([`Reference`]). Its scratch is allocated at construction; a step allocates nothing
+//! (`tests/goal.rs` counts).
 //!
 //! Units are the caller's (metres or pixels); poses are `(x, y, θ)` of the outline's frame.
 //! The module uses nothing of the crate but its error types.

@@ -68,7 +68,8 @@ pub(super) struct Touch {
 }
 
 /// Pushes a slider to a goal pose: plans at every call (model §15) and gives the finger's
-/// reference at the next sample. Built once; a step allocates nothing after the first.
+/// reference at the next sample. Its scratch is allocated at construction: a step allocates
+/// nothing.
 #[derive(Debug, Clone)]
 pub struct GoalPusher {
     pub(super) geom: PushGeometry,
@@ -104,7 +105,7 @@ pub struct GoalPusher {
 }
 
 /// The preallocated scratch of a plan.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub(super) struct Work {
     pub(super) transit: Scratch,
     pub(super) route: Vec<V2>,
@@ -116,6 +117,24 @@ pub(super) struct Work {
     pub(super) row_best: Vec<f64>,
     pub(super) col: Vec<usize>,
     pub(super) rows: Vec<usize>,
+}
+
+impl Work {
+    /// Scratch for `n` transit nodes, `nc` contacts, `m` first pushes and `k` candidates.
+    fn new(n: usize, nc: usize, m: usize, k: usize) -> Self {
+        Self {
+            transit: Scratch::with_nodes(n),
+            route: Vec::with_capacity(n + 2),
+            allowed: Vec::with_capacity(n),
+            has_box: false,
+            t_reach: Vec::with_capacity(nc),
+            q1: Vec::with_capacity(m),
+            time1: Vec::with_capacity(m),
+            row_best: Vec::with_capacity(m),
+            col: Vec::with_capacity(m),
+            rows: Vec::with_capacity(k + 1),
+        }
+    }
 }
 
 fn bad(name: &'static str, reason: &'static str) -> SettingsError {
@@ -160,6 +179,7 @@ impl GoalPusher {
         let q_goal = geometry.to_centre(&Pose::from(goal));
         let nc = geometry.c_face.len();
         let nu = st.lengths - 1;
+        let n_nodes = geometry.graph.nodes.len();
         let (a, b) = (0.002 * l, 4.0 * l);
         let u_grid: Vec<f64> = std::iter::once(0.0)
             .chain((0..nu).map(|i| {
@@ -190,8 +210,8 @@ impl GoalPusher {
             done: false,
             start: V2::zeros(),
             escaping: false,
-            w: Work::default(),
-            path: Vec::new(),
+            w: Work::new(n_nodes, nc, nc * nu, st.candidates),
+            path: Vec::with_capacity(n_nodes + 3),
         };
         if me.workspace.is_some() && !me.slider_fits(&q_goal) {
             return Err(bad("goal.goal", "the goal pose puts the slider outside the workspace"));

@@ -39,6 +39,21 @@ pub(super) struct Scratch {
     done: Vec<bool>,
 }
 
+impl Scratch {
+    /// Scratch for a graph of `n` nodes.
+    pub(super) fn with_nodes(n: usize) -> Self {
+        let big = n + 2;
+        Self {
+            d: Vec::with_capacity(n * n),
+            h: Vec::with_capacity(n),
+            w: Vec::with_capacity(big * big),
+            dist: Vec::with_capacity(big),
+            prev: Vec::with_capacity(big),
+            done: Vec::with_capacity(big),
+        }
+    }
+}
+
 impl Graph {
     pub(super) fn build(g: &PushGeometry) -> Self {
         let (st, l) = (g.settings, g.size);
