@@ -283,6 +283,29 @@ impl SliderParams {
 }
 
 impl SliderParams {
+    /// The name the slider's shipped models go by: `square`, `disk`, `tee-face<k>` for the T
+    /// of model §14 on face `k` (its outline and computed `c`), `polygon` for any other outline
+    /// (none is shipped).
+    pub fn model_name(&self) -> String {
+        match self.shape {
+            Shape::Rectangle => "square".into(),
+            Shape::Disk => "disk".into(),
+            Shape::Polygon if self.c == 0.0 && self.vertices == SliderParams::tee(self.face).vertices => {
+                format!("tee-face{}", self.face)
+            }
+            Shape::Polygon => "polygon".into(),
+        }
+    }
+
+    /// The support's area [m²]; `NaN` for a polygon whose vertices are not a valid outline.
+    pub fn area(&self) -> f64 {
+        match self.shape {
+            Shape::Rectangle => self.a * self.b,
+            Shape::Disk => std::f64::consts::PI * self.radius * self.radius,
+            Shape::Polygon => self.outline().map(|o| o.area()).unwrap_or(f64::NAN),
+        }
+    }
+
     /// A polygon's outline, rebuilt from its vertices (allocates; for construction and
     /// reports, not the control path).
     ///

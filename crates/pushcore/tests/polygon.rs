@@ -259,3 +259,19 @@ fn the_mirror_symmetry_holds_where_the_slider_is_its_own_mirror_image() {
         assert!((e[0] - 0.01).abs() <= 1e-12 && e[1].abs() <= 1e-12, "t {t}: {e:?}");
     }
 }
+
+#[test]
+fn a_slider_names_its_shipped_models_and_measures_its_area() {
+    let tee = SliderParams::tee(3);
+    assert_eq!(SliderParams::default().model_name(), "square");
+    assert_eq!(SliderParams::disk().model_name(), "disk");
+    assert_eq!(tee.model_name(), "tee-face3");
+    // An explicit limit surface or another outline is not the shipped T.
+    assert_eq!(SliderParams { c: 0.05, ..tee.clone() }.model_name(), "polygon");
+    assert_eq!(square_outline().model_name(), "polygon");
+    // The T: a 4 x 1 bar on a 1 x 3 stem of 3 cm units; the paper's square 9 cm wide.
+    assert!((tee.area() - 7.0 * 0.03 * 0.03).abs() < 1e-15);
+    assert!((SliderParams::default().area() - 0.09 * 0.09).abs() < 1e-15);
+    assert!((square_outline().area() - 0.09 * 0.09).abs() < 1e-15);
+    assert!((SliderParams::disk().area() - std::f64::consts::PI * 0.045 * 0.045).abs() < 1e-15);
+}
