@@ -13,17 +13,18 @@ use std::path::{Path, PathBuf};
 /// chain (siblings such as `plant` and `sensing` need not know each other; each edge is one
 /// the design means). A module may use only modules listed before it. Keep in step with
 /// `docs/architecture.md` and `src/lib.rs`, which state the order.
-const USES: [(&str, &[&str]); 22] = [
-    ("error", &[]),                                               // error types every module may use
-    ("counting", &[]),                                            // the counting allocator of the allocation checks
-    ("rng", &[]),                                                 // seedable noise of the plant and the camera
-    ("clock", &[]),                                               // the time a budgeted search is handed
-    ("outline", &["error"]),                                      // slider outlines: polygons, faces, limit surface
-    ("geometry", &["error", "outline"]),                          // slider shapes and frames, limit surface
-    ("model", &["error", "geometry"]),                            // pusher-slider dynamics, pusher velocity
-    ("goal", &["error"]),                                         // the goal-pose planner: pushes, transits
+const USES: [(&str, &[&str]); 23] = [
+    ("error", &[]),                                                  // error types every module may use
+    ("counting", &[]),                                               // the counting allocator of the allocation checks
+    ("rng", &[]),                                                    // seedable noise of the plant and the camera
+    ("clock", &[]),                                                  // the time a budgeted search is handed
+    ("outline", &["error"]),                                         // slider outlines: polygons, faces, limit surface
+    ("geometry", &["error", "outline"]),                             // slider shapes and frames, limit surface
+    ("model", &["error", "geometry"]),                               // pusher-slider dynamics, pusher velocity
+    ("goal", &["error"]),                                            // the goal-pose planner: pushes, transits
     ("contact", &["error", "model"]), // the contact LCP, the resolution of a pusher velocity
     ("trajectory", &["error", "geometry", "model"]), // nominal trajectories
+    ("task", &["error", "geometry", "goal", "model", "trajectory"]), // a track or a goal pose
     ("plant", &["contact", "error", "geometry", "model", "rng"]), // the built-in quasi-static plant
     ("sensing", &["error", "model", "rng"]), // camera frames: rate, noise, latency, loss
     // The estimator predicts with the contact resolution the plant uses (`resolve_velocity`).
@@ -50,12 +51,25 @@ const USES: [(&str, &[&str]); 22] = [
             "trajectory",
         ],
     ),
-    ("robot", &["controller", "error", "geometry", "model", "mpc", "sensing", "trajectory"]), // measurements, approach, limits
+    ("robot", &["controller", "error", "geometry", "goal", "model", "mpc", "sensing", "task", "trajectory"]), // measurements, approach, limits
     (
         "sim",
-        &["controller", "error", "estimator", "geometry", "model", "mpc", "plant", "robot", "sensing", "trajectory"],
+        &[
+            "controller",
+            "error",
+            "estimator",
+            "geometry",
+            "goal",
+            "model",
+            "mpc",
+            "plant",
+            "robot",
+            "sensing",
+            "task",
+            "trajectory",
+        ],
     ), // closed loop
-    ("log", &["error", "geometry", "model", "mpc", "sim", "trajectory"]),                     // MCAP writer of a run
+    ("log", &["error", "geometry", "model", "mpc", "sim", "trajectory"]), // MCAP writer of a run
 ];
 
 /// The modules bottom to top.

@@ -53,6 +53,22 @@
 //! `hold_steps` steps, then the command ramps down to zero at the acceleration limit. A
 //! controller error (which a finite, clamped state should never give) is a safe stop
 //! (ramped the same way). Nothing here allocates after construction.
+//!
+//! # Goal
+//!
+//! A robot built with a goal task ([`crate::task::GoalTask`], [`Robot::with_task`]) does not
+//! run its controller: every `round(rate / planner_rate)` steps it runs the goal planner
+//! (model §15) on the latest slider pose and finger position `f_0` at `t_0`, whose reference
+//! is the finger's position `p_ref` at the planner's next call, `Δ` later; every step it
+//! follows that reference advanced to now along the line from `f_0`,
+//! `v = (p_ref - f_0) / Δ + K (f_0 + (p_ref - f_0) min(1, (t - t_0) / Δ) - f)` (`K` the
+//! task's `position_gain`, `f` the finger now), through the same limits and bad-measurement
+//! handling. (The reference's own velocity is that of its path after the point; advancing
+//! along it cuts a transit's corners into the slider.)
+//! The phase is the planner's (transit, push, done); done commands zero, and the goal is
+//! reached when the planner is done, the pose is within both tolerances and the command
+//! sent is zero. A planner that finds no push (the workspace allows none) is a safe stop
+//! until it finds one.
 
 use crate::controller::{ControlOutput, Controller};
 use crate::error::{Error, SettingsError};
@@ -64,10 +80,14 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 mod approach;
+mod goal;
 mod limits;
 mod measure;
 mod settings;
 
+use crate::task::Task;
+pub use goal::GoalOutput;
+use goal::GoalRun;
 pub use measure::{contact_estimate, ContactEstimate};
 pub use settings::RobotSettings;
 
@@ -88,28 +108,43 @@ pub enum Phase {
     Approach,
     /// A non-finite measurement: holding or ramping down the previous command.
     BadMeasurement,
-    /// The controller failed on a finite state: ramping down to zero.
+    /// The controller failed on a finite state (or the goal planner found no push): ramping
+    /// down to zero.
     Stop,
+    /// Goal task: the finger moving around the slider to the next push's face.
+    Transit,
+    /// Goal task: pushing (or sliding along the face to the push's contact point).
+    Push,
+    /// Goal task: at the goal, the command zero.
+    Done,
 }
 
 impl Phase {
-    /// Code used in traces: 0 contact, 1 approach, 2 bad measurement, 3 stop.
+    /// Code used in traces: 0 contact, 1 approach, 2 bad measurement, 3 stop, 7 transit,
+    /// 8 push, 9 done (4-6 are the node's own phases, docs/node.md).
     pub fn code(self) -> u8 {
         match self {
             Phase::Contact => 0,
             Phase::Approach => 1,
             Phase::BadMeasurement => 2,
             Phase::Stop => 3,
+            Phase::Transit => 7,
+            Phase::Push => 8,
+            Phase::Done => 9,
         }
     }
 
-    /// `"contact"`, `"approach"`, `"bad_measurement"`, `"stop"`.
+    /// `"contact"`, `"approach"`, `"bad_measurement"`, `"stop"`, `"transit"`, `"push"`,
+    /// `"done"`.
     pub fn name(self) -> &'static str {
         match self {
             Phase::Contact => "contact",
             Phase::Approach => "approach",
             Phase::BadMeasurement => "bad_measurement",
             Phase::Stop => "stop",
+            Phase::Transit => "transit",
+            Phase::Push => "push",
+            Phase::Done => "done",
         }
     }
 }
@@ -135,6 +170,8 @@ pub struct RobotOutput {
     pub contact_made: bool,
     /// Wall time of the whole step [s].
     pub compute_time: f64,
+    /// A goal task's step (`None` with a track, or on a bad measurement or a safe stop).
+    pub goal: Option<GoalOutput>,
 }
 
 /// The robot layer around a [`Controller`] (module docs).
@@ -150,6 +187,8 @@ pub struct Robot {
     bad_count: u32,
     last_frame: Option<CameraFrame>,
     step_time: f64,
+    /// The goal task (`None`: the controller's track).
+    goal: Option<GoalRun>,
 }
 
 impl Robot {
@@ -172,7 +211,54 @@ impl Robot {
             bad_count: 0,
             last_frame: None,
             step_time: f64::NAN,
+            goal: None,
         })
+    }
+
+    /// Wraps `controller` with a task: a track (the controller's own: it was built for it)
+    /// or a goal pose (module docs, "Goal"; the controller is then not run).
+    ///
+    /// # Errors
+    /// Invalid settings; a track other than the controller's; a goal the planner refuses
+    /// (outside the workspace, a line pusher, the disk).
+    pub fn with_task(controller: Controller, settings: RobotSettings, task: &Task) -> Result<Self, Error> {
+        let mut robot = Self::new(controller, settings)?;
+        robot.set_task(task)?;
+        Ok(robot)
+    }
+
+    /// Switches the task (the node does on a goal message): a goal builds its planner; a
+    /// track must be the controller's and goes back to tracking it. The contact state and
+    /// last command are kept (the limits ramp from it).
+    ///
+    /// # Errors
+    /// As [`Robot::with_task`]; nothing changes.
+    pub fn set_task(&mut self, task: &Task) -> Result<(), SettingsError> {
+        task.validate()?;
+        match task {
+            Task::Track(t) => {
+                if t != &self.track {
+                    return Err(SettingsError::Other {
+                        name: "task.track",
+                        reason: "a robot tracks its controller's track; build the controller with this one",
+                    });
+                }
+                self.goal = None;
+            }
+            Task::Goal(g) => {
+                self.goal = Some(GoalRun::new(*g, &self.model, &self.settings)?);
+                self.in_contact = false;
+            }
+        }
+        Ok(())
+    }
+
+    /// The task: the controller's track, or the goal.
+    pub fn task(&self) -> Task {
+        match &self.goal {
+            Some(g) => Task::Goal(g.task),
+            None => Task::Track(self.track.clone()),
+        }
     }
 
     /// The settings.
@@ -186,7 +272,13 @@ impl Robot {
     /// Invalid settings (nothing changes).
     pub fn set_settings(&mut self, settings: RobotSettings) -> Result<(), SettingsError> {
         settings.validate()?;
+        let goal = match &self.goal {
+            // The planner's period and finger follow the settings.
+            Some(g) => Some(GoalRun::new(g.task, &self.model, &settings)?),
+            None => None,
+        };
         self.settings = settings;
+        self.goal = goal;
         Ok(())
     }
 
@@ -217,6 +309,9 @@ impl Robot {
         self.out_count = 0;
         self.bad_count = 0;
         self.last_frame = None;
+        if let Some(g) = &mut self.goal {
+            g.reset();
+        }
     }
 
     /// One step from a state `x = [x, y, θ, p]`: the pusher is taken to touch the face at
@@ -274,6 +369,9 @@ impl Robot {
             return self.finish(target, Phase::BadMeasurement, x, None, None, false, start);
         }
         self.bad_count = 0;
+        if self.goal.is_some() {
+            return self.step_goal(t, slider, pusher, start);
+        }
         let est = contact_estimate(&self.model, self.settings.tip_radius, slider, pusher);
         let pm = self.model.p_max();
         let on_face = est.p.abs() <= pm + self.face_tolerance_s();
@@ -369,6 +467,7 @@ impl Robot {
             control,
             contact_made,
             compute_time: start.elapsed().as_secs_f64(),
+            goal: None,
         }
     }
 }

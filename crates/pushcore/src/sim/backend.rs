@@ -91,3 +91,48 @@ pub fn start_poses(model: &Model, track: &Track, settings: &SimSettings) -> (Vec
     let pusher = Vector3::new(x0[0] + c * b[0] - s * b[1], x0[1] + s * b[0] + c * b[1], heading);
     (slider, pusher)
 }
+
+/// The start poses of a goal run: the slider at `start.slider`, the finger's centre at
+/// `start.pusher` or touching the middle of face `start.face` from outside (a tip of radius
+/// `tip_radius`).
+///
+/// # Errors
+/// Non-finite poses, a face the outline does not have, a finger inside the slider.
+pub fn goal_start_poses(
+    model: &Model,
+    tip_radius: f64,
+    start: &GoalStart,
+) -> Result<(Vector3<f64>, Vector3<f64>), Error> {
+    let s = start.slider;
+    if s.iter().chain(start.pusher.iter().flatten()).any(|v| !v.is_finite()) {
+        return Err(InputError::NonFinite("goal start").into());
+    }
+    let (sn, cs) = s[2].sin_cos();
+    let world = |q: [f64; 2]| [s[0] + cs * q[0] - sn * q[1], s[1] + sn * q[0] + cs * q[1]];
+    let finger = match start.pusher {
+        Some(f) => f,
+        None => {
+            let v = model.slider().outline(0);
+            if start.face >= v.len() {
+                return Err(SettingsError::Invalid {
+                    name: "sim.goal_start.face",
+                    value: start.face as f64,
+                    reason: "names no face of the outline (faces are numbered from 0)",
+                }
+                .into());
+            }
+            let (a, b) = (v[start.face], v[(start.face + 1) % v.len()]);
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let l = dx.hypot(dy);
+            // Counter-clockwise: the outward normal is the edge turned clockwise.
+            let n = [dy / l, -dx / l];
+            world([0.5 * (a[0] + b[0]) + n[0] * tip_radius, 0.5 * (a[1] + b[1]) + n[1] * tip_radius])
+        }
+    };
+    let (dx, dy) = (finger[0] - s[0], finger[1] - s[1]);
+    let q = [cs * dx + sn * dy, -sn * dx + cs * dy];
+    if model.slider().locate_inflated(q, tip_radius).gap < -1e-9 {
+        return Err(InputError::Invalid("the finger starts inside the slider").into());
+    }
+    Ok((Vector3::new(s[0], s[1], s[2]), Vector3::new(finger[0], finger[1], s[2])))
+}

@@ -9,6 +9,13 @@
 //! plant is the built-in quasi-static [`Plant`] or any other engine behind
 //! [`PlantBackend`] (the Python bindings put MuJoCo there). The trace is allocated for the
 //! whole run up front, so the loop itself does not allocate in this crate.
+//!
+//! A goal task ([`Sim::with_goal`]) runs the same loop with the robot layer's goal
+//! ([`crate::task::GoalTask`]): the slider starts at a given pose and the finger at a given
+//! point or touching a face; the run ends when the goal is reached ([`Trace::goal_reached`])
+//! or at `duration`. Its rows' `x_star` is the goal pose (`p` NaN), `phase` the planner's
+//! (transit, push, done) and `contact` the plant's contact after each period, so a transit
+//! that touches the slider shows.
 
 use crate::error::{Error, InputError, SettingsError};
 use crate::estimator::EstimatorSettings;
@@ -18,6 +25,7 @@ use crate::mpc::{Fallback, SolveStatus, N_SEGMENTS};
 use crate::plant::{ContactMode, Plant, PlantSettings};
 use crate::robot::{contact_estimate, Robot, RobotOutput, RobotSettings};
 use crate::sensing::{Camera, CameraFrame, SensingSettings};
+use crate::task::{GoalTask, Task};
 use crate::trajectory::{nominal, Track};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -26,8 +34,8 @@ mod backend;
 mod settings;
 mod trace;
 
-pub use backend::{start_poses, PlantBackend};
-pub use settings::{ComputeCharge, Push, SimSettings};
+pub use backend::{goal_start_poses, start_poses, PlantBackend};
+pub use settings::{ComputeCharge, GoalStart, Push, SimSettings};
 use trace::status_code;
 pub use trace::{contact_code, Trace};
 
@@ -53,6 +61,8 @@ pub struct Sim {
     busy_until: f64,
     last_out: Option<RobotOutput>,
     deadline_misses: u64,
+    /// The goal pose of a goal task.
+    goal: Option<[f64; 3]>,
 }
 
 impl Sim {
@@ -100,11 +110,77 @@ impl Sim {
         settings: SimSettings,
         plant: Box<dyn PlantBackend>,
     ) -> Result<Self, Error> {
+        Self::assemble(controller, track, None, settings, plant)
+    }
+
+    /// A goal task on the built-in plant: the slider at `start.slider`, the finger at
+    /// `start.pusher` or touching the middle of face `start.face` ([`goal_start_poses`]).
+    /// The run ends when the goal is reached or at `settings.duration`.
+    ///
+    /// # Errors
+    /// Invalid settings, a goal the planner refuses (outside the workspace, a line pusher,
+    /// the disk), the rectangle (the built-in plant models contact on its pushed face only:
+    /// give the square as a polygon), a finger that starts inside the slider.
+    pub fn with_goal(
+        controller: Controller,
+        goal: GoalTask,
+        start: GoalStart,
+        settings: SimSettings,
+    ) -> Result<Self, Error> {
+        settings.validate()?;
+        let mut controller = controller;
+        let model = controller.model();
+        if settings.plant.pusher.kind != model.kind() || settings.plant.slider.shape != model.slider().shape() {
+            return Err(SettingsError::Other {
+                name: "sim.plant",
+                reason: "the plant's pusher and slider shape must be the controller's",
+            }
+            .into());
+        }
+        if model.slider().shape() == Shape::Rectangle {
+            return Err(SettingsError::Other {
+                name: "sim.plant.slider.shape",
+                reason: "the built-in plant touches the rectangle on its pushed face only; give the square as a \
+                         polygon for a goal task",
+            }
+            .into());
+        }
+        let (slider, pusher) = goal_start_poses(&model, settings.robot.tip_radius, &start)?;
+        let plant = Plant::with_poses(settings.plant, &slider, &pusher)?;
+        let track = controller.track().clone();
+        Self::assemble(controller, track, Some(goal), settings, Box::new(plant))
+    }
+
+    /// A goal task on any plant (already placed at its start poses), as [`Sim::with_goal`].
+    ///
+    /// # Errors
+    /// Invalid settings, a goal the planner refuses.
+    pub fn with_plant_goal(
+        controller: Controller,
+        goal: GoalTask,
+        settings: SimSettings,
+        plant: Box<dyn PlantBackend>,
+    ) -> Result<Self, Error> {
+        let mut controller = controller;
+        let track = controller.track().clone();
+        Self::assemble(controller, track, Some(goal), settings, plant)
+    }
+
+    fn assemble(
+        controller: Controller,
+        track: Track,
+        goal: Option<GoalTask>,
+        settings: SimSettings,
+        plant: Box<dyn PlantBackend>,
+    ) -> Result<Self, Error> {
         settings.validate()?;
         let mut controller = controller;
         let model = controller.model();
         controller.set_estimator(settings.estimator)?;
-        let robot = Robot::new(controller, settings.robot_settings())?;
+        let robot = match &goal {
+            None => Robot::new(controller, settings.robot_settings())?,
+            Some(g) => Robot::with_task(controller, settings.robot_settings(), &Task::Goal(*g))?,
+        };
         let mut pushes = settings.pushes.clone();
         pushes.sort_by(|a, b| a.time.total_cmp(&b.time));
         let trace = Trace::with_capacity(settings.steps(), model.nu(), pushes.len());
@@ -125,12 +201,18 @@ impl Sim {
             busy_until: f64::NEG_INFINITY,
             last_out: None,
             deadline_misses: 0,
+            goal: goal.map(|g| g.goal),
         })
     }
 
-    /// Whether the run is complete.
+    /// Whether the run is complete: its duration, or a goal task's goal reached.
     pub fn done(&self) -> bool {
-        self.step >= self.settings.steps()
+        self.step >= self.settings.steps() || self.trace.goal_reached.is_some()
+    }
+
+    /// The robot layer (its task, its goal planner's path).
+    pub fn robot(&self) -> &Robot {
+        &self.robot
     }
 
     /// Simulated time reached [s].
@@ -218,7 +300,13 @@ impl Sim {
                 None => (Vector3::from_element(f64::NAN), f64::NAN),
             };
             let contact = self.hold(t, period)?;
-            let (xs, _) = nominal(&self.model, &self.track, t);
+            let xs = match self.goal {
+                Some(g) => State::new(g[0], g[1], g[2], f64::NAN),
+                None => nominal(&self.model, &self.track, t).0,
+            };
+            if out.goal.is_some_and(|g| g.reached) {
+                self.trace.goal_reached = Some(self.step);
+            }
             let x_meas = match out.estimate {
                 Some(e) => State::new(slider_meas[0], slider_meas[1], slider_meas[2], e.p),
                 None => out.state,

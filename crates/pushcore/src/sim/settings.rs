@@ -13,6 +13,19 @@ pub struct Push {
     pub offset: [f64; 3],
 }
 
+/// Where a goal task's run starts ([`Sim::with_goal`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GoalStart {
+    /// The slider's pose `(x, y, θ)` [m, m, rad].
+    pub slider: [f64; 3],
+    /// The finger's centre `(x, y)` [m] (`None`: touching the middle of face `face`).
+    pub pusher: Option<[f64; 2]>,
+    /// The face the finger touches when `pusher` is `None` (the outline's edge from vertex
+    /// `face` to `face + 1`).
+    pub face: usize,
+}
+
 /// How the time a controller takes is charged (model §13, "Compute"): its command takes effect
 /// only once computed, and the previous one holds until then.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]

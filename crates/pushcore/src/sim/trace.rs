@@ -43,7 +43,7 @@ pub struct Trace {
     /// Compute time of the control step [s] (robot layer included).
     pub compute_time: Vec<f64>,
     /// Robot layer phase ([`crate::robot::Phase::code`]): 0 contact, 1 approach, 2 bad
-    /// measurement, 3 stop.
+    /// measurement, 3 stop; a goal task's 7 transit, 8 push, 9 done.
     pub phase: Vec<u8>,
     /// Limits active on the command (bits of [`crate::robot::LIMIT_SPEED`] etc.).
     pub limited: Vec<u8>,
@@ -71,6 +71,9 @@ pub struct Trace {
     pub deadline: Vec<u8>,
     /// Index of the first row at or after each push.
     pub push_rows: Vec<usize>,
+    /// A goal task's row at which the goal was reached (the run's last; `None`: not
+    /// reached, or a track).
+    pub goal_reached: Option<usize>,
 }
 
 impl Trace {
@@ -105,6 +108,7 @@ impl Trace {
             search_gap: Vec::with_capacity(n),
             deadline: Vec::with_capacity(n),
             push_rows: Vec::with_capacity(pushes),
+            goal_reached: None,
         }
     }
 
