@@ -116,6 +116,10 @@ class Slider:
     def pieces(self) -> list[list[list[float]]]:
         """A polygon's convex pieces, body frame (empty otherwise)."""
     @property
+    def model_name(self) -> str:
+        """The name the slider's shipped models go by: ``square``, ``disk``, ``tee-face<k>``,
+        ``polygon``."""
+    @property
     def area(self) -> float:
         """The outline's area [m²]."""
     @property

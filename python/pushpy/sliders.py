@@ -38,17 +38,10 @@ def make_pusher(kind: str = "point", slider: str = "square", **params: float) ->
 
 
 def slider_name(slider: Slider) -> str:
-    """The name a slider's shipped models go by: ``square``, ``disk``, ``tee-face<k>`` for the
-    T of model §14 on face ``k``, ``polygon`` for any other outline (none is shipped)."""
-    if slider.shape == "disk":
-        return "disk"
-    if slider.shape != "polygon":
-        return "square"
-    face = int(slider.face or 0)
-    tee = Slider.tee(face)
-    mine, its = slider.vertices, tee.vertices
-    same = slider.params.get("c", 0.0) == 0.0 and mine is not None and its is not None and mine.tolist() == its.tolist()
-    return f"tee-face{face}" if same else "polygon"
+    """The name a slider's shipped models go by (``Slider.model_name``): ``square``, ``disk``,
+    ``tee-face<k>`` for the T of model §14 on face ``k``, ``polygon`` for any other outline
+    (none is shipped)."""
+    return slider.model_name
 
 
 def mirror_symmetric(slider: Slider) -> bool:

@@ -163,15 +163,17 @@ impl PySlider {
         self.inner.mirror_symmetric()
     }
 
+    /// The name the slider's shipped models go by: `square`, `disk`, `tee-face<k>` (the T of
+    /// model §14 on face `k`), `polygon` for any other outline.
+    #[getter]
+    fn model_name(&self) -> String {
+        self.inner.params().model_name()
+    }
+
     /// The outline's area [m²].
     #[getter]
     fn area(&self) -> f64 {
-        let p = self.inner.params();
-        match p.shape {
-            Shape::Rectangle => p.a * p.b,
-            Shape::Disk => std::f64::consts::PI * p.radius * p.radius,
-            Shape::Polygon => self.outline_of().map(|o| o.area()).unwrap_or(f64::NAN),
-        }
+        self.inner.params().area()
     }
 
     /// A body-frame point seen from the outline: `(s, gap, on_face)`, the contact coordinate on
