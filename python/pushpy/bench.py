@@ -183,7 +183,7 @@ def _controller(ctrl: str, kind: str, track, model: Path, variant: str):
 
 def overhead_table(kinds, steps: int, models: Path):
     """Default settings (the state estimator, steady-state target, integral action) against
-    the offset-free observer (``estimator=False``, the default with the ideal camera) and
+    the offset-free observer (``estimator=False``, the square's default with the ideal camera) and
     ``paper`` settings, side by side.
 
     Three closed loops on the plant advance in lockstep, one step each in turn, so all see

@@ -445,7 +445,8 @@ def _sensing_flags(p: argparse.ArgumentParser) -> None:
     _camera_flags(g)
     g.add_argument("--estimator", type=_estimator_arg, default=None, metavar="on|off|JSON",
                    help="the state estimator (an EKF on pose and disturbance, told the camera; default: on "
-                        "with any camera but the ideal one, off with paper MPC settings); off: the observer; "
+                        "with any camera but the ideal one, and on a polygon with every camera; off with paper MPC "
+                        "settings); off: the observer; "
                         "JSON: its settings")  # fmt: skip
     g.add_argument("--compute-charge", default=None, metavar="measured|SECONDS",
                    help="a command takes effect only once computed: the measured time or a fixed charge")  # fmt: skip

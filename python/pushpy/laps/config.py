@@ -80,8 +80,9 @@ class LapsConfig:
     # of SENSING_KEYS, e.g. {"case": "realistic", "camera_rate": 100}; default ideal.
     sensing: str | Mapping[str, Any] | None = None
     compute_charge: str | float | None = None  # "measured", seconds per step, or None (not charged)
-    # State estimator (EKF): None: on with a camera but the ideal one (off with paper settings),
-    # told the camera; True: on; False: the observer; a mapping: its settings.
+    # State estimator (EKF): None: on with a camera but the ideal one, and on a polygon with
+    # every camera (off with paper settings), told the camera; True: on; False: the observer; a
+    # mapping: its settings.
     estimator: bool | Mapping[str, Any] | None = None
     search: str = "realtime"  # miqp: realtime (budget within the period, hint) or plain (the paper's 20 Hz search)
     pusher_start_gap: float | None = None  # [m], default 0 (builtin) / 0.02 (mujoco)
