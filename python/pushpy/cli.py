@@ -183,7 +183,8 @@ def _goal(args: argparse.Namespace) -> int:
     plants = ["builtin", "mujoco"] if args.plant == "both" else [args.plant]
     shapes = ["tee", "square"] if args.shape == "both" else [args.shape]
     noise = (float(args.noise[0]), float(args.noise[1]))
-    tasks = [GoalTask(plant=p, shape=s, mu_p=args.mu_p, rate=args.rate, noise=noise) for p in plants for s in shapes]
+    tasks = [GoalTask(plant=p, shape=s, mu_p=args.mu_p, rate=args.rate, noise=noise, backend=args.backend)
+             for p in plants for s in shapes]  # fmt: skip
     rep = benchmark(tasks, args.episodes, first_seed=args.first_seed, out=args.out, workers=args.workers,
                     progress=not args.quiet)  # fmt: skip
     print(rep["table"])
@@ -191,11 +192,19 @@ def _goal(args: argparse.Namespace) -> int:
     return 0
 
 
+def _planner_backend_flag(p: argparse.ArgumentParser) -> None:
+    from pushpy.goal import BACKENDS
+
+    p.add_argument("--backend", choices=BACKENDS, default="python",
+                   help="the goal planner's implementation: NumPy or the Rust core's (default python)")  # fmt: skip
+
+
 def _pusht(args: argparse.Namespace) -> int:
     from pushpy.pusht_bench import benchmark, table
 
     rep = benchmark(args.episodes, first_seed=args.first_seed, out=args.out, executor=args.executor,
-                    workers=args.workers, address=args.address, videos=args.videos, progress=not args.quiet)  # fmt: skip
+                    workers=args.workers, address=args.address, videos=args.videos, progress=not args.quiet,
+                    backend=args.backend)  # fmt: skip
     print(table(rep["summary"], rep["summary"]["machine"]))
     print("wrote " + ", ".join(rep["files"]))
     return 0
@@ -670,6 +679,7 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("--address", default=None, help="a running Ray cluster's address (default: a local one)")
     pt.add_argument("--videos", type=int, default=3, help="MP4s of the first N successes (every failure has one)")
     pt.add_argument("--quiet", action="store_true", help="no progress bar")
+    _planner_backend_flag(pt)
     pt.set_defaults(func=_pusht)
 
     gl = sub.add_parser("goal", help="goal poses on pushpy's plants: the T and the square from random starts (model §15)")
@@ -684,6 +694,7 @@ def build_parser() -> argparse.ArgumentParser:
     gl.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     gl.add_argument("--out", default="out/goal")
     gl.add_argument("--quiet", action="store_true", help="no progress bar")
+    _planner_backend_flag(gl)
     gl.set_defaults(func=_goal)
 
     _serve_parser(sub)
