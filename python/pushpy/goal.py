@@ -604,9 +604,7 @@ class GoalPusher:
     def __init__(self, geometry: PushGeometry, goal: Vec, dt: float, *,
                  workspace: Vec | None = None, finger_box: Vec | None = None,
                  tolerance: float | None = None) -> None:  # fmt: skip
-        g = np.asarray(goal, dtype=float)
-        if g.shape != (3,) or not np.all(np.isfinite(g)):
-            raise SettingsError(f"goal: the goal pose must be 3 finite numbers, got {goal!r}")
+        g = _goal_pose(goal)
         if not (math.isfinite(dt) and dt > 0):
             raise SettingsError(f"goal: dt must be > 0, got {dt}")
         self.geom, self.dt = geometry, float(dt)
@@ -1024,6 +1022,13 @@ def _plan_of(d: dict[str, Any]) -> Plan:
     return Plan(tuple(d["face"]), tuple(d["s"]), tuple(d["u"]), float(d["time"]), float(d["error"]))  # type: ignore[arg-type]
 
 
+def _goal_pose(goal: Vec) -> np.ndarray:
+    g = np.asarray(goal, dtype=float)
+    if g.shape != (3,) or not np.all(np.isfinite(g)):
+        raise SettingsError(f"goal: the goal pose must be 3 finite numbers, got {goal!r}")
+    return g
+
+
 class RustGoalPusher:
     """:class:`GoalPusher`'s contract (``step``, ``plan``, ``error``) on the Rust planner
     (``pushcore::goal``, through :class:`pushpy._native.GoalPlanner`): the same settings, push
@@ -1032,9 +1037,7 @@ class RustGoalPusher:
     def __init__(self, geometry: PushGeometry, goal: Vec, dt: float, *,
                  workspace: Vec | None = None, finger_box: Vec | None = None,
                  tolerance: float | None = None) -> None:  # fmt: skip
-        g = np.asarray(goal, dtype=float)
-        if g.shape != (3,) or not np.all(np.isfinite(g)):
-            raise SettingsError(f"goal: the goal pose must be 3 finite numbers, got {goal!r}")
+        g = _goal_pose(goal)
         self.geom, self.dt = geometry, float(dt)
         self._native = GoalPlanner(geometry.vertices, geometry.centre, math.sqrt(geometry.c2), geometry.radius, g, dt,
                                    mu=geometry.mu, settings=asdict(geometry.settings), workspace=workspace,
