@@ -37,7 +37,14 @@ from pushpy._native import (
     resolve_velocity,
     write_mcap,
 )
-from pushpy.settings import EstimatorSettings, MpcSettings, OffsetFreeSettings, RobotSettings, SensingSettings
+from pushpy.settings import (
+    EstimatorSettings,
+    GoalTask,
+    MpcSettings,
+    OffsetFreeSettings,
+    RobotSettings,
+    SensingSettings,
+)
 from pushpy.sliders import make_pusher, make_slider
 
 __version__: str = _native.__version__
@@ -45,6 +52,7 @@ __version__: str = _native.__version__
 __all__ = [
     "Estimator",
     "EstimatorSettings",
+    "GoalTask",
     "HybridMpc",
     "LearnedMpc",
     "Mpc",

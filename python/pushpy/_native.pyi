@@ -42,6 +42,7 @@ __all__ = [
     "sensing_settings",
     "estimator_for_camera",
     "resolve_velocity",
+    "goal_task",
     "__version__",
 ]
 
@@ -267,6 +268,11 @@ class RobotOutput(_Record):
     def u0(self) -> _FloatArray | None: ...
     @property
     def fallback(self) -> str | None: ...
+    @property
+    def goal(self) -> dict[str, Any] | None:
+        """A goal task's step (``None`` with a track): ``phase`` (transit / push / done),
+        ``reached``, ``planned`` (the planner ran), ``error`` (position [m], angle [rad]),
+        the reference's ``position`` and ``velocity``, its ``plan`` and the transit ``path``."""
 
 @final
 class PlantStep(_Record):
@@ -522,8 +528,15 @@ class Sim:
         compute_charge: str | float | None = None,
         search_budget: float | None = None,
         estimator: bool | dict[str, Any] | None = None,
+        task: Track | Mapping[str, Any] | None = None,
+        start_pose: _ArrayLike | None = None,
+        pusher_start: _ArrayLike | None = None,
+        start_face: int = 0,
     ) -> Self:
-        """``sensing``: model §13's camera (``"ideal"``, ``"realistic"``, ``"noisy"`` or a dict);
+        """``task``: a goal pose instead of the track (as ``Robot``'s), the slider starting at
+        ``start_pose`` and the finger at ``pusher_start`` or touching face ``start_face``; the
+        run ends at the goal (``trace()["goal_reached"]``) or at ``duration``.
+        ``sensing``: model §13's camera (``"ideal"``, ``"realistic"``, ``"noisy"`` or a dict);
         ``compute_charge``: ``None``, ``"measured"`` or seconds per step; ``search_budget``:
         seconds per exact search (``miqp``; ``model_path`` gives it the classifier's hint);
         ``estimator``: the state estimator (``True`` or its settings)."""
@@ -541,7 +554,7 @@ class Sim:
         """Per control step: t, x, x_meas, x_star, u0, command, pusher, gap, contact, schedule,
         objective, status, fallback, iterations, qp_solves, compute_time, phase, limited,
         disturbance, integral, frame_time, deadline, certified, search_gap, estimate, covariance,
-        nis; push_rows."""
+        nis; push_rows; goal_reached (a goal task's row at the goal, or ``None``)."""
 
 @final
 class Robot:
@@ -559,7 +572,11 @@ class Robot:
         allow_model_mismatch: bool = False,
         search_budget: float | None = None,
         estimator: bool | dict[str, Any] | None = None,
-    ) -> Self: ...
+        task: Track | Mapping[str, Any] | None = None,
+    ) -> Self:
+        """``task``: the track (default), or a goal pose (``{"goal": [x, y, θ], "tolerance":
+        [e_pos, e_θ]}`` or a :class:`pushpy.GoalTask`): the goal planner at its rate, its
+        reference followed, ``phase`` transit / push / done; the controller is not run."""
     @property
     def model_mismatch(self) -> list[str]:
         """As :attr:`LearnedMpc.model_mismatch` (learned controller only)."""
@@ -573,7 +590,15 @@ class Robot:
     @property
     def in_contact(self) -> bool: ...
     @property
+    def task(self) -> dict[str, Any]:
+        """``{"track": {...}}`` or ``{"goal": {...}}``, every field."""
+    @property
     def settings(self) -> dict[str, Any]: ...
+
+def goal_task(doc: Mapping[str, Any]) -> dict[str, Any]:
+    """The complete goal task of a goal document (``{"goal": [x, y, θ], ...}``), every field
+    filled with its default: ``goal``, ``tolerance``, ``planner``, ``planner_rate``,
+    ``workspace``, ``finger_box``, ``position_gain``, ``stop_tolerance``."""
 
 def sensing_settings(spec: str | dict[str, Any] | None = None, rate: float = 250.0) -> dict[str, Any]:
     """The full sensing settings of ``spec`` (a case name or a dict, as ``Sim(sensing=...)``)

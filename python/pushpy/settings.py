@@ -34,11 +34,12 @@ import functools
 from collections.abc import Callable, Mapping
 from typing import Any, ClassVar, Literal, NoReturn, TypeVar
 
-from pushpy._native import Estimator, LinePusher, Mpc, PointPusher, Robot, SettingsError, sensing_settings
+from pushpy._native import Estimator, LinePusher, Mpc, PointPusher, Robot, SettingsError, goal_task, sensing_settings
 
 __all__ = [
     "DEFAULT",
     "EstimatorSettings",
+    "GoalTask",
     "MpcSettings",
     "OffsetFreeSettings",
     "RobotSettings",
@@ -502,3 +503,34 @@ class SensingSettings(_Settings):
     def _set(self, resolved: Mapping[str, Any], given: dict[str, Any], base: dict[str, Any], pusher: str) -> None:
         super()._set(resolved, given, base, pusher)
         object.__setattr__(self, "case", base.get("case", "ideal"))
+
+
+@_checked
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class GoalTask(_Settings):
+    """A goal pose with its tolerances (model §15; Rust ``pushcore::task::GoalTask``):
+    ``task=`` of ``Robot`` and ``Sim``, as the dict ``{"goal": [x, y, θ], ...}`` of the keys
+    set. The goal is reached when the planner is done, the pose is within both tolerances and
+    the command is zero (docs/goals.md)."""
+
+    goal: tuple[float, float, float] = DEFAULT
+    """The goal pose ``(x, y, θ)`` of the slider's body frame [m, m, rad]."""
+    tolerance: tuple[float, float] = DEFAULT
+    """``(e_pos [m], e_θ [rad])``; default 2 mm and 2 degrees."""
+    planner: dict[str, Any] = DEFAULT
+    """The goal planner's settings (``pushpy.goal.Settings``' keys, in units of the slider's size)."""
+    planner_rate: float = DEFAULT
+    """The planner's rate [Hz] (default 20): it runs every ``round(rate / planner_rate)`` steps."""
+    workspace: tuple[float, float, float, float] | None = DEFAULT
+    """``(x_min, y_min, x_max, y_max)`` the slider must stay within [m]; ``None``: anywhere."""
+    finger_box: tuple[float, float, float, float] | None = DEFAULT
+    """The same for the finger's centre [m]."""
+    position_gain: float = DEFAULT
+    """Gain on the finger's position error from the planner's reference [1/s]."""
+    stop_tolerance: float | None = DEFAULT
+    """The planner's stop (RMS point distance) [m]; ``None``: from ``tolerance``."""
+
+    @classmethod
+    def _resolve(cls, doc: dict[str, Any], pusher: str) -> dict[str, Any]:
+        out: dict[str, Any] = goal_task({k: _plain(v) for k, v in doc.items()})
+        return out

@@ -33,7 +33,7 @@ fn map_plan_err(e: PlanError) -> PyErr {
     }
 }
 
-fn plan_dict<'py>(py: Python<'py>, p: &Plan) -> PyResult<Bound<'py, PyDict>> {
+pub(crate) fn plan_dict<'py>(py: Python<'py>, p: &Plan) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("face", (p.face[0], p.face[1]))?;
     d.set_item("s", (p.s[0], p.s[1]))?;

@@ -11,6 +11,7 @@ mod mpc;
 mod plant;
 mod record;
 mod sim;
+mod task;
 mod track;
 
 use pyo3::prelude::*;
@@ -38,6 +39,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sim::sensing_settings, m)?)?;
     m.add_function(wrap_pyfunction!(sim::estimator_for_camera, m)?)?;
     m.add_function(wrap_pyfunction!(plant::resolve_velocity, m)?)?;
+    m.add_function(wrap_pyfunction!(task::goal_task, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -98,7 +98,7 @@ dict_record!(
     /// What one robot step produced (`Robot.step`, `Robot.step_state`).
     PyRobotOutput, "RobotOutput",
     [command, raw_command, phase, limited, state, p, gap, contact_made, compute_time, schedule, objective,
-     certified, search_gap, u0, fallback]
+     certified, search_gap, u0, fallback, goal]
 );
 
 dict_record!(

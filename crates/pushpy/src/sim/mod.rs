@@ -12,7 +12,8 @@ use pushcore::nalgebra::Vector3;
 use pushcore::plant::PlantSettings;
 use pushcore::robot::{Robot, RobotOutput, RobotSettings, LIMIT_ACCEL, LIMIT_SPEED, LIMIT_TURN};
 use pushcore::sensing::SensingSettings;
-use pushcore::sim::{ComputeCharge, ControllerKind, PlantBackend, Push, Sim, SimSettings, Trace};
+use pushcore::sim::{ComputeCharge, ControllerKind, GoalStart, PlantBackend, Push, Sim, SimSettings, Trace};
+use pushcore::task::Task;
 use pushcore::Track;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -79,6 +80,7 @@ pub fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDic
     d.set_item("disturbance", arr2(py, &tr.disturbance, 4)?)?;
     d.set_item("integral", arr2(py, &tr.integral, 2)?)?;
     d.set_item("push_rows", tr.push_rows.clone())?;
+    d.set_item("goal_reached", tr.goal_reached)?;
     Ok(d)
 }
 
@@ -93,6 +95,11 @@ pub fn trace_dict<'py>(py: Python<'py>, tr: &Trace) -> PyResult<Bound<'py, PyDic
 /// `pushpy.mujoco_plant.MujocoPlant`), already at its start poses; it carries its own
 /// noise and latency, and `plant`, `pose_noise_std`, `latency` and `seed` must then be left
 /// at their defaults. `allow_model_mismatch` as for `LearnedMpc`.
+///
+/// `task` a goal pose instead of the track (as `Robot`'s): the slider starts at `start_pose`
+/// `(x, y, θ)`, the finger at `pusher_start` `(x, y)` or touching the middle of face
+/// `start_face`; the run ends when the goal is reached (`trace()["goal_reached"]`, the row)
+/// or at `duration`. On the built-in plant the slider must be a polygon.
 #[pyclass(name = "Sim", module = "pushpy")]
 pub struct PySim {
     inner: Option<Sim>,
@@ -106,7 +113,7 @@ impl PySim {
                         start_offset = None, pushes = None, plant = None, pose_noise_std = None, latency = 0.0, seed = 0,
                         mpc_settings = None, robot_settings = None, pusher_start_gap = 0.0, engine = None,
                         allow_model_mismatch = false, sensing = None, compute_charge = None, search_budget = None,
-                        estimator = None))]
+                        estimator = None, task = None, start_pose = None, pusher_start = None, start_face = 0))]
     fn new(
         py: Python<'_>,
         controller: &str,
@@ -130,8 +137,35 @@ impl PySim {
         compute_charge: Option<&Bound<'_, PyAny>>,
         search_budget: Option<f64>,
         estimator: Option<&Bound<'_, PyAny>>,
+        task: Option<&Bound<'_, PyAny>>,
+        start_pose: Option<&Bound<'_, PyAny>>,
+        pusher_start: Option<&Bound<'_, PyAny>>,
+        start_face: usize,
     ) -> PyResult<Self> {
-        let kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
+        let mut kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
+        let task = crate::task::task_arg(task)?;
+        let goal = match &task {
+            Some(Task::Goal(g)) => {
+                // Not run with a goal: the cheapest controller, which needs no model file.
+                kind = ControllerKind::Stick;
+                let pose = start_pose.ok_or_else(|| settings_err("a goal task's Sim needs start_pose (x, y, θ)"))?;
+                let v = FloatArray::new(pose, "start_pose")?.vector("start_pose", 3)?;
+                let pusher = match pusher_start {
+                    Some(p) => {
+                        let v = FloatArray::new(p, "pusher_start")?.vector("pusher_start", 2)?;
+                        Some([v[0], v[1]])
+                    }
+                    None => None,
+                };
+                Some((*g, GoalStart { slider: [v[0], v[1], v[2]], pusher, face: start_face }))
+            }
+            _ => {
+                if start_pose.is_some() || pusher_start.is_some() || start_face != 0 {
+                    return Err(settings_err("start_pose, pusher_start and start_face start a goal task"));
+                }
+                None
+            }
+        };
         let model = crate::model::model_or_point(pusher)?;
         let sensing = sensing_arg(sensing, rate)?;
         let plant_model = match plant {
@@ -141,7 +175,11 @@ impl PySim {
         if plant_model.kind() != model.kind() {
             return Err(settings_err("the plant's pusher must be of the controller's kind"));
         }
-        let track = track.map(|t| t.inner.clone()).unwrap_or_else(Track::paper);
+        let track = match (&task, track) {
+            (Some(Task::Track(_)), Some(_)) => return Err(settings_err("give the track as track= or task=, not both")),
+            (Some(Task::Track(t)), None) => t.clone(),
+            (_, t) => t.map(|t| t.inner.clone()).unwrap_or_else(Track::paper),
+        };
         let mut s = SimSettings { duration, rate, ..Default::default() };
         if let Some(o) = start_offset {
             let v = FloatArray::new(o, "start_offset")?.vector("start_offset", 4)?;
@@ -194,16 +232,22 @@ impl PySim {
             search_budget,
         };
         let crate::mpc::Built { ctrl, mismatch, .. } = crate::mpc::build_controller(py, args)?;
-        let sim = match engine {
-            None => Sim::new(ctrl, track, s).map_err(PushErr)?,
-            Some(obj) => {
+        let sim = match (engine, goal) {
+            (None, None) => Sim::new(ctrl, track, s).map_err(PushErr)?,
+            (None, Some((g, start))) => Sim::with_goal(ctrl, g, start, s).map_err(PushErr)?,
+            (Some(obj), goal) => {
                 if plant.is_some() || pose_noise_std.is_some() || latency != 0.0 || seed != 0 {
                     return Err(settings_err(
                         "plant, pose_noise_std, latency and seed configure the built-in plant; give them to the engine",
                     ));
                 }
-                let backend = PyPlantBackend::new(obj)?;
-                Sim::with_plant(ctrl, track, s, Box::new(backend)).map_err(PushErr)?
+                let backend = Box::new(PyPlantBackend::new(obj)?);
+                match goal {
+                    // The engine is at its start poses already.
+                    Some((g, _)) => Sim::with_plant_goal(ctrl, g, s, backend),
+                    None => Sim::with_plant(ctrl, track, s, backend),
+                }
+                .map_err(PushErr)?
             }
         };
         Ok(Self { inner: Some(sim), mismatch })

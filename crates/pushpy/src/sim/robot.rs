@@ -10,7 +10,12 @@ pub(super) fn limit_names(bits: u8) -> Vec<&'static str> {
         .collect()
 }
 
-pub(super) fn robot_output<'py>(py: Python<'py>, o: &RobotOutput, nu: usize) -> PyResult<Bound<'py, PyDict>> {
+pub(super) fn robot_output<'py>(
+    py: Python<'py>,
+    o: &RobotOutput,
+    nu: usize,
+    robot: &Robot,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("command", PyArray1::from_slice(py, o.command.as_slice()))?;
     d.set_item("raw_command", PyArray1::from_slice(py, o.raw_command.as_slice()))?;
@@ -21,6 +26,10 @@ pub(super) fn robot_output<'py>(py: Python<'py>, o: &RobotOutput, nu: usize) -> 
     d.set_item("gap", o.estimate.map(|e| e.gap))?;
     d.set_item("contact_made", o.contact_made)?;
     d.set_item("compute_time", o.compute_time)?;
+    match &o.goal {
+        Some(g) => d.set_item("goal", crate::task::goal_dict(py, g, robot)?)?,
+        None => d.set_item("goal", py.None())?,
+    }
     match &o.control {
         Some(c) => {
             d.set_item(
@@ -61,6 +70,11 @@ pub(super) fn robot_output<'py>(py: Python<'py>, o: &RobotOutput, nu: usize) -> 
 /// a robot measures; `step_state(t, x)` a state. Neither raises for any measurement: off the
 /// face, separated or far away it approaches, on NaN it holds then ramps down; the result
 /// dict says which (`phase`) and which limits acted (`limited`).
+///
+/// `task` (default: `track`) may be a goal pose instead (model §15): a mapping such as
+/// `{"goal": [x, y, θ], "tolerance": [e_pos, e_θ]}` or a `pushpy.GoalTask`. The robot then
+/// runs the goal planner at its rate and follows its reference (`phase` `"transit"`, `"push"`
+/// or `"done"`, and `goal` in the output); the controller is built as `"stick"` and not run.
 #[pyclass(name = "Robot", module = "pushpy")]
 pub struct PyRobot {
     inner: Robot,
@@ -73,7 +87,7 @@ impl PyRobot {
     #[new]
     #[pyo3(signature = (controller = "learned", pusher = None, track = None, model_path = None, rate = 250.0,
                         mpc_settings = None, robot_settings = None, allow_model_mismatch = false, search_budget = None,
-                        estimator = None))]
+                        estimator = None, task = None))]
     fn new(
         py: Python<'_>,
         controller: &str,
@@ -86,13 +100,23 @@ impl PyRobot {
         allow_model_mismatch: bool,
         search_budget: Option<f64>,
         estimator: Option<&Bound<'_, PyAny>>,
+        task: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
+        let mut kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
+        let task = crate::task::task_arg(task)?;
         if !(rate.is_finite() && (1.0..=1e4).contains(&rate)) {
             return Err(settings_err(format!("invalid setting rate = {rate}: must be in [1, 1e4] Hz")));
         }
         let model = crate::model::model_or_point(pusher)?;
-        let track = track.map(|t| t.inner.clone()).unwrap_or_else(Track::paper);
+        let track = match (&task, track) {
+            (Some(Task::Track(_)), Some(_)) => return Err(settings_err("give the track as track= or task=, not both")),
+            (Some(Task::Track(t)), None) => t.clone(),
+            (_, t) => t.map(|t| t.inner.clone()).unwrap_or_else(Track::paper),
+        };
+        if matches!(task, Some(Task::Goal(_))) {
+            // Not run with a goal: the cheapest controller, which needs no model file.
+            kind = ControllerKind::Stick;
+        }
         let args = crate::mpc::ControllerArgs {
             kind,
             model,
@@ -106,7 +130,12 @@ impl PyRobot {
         let crate::mpc::Built { ctrl, mismatch, .. } = crate::mpc::build_controller(py, args)?;
         let rs: RobotSettings = crate::convert::settings_from_kwargs(robot_settings)?;
         let rs = RobotSettings { period: 1.0 / rate, ..rs };
-        Ok(Self { inner: Robot::new(ctrl, rs).map_err(PushErr)?, nu: model.nu(), mismatch })
+        let inner = match &task {
+            Some(task) => Robot::with_task(ctrl, rs, task),
+            None => Robot::new(ctrl, rs),
+        }
+        .map_err(PushErr)?;
+        Ok(Self { inner, nu: model.nu(), mismatch })
     }
 
     /// The model mismatches accepted by `allow_model_mismatch=True` (see
@@ -133,7 +162,7 @@ impl PyRobot {
         let ts = crate::mpc::sample_time(t, t_sample)?;
         let r = &mut self.inner;
         let o = py.detach(|| r.step_at(t, ts, &s, &p));
-        robot_output(py, &o, self.nu).map(crate::record::PyRobotOutput::new)
+        robot_output(py, &o, self.nu, &self.inner).map(crate::record::PyRobotOutput::new)
     }
 
     /// One step from a state `x = [x, y, θ, p]` (the pusher touching the face at `p`).
@@ -151,7 +180,7 @@ impl PyRobot {
         let x = pushcore::State::new(view[[0]], view[[1]], view[[2]], view[[3]]);
         let r = &mut self.inner;
         let o = py.detach(|| r.step_state(t, &x));
-        robot_output(py, &o, self.nu).map(crate::record::PyRobotOutput::new)
+        robot_output(py, &o, self.nu, &self.inner).map(crate::record::PyRobotOutput::new)
     }
 
     /// Forgets the contact state and the last command.
@@ -163,6 +192,12 @@ impl PyRobot {
     #[getter]
     fn in_contact(&self) -> bool {
         self.inner.in_contact()
+    }
+
+    /// The task: `{"track": {...}}` or `{"goal": {...}}` (every field).
+    #[getter]
+    fn task<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        crate::convert::to_py(py, &self.inner.task())
     }
 
     /// The robot settings as a dict.
