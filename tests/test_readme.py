@@ -28,6 +28,7 @@ FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
 DOC_BLOCKS = [
     ("docs/robot.md", 0), ("docs/robot.md", 1), ("docs/exact-search.md", 0), ("docs/datasets.md", 0),
     ("docs/experiments.md", 1), ("docs/shapes.md", 0), ("docs/goals.md", 0),
+    ("docs/goals.md", 1),
 ]  # fmt: skip
 
 
