@@ -11,10 +11,10 @@
 use crate::classifier::Classifier;
 use crate::clock::Monotonic;
 use crate::error::{InputError, SettingsError};
-use crate::estimator::{Estimator, EstimatorSettings};
+use crate::estimator::{Estimator, EstimatorChoice, EstimatorSettings};
 use crate::hybrid::HybridMpc;
 use crate::model::{Model, State, MAX_NU};
-use crate::mpc::{Fallback, Mpc, Schedule, ScheduleSource, SolveStatus, StepResult};
+use crate::mpc::{Fallback, Mpc, MpcOverrides, MpcSettings, Schedule, ScheduleSource, SolveStatus, StepResult};
 use crate::trajectory::Track;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -348,10 +348,11 @@ impl Controller {
 /// settings overrides. Missing keys take the project's defaults.
 ///
 /// `mpc` holds overrides of [`MpcSettings::default_for`] the pusher (`{"paper": true}`
-/// starts from model §5's settings instead, offset-free off); `estimator` is `null` (the
-/// project's default, [`crate::mpc::MpcSettings::default_estimator`]: on when the MPC is offset-free,
-/// off with `paper`), `false` (off: the observer), `true` (the pusher's defaults) or an
-/// object of overrides of [`EstimatorSettings::default_for`].
+/// starts from model §5's settings instead, offset-free off: [`MpcOverrides`]); `estimator`
+/// is `null` (the project's default, [`MpcSettings::default_estimator`]: on when the MPC is
+/// offset-free, off with `paper`), `false` (off: the observer), `true` (the pusher's
+/// defaults) or an object of overrides of [`EstimatorSettings::default_for`]
+/// ([`EstimatorChoice`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ControllerSpec {
@@ -373,10 +374,11 @@ pub struct ControllerSpec {
     pub default_model_path: Option<std::path::PathBuf>,
     /// Accept a learned model labelled with other settings (the differences are returned).
     pub allow_model_mismatch: bool,
-    /// MPC settings overrides.
-    pub mpc: serde_json::Value,
-    /// Estimator: `null`, a boolean or overrides.
-    pub estimator: serde_json::Value,
+    /// MPC settings overrides (`null` in a document: none).
+    #[serde(deserialize_with = "null_is_default")]
+    pub mpc: MpcOverrides,
+    /// The state estimator.
+    pub estimator: EstimatorChoice,
     /// Budget of the exact search per step [s] (miqp; `None`: unbudgeted).
     pub search_budget: Option<f64>,
 }
@@ -391,8 +393,8 @@ impl Default for ControllerSpec {
             model_path: None,
             default_model_path: None,
             allow_model_mismatch: false,
-            mpc: serde_json::json!({}),
-            estimator: serde_json::Value::Null,
+            mpc: MpcOverrides::default(),
+            estimator: EstimatorChoice::Default,
             search_budget: None,
         }
     }
@@ -407,55 +409,25 @@ impl ControllerSpec {
         Model::new(self.slider, self.pusher)
     }
 
-    /// The MPC settings: the overrides on the pusher's defaults.
+    /// The MPC settings: the overrides on the pusher's defaults ([`MpcOverrides::resolve`]).
     ///
     /// # Errors
-    /// Unknown or invalid settings.
-    pub fn mpc_settings(&self, model: &Model) -> Result<crate::mpc::MpcSettings, SettingsError> {
-        let mut obj = match &self.mpc {
-            serde_json::Value::Null => serde_json::json!({}),
-            v => v.clone(),
-        };
-        let map =
-            obj.as_object_mut().ok_or(SettingsError::Other { name: "mpc", reason: "must be an object of settings" })?;
-        if map.contains_key("pusher") {
-            return Err(SettingsError::Other { name: "mpc.pusher", reason: "the pusher is the spec's" });
-        }
-        let paper = match map.remove("paper") {
-            None => false,
-            Some(serde_json::Value::Bool(b)) => b,
-            Some(_) => return Err(SettingsError::Other { name: "mpc.paper", reason: "must be true or false" }),
-        };
-        if !paper && !map.contains_key("offset_free") {
-            let d = crate::mpc::MpcSettings::default_for(model.kind()).offset_free;
-            map.insert("offset_free".into(), serde_json::to_value(d).map_err(|e| SettingsError::Parse(e.to_string()))?);
-        }
-        map.insert("pusher".into(), serde_json::Value::String(model.kind().name().into()));
-        crate::mpc::MpcSettings::from_json(&obj.to_string())
+    /// Invalid settings.
+    pub fn mpc_settings(&self, model: &Model) -> Result<MpcSettings, SettingsError> {
+        self.mpc.resolve(model.kind())
     }
 
-    /// The estimator settings (`None`: off).
+    /// The estimator settings (`None`: off; [`EstimatorChoice::resolve`], the default being
+    /// [`MpcSettings::default_estimator`]).
     ///
     /// # Errors
-    /// Unknown or invalid settings (the estimator's, or for `null` the MPC's), or a value
-    /// that is neither null, a boolean nor an object.
+    /// Invalid settings (the estimator's, or for the default the MPC's).
     pub fn estimator_settings(&self, model: &Model) -> Result<Option<EstimatorSettings>, SettingsError> {
-        let base = EstimatorSettings::default_for(model.kind());
-        match &self.estimator {
-            serde_json::Value::Null => Ok(self.mpc_settings(model)?.default_estimator()),
-            serde_json::Value::Bool(false) => Ok(None),
-            serde_json::Value::Bool(true) => Ok(Some(base)),
-            serde_json::Value::Object(o) => {
-                let mut b = serde_json::to_value(base).map_err(|e| SettingsError::Parse(e.to_string()))?;
-                if let Some(m) = b.as_object_mut() {
-                    for (k, v) in o {
-                        m.insert(k.clone(), v.clone());
-                    }
-                }
-                EstimatorSettings::from_json(&b.to_string()).map(Some)
-            }
-            _ => Err(SettingsError::Other { name: "estimator", reason: "must be null, a boolean or an object" }),
-        }
+        let default = match self.estimator {
+            EstimatorChoice::Default => self.mpc_settings(model)?.default_estimator(),
+            _ => None,
+        };
+        self.estimator.resolve(model.kind(), default)
     }
 
     /// The weights file a learned controller of this spec loads (`model_path`, else
@@ -528,6 +500,11 @@ impl ControllerSpec {
     }
 }
 
+/// A field whose `null` in a document is its default.
+fn null_is_default<'de, D: serde::Deserializer<'de>, T: Default + Deserialize<'de>>(d: D) -> Result<T, D::Error> {
+    Option::<T>::deserialize(d).map(Option::unwrap_or_default)
+}
+
 /// A network trained with the mirror symmetry (model §7) only fits a slider and face that are
 /// their own mirror image ([`crate::Slider::mirror_symmetric`]).
 fn mirror_allowed(mlp: &crate::mlp::Mlp, model: &Model) -> Result<(), SettingsError> {
@@ -538,4 +515,118 @@ fn mirror_allowed(mlp: &crate::mlp::Mlp, model: &Model) -> Result<(), SettingsEr
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::PusherKind;
+    use crate::mpc::OffsetFree;
+    use serde_json::{json, Value};
+
+    const PUSHERS: [PusherKind; 2] = [PusherKind::Point, PusherKind::Line];
+
+    /// The settings a controller document resolves to, as a document's reader sees them: a
+    /// parse error or a resolution error as text.
+    fn resolved(
+        kind: PusherKind,
+        mpc: Value,
+        estimator: Value,
+    ) -> Result<(MpcSettings, Option<EstimatorSettings>), String> {
+        let doc = json!({"pusher": {"kind": kind.name()}, "mpc": mpc, "estimator": estimator});
+        let spec: ControllerSpec = serde_json::from_value(doc).map_err(|e| e.to_string())?;
+        let model = spec.model().map_err(|e| e.to_string())?;
+        let mpc = spec.mpc_settings(&model).map_err(|e| e.to_string())?;
+        let est = spec.estimator_settings(&model).map_err(|e| e.to_string())?;
+        Ok((mpc, est))
+    }
+
+    #[test]
+    fn mpc_overrides_resolve_on_the_pushers_default_or_the_papers() {
+        for kind in PUSHERS {
+            let (s, e) = resolved(kind, json!({}), Value::Null).unwrap();
+            assert_eq!(s, MpcSettings::default_for(kind));
+            assert_eq!(e, Some(EstimatorSettings::default_for(kind)), "offset-free: the estimator is on");
+            let (s, e) = resolved(kind, json!({"paper": true}), Value::Null).unwrap();
+            assert_eq!(s, MpcSettings::paper(kind));
+            assert_eq!(e, None, "paper: the raw measurement");
+            assert_eq!(resolved(kind, json!({"paper": false}), Value::Null).unwrap().0, MpcSettings::default_for(kind));
+            let (s, _) = resolved(kind, json!({"max_iter": 30, "q": [1.0, 2.0, 3.0, 4.0]}), Value::Null).unwrap();
+            assert_eq!(s, MpcSettings { max_iter: 30, q: [1.0, 2.0, 3.0, 4.0], ..MpcSettings::default_for(kind) });
+            let doc = json!({"paper": true, "time_limit": 0.01, "family": ["00000000", "10000000"]});
+            let (s, _) = resolved(kind, doc, Value::Null).unwrap();
+            let family = vec![Schedule::STICK, Schedule::parse("10000000").unwrap()];
+            assert_eq!(s, MpcSettings { time_limit: Some(0.01), family, ..MpcSettings::paper(kind) });
+            // A partial offset_free fills in from the pusher's observer, with paper too.
+            let of = OffsetFree { integral_gain: 0.0, ..OffsetFree::default_for(kind) };
+            let (s, _) = resolved(kind, json!({"offset_free": {"integral_gain": 0.0}}), Value::Null).unwrap();
+            assert_eq!(s, MpcSettings { offset_free: of, ..MpcSettings::default_for(kind) });
+            let (s, e) = resolved(kind, json!({"paper": true, "offset_free": {"enabled": true}}), Value::Null).unwrap();
+            assert_eq!(s, MpcSettings { offset_free: OffsetFree::default_for(kind), ..MpcSettings::paper(kind) });
+            assert_eq!(e, Some(EstimatorSettings::default_for(kind)));
+        }
+        let line_r = json!({"r": [1.0, 1.0, 1.0, 1.0, 2.0]});
+        assert_eq!(resolved(PusherKind::Line, line_r, Value::Null).unwrap().0.r, vec![1.0, 1.0, 1.0, 1.0, 2.0]);
+        assert!(resolved(PusherKind::Line, json!({"r": [1.0, 1.0, 1.0]}), Value::Null).is_err());
+    }
+
+    #[test]
+    fn estimator_choices_resolve_as_documented() {
+        for kind in PUSHERS {
+            let base = EstimatorSettings::default_for(kind);
+            assert_eq!(resolved(kind, json!({}), json!(false)).unwrap().1, None);
+            assert_eq!(resolved(kind, json!({"paper": true}), json!(true)).unwrap().1, Some(base));
+            assert_eq!(resolved(kind, json!({}), json!({})).unwrap().1, Some(base));
+            let doc = json!({"gate": 50.0, "latency_compensation": false});
+            let want = EstimatorSettings { gate: 50.0, latency_compensation: false, ..base };
+            assert_eq!(resolved(kind, json!({"paper": true}), doc).unwrap().1, Some(want));
+            let off = EstimatorSettings { enabled: false, ..base };
+            assert_eq!(resolved(kind, json!({}), json!({"enabled": false})).unwrap().1, Some(off));
+        }
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_rejected_by_name() {
+        let p = PusherKind::Point;
+        for (mpc, est, name) in [
+            (json!({"max_itr": 1}), Value::Null, "max_itr"),
+            (json!({"pusher": "line"}), Value::Null, "pusher"),
+            (json!({"paper": "yes"}), Value::Null, "paper"),
+            (json!({"offset_free": 3}), Value::Null, "offset_free must be an object"),
+            (json!({"offset_free": {"integral_gian": 1}}), Value::Null, "offset_free"),
+            (json!({"offset_free": {"integral_gian": 1}}), Value::Null, "integral_gian"),
+            (json!({"offset_free": {"enabled": true, "time_constant": 0.0}}), json!(false), "time_constant"),
+            (json!({"horizon": 0}), json!(false), "horizon"),
+            (json!({"max_iter": "x"}), json!(false), "invalid type"),
+            (json!({}), json!({"gaet": 1}), "gaet"),
+            (json!({}), json!({"gate": -1.0}), "gate"),
+            (json!({}), json!({"gate": "x"}), "invalid type"),
+        ] {
+            let err = resolved(p, mpc.clone(), est.clone()).unwrap_err();
+            assert!(err.contains(name), "{mpc} {est}: {err}");
+        }
+        for est in [json!("on"), json!(3), json!([true])] {
+            assert!(resolved(p, json!({}), est.clone()).is_err(), "{est}");
+        }
+    }
+
+    #[test]
+    fn the_default_spec_and_overrides_round_trip_as_documents() {
+        let doc = serde_json::to_value(ControllerSpec::default()).unwrap();
+        assert_eq!((&doc["mpc"], &doc["estimator"]), (&json!({}), &Value::Null));
+        let given = json!({
+            "pusher": {"kind": "line"},
+            "mpc": {"paper": true, "max_iter": 40, "offset_free": {"enabled": true}},
+            "estimator": {"gate": 30.0},
+        });
+        let spec: ControllerSpec = serde_json::from_value(given).unwrap();
+        let again: ControllerSpec = serde_json::from_value(serde_json::to_value(&spec).unwrap()).unwrap();
+        let model = spec.model().unwrap();
+        assert_eq!(again.mpc_settings(&model).unwrap(), spec.mpc_settings(&model).unwrap());
+        assert_eq!(again.estimator_settings(&model).unwrap(), spec.estimator_settings(&model).unwrap());
+        for choice in [json!(false), json!(true)] {
+            let spec: ControllerSpec = serde_json::from_value(json!({ "estimator": choice })).unwrap();
+            assert_eq!(serde_json::to_value(&spec).unwrap()["estimator"], choice);
+        }
+    }
 }

@@ -4,6 +4,7 @@
 
 use pushcore::controller::{ControllerKind, ControllerSpec};
 use pushcore::counting::{self as alloc, Counting};
+use pushcore::estimator::EstimatorChoice;
 use pushcore::robot::{Robot, RobotSettings};
 use pushcore::trajectory::{nominal, Track};
 use pushcore::{Model, PusherKind};
@@ -39,7 +40,7 @@ fn count_run(kind: ControllerKind, pusher: PusherKind) -> (u64, u64) {
     if kind == ControllerKind::Miqp {
         spec.search_budget = Some(0.6 * P);
     }
-    spec.estimator = serde_json::json!(true);
+    spec.estimator = EstimatorChoice::On(Default::default());
     let (ctrl, _) = spec.build().expect("builds");
     let model = spec.model().expect("model");
     let robot = Robot::new(ctrl, RobotSettings { period: P, ..Default::default() }).expect("robot");

@@ -10,9 +10,11 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pushcore::classifier::{features, mirror_features, mirrors_at};
 use pushcore::clock::Monotonic;
 use pushcore::controller::{ControlOutput, Controller, ControllerKind, ControllerSpec};
-use pushcore::estimator::EstimatorSettings;
+use pushcore::estimator::{EstimatorChoice, EstimatorSettings};
 use pushcore::hybrid::{HybridMpc, HybridSolution, SearchSettings};
-use pushcore::mpc::{Fallback, Mpc, MpcSettings, QpOutcome, Schedule, ScheduleSource, SolveStatus, StepResult};
+use pushcore::mpc::{
+    Fallback, Mpc, MpcOverrides, MpcSettings, QpOutcome, Schedule, ScheduleSource, SolveStatus, StepResult,
+};
 use pushcore::provenance::LabelSettings;
 use pushcore::{Model, State, Track};
 use pyo3::prelude::*;
@@ -50,11 +52,6 @@ pub fn schedule_arg(obj: &Bound<'_, PyAny>) -> PyResult<Schedule> {
     Schedule::from_label_slice(&b).map_err(|e| input_err(e.to_string()))
 }
 
-/// The controller's settings: the project's default for `model`'s pusher (the paper's,
-/// model §5, with offset-free tracking on: `MpcSettings::default_for`), overridden by
-/// `kwargs` (unknown keys and non-finite values are errors; a partial `offset_free` fills
-/// in from the pusher's default). `{"paper": true}` starts from the paper's settings instead
-/// (offset-free off).
 /// The `estimator` keyword of a controller: `None` (`default`, the caller's project default:
 /// `MpcSettings::default_estimator` for a controller, `MpcSettings::estimator_for_camera` for
 /// a `Sim`), `False` (off: the observer of the offset-free MPC), `True` (the pusher's
@@ -64,18 +61,20 @@ pub(crate) fn estimator_arg(
     default: Option<EstimatorSettings>,
     v: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Option<EstimatorSettings>> {
-    let v = match v {
-        Some(v) if !v.is_none() => v,
-        _ => return Ok(default),
+    let value = match v {
+        None => serde_json::Value::Null,
+        Some(v) if v.is_none() => serde_json::Value::Null,
+        Some(v) => match v.extract::<bool>() {
+            Ok(b) => serde_json::Value::Bool(b),
+            Err(_) => to_json(
+                v.cast::<PyDict>()
+                    .map_err(|_| settings_err("estimator must be None, True, False or a dict of settings"))?
+                    .as_any(),
+            )?,
+        },
     };
-    if let Ok(b) = v.extract::<bool>() {
-        return Ok(b.then(|| EstimatorSettings::default_for(model.kind())));
-    }
-    let d =
-        v.cast::<PyDict>().map_err(|_| settings_err("estimator must be None, True, False or a dict of settings"))?;
-    // One parser for every entry point: the controller spec's (the node uses it too).
-    let spec = ControllerSpec { estimator: to_json(d.as_any())?, ..ControllerSpec::default() };
-    spec.estimator_settings(model).map_err(|e| settings_err(e.to_string()))
+    // One resolution for every entry point: the controller spec's (the node's too).
+    estimator_choice(value)?.resolve(model.kind(), default).map_err(|e| PushErr::from(e).into())
 }
 
 /// `kwargs` without its `estimator` key, and that key's value.
@@ -91,7 +90,19 @@ pub(crate) fn split_estimator<'py>(
     Ok((Some(k), est))
 }
 
+/// The controller's settings: the project's default for `model`'s pusher (the paper's,
+/// model §5, with offset-free tracking on: `MpcSettings::default_for`), overridden by
+/// `kwargs` (unknown keys and non-finite values are errors; a partial `offset_free` fills
+/// in from the pusher's default). `{"paper": true}` starts from the paper's settings instead
+/// (offset-free off).
 pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<MpcSettings> {
+    // One resolution for every entry point: the controller spec's (the node's too).
+    mpc_overrides(kwargs)?.resolve(model.kind()).map_err(|e| PushErr::from(e).into())
+}
+
+/// The controller's keyword settings as the spec's typed overrides (unknown keys and wrong
+/// types are `SettingsError`s); the pusher is the controller's first argument, not a setting.
+fn mpc_overrides(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<MpcOverrides> {
     let obj = match kwargs {
         Some(k) => to_json(k.as_any())?,
         None => serde_json::json!({}),
@@ -99,9 +110,17 @@ pub(crate) fn settings_arg(model: &Model, kwargs: Option<&Bound<'_, PyDict>>) ->
     if obj.get("pusher").is_some() {
         return Err(settings_err("pusher is given as the first argument"));
     }
-    // One parser for every entry point: the controller spec's (the node uses it too).
-    let spec = ControllerSpec { mpc: obj, ..ControllerSpec::default() };
-    spec.mpc_settings(model).map_err(|e| settings_err(e.to_string()))
+    parse_settings(obj)
+}
+
+/// The `estimator` value ([`estimator_value`]) as the spec's typed choice.
+fn estimator_choice(v: serde_json::Value) -> PyResult<EstimatorChoice> {
+    parse_settings(v)
+}
+
+/// A settings document read by serde, its errors as `pushcore`'s (`SettingsError::Parse`).
+fn parse_settings<T: serde::de::DeserializeOwned>(v: serde_json::Value) -> PyResult<T> {
+    serde_json::from_value(v).map_err(|e| PushErr::from(pushcore::SettingsError::Parse(e.to_string())).into())
 }
 
 /// The shipped weights for `model`'s pusher and slider (`pushpy.shipped.model_path`): the
@@ -138,6 +157,7 @@ pub(crate) struct ControllerArgs<'a, 'py> {
     pub track: Track,
     pub model_path: Option<std::path::PathBuf>,
     pub mpc: Option<&'a Bound<'py, PyDict>>,
+    /// `null`, a bool or an object ([`estimator_value`]), read as the spec's `EstimatorChoice`.
     pub estimator: serde_json::Value,
     pub allow_model_mismatch: bool,
     pub search_budget: Option<f64>,
@@ -156,13 +176,6 @@ pub(crate) struct Built {
 /// shipped model. A model mismatch is a `ModelMismatchError` naming the file and each
 /// differing field, unless `allow_model_mismatch`; then a `ModelMismatchWarning` names them.
 pub(crate) fn build_controller(py: Python<'_>, args: ControllerArgs<'_, '_>) -> PyResult<Built> {
-    let mpc = match args.mpc {
-        Some(k) => to_json(k.as_any())?,
-        None => serde_json::json!({}),
-    };
-    if mpc.get("pusher").is_some() {
-        return Err(settings_err("pusher is given as the first argument"));
-    }
     let spec = ControllerSpec {
         kind: args.kind,
         slider: *args.model.slider().params(),
@@ -171,8 +184,8 @@ pub(crate) fn build_controller(py: Python<'_>, args: ControllerArgs<'_, '_>) -> 
         model_path: args.model_path,
         default_model_path: Some(shipped_model(py, &args.model)?),
         allow_model_mismatch: args.allow_model_mismatch,
-        mpc,
-        estimator: args.estimator,
+        mpc: mpc_overrides(args.mpc)?,
+        estimator: estimator_choice(args.estimator)?,
         search_budget: args.search_budget,
     };
     let shown = || spec.learned_model_path().map_or_else(String::new, |p| p.display().to_string());

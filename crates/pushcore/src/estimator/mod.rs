@@ -112,7 +112,7 @@ mod status;
 
 pub use crate::sensing::CameraFrame;
 use commands::{Command, Ring};
-pub use settings::EstimatorSettings;
+pub use settings::{EstimatorChoice, EstimatorOverrides, EstimatorSettings};
 pub use status::{CommandStatus, Counters, Estimate, FrameStatus, ResetReason, Snapshot};
 
 /// Dimension of the augmented state `z`.

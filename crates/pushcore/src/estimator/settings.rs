@@ -186,3 +186,174 @@ impl EstimatorSettings {
         [q(self.sigma_slider_pos), q(self.sigma_slider_pos), q(self.sigma_slider_angle), q(sigma_c)]
     }
 }
+
+/// A partial [`EstimatorSettings`], as a settings document gives it: the keys of
+/// [`EstimatorSettings`], each optional (unknown keys are errors);
+/// [`EstimatorOverrides::apply`] fills the others from a base, the pusher's default where
+/// [`EstimatorChoice::resolve`] uses it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EstimatorOverrides {
+    /// [`EstimatorSettings::enabled`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub enabled: Option<bool>,
+    /// [`EstimatorSettings::sigma_slider_pos`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sigma_slider_pos: Option<f64>,
+    /// [`EstimatorSettings::sigma_slider_angle`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sigma_slider_angle: Option<f64>,
+    /// [`EstimatorSettings::sigma_pusher_pos`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sigma_pusher_pos: Option<f64>,
+    /// [`EstimatorSettings::rate`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rate: Option<f64>,
+    /// [`EstimatorSettings::time_constant`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_constant: Option<f64>,
+    /// [`EstimatorSettings::position_noise`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub position_noise: Option<f64>,
+    /// [`EstimatorSettings::contact_noise`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub contact_noise: Option<f64>,
+    /// [`EstimatorSettings::angle_noise`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub angle_noise: Option<f64>,
+    /// [`EstimatorSettings::initial_disturbance_std`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub initial_disturbance_std: Option<[f64; NX]>,
+    /// [`EstimatorSettings::max_velocity`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_velocity: Option<f64>,
+    /// [`EstimatorSettings::max_rate`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_rate: Option<f64>,
+    /// [`EstimatorSettings::reset_jump`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reset_jump: Option<f64>,
+    /// [`EstimatorSettings::gate`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gate: Option<f64>,
+    /// [`EstimatorSettings::max_rejections`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_rejections: Option<u32>,
+    /// [`EstimatorSettings::latency_compensation`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latency_compensation: Option<bool>,
+    /// [`EstimatorSettings::max_substep`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_substep: Option<f64>,
+    /// [`EstimatorSettings::tip_radius`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tip_radius: Option<f64>,
+}
+
+impl EstimatorOverrides {
+    /// `base` with the fields set here replaced.
+    pub fn apply(&self, base: EstimatorSettings) -> EstimatorSettings {
+        EstimatorSettings {
+            enabled: self.enabled.unwrap_or(base.enabled),
+            sigma_slider_pos: self.sigma_slider_pos.unwrap_or(base.sigma_slider_pos),
+            sigma_slider_angle: self.sigma_slider_angle.unwrap_or(base.sigma_slider_angle),
+            sigma_pusher_pos: self.sigma_pusher_pos.unwrap_or(base.sigma_pusher_pos),
+            rate: self.rate.unwrap_or(base.rate),
+            time_constant: self.time_constant.unwrap_or(base.time_constant),
+            position_noise: self.position_noise.unwrap_or(base.position_noise),
+            contact_noise: self.contact_noise.unwrap_or(base.contact_noise),
+            angle_noise: self.angle_noise.unwrap_or(base.angle_noise),
+            initial_disturbance_std: self.initial_disturbance_std.unwrap_or(base.initial_disturbance_std),
+            max_velocity: self.max_velocity.unwrap_or(base.max_velocity),
+            max_rate: self.max_rate.unwrap_or(base.max_rate),
+            reset_jump: self.reset_jump.unwrap_or(base.reset_jump),
+            gate: self.gate.unwrap_or(base.gate),
+            max_rejections: self.max_rejections.unwrap_or(base.max_rejections),
+            latency_compensation: self.latency_compensation.unwrap_or(base.latency_compensation),
+            max_substep: self.max_substep.unwrap_or(base.max_substep),
+            tip_radius: self.tip_radius.unwrap_or(base.tip_radius),
+        }
+    }
+}
+
+/// Which state estimator a controller runs, as its settings document says: `null` or absent
+/// (`Default`: the caller's project default, e.g.
+/// [`crate::mpc::MpcSettings::default_estimator`]), `false` (`Off`: the measurement, or the
+/// offset-free MPC's observer), `true` (`On` with no overrides: the pusher's
+/// [`EstimatorSettings::default_for`]) or an object (`On` with those overrides of it).
+// Read once, when a controller is built: its size does not matter, a box would only make
+// every document's `On` harder to write.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub enum EstimatorChoice {
+    /// The caller's default.
+    #[default]
+    Default,
+    /// No estimator.
+    Off,
+    /// The pusher's default estimator with these fields replaced.
+    On(EstimatorOverrides),
+}
+
+impl EstimatorChoice {
+    /// The estimator settings of a controller of `pusher` (`None`: no estimator), `default`
+    /// being the caller's for [`EstimatorChoice::Default`].
+    ///
+    /// # Errors
+    /// Invalid overrides.
+    pub fn resolve(
+        &self,
+        pusher: PusherKind,
+        default: Option<EstimatorSettings>,
+    ) -> Result<Option<EstimatorSettings>, SettingsError> {
+        match self {
+            EstimatorChoice::Default => Ok(default),
+            EstimatorChoice::Off => Ok(None),
+            EstimatorChoice::On(o) => {
+                let s = o.apply(EstimatorSettings::default_for(pusher));
+                s.validate()?;
+                Ok(Some(s))
+            }
+        }
+    }
+}
+
+impl Serialize for EstimatorChoice {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            EstimatorChoice::Default => s.serialize_none(),
+            EstimatorChoice::Off => s.serialize_bool(false),
+            EstimatorChoice::On(o) if *o == EstimatorOverrides::default() => s.serialize_bool(true),
+            EstimatorChoice::On(o) => o.serialize(s),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for EstimatorChoice {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Choice;
+        impl<'de> serde::de::Visitor<'de> for Choice {
+            type Value = EstimatorChoice;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("null, a boolean or an object of estimator settings")
+            }
+            fn visit_unit<E: serde::de::Error>(self) -> Result<Self::Value, E> {
+                Ok(EstimatorChoice::Default)
+            }
+            fn visit_none<E: serde::de::Error>(self) -> Result<Self::Value, E> {
+                Ok(EstimatorChoice::Default)
+            }
+            fn visit_some<D: serde::Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
+                EstimatorChoice::deserialize(d)
+            }
+            fn visit_bool<E: serde::de::Error>(self, on: bool) -> Result<Self::Value, E> {
+                Ok(if on { EstimatorChoice::On(EstimatorOverrides::default()) } else { EstimatorChoice::Off })
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<Self::Value, A::Error> {
+                EstimatorOverrides::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+                    .map(EstimatorChoice::On)
+            }
+        }
+        d.deserialize_any(Choice)
+    }
+}

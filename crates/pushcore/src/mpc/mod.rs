@@ -43,10 +43,10 @@ pub mod qp;
 pub mod schedule;
 pub mod settings;
 
-pub use observer::{ObserverEvent, OffsetFree};
+pub use observer::{ObserverEvent, OffsetFree, OffsetFreeOverrides};
 pub use qp::{QpOutcome, SolveStatus};
 pub use schedule::{Schedule, N_SCHEDULES, N_SEGMENTS};
-pub use settings::{default_family, MpcSettings};
+pub use settings::{default_family, MpcOverrides, MpcSettings};
 
 use crate::error::{Error, InputError, SettingsError};
 use crate::estimator::{CameraFrame, Estimator, EstimatorSettings};

@@ -199,6 +199,74 @@ impl OffsetFree {
     }
 }
 
+/// A partial [`OffsetFree`], as a settings document gives it: the keys of [`OffsetFree`],
+/// each optional (unknown keys are errors); [`OffsetFreeOverrides::apply`] fills the others
+/// from a base, the pusher's default where the MPC settings resolve it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OffsetFreeOverrides {
+    /// [`OffsetFree::enabled`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub enabled: Option<bool>,
+    /// [`OffsetFree::time_constant`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_constant: Option<f64>,
+    /// [`OffsetFree::max_velocity`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_velocity: Option<f64>,
+    /// [`OffsetFree::max_rate`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_rate: Option<f64>,
+    /// [`OffsetFree::jump`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub jump: Option<f64>,
+    /// [`OffsetFree::reset_jump`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reset_jump: Option<f64>,
+    /// [`OffsetFree::window`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub window: Option<f64>,
+    /// [`OffsetFree::integral_gain`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub integral_gain: Option<f64>,
+    /// [`OffsetFree::integral_limit`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub integral_limit: Option<f64>,
+    /// [`OffsetFree::integral_window`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub integral_window: Option<f64>,
+    /// [`OffsetFree::integral_mirror`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub integral_mirror: Option<bool>,
+    /// [`OffsetFree::target`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target: Option<bool>,
+    /// [`OffsetFree::target_max_angle`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_max_angle: Option<f64>,
+}
+
+impl OffsetFreeOverrides {
+    /// `base` with the fields set here replaced.
+    pub fn apply(&self, base: OffsetFree) -> OffsetFree {
+        OffsetFree {
+            enabled: self.enabled.unwrap_or(base.enabled),
+            time_constant: self.time_constant.unwrap_or(base.time_constant),
+            max_velocity: self.max_velocity.unwrap_or(base.max_velocity),
+            max_rate: self.max_rate.unwrap_or(base.max_rate),
+            jump: self.jump.unwrap_or(base.jump),
+            reset_jump: self.reset_jump.unwrap_or(base.reset_jump),
+            window: self.window.unwrap_or(base.window),
+            integral_gain: self.integral_gain.unwrap_or(base.integral_gain),
+            integral_limit: self.integral_limit.unwrap_or(base.integral_limit),
+            integral_window: self.integral_window.unwrap_or(base.integral_window),
+            integral_mirror: self.integral_mirror.unwrap_or(base.integral_mirror),
+            target: self.target.unwrap_or(base.target),
+            target_max_angle: self.target_max_angle.unwrap_or(base.target_max_angle),
+        }
+    }
+}
+
 /// What the observer did on its last call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -1,6 +1,6 @@
 //! Settings of the convex MPC (model §5-6 weights, horizon, solver tolerances).
 
-use super::observer::OffsetFree;
+use super::observer::{OffsetFree, OffsetFreeOverrides};
 use super::schedule::{Schedule, N_SEGMENTS};
 use crate::error::SettingsError;
 use crate::estimator::EstimatorSettings;
@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 /// `MpcSettings::paper(pusher)` of the document's `pusher` (point if absent), so a line
 /// pusher document does not silently get the point pusher's weights; unknown keys are errors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "PartialMpcSettings")]
+#[serde(try_from = "MpcOverrides")]
 pub struct MpcSettings {
     /// Which pusher the weights are for; must match the model. Fixed after construction.
     pub pusher: PusherKind,
@@ -240,69 +240,151 @@ fn nonneg(name: &'static str, w: &[f64]) -> Result<(), SettingsError> {
     Ok(())
 }
 
-/// The serialised form: every field optional, filled from `MpcSettings::paper(pusher)`.
-#[derive(Deserialize)]
+/// A partial [`MpcSettings`] document: the keys of [`MpcSettings`], each optional (unknown
+/// keys are errors), and `paper`. Two documents take this form:
+///
+/// * a settings document (`MpcSettings`'s serde form): the missing fields are
+///   [`MpcSettings::paper`]'s for the document's `pusher` (point if absent), and `paper` is
+///   refused: such a document always starts from the paper's settings;
+/// * a controller's overrides ([`MpcOverrides::resolve`], the controller spec's `mpc`):
+///   the pusher is the controller model's (so `pusher` is refused) and the missing fields
+///   are [`MpcSettings::default_for`] it, or [`MpcSettings::paper`]'s with `paper`.
+///
+/// In both, a partial `offset_free` fills in from the pusher's observer
+/// ([`OffsetFree::default_for`]), with `paper` too.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-#[derive(Default)]
-struct PartialMpcSettings {
-    pusher: Option<PusherKind>,
-    horizon: Option<usize>,
-    step: Option<f64>,
-    segments: Option<[usize; N_SEGMENTS]>,
-    q: Option<[f64; NX]>,
-    q_terminal: Option<[f64; NX]>,
-    r: Option<Vec<f64>>,
-    mode_cost: Option<[f64; N_SEGMENTS]>,
-    family: Option<Vec<Schedule>>,
-    tol_gap_abs: Option<f64>,
-    tol_gap_rel: Option<f64>,
-    tol_feas: Option<f64>,
-    tol_infeas_abs: Option<f64>,
-    tol_infeas_rel: Option<f64>,
-    iterative_refinement: Option<bool>,
-    max_iter: Option<u32>,
-    time_limit: Option<f64>,
-    /// Kept as JSON: a partial object fills in from the pusher's default
-    /// ([`OffsetFree::default_for`]), which is only known once `pusher` is read.
-    offset_free: Option<serde_json::Value>,
+pub struct MpcOverrides {
+    /// [`MpcSettings::pusher`] of a settings document (refused by [`MpcOverrides::resolve`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pusher: Option<PusherKind>,
+    /// [`MpcSettings::horizon`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub horizon: Option<usize>,
+    /// [`MpcSettings::step`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub step: Option<f64>,
+    /// [`MpcSettings::segments`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub segments: Option<[usize; N_SEGMENTS]>,
+    /// [`MpcSettings::q`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub q: Option<[f64; NX]>,
+    /// [`MpcSettings::q_terminal`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub q_terminal: Option<[f64; NX]>,
+    /// [`MpcSettings::r`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub r: Option<Vec<f64>>,
+    /// [`MpcSettings::mode_cost`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mode_cost: Option<[f64; N_SEGMENTS]>,
+    /// [`MpcSettings::family`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub family: Option<Vec<Schedule>>,
+    /// [`MpcSettings::tol_gap_abs`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tol_gap_abs: Option<f64>,
+    /// [`MpcSettings::tol_gap_rel`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tol_gap_rel: Option<f64>,
+    /// [`MpcSettings::tol_feas`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tol_feas: Option<f64>,
+    /// [`MpcSettings::tol_infeas_abs`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tol_infeas_abs: Option<f64>,
+    /// [`MpcSettings::tol_infeas_rel`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tol_infeas_rel: Option<f64>,
+    /// [`MpcSettings::iterative_refinement`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iterative_refinement: Option<bool>,
+    /// [`MpcSettings::max_iter`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_iter: Option<u32>,
+    /// [`MpcSettings::time_limit`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_limit: Option<f64>,
+    /// [`MpcSettings::offset_free`]'s fields that are set (the others: the pusher's
+    /// [`OffsetFree::default_for`]).
+    #[serde(skip_serializing_if = "Option::is_none", deserialize_with = "offset_free_doc")]
+    pub offset_free: Option<OffsetFreeOverrides>,
+    /// A controller's base: `true` starts from [`MpcSettings::paper`] (offset-free off),
+    /// `false` or absent from [`MpcSettings::default_for`].
+    #[serde(skip_serializing_if = "Option::is_none", deserialize_with = "paper_doc")]
+    pub paper: Option<bool>,
 }
 
-impl TryFrom<PartialMpcSettings> for MpcSettings {
+/// `offset_free` must be an object; its errors name it (serde's do not say where they are).
+fn offset_free_doc<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<OffsetFreeOverrides>, D::Error> {
+    use serde::de::Error;
+    match Option::<serde_json::Value>::deserialize(d)? {
+        None => Ok(None),
+        Some(v @ serde_json::Value::Object(_)) => {
+            serde_json::from_value(v).map(Some).map_err(|e| D::Error::custom(format!("offset_free: {e}")))
+        }
+        Some(v) => Err(D::Error::custom(format!("offset_free must be an object, got {v}"))),
+    }
+}
+
+/// `paper` is a boolean; its error names it.
+fn paper_doc<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<bool>, D::Error> {
+    use serde::de::Error;
+    Option::<bool>::deserialize(d).map_err(|_| D::Error::custom("mpc.paper must be true or false"))
+}
+
+impl MpcOverrides {
+    /// The settings of a controller of `pusher`: these overrides on
+    /// [`MpcSettings::default_for`] the pusher, or on [`MpcSettings::paper`] with `paper`,
+    /// validated.
+    ///
+    /// # Errors
+    /// A `pusher` key (the controller model's is used), invalid settings.
+    pub fn resolve(&self, pusher: PusherKind) -> Result<MpcSettings, SettingsError> {
+        if self.pusher.is_some() {
+            return Err(SettingsError::Other { name: "mpc.pusher", reason: "the pusher is the controller model's" });
+        }
+        let base = if self.paper == Some(true) { MpcSettings::paper(pusher) } else { MpcSettings::default_for(pusher) };
+        let out = self.apply(base);
+        out.validate()?;
+        Ok(out)
+    }
+
+    /// `d` with the fields set here replaced (`pusher` and `paper` pick the base, they are
+    /// not applied).
+    fn apply(&self, d: MpcSettings) -> MpcSettings {
+        MpcSettings {
+            pusher: d.pusher,
+            horizon: self.horizon.unwrap_or(d.horizon),
+            step: self.step.unwrap_or(d.step),
+            segments: self.segments.unwrap_or(d.segments),
+            q: self.q.unwrap_or(d.q),
+            q_terminal: self.q_terminal.unwrap_or(d.q_terminal),
+            r: self.r.clone().unwrap_or(d.r),
+            mode_cost: self.mode_cost.unwrap_or(d.mode_cost),
+            family: self.family.clone().unwrap_or(d.family),
+            tol_gap_abs: self.tol_gap_abs.unwrap_or(d.tol_gap_abs),
+            tol_gap_rel: self.tol_gap_rel.unwrap_or(d.tol_gap_rel),
+            tol_feas: self.tol_feas.unwrap_or(d.tol_feas),
+            tol_infeas_abs: self.tol_infeas_abs.unwrap_or(d.tol_infeas_abs),
+            tol_infeas_rel: self.tol_infeas_rel.unwrap_or(d.tol_infeas_rel),
+            iterative_refinement: self.iterative_refinement.unwrap_or(d.iterative_refinement),
+            max_iter: self.max_iter.unwrap_or(d.max_iter),
+            time_limit: self.time_limit.or(d.time_limit),
+            offset_free: self.offset_free.map_or(d.offset_free, |o| o.apply(OffsetFree::default_for(d.pusher))),
+        }
+    }
+}
+
+impl TryFrom<MpcOverrides> for MpcSettings {
     type Error = String;
 
-    fn try_from(p: PartialMpcSettings) -> Result<Self, String> {
-        let d = MpcSettings::paper(p.pusher.unwrap_or(PusherKind::Point));
-        let offset_free = match p.offset_free {
-            None => d.offset_free,
-            Some(serde_json::Value::Object(user)) => {
-                let mut base = serde_json::to_value(OffsetFree::default_for(d.pusher)).map_err(|e| e.to_string())?;
-                if let Some(o) = base.as_object_mut() {
-                    o.extend(user);
-                }
-                serde_json::from_value(base).map_err(|e| format!("offset_free: {e}"))?
-            }
-            Some(v) => return Err(format!("offset_free must be an object, got {v}")),
-        };
-        Ok(MpcSettings {
-            pusher: d.pusher,
-            horizon: p.horizon.unwrap_or(d.horizon),
-            step: p.step.unwrap_or(d.step),
-            segments: p.segments.unwrap_or(d.segments),
-            q: p.q.unwrap_or(d.q),
-            q_terminal: p.q_terminal.unwrap_or(d.q_terminal),
-            r: p.r.unwrap_or(d.r),
-            mode_cost: p.mode_cost.unwrap_or(d.mode_cost),
-            family: p.family.unwrap_or(d.family),
-            tol_gap_abs: p.tol_gap_abs.unwrap_or(d.tol_gap_abs),
-            tol_gap_rel: p.tol_gap_rel.unwrap_or(d.tol_gap_rel),
-            tol_feas: p.tol_feas.unwrap_or(d.tol_feas),
-            tol_infeas_abs: p.tol_infeas_abs.unwrap_or(d.tol_infeas_abs),
-            tol_infeas_rel: p.tol_infeas_rel.unwrap_or(d.tol_infeas_rel),
-            iterative_refinement: p.iterative_refinement.unwrap_or(d.iterative_refinement),
-            max_iter: p.max_iter.unwrap_or(d.max_iter),
-            time_limit: p.time_limit.or(d.time_limit),
-            offset_free,
-        })
+    fn try_from(o: MpcOverrides) -> Result<Self, String> {
+        if o.paper.is_some() {
+            return Err("unknown field `paper`: a settings document starts from the paper's settings".into());
+        }
+        Ok(o.apply(MpcSettings::paper(o.pusher.unwrap_or(PusherKind::Point))))
     }
 }
 
@@ -371,6 +453,8 @@ mod tests {
         assert_eq!(s.r.len(), 5);
         assert_eq!(s.max_iter, 30);
         assert!(MpcSettings::from_json(r#"{"max_itr": 30}"#).is_err());
+        // `paper` picks a controller's base; a settings document always starts from the paper's.
+        assert!(MpcSettings::from_json(r#"{"paper": true}"#).is_err());
         assert!(MpcSettings::from_json(r#"{"family": ["0000000*"]}"#).is_err());
         assert!(MpcSettings::from_json(r#"{"horizon": 30}"#).is_err());
     }
