@@ -129,23 +129,9 @@ pub(crate) fn shipped_model(py: Python<'_>, model: &Model) -> PyResult<std::path
     py.import("pushpy.shipped")?.call_method1("model_path", (model.kind().name(), slider_name(model)))?.extract()
 }
 
-/// The name a slider's shipped models go by (`pushpy.sliders.slider_name`): `square`,
-/// `disk`, `tee-face<k>` for the T of model §14 on face `k`, `polygon` for any other outline
-/// (none shipped).
+/// The name a slider's shipped models go by (`SliderParams::model_name`).
 pub(crate) fn slider_name(model: &Model) -> String {
-    let p = model.slider().params();
-    match p.shape {
-        pushcore::Shape::Rectangle => "square".into(),
-        pushcore::Shape::Disk => "disk".into(),
-        pushcore::Shape::Polygon => {
-            let tee = pushcore::SliderParams::tee(p.face);
-            if p.vertices == tee.vertices && p.c == 0.0 {
-                format!("tee-face{}", p.face)
-            } else {
-                "polygon".into()
-            }
-        }
-    }
+    model.slider().params().model_name()
 }
 
 /// What every Python entry point (`LearnedMpc`, `HybridMpc`, `Sim`, `Robot`) builds a
