@@ -267,7 +267,7 @@ fn a_slider_names_its_shipped_models_and_measures_its_area() {
     assert_eq!(SliderParams::disk().model_name(), "disk");
     assert_eq!(tee.model_name(), "tee-face3");
     // An explicit limit surface or another outline is not the shipped T.
-    assert_eq!(SliderParams { c: 0.05, ..tee.clone() }.model_name(), "polygon");
+    assert_eq!(SliderParams { c: 0.05, ..tee }.model_name(), "polygon");
     assert_eq!(square_outline().model_name(), "polygon");
     // The T: a 4 x 1 bar on a 1 x 3 stem of 3 cm units; the paper's square 9 cm wide.
     assert!((tee.area() - 7.0 * 0.03 * 0.03).abs() < 1e-15);
