@@ -193,10 +193,10 @@ def _goal(args: argparse.Namespace) -> int:
 
 
 def _planner_backend_flag(p: argparse.ArgumentParser) -> None:
-    from pushpy.goal import BACKENDS
+    from pushpy.goal import BACKENDS, DEFAULT_BACKEND
 
-    p.add_argument("--backend", choices=BACKENDS, default="python",
-                   help="the goal planner's implementation: NumPy or the Rust core's (default python)")  # fmt: skip
+    p.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
+                   help=f"the goal planner: NumPy's or the Rust core's (default {DEFAULT_BACKEND})")  # fmt: skip
 
 
 def _pusht(args: argparse.Namespace) -> int:

@@ -57,6 +57,10 @@ __all__ = [
 
 #: The planner's implementations: this module's NumPy one, and pushcore's (``pushcore::goal``).
 BACKENDS = ("python", "rust")
+#: The planner every entry point runs unless told otherwise: the Rust core's (``pushcore::goal``,
+#: the one behind ``Robot`` and ``Sim``), which plans as the NumPy one does at a fraction of its
+#: compute (docs/goals.md).
+DEFAULT_BACKEND = "rust"
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -1066,7 +1070,7 @@ class RustGoalPusher:
         return Reference(position, velocity, phase, p, list(path))
 
 
-def make_pusher(geometry: PushGeometry, goal: Vec, dt: float, *, backend: Literal["python", "rust"] | str = "python",
+def make_pusher(geometry: PushGeometry, goal: Vec, dt: float, *, backend: Literal["python", "rust"] | str = DEFAULT_BACKEND,
                 workspace: Vec | None = None, finger_box: Vec | None = None,
                 tolerance: float | None = None) -> GoalPusher | RustGoalPusher:  # fmt: skip
     """The planner on ``backend`` (:data:`BACKENDS`): :class:`GoalPusher` or :class:`RustGoalPusher`."""

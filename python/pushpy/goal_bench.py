@@ -25,7 +25,7 @@ from pushpy._extras import require
 from pushpy._files import write_atomic
 from pushpy._host import pool_map
 from pushpy._native import Plant, PointPusher, SettingsError, Slider
-from pushpy.goal import BACKENDS, PlanError, PushGeometry, Settings, face_changes, make_pusher
+from pushpy.goal import BACKENDS, DEFAULT_BACKEND, PlanError, PushGeometry, Settings, face_changes, make_pusher
 
 PLANTS = ("builtin", "mujoco")
 SHAPES = ("tee", "square")
@@ -57,7 +57,7 @@ class GoalTask:
     tip_radius: float = 0.005  # [m] the MuJoCo finger's (the built-in plant's finger is a point)
     noise: tuple[float, float] = (0.0, 0.0)  # [m, rad] std of the slider pose the planner is given
     planner: dict[str, Any] = field(default_factory=dict)  # goal.Settings fields
-    backend: str = "python"  # the planner's implementation (goal.BACKENDS)
+    backend: str = DEFAULT_BACKEND  # the planner's implementation (goal.BACKENDS)
 
     def validate(self) -> None:
         if self.plant not in PLANTS:

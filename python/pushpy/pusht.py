@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from pushpy._native import SettingsError
-from pushpy.goal import GoalPusher, PushGeometry, Reference, RustGoalPusher, Settings, make_pusher
+from pushpy.goal import DEFAULT_BACKEND, GoalPusher, PushGeometry, Reference, RustGoalPusher, Settings, make_pusher
 
 __all__ = ["AgentModel", "PushTPolicy"]
 
@@ -73,7 +73,7 @@ class PushTPolicy:
 
     def __init__(self, geometry: PushGeometry, goal: np.ndarray, agent: AgentModel, *,
                  workspace: tuple[float, float, float, float], action_box: tuple[float, float, float, float],
-                 backend: str = "python") -> None:  # fmt: skip
+                 backend: str = DEFAULT_BACKEND) -> None:  # fmt: skip
         self.geometry, self.goal, self.agent = geometry, np.asarray(goal, dtype=float), agent
         self.workspace, self.action_box = workspace, action_box
         self.backend = backend
@@ -84,7 +84,7 @@ class PushTPolicy:
 
     @classmethod
     def from_env(cls, env: Any, settings: Settings | dict[str, Any] | None = None, *,
-                 backend: str = "python") -> PushTPolicy:  # fmt: skip
+                 backend: str = DEFAULT_BACKEND) -> PushTPolicy:  # fmt: skip
         """Reads the T, the agent, the walls and the goal from a gym-pusht environment;
         ``backend`` the planner's implementation (``pushpy.goal.BACKENDS``)."""
         import pymunk

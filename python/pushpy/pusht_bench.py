@@ -24,7 +24,7 @@ from pushpy._extras import MissingExtraError, ffmpeg_exe, require
 from pushpy._files import write_atomic
 from pushpy._host import machine, pool_map
 from pushpy._native import SettingsError
-from pushpy.goal import face_changes
+from pushpy.goal import DEFAULT_BACKEND, face_changes
 
 #: The environment's id and episode length (its registration's ``max_episode_steps``).
 ENV_ID = "gym_pusht/PushT-v0"
@@ -45,7 +45,7 @@ def make_env() -> Any:
     return gym.make(ENV_ID, obs_type="state", render_mode="rgb_array")
 
 
-def run_episode(seed: int, settings: dict[str, Any] | None = None, backend: str = "python", *,
+def run_episode(seed: int, settings: dict[str, Any] | None = None, backend: str = DEFAULT_BACKEND, *,
                 frames: bool = False) -> dict[str, Any]:  # fmt: skip
     """One episode from ``env.reset(seed=seed)``; its record (with RGB ``frames`` if asked);
     ``backend`` the planner's implementation (``pushpy.goal.BACKENDS``)."""
@@ -121,7 +121,7 @@ def _cause(policy: Any, obs: np.ndarray, coverage: Sequence[float], walls: Seque
 
 
 def _episodes(seeds: Sequence[int], settings: dict[str, Any] | None, executor: str, workers: int,
-              address: str | None, backend: str = "python") -> Iterable[dict[str, Any]]:  # fmt: skip
+              address: str | None, backend: str = DEFAULT_BACKEND) -> Iterable[dict[str, Any]]:  # fmt: skip
     if executor == "serial" or workers == 1:
         for s in seeds:
             yield run_episode(s, settings, backend)
@@ -221,7 +221,7 @@ def write_video(frames: Sequence[np.ndarray], path: Path, fps: int = 10) -> Path
 def benchmark(episodes: int = 500, *, first_seed: int = 0, out: str | os.PathLike[str] | None = None,
               executor: str = "pool", workers: int | None = None, address: str | None = None, videos: int = 3,
               settings: dict[str, Any] | None = None, progress: bool = True,
-              backend: str = "python") -> dict[str, Any]:  # fmt: skip
+              backend: str = DEFAULT_BACKEND) -> dict[str, Any]:  # fmt: skip
     """Runs seeds ``first_seed .. first_seed + episodes - 1``; returns (and writes) the report;
     ``backend`` the planner's implementation (``pushpy.goal.BACKENDS``)."""
     if not (isinstance(episodes, int) and episodes > 0):
