@@ -11,14 +11,14 @@ import pytest
 
 from pushpy import Plant, PointPusher, SettingsError
 from pushpy.goal import GoalPusher, PushGeometry, face_changes
-from pushpy.goal_bench import GoalTask, benchmark, run_episode, slider_for
+from pushpy.goal_bench import GoalBenchmark, benchmark, run_episode, slider_for
 
 
 @pytest.mark.parametrize(("shape", "seed"), [("tee", 1), ("tee", 2), ("square", 1)])
 def test_builtin_plant_reaches_the_goal_and_transits_touch_nothing(shape: str, seed: int) -> None:
     """Success inside 2 mm and 2 degrees with the finger stopped; the plant's contact log is
     empty on every transit step (past the step that leaves a face)."""
-    rec = run_episode(seed, GoalTask(plant="builtin", shape=shape))
+    rec = run_episode(seed, GoalBenchmark(plant="builtin", shape=shape))
     assert rec["success"], rec["cause"]
     assert rec["final_position_error"] <= 0.002 and rec["final_angle_error"] <= math.radians(2)
     tr = rec["trace"]
@@ -50,12 +50,12 @@ def test_an_upside_down_start_needs_face_changes() -> None:
 
 
 def test_mujoco_reaches_the_goal() -> None:
-    rec = run_episode(0, GoalTask(plant="mujoco", shape="tee"))
+    rec = run_episode(0, GoalBenchmark(plant="mujoco", shape="tee"))
     assert rec["success"], (rec["cause"], rec["final_position_error"], rec["final_angle_error"])
 
 
 def test_benchmark_writes_its_table(tmp_path: Path) -> None:
-    rep = benchmark([GoalTask(plant="builtin", shape="square")], 2, out=tmp_path, workers=1, progress=False)
+    rep = benchmark([GoalBenchmark(plant="builtin", shape="square")], 2, out=tmp_path, workers=1, progress=False)
     s = rep["tasks"][0]["summary"]
     assert s["episodes"] == 2 and s["success_rate"] == 1.0
     assert "| builtin | square | 2 | 100.0 %" in (tmp_path / "goal.md").read_text()
@@ -64,14 +64,14 @@ def test_benchmark_writes_its_table(tmp_path: Path) -> None:
 
 def test_bad_tasks_are_refused() -> None:
     with pytest.raises(SettingsError, match="plant"):
-        run_episode(0, GoalTask(plant="gazebo"))
+        run_episode(0, GoalBenchmark(plant="gazebo"))
     with pytest.raises(SettingsError, match="shape"):
-        run_episode(0, GoalTask(shape="star"))
+        run_episode(0, GoalBenchmark(shape="star"))
     with pytest.raises(SettingsError, match="e_pos"):
-        run_episode(0, GoalTask(e_pos=-1.0))
+        run_episode(0, GoalBenchmark(e_pos=-1.0))
     with pytest.raises(SettingsError, match="unknown key"):
-        run_episode(0, GoalTask(planner={"speed": 1.0}))
+        run_episode(0, GoalBenchmark(planner={"speed": 1.0}))
     with pytest.raises(SettingsError, match="noise"):
-        run_episode(0, GoalTask(noise=(-0.001, 0.0)))
+        run_episode(0, GoalBenchmark(noise=(-0.001, 0.0)))
     with pytest.raises(SettingsError, match="episodes"):
-        benchmark([GoalTask()], 0)
+        benchmark([GoalBenchmark()], 0)

@@ -12,7 +12,7 @@ import pytest
 from pushpy import InputError, SettingsError
 from pushpy._native import GoalPlanner, PlanError
 from pushpy.goal import GoalPusher, Plan, PushGeometry, RustGoalPusher, Settings, make_pusher
-from pushpy.goal_bench import GoalTask, run_episode
+from pushpy.goal_bench import GoalBenchmark, run_episode
 
 TEE = [(-60, 0), (60, 0), (60, 30), (15, 30), (15, 120), (-15, 120), (-15, 30), (-60, 30)]
 BOX = (7.0, 7.0, 504.0, 504.0)
@@ -81,7 +81,7 @@ def test_the_push_model_is_the_same() -> None:
 def test_closed_loop_on_the_builtin_plant_reaches_the_goal_like_python(shape: str, seed: int) -> None:
     """``pushpy goal``'s episode with either backend: both succeed inside 2 mm and 2 degrees,
     with times to success within a second of each other."""
-    recs = {b: run_episode(seed, GoalTask(plant="builtin", shape=shape, backend=b)) for b in ("python", "rust")}
+    recs = {b: run_episode(seed, GoalBenchmark(plant="builtin", shape=shape, backend=b)) for b in ("python", "rust")}
     for b, rec in recs.items():
         assert rec["success"], (b, rec["cause"])
         assert rec["final_position_error"] <= 0.002 and rec["final_angle_error"] <= math.radians(2)

@@ -178,12 +178,12 @@ def _dataset_slider(args: argparse.Namespace) -> tuple[str, dict[str, Any] | Non
 
 
 def _goal(args: argparse.Namespace) -> int:
-    from pushpy.goal_bench import GoalTask, benchmark
+    from pushpy.goal_bench import GoalBenchmark, benchmark
 
     plants = ["builtin", "mujoco"] if args.plant == "both" else [args.plant]
     shapes = ["tee", "square"] if args.shape == "both" else [args.shape]
     noise = (float(args.noise[0]), float(args.noise[1]))
-    tasks = [GoalTask(plant=p, shape=s, mu_p=args.mu_p, rate=args.rate, noise=noise, backend=args.backend)
+    tasks = [GoalBenchmark(plant=p, shape=s, mu_p=args.mu_p, rate=args.rate, noise=noise, backend=args.backend)
              for p in plants for s in shapes]  # fmt: skip
     rep = benchmark(tasks, args.episodes, first_seed=args.first_seed, out=args.out, workers=args.workers,
                     progress=not args.quiet)  # fmt: skip

@@ -42,8 +42,9 @@ def slider_for(shape: str) -> Slider:
 
 
 @dataclass(frozen=True)
-class GoalTask:
-    """One benchmark's settings (SI units)."""
+class GoalBenchmark:
+    """One goal benchmark's settings (SI units): the plant, the shape, the start poses, the
+    tolerances and the planner (``pushpy.GoalTask`` is the goal a ``Robot`` or ``Sim`` takes)."""
 
     plant: str = "builtin"
     shape: str = "tee"
@@ -78,7 +79,7 @@ class GoalTask:
             raise SettingsError(f"goal: unknown backend {self.backend!r}; known: {', '.join(BACKENDS)}")
 
 
-def start_pose(seed: int, task: GoalTask) -> np.ndarray:
+def start_pose(seed: int, task: GoalBenchmark) -> np.ndarray:
     """The episode's start pose (from ``seed``)."""
     rng = np.random.default_rng([seed, 15])
     xy = np.asarray(task.goal[:2]) + rng.uniform(-task.start_half, task.start_half, 2)
@@ -118,9 +119,9 @@ class _MujocoPlant:
         return int(self.plant.step([float(v[0]), float(v[1]), 0.0], dt)) >= 0
 
 
-def run_episode(seed: int, task: GoalTask | None = None) -> dict[str, Any]:
+def run_episode(seed: int, task: GoalBenchmark | None = None) -> dict[str, Any]:
     """One episode; its record (``trace`` the poses at each control step)."""
-    task = task or GoalTask()
+    task = task or GoalBenchmark()
     task.validate()
     slider = slider_for(task.shape)
     pose0 = start_pose(seed, task)
@@ -179,7 +180,7 @@ def run_episode(seed: int, task: GoalTask | None = None) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def _episodes(seeds: Sequence[int], task: GoalTask, workers: int) -> Iterable[dict[str, Any]]:
+def _episodes(seeds: Sequence[int], task: GoalBenchmark, workers: int) -> Iterable[dict[str, Any]]:
     if workers == 1:
         for s in seeds:
             yield run_episode(s, task)
@@ -207,7 +208,7 @@ def summarize(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def table(rows: Sequence[tuple[GoalTask, dict[str, Any]]]) -> str:
+def table(rows: Sequence[tuple[GoalBenchmark, dict[str, Any]]]) -> str:
     out = [
         "| plant | shape | episodes | success | time to success, median / p90 | final error, median | "
         "compute p50 / p99 | face changes | failures (gave up / time out) |",
@@ -224,13 +225,13 @@ def table(rows: Sequence[tuple[GoalTask, dict[str, Any]]]) -> str:
     return "\n".join(out) + "\n"
 
 
-def _noise_label(task: GoalTask) -> str:
+def _noise_label(task: GoalBenchmark) -> str:
     if task.noise == (0.0, 0.0):
         return ""
     return f", pose noise {1e3 * task.noise[0]:g} mm / {task.noise[1]:g} rad"
 
 
-def benchmark(tasks: Sequence[GoalTask], episodes: int = 200, *, first_seed: int = 0,
+def benchmark(tasks: Sequence[GoalBenchmark], episodes: int = 200, *, first_seed: int = 0,
               out: str | os.PathLike[str] | None = None, workers: int | None = None,
               progress: bool = True) -> dict[str, Any]:  # fmt: skip
     """Runs every task on seeds ``first_seed ..``; returns (and writes) the report."""
@@ -241,7 +242,7 @@ def benchmark(tasks: Sequence[GoalTask], episodes: int = 200, *, first_seed: int
     from tqdm import tqdm
 
     workers = workers or os.cpu_count() or 1
-    rows: list[tuple[GoalTask, dict[str, Any]]] = []
+    rows: list[tuple[GoalBenchmark, dict[str, Any]]] = []
     report: dict[str, Any] = {"tasks": []}
     for task in tasks:
         eps = []

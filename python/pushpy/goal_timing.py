@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from pushpy.goal import BACKENDS, PushGeometry, Settings, make_pusher
-from pushpy.goal_bench import SHAPES, GoalTask, run_episode, slider_for
+from pushpy.goal_bench import SHAPES, GoalBenchmark, run_episode, slider_for
 
 
 def _searches(shape: str, backend: str, n: int) -> list[float]:
@@ -51,7 +51,7 @@ def main(argv: Sequence[str] | None = None) -> str:
         wins: dict[str, int] = {b: 0 for b in BACKENDS}
         for seed in range(args.episodes):
             for b in BACKENDS:
-                rec = run_episode(seed, GoalTask(plant="builtin", shape=shape, backend=b))
+                rec = run_episode(seed, GoalBenchmark(plant="builtin", shape=shape, backend=b))
                 steps[b] += rec["trace"]["compute_s"]
                 wins[b] += bool(rec["success"])
         for b in BACKENDS:
