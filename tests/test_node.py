@@ -467,3 +467,45 @@ def test_a_restarted_plant_is_picked_up(node_env: dict[str, str], procs: list[Pr
     assert b["commands"]["per_phase"].get("contact", 0) > 5.0 * rate, b["commands"]
     assert s["deadline_misses"] <= MAX_MISSES * s["steps"], (rate, s["deadline_misses"], s["steps"], s["step_ms"])
     assert b["tracking"]["last_lap"]["mean_m"] < 2e-3, b["tracking"]
+
+
+def test_a_goal_over_the_transport_pushes_the_tee(node_env: dict[str, str], procs: list[Proc], tmp_path: Path) -> None:
+    """``pushpy robot-sim --goal``: the node switches to the goal task (transit, push); a goal
+    outside the workspace is refused with its reason and changes nothing. The verdict counts
+    phases and answers, not time."""
+    port = free_port()
+    node, _ = serve(procs, node_env, port, "--slider", "tee", "--controller", "stick", "--rate", "100",
+                    "--no-realtime", "--duration", "6", "--summary", str(tmp_path / "node.json"),
+                    "--mcap", str(tmp_path / "view.mcap"))  # fmt: skip
+    with Client(f"tcp/127.0.0.1:{port}") as c:
+        reply = c.request_goal((2.0, 0.0, 0.0), timeout=10.0)
+    assert reply is not None and not reply["accepted"], reply
+    assert "outside the workspace" in reply["reason"], reply
+    sim = robot_sim(procs, node_env, port, tmp_path / "rs", "--slider", "tee", "--duration", "4",
+                    "--goal", "0.05", "0.05", "0.0", "--goal-tolerance", "0.004", "0.05")  # fmt: skip
+    assert sim.wait(60) == 0, sim.err[-5:]
+    assert node.wait(30) == 0, node.err[-5:]
+    rs = json.loads((tmp_path / "rs" / "robot_sim.json").read_text())
+    s = json.loads((tmp_path / "node.json").read_text())
+    print("goal", rs["goal"], "phases", rs["commands"]["per_phase"], "node", s["goal"])
+    assert rs["goal"]["reply"]["accepted"], rs["goal"]
+    per_phase = rs["commands"]["per_phase"]
+    assert per_phase.get("transit", 0) + per_phase.get("push", 0) > 0, per_phase
+    # Once the goal's phases begin, the track's do not come back.
+    phase = np.load(tmp_path / "rs" / "trace.npz")["phase"]
+    first = int(np.argmax(phase >= 7))
+    assert not np.isin(phase[first:], (0, 1)).any(), per_phase
+    assert s["task"] == "goal" and s["goal"]["pose"] == [0.05, 0.05, 0.0], s["goal"]
+    assert s["goal"]["tolerance"] == [0.004, 0.05] and s["goal"]["phase"] in ("transit", "push", "done"), s["goal"]
+    assert s["goal"]["accepted"] == 1 and s["goal"]["rejected"] == 1, s["goal"]
+    # The goal's steps allocate nothing (the planner ran some 80 times; the warm-up count takes
+    # what the one tracking step's QP allocated).
+    a = s["allocations"]
+    assert a["step"] + a["warmup"] < 40, a
+    events = [json.loads(x) for x in node.lines if '"goal"' in x and x.startswith("{")]
+    assert [e["accepted"] for e in events if e.get("event") == "goal"] == [False, True], events
+    # The live view drew the goal, its plan and the transit path.
+    with open(tmp_path / "view.mcap", "rb") as f:
+        scenes = [m.data for _, _, m in make_reader(f).iter_messages(topics=["/scene"])]
+    for entity in (b"goal_plan", b"goal_path"):
+        assert any(entity in d for d in scenes), f"no {entity!r} in {len(scenes)} /scene messages"

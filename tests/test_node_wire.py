@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from pushpy import PushError
 from pushpy.node import wire
-from pushpy.node.wire import Command, Measurement, WireError
+from pushpy.node.wire import Command, Goal, Measurement, WireError
 
 # The tables of docs/node.md, typed by field: (offset after the header, struct code, count).
 MEASUREMENT_FIELDS = {"version": (0, "I", 1), "seq": (4, "I", 1), "stamp": (8, "d", 1), "slider": (16, "d", 3),
@@ -20,6 +20,8 @@ COMMAND_FIELDS = {"version": (0, "I", 1), "seq": (4, "I", 1), "stamp": (8, "d", 
                   "track_time": (24, "d", 1), "velocity": (32, "d", 3), "compute_time": (56, "d", 1),
                   "phase": (64, "I", 1), "limited": (68, "I", 1), "misses": (72, "I", 1),
                   "schedule": (76, "B", 8)}  # fmt: skip
+GOAL_FIELDS = {"version": (0, "I", 1), "seq": (4, "I", 1), "goal": (8, "d", 3), "tolerance": (32, "d", 2),
+               "action": (48, "I", 1)}  # fmt: skip
 
 
 def measurement() -> Measurement:
@@ -32,20 +34,24 @@ def command() -> Command:
                    phase=4, limited=5, misses=9, schedule=(0, 1, 2, 255, 2, 1, 0, 255))  # fmt: skip
 
 
+def goal() -> Goal:
+    return Goal(seq=0x0102A0B0, goal=(0.12, -0.07, 1.25), tolerance=(0.003, 0.04), action=wire.GOAL_SET)
+
+
 def read_field(payload: bytes, offset: int, code: str, count: int) -> tuple:
     return struct.unpack_from(f"<{count}{code}", payload, 4 + offset)
 
 
 @pytest.mark.parametrize(
     ("msg", "fields", "size"),
-    [(measurement(), MEASUREMENT_FIELDS, 72), (command(), COMMAND_FIELDS, 88)],
-    ids=["measurement", "command"],
+    [(measurement(), MEASUREMENT_FIELDS, 72), (command(), COMMAND_FIELDS, 88), (goal(), GOAL_FIELDS, 56)],
+    ids=["measurement", "command", "goal"],
 )
-def test_each_field_sits_at_its_documented_offset(msg: Measurement | Command, fields: dict, size: int) -> None:
+def test_each_field_sits_at_its_documented_offset(msg: Measurement | Command | Goal, fields: dict, size: int) -> None:
     b = msg.encode()
     assert len(b) == size
     assert b[:4] == bytes([0x00, 0x01, 0x00, 0x00])
-    offsets = wire.MEASUREMENT_OFFSETS if isinstance(msg, Measurement) else wire.COMMAND_OFFSETS
+    offsets = {Measurement: wire.MEASUREMENT_OFFSETS, Command: wire.COMMAND_OFFSETS, Goal: wire.GOAL_OFFSETS}[type(msg)]
     assert offsets == {name: off for name, (off, _, _) in fields.items()}
     for name, (off, code, count) in fields.items():
         want = getattr(msg, name)
@@ -64,6 +70,9 @@ def test_round_trips() -> None:
     assert Command.decode(c.encode()) == c
     assert Command.decode(bytearray(c.encode())) == c
     assert Measurement.decode(memoryview(m.encode())) == m
+    assert Goal.decode(goal().encode()) == goal()
+    clear = Goal(seq=3, action=wire.GOAL_CLEAR)
+    assert Goal.decode(clear.encode()) == clear
     assert c.phase_name == "stale" and c.schedule_text == "012*210*" and c.answered
 
 
@@ -75,21 +84,23 @@ def test_nan_stamp_means_no_measurement_yet() -> None:
 
 def test_phase_codes_and_keys() -> None:
     assert wire.PHASES == {"contact": 0, "approach": 1, "bad_measurement": 2, "stop": 3, "stale": 4, "stopped": 5,
-                           "waiting": 6}  # fmt: skip
+                           "waiting": 6, "transit": 7, "push": 8, "done": 9}  # fmt: skip
+    assert {wire.PHASE_NAMES[c] for c in (7, 8, 9)} == wire.GOAL_PHASES
     assert wire.PHASE_NAMES[4] == "stale"
     assert Command(seq=0, stamp=0, sent=0, track_time=0, velocity=(0, 0, 0), phase=42).phase_name == "unknown(42)"
     assert (wire.measurement_key(), wire.command_key(), wire.status_key()) == (
         "pushpy/measurement", "pushpy/command", "pushpy/status",
     )  # fmt: skip
     assert wire.command_key("lab/arm1") == "lab/arm1/command"
+    assert wire.goal_key() == "pushpy/goal" and wire.goal_key("lab/arm1") == "lab/arm1/goal"
     for bad in ("", "/x", "x/", "a/*", "a/**"):
         with pytest.raises(ValueError, match="prefix"):
             wire.measurement_key(bad)
 
 
-@pytest.mark.parametrize("cls", [Measurement, Command])
-def test_refuses_another_size_header_or_version(cls: type[Measurement] | type[Command]) -> None:
-    good = (measurement() if cls is Measurement else command()).encode()
+@pytest.mark.parametrize("cls", [Measurement, Command, Goal])
+def test_refuses_another_size_header_or_version(cls: type[Measurement] | type[Command] | type[Goal]) -> None:
+    good = {Measurement: measurement, Command: command, Goal: goal}[cls]().encode()
     bad = {
         "empty": b"",
         "header only": good[:4],
@@ -108,7 +119,7 @@ def test_refuses_another_size_header_or_version(cls: type[Measurement] | type[Co
         assert isinstance(e.value, ValueError) and isinstance(e.value, PushError), what
     with pytest.raises(WireError, match="version 2"):
         cls.decode(bad["version 2"])
-    with pytest.raises(WireError, match="71 bytes|87 bytes"):
+    with pytest.raises(WireError, match="71 bytes|87 bytes|55 bytes"):
         cls.decode(bad["truncated by one"])
 
 
@@ -125,7 +136,7 @@ def test_encode_refuses_what_the_layout_cannot_hold() -> None:
 
 @given(st.binary(max_size=120))
 def test_any_bytes_decode_or_raise_wire_error(data: bytes) -> None:
-    for cls in (Measurement, Command):
+    for cls in (Measurement, Command, Goal):
         try:
             msg = cls.decode(data)
         except WireError:

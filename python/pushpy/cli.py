@@ -301,7 +301,8 @@ def _robot_sim(args: argparse.Namespace) -> int:
         plant=args.plant, pusher=args.pusher, slider=args.slider, duration=args.duration or None,
         endpoint=args.endpoint, prefix=args.prefix, plant_step=args.plant_step, command_timeout=args.command_timeout,
         sensing=_sensing_arg(args), seed=args.seed, pusher_start_gap=args.pusher_start_gap, mujoco=args.mujoco,
-        out=args.out,
+        out=args.out, goal=tuple(args.goal) if args.goal is not None else None,
+        goal_tolerance=tuple(args.goal_tolerance),
     )  # fmt: skip
     rep = robot_sim.run(cfg)
     print(robot_sim.summary(rep))
@@ -427,6 +428,12 @@ def _robot_sim_parser(sub: Any) -> None:
                     help="start with the pusher this far behind the face [m] (mujoco only; default 0.02)")  # fmt: skip
     rs.add_argument("--mujoco", type=_json_object, default=None, metavar="JSON", help="MuJoCo scene settings")
     rs.add_argument("--out", default="out/robot-sim", help="output directory: robot_sim.json, trace.npz")
+    rs.add_argument("--goal", type=float, nargs=3, default=None, metavar=("X", "Y", "THETA"),
+                    help="ask the node to push the slider to this pose [m, m, rad] instead of the track "
+                    "(point pusher; take the tee: the built-in plant touches the square on one face; "
+                    "docs/node.md)")  # fmt: skip
+    rs.add_argument("--goal-tolerance", type=float, nargs=2, default=(0.0, 0.0), metavar=("POS", "ANGLE"),
+                    help="the goal's tolerances [m, rad] (0: the node's, 2 mm and 2 degrees by default)")  # fmt: skip
     _camera_flags(rs.add_argument_group("camera (model §13; rate 0: 250 Hz)"))
     rs.set_defaults(func=_robot_sim)
 

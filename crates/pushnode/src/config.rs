@@ -4,6 +4,7 @@
 use crate::runtime::WatchdogSettings;
 use pushcore::controller::ControllerSpec;
 use pushcore::robot::RobotSettings;
+use pushcore::task::GoalTask;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -43,6 +44,10 @@ impl Default for ViewSettings {
     }
 }
 
+/// The slider's workspace of a goal unless configured: a metre square about the origin
+/// (the 8-track spans 0.3 m) [m].
+pub const DEFAULT_WORKSPACE: [f64; 4] = [-0.5, -0.5, 0.5, 0.5];
+
 /// Everything the node needs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -51,6 +56,9 @@ pub struct NodeConfig {
     pub controller: ControllerSpec,
     /// The robot layer (its `period` is set from `rate`).
     pub robot: RobotSettings,
+    /// The goal task a goal message starts: its tolerances (a message's non-zero ones
+    /// replace them), planner, workspace and finger box; the message gives the pose.
+    pub goal: GoalTask,
     /// Control rate [Hz].
     pub rate: f64,
     /// Track time at which the run ends and the node stops [s] (`None`: never).
@@ -81,6 +89,7 @@ impl Default for NodeConfig {
         Self {
             controller: ControllerSpec::default(),
             robot: RobotSettings::default(),
+            goal: GoalTask { workspace: Some(DEFAULT_WORKSPACE), ..GoalTask::default() },
             rate: 250.0,
             duration: None,
             exit_at_end: true,
@@ -139,6 +148,10 @@ impl NodeConfig {
         }
         if self.transport.prefix.is_empty() || self.transport.prefix.contains(['*', '$', '?', '#']) {
             return Err(format!("transport.prefix = {:?}: must be a plain key", self.transport.prefix));
+        }
+        // The pose is the message's; the rest is checked here, at the start.
+        if let Err(e) = self.goal.validate() {
+            return Err(format!("goal: {e}"));
         }
         if self.realtime && !(1..=99).contains(&self.priority) {
             return Err(format!("priority = {}: must be in 1..=99", self.priority));

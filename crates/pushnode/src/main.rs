@@ -7,17 +7,20 @@
 //! ```
 //!
 //! Threads: the control loop (paced by the clock, steps the robot layer, publishes the
-//! command: nothing in the step allocates, and the count says so), Zenoh's own (they decode
-//! measurements into the newest-measurement slot), and the main thread (live view, status,
-//! summary).
+//! command: nothing in the step allocates, and the count says so; after the publish it
+//! applies a pending goal, whose planner's construction allocates, once per goal), Zenoh's
+//! own (they decode measurements into the newest-measurement slot and goals into the goal
+//! slot), and the main thread (live view, status, goal replies on stdout, summary).
 
 use pushcore::counting as alloc;
+use pushcore::task::GoalTask;
 use pushnode::clock::{self, ClockKind};
 use pushnode::config::NodeConfig;
 use pushnode::runtime::{self, Incoming, Node, Order, StepRecord, PHASE_NAMES};
 use pushnode::stats::Histogram;
 use pushnode::view;
-use pushnode::wire::{Measurement, WireError};
+use pushnode::view::GoalScene;
+use pushnode::wire::{Goal, Measurement, WireError, GOAL_CLEAR};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -54,6 +57,46 @@ struct Inbox {
     wrong_version: u64,
 }
 
+/// The node's answer to one goal message.
+#[derive(Debug, Clone, PartialEq)]
+struct GoalReply {
+    seq: u32,
+    accepted: bool,
+    /// `"goal"` or `"clear"` (`None`: not decoded).
+    action: Option<&'static str>,
+    /// Why it was refused.
+    reason: Option<String>,
+}
+
+/// Goal messages: the newest not yet applied, and the answers.
+#[derive(Default)]
+struct GoalInbox {
+    pending: Option<Goal>,
+    received: u64,
+    accepted: u64,
+    rejected: u64,
+    /// The message answered last, sent again (until the sender saw the answer): ignored.
+    duplicates: u64,
+    last: Option<GoalReply>,
+    /// Answers so far (the main thread logs each new one).
+    replies: u64,
+}
+
+impl GoalInbox {
+    fn answer(&mut self, reply: GoalReply) {
+        if reply.accepted {
+            self.accepted += 1;
+        } else {
+            self.rejected += 1;
+        }
+        self.last = Some(reply);
+        self.replies += 1;
+    }
+}
+
+/// Points of a transit path the view is given (the planner's are far fewer).
+const GOAL_PATH_MAX: usize = 512;
+
 /// What the control loop measures (the main thread reads it for the status).
 struct LoopStats {
     steps: u64,
@@ -77,6 +120,12 @@ struct LoopStats {
     last_jitter: f64,
     in_contact: bool,
     done: bool,
+    /// The goal task run now and its planner's outline (set when a goal is applied).
+    goal: Option<(GoalTask, Vec<[f64; 2]>)>,
+    /// The last transit path (capacity [`GOAL_PATH_MAX`], filled without allocating).
+    goal_path: Vec<[f64; 2]>,
+    /// The goal task's last step (kept through stale and stopped periods).
+    last_goal: Option<pushcore::robot::GoalOutput>,
 }
 
 impl LoopStats {
@@ -104,6 +153,9 @@ impl LoopStats {
             last_jitter: 0.0,
             in_contact: false,
             done: false,
+            goal: None,
+            goal_path: Vec::with_capacity(GOAL_PATH_MAX),
+            last_goal: None,
         }
     }
 }
@@ -111,6 +163,7 @@ impl LoopStats {
 fn status_json(
     cfg: &NodeConfig,
     inbox: &Inbox,
+    goals: &GoalInbox,
     s: &LoopStats,
     refused: &[String],
     port: Option<u16>,
@@ -122,9 +175,26 @@ fn status_json(
         .zip(s.counters.phases.iter())
         .map(|(n, c)| ((*n).to_string(), serde_json::json!(c)))
         .collect();
+    let goal_out = s.last_goal;
+    let goal = serde_json::json!({
+        "pose": s.goal.as_ref().map(|(g, _)| g.goal),
+        "tolerance": s.goal.as_ref().map(|(g, _)| g.tolerance),
+        "phase": goal_out.map(|g| g.phase.as_str()),
+        "reached": goal_out.is_some_and(|g| g.reached),
+        "error": goal_out.map(|g| g.error),
+        "received": goals.received,
+        "accepted": goals.accepted,
+        "rejected": goals.rejected,
+        "duplicates": goals.duplicates,
+        "last": goals.last.as_ref().map(|l| serde_json::json!({
+            "seq": l.seq, "accepted": l.accepted, "action": l.action, "reason": l.reason,
+        })),
+    });
     serde_json::json!({
         "version": 1,
         "state": if s.done { "finished" } else { phase },
+        "task": if s.goal.is_some() { "goal" } else { "track" },
+        "goal": goal,
         "track_time": last.map(|r| r.t).filter(|t| t.is_finite()),
         "controller": cfg.controller.kind.name(),
         "pusher": cfg.controller.pusher.kind.name(),
@@ -442,6 +512,41 @@ fn replay(cfg: &NodeConfig, src: &str) -> Result<(), String> {
     out.flush().map_err(|e| e.to_string())
 }
 
+/// Applies a goal message in the control thread and records the answer (module docs).
+fn apply_goal(
+    node: &mut Node,
+    msg: &Goal,
+    template: &GoalTask,
+    answered: &mut Option<Goal>,
+    goals: &Mutex<GoalInbox>,
+    stats: &Mutex<LoopStats>,
+) {
+    if answered.as_ref() == Some(msg) {
+        // Sent again until the sender saw the answer: not answered afresh.
+        if let Ok(mut g) = goals.lock() {
+            g.duplicates += 1;
+        }
+        return;
+    }
+    *answered = Some(*msg);
+    let action = if msg.action == GOAL_CLEAR { "clear" } else { "goal" };
+    let reply = match node.apply_goal(msg, template) {
+        Ok(task) => {
+            let outline: Vec<[f64; 2]> = node.goal_outline().collect();
+            if let Ok(mut s) = stats.lock() {
+                s.goal = task.map(|t| (t, outline));
+                s.goal_path.clear();
+                s.last_goal = None;
+            }
+            GoalReply { seq: msg.seq, accepted: true, action: Some(action), reason: None }
+        }
+        Err(reason) => GoalReply { seq: msg.seq, accepted: false, action: Some(action), reason: Some(reason) },
+    };
+    if let Ok(mut g) = goals.lock() {
+        g.answer(reply);
+    }
+}
+
 fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
     // Everything is built before the loop starts.
     let mut node = build_node(&cfg)?;
@@ -484,6 +589,29 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
         })
         .wait()
         .map_err(|e| format!("zenoh subscriber: {e}"))?;
+    let goals = Arc::new(Mutex::new(GoalInbox::default()));
+    let sub_goals = Arc::clone(&goals);
+    let _goal_sub = session
+        .declare_subscriber(format!("{prefix}/goal"))
+        .callback(move |sample| {
+            let bytes = sample.payload().to_bytes();
+            let decoded = Goal::decode(&bytes);
+            let Ok(mut g) = sub_goals.lock() else { return };
+            g.received += 1;
+            match decoded {
+                // The newest waits for the control loop (an older one not yet applied is
+                // superseded).
+                Ok(goal) => g.pending = Some(goal),
+                Err(e) => g.answer(GoalReply {
+                    seq: 0,
+                    accepted: false,
+                    action: None,
+                    reason: Some(format!("not a goal message: {e}")),
+                }),
+            }
+        })
+        .wait()
+        .map_err(|e| format!("zenoh subscriber: {e}"))?;
     let publisher = session
         .declare_publisher(format!("{prefix}/command"))
         .express(true)
@@ -505,6 +633,8 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
     let loop_stats = Arc::clone(&stats);
     let loop_inbox = Arc::clone(&inbox);
     let loop_refused = Arc::clone(&refused);
+    let loop_goals = Arc::clone(&goals);
+    let goal_template = cfg.goal;
     let (realtime, priority, spin, exit_at_end) = (cfg.realtime, cfg.priority, cfg.spin, cfg.exit_at_end);
     let control = std::thread::Builder::new()
         .name("pushpy-control".into())
@@ -515,6 +645,7 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
             }
             let mut next = clock.now() + period;
             let mut stopping = 0u32;
+            let mut answered: Option<Goal> = None;
             loop {
                 let woke = clock.wait_until(next, spin);
                 alloc::mark(true);
@@ -564,6 +695,14 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
                     }
                     s.counters = node.counters;
                     s.in_contact = node.in_contact();
+                    if rec.goal.is_some() {
+                        s.last_goal = rec.goal;
+                    }
+                    if rec.goal.is_some_and(|g| g.planned) {
+                        // Within the capacity: no allocation.
+                        s.goal_path.clear();
+                        s.goal_path.extend(node.goal_path().take(GOAL_PATH_MAX));
+                    }
                     s.last = Some(rec);
                     s.last_jitter = woke - next;
                     // The solvers' first solves build their timer trees (Clarabel): counted apart.
@@ -577,6 +716,12 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
                     }
                     s.transport_allocs += transport_allocs;
                     alloc::mark(false);
+                }
+                // A goal, after the command is out: its planner's construction allocates and
+                // takes time, once per goal (not counted as the step's).
+                let pending = loop_goals.lock().ok().and_then(|mut g| g.pending.take());
+                if let Some(msg) = pending {
+                    apply_goal(&mut node, &msg, &goal_template, &mut answered, &loop_goals, &loop_stats);
                 }
                 if (rec.finished && exit_at_end) || stopping >= 3 {
                     break;
@@ -599,8 +744,9 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
     let snapshot = || -> Result<serde_json::Value, String> {
         let ib = inbox.lock().map_err(|_| "inbox poisoned")?;
         let s = stats.lock().map_err(|_| "stats poisoned")?;
+        let gi = goals.lock().map_err(|_| "goals poisoned")?;
         let rf = refused.lock().map(|v| v.clone()).unwrap_or_default();
-        Ok(status_json(&cfg, &ib, &s, &rf, port))
+        Ok(status_json(&cfg, &ib, &gi, &s, &rf, port))
     };
     // Main thread: live view at its rate, status at 2 Hz, until the loop ends.
     let view_period = 1.0 / cfg.view.rate;
@@ -608,13 +754,33 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
     let mut last_seq = 0u32;
     let mut seen = runtime::Counters::default();
     let mut was_stale = false;
+    let mut goal_replies = 0u64;
     loop {
         std::thread::sleep(std::time::Duration::from_secs_f64(view_period));
         let now = clock.now();
-        let (rec, jitter, done, counters) = match stats.lock() {
-            Ok(s) => (s.last, s.last_jitter, s.done, s.counters),
+        let (rec, jitter, done, counters, scene) = match stats.lock() {
+            Ok(s) => {
+                let scene = s.goal.as_ref().map(|(task, outline)| GoalScene {
+                    goal: task.goal,
+                    outline: outline.clone(),
+                    path: s.goal_path.clone(),
+                });
+                (s.last, s.last_jitter, s.done, s.counters, scene)
+            }
             Err(_) => break,
         };
+        // Each goal's answer, on stdout.
+        if let Ok(g) = goals.lock() {
+            if g.replies > goal_replies {
+                goal_replies = g.replies;
+                if let Some(l) = &g.last {
+                    say(&serde_json::json!({
+                        "event": "goal", "seq": l.seq, "accepted": l.accepted, "action": l.action,
+                        "reason": l.reason,
+                    }));
+                }
+            }
+        }
         // Say what the watchdog did, on stdout (the supervisor's events).
         let stale_now =
             rec.is_some_and(|r| r.command.phase == runtime::PHASE_STALE || r.command.phase == runtime::PHASE_STOPPED);
@@ -633,7 +799,7 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
         if let Some(r) = rec {
             if r.command.seq != last_seq {
                 last_seq = r.command.seq;
-                view.log(&r, jitter, now);
+                view.log(&r, jitter, now, scene.as_ref());
             }
         }
         if now >= next_status || done {

@@ -27,11 +27,23 @@
 //! are ignored and counted; a measurement with an invalid flag carries NaN poses, which the
 //! robot layer holds and then ramps down (model §12). Nothing here allocates after `new`
 //! but Clarabel, once per QP solve (`crates/pushcore/tests/alloc.rs` measures its share).
+//!
+//! # Goals
+//!
+//! A goal message ([`crate::wire::Goal`]) switches the robot layer to a goal task
+//! ([`Node::apply_goal`]: the configured goal task with the message's pose and tolerances;
+//! building its planner allocates, once per goal) and a clear goes back to the track, the
+//! origin acquired again at the next measurement (the slider is wherever the goal left it).
+//! A goal the task or its planner refuses changes nothing. The phases are then the robot
+//! layer's transit, push and done (codes 7-9).
 
-use crate::wire::{Command, Measurement, NO_MODE, PUSHER_VALID, SCHEDULE_LEN, SLIDER_VALID};
+use crate::wire::{
+    Command, Goal, Measurement, GOAL_CLEAR, GOAL_SET, NO_MODE, PUSHER_VALID, SCHEDULE_LEN, SLIDER_VALID,
+};
 use nalgebra::Vector3;
-use pushcore::robot::Robot;
+use pushcore::robot::{GoalOutput, Robot};
 use pushcore::sensing::CameraFrame;
+use pushcore::task::{GoalTask, Task};
 use pushcore::trajectory::{nominal, Track};
 use pushcore::Model;
 use serde::{Deserialize, Serialize};
@@ -43,8 +55,9 @@ pub const PHASE_STOPPED: u32 = 5;
 /// No measurement yet.
 pub const PHASE_WAITING: u32 = 6;
 
-/// Names of the phase codes 0-6.
-pub const PHASE_NAMES: [&str; 7] = ["contact", "approach", "bad_measurement", "stop", "stale", "stopped", "waiting"];
+/// Names of the phase codes 0-9 (7-9: the robot layer's goal phases).
+pub const PHASE_NAMES: [&str; 10] =
+    ["contact", "approach", "bad_measurement", "stop", "stale", "stopped", "waiting", "transit", "push", "done"];
 
 /// Watchdog settings (module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -112,8 +125,8 @@ pub struct Counters {
     pub stale_events: u64,
     /// Times the origin was (re-)acquired.
     pub acquisitions: u64,
-    /// Periods in each phase code 0-6.
-    pub phases: [u64; 7],
+    /// Periods in each phase code 0-9.
+    pub phases: [u64; 10],
     /// Longest time from the last measurement's arrival to the first stale command [s].
     pub stale_reaction_max: f64,
     /// Longest time from the last measurement's arrival to the zero command [s].
@@ -145,6 +158,33 @@ pub struct StepRecord {
     pub certified: Option<bool>,
     /// Its proven relative gap (NaN: no search).
     pub gap: f64,
+    /// The goal task's step (`None`: tracking, or no goal step this period).
+    pub goal: Option<GoalOutput>,
+}
+
+/// The goal task a goal message asks for: `template` (the node's configured goal task) with
+/// the message's pose and its non-zero tolerances; `None` for a clear.
+///
+/// # Errors
+/// An unknown action, a non-finite pose, a negative or non-finite tolerance, a goal the task
+/// refuses (outside the workspace); the reason, for the log and the status.
+pub fn goal_task(msg: &Goal, template: &GoalTask) -> Result<Option<GoalTask>, String> {
+    match msg.action {
+        GOAL_CLEAR => return Ok(None),
+        GOAL_SET => {}
+        a => return Err(format!("unknown action {a} (0 clear, 1 goal)")),
+    }
+    if msg.tolerance.iter().any(|t| !(t.is_finite() && *t >= 0.0)) {
+        return Err(format!("tolerance {:?}: must be finite and >= 0 (0: the configured one)", msg.tolerance));
+    }
+    let mut task = GoalTask { goal: msg.goal, ..*template };
+    for (dst, src) in task.tolerance.iter_mut().zip(msg.tolerance) {
+        if src > 0.0 {
+            *dst = src;
+        }
+    }
+    task.validate().map_err(|e| e.to_string())?;
+    Ok(Some(task))
 }
 
 /// The node's state between periods.
@@ -168,6 +208,8 @@ pub struct Node {
     sent: Vector3<f64>,
     seq: u32,
     misses: u32,
+    /// Acquire the origin again at the next measurement (back from a goal).
+    reacquire_next: bool,
     /// The counters.
     pub counters: Counters,
 }
@@ -205,6 +247,7 @@ impl Node {
             sent: Vector3::zeros(),
             seq: 0,
             misses: 0,
+            reacquire_next: false,
             counters: Counters::default(),
         }
     }
@@ -217,6 +260,44 @@ impl Node {
     /// The model.
     pub fn model(&self) -> &Model {
         &self.model
+    }
+
+    /// Applies a goal message (module docs, "Goals"): a goal task from `template` with the
+    /// message's pose and tolerances, or a clear back to the track. Returns the task now run.
+    ///
+    /// # Errors
+    /// The reason the goal was refused ([`goal_task`], or its planner: a slider that would
+    /// leave the workspace, a line pusher, the disk); the task is then unchanged.
+    pub fn apply_goal(&mut self, msg: &Goal, template: &GoalTask) -> Result<Option<GoalTask>, String> {
+        match goal_task(msg, template)? {
+            Some(g) => {
+                self.robot.set_task(&Task::Goal(g)).map_err(|e| e.to_string())?;
+                Ok(Some(g))
+            }
+            None => {
+                if self.robot.goal_task().is_some() {
+                    self.robot.set_task(&Task::Track(self.track.clone())).map_err(|e| e.to_string())?;
+                    self.reacquire_next = true;
+                }
+                Ok(None)
+            }
+        }
+    }
+
+    /// The goal task run now (`None`: the track).
+    pub fn goal_task(&self) -> Option<&GoalTask> {
+        self.robot.goal_task()
+    }
+
+    /// The goal planner's outline of the slider (counter-clockwise, body frame; its faces are
+    /// the plans' `face` indices), empty without a goal task.
+    pub fn goal_outline(&self) -> impl Iterator<Item = [f64; 2]> + '_ {
+        self.robot.goal_planner().into_iter().flat_map(|p| p.geometry().vertices())
+    }
+
+    /// The last planner call's transit path (world; empty unless in transit).
+    pub fn goal_path(&self) -> impl Iterator<Item = [f64; 2]> + '_ {
+        self.robot.goal_path()
     }
 
     /// Records a deadline miss (it goes into the next commands).
@@ -277,7 +358,7 @@ impl Node {
     /// One period at node time `now` with the newest stored measurement.
     pub fn step(&mut self, now: f64, newest: Option<Incoming>) -> StepRecord {
         let fresh = self.accept(newest);
-        let mut reacquire = self.last.is_none();
+        let mut reacquire = self.last.is_none() || self.reacquire_next;
         if let Some(inc) = fresh {
             if let Some(prev) = self.last {
                 let dt = inc.arrival - prev.arrival;
@@ -303,6 +384,7 @@ impl Node {
             self.robot.controller().reset_observer();
             self.counters.acquisitions += 1;
             self.stale = false;
+            self.reacquire_next = false;
         }
         let t = now - self.origin;
         let age = now - self.last_arrival;
@@ -361,7 +443,13 @@ impl Node {
         r.command.schedule = schedule;
         r.slider = slider;
         r.pusher = pusher;
-        r.error = (slider[0] - r.nominal[0]).hypot(slider[1] - r.nominal[1]);
+        r.goal = out.goal;
+        r.error = if out.goal.is_some() {
+            // The nominal is not what a goal task follows.
+            f64::NAN
+        } else {
+            (slider[0] - r.nominal[0]).hypot(slider[1] - r.nominal[1])
+        };
         r
     }
 
@@ -376,7 +464,7 @@ impl Node {
     ) -> StepRecord {
         self.sent = cmd;
         self.seq = self.seq.wrapping_add(1);
-        self.counters.phases[phase.min(6) as usize] += 1;
+        self.counters.phases[(phase as usize).min(PHASE_NAMES.len() - 1)] += 1;
         let nominal = if t.is_finite() {
             let (x, _) = nominal(&self.model, &self.track, t.clamp(0.0, self.duration.min(1e9)));
             [x[0], x[1], x[2]]
@@ -406,6 +494,7 @@ impl Node {
             qp_solves: out.and_then(|o| o.control).map_or(0, |c| c.qp_solves),
             certified: out.and_then(|o| o.control).and_then(|c| c.certified),
             gap: out.and_then(|o| o.control).map_or(f64::NAN, |c| c.gap),
+            goal: None,
         }
     }
 

@@ -3,7 +3,8 @@
 //! channels serve both.
 //!
 //! Channels: `/scene` (`foxglove.SceneUpdate`: the slider, the pusher, the nominal slider,
-//! the nominal path), `/pushpy/state` (JSON: track time, error, phase, schedule, command,
+//! the nominal path; with a goal task the goal outline, the plan's two pushes and the
+//! finger's transit path instead of the nominal), `/pushpy/state` (JSON: track time, error, phase, schedule, command,
 //! compute time, deadline misses, jitter) and `/pushpy/status` (JSON, the node's status at
 //! 2 Hz, as on Zenoh).
 
@@ -28,6 +29,18 @@ const STATE_SCHEMA: &str = r#"{"type":"object","properties":{
 "misses":{"type":"integer"},
 "jitter_ms":{"type":"number"}}}"#;
 
+/// What the view draws of a goal task (the main thread copies it from the control loop's).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GoalScene {
+    /// The goal pose `(x, y, θ)` (world).
+    pub goal: [f64; 3],
+    /// The planner's outline of the slider (counter-clockwise, body frame; face `k` runs from
+    /// vertex `k` to `k + 1`).
+    pub outline: Vec<[f64; 2]>,
+    /// The finger's transit path of the last planner call (world; empty: none).
+    pub path: Vec<[f64; 2]>,
+}
+
 /// The view's sinks and channels.
 pub struct View {
     ctx: Arc<Context>,
@@ -39,6 +52,8 @@ pub struct View {
     model: Model,
     path: Vec<Point3>,
     path_sent: f64,
+    /// The goal entities were drawn (a clear empties them once).
+    goal_drawn: bool,
 }
 
 fn json_channel(ctx: &Arc<Context>, topic: &str, name: &str, schema: &str) -> Result<Arc<RawChannel>, String> {
@@ -95,7 +110,18 @@ impl View {
             }
         };
         let path = path.iter().step_by(4).map(|p| Point3 { x: p[0], y: p[1], z: 0.0 }).collect();
-        Ok(Self { ctx, scene, state, status, server, mcap, model, path, path_sent: f64::NEG_INFINITY })
+        Ok(Self {
+            ctx,
+            scene,
+            state,
+            status,
+            server,
+            mcap,
+            model,
+            path,
+            path_sent: f64::NEG_INFINITY,
+            goal_drawn: false,
+        })
     }
 
     /// The WebSocket server's port (`None`: no server).
@@ -141,13 +167,89 @@ impl View {
         e
     }
 
-    /// Logs a period (the caller decimates to the view's rate).
-    pub fn log(&mut self, r: &StepRecord, jitter: f64, now: f64) {
-        let mut entities = Vec::with_capacity(4);
+    /// The goal entities: the outline at the goal pose, the plan's pushes and the transit
+    /// path. The plan's first push is drawn at the measured pose `slider` (the contact point
+    /// and the finger's travel along the face's inward normal), the second at the goal pose,
+    /// ending at its contact point (where the plan leaves the slider, within its residual).
+    fn goal_entities(g: &GoalScene, r: &StepRecord, slider: &[f64; 3], entities: &mut Vec<SceneEntity>) {
+        let strip = |points: Vec<Point3>, thickness: f64, c: Option<Color>| LinePrimitive {
+            r#type: foxglove::messages::line_primitive::Type::LineStrip as i32,
+            pose: Some(pose(0.0, 0.0, 0.0, 0.0)),
+            thickness,
+            scale_invariant: false,
+            points,
+            color: c,
+            ..Default::default()
+        };
+        let world = |p: &[f64; 3], q: [f64; 2], z: f64| {
+            let (s, c) = p[2].sin_cos();
+            Point3 { x: p[0] + c * q[0] - s * q[1], y: p[1] + s * q[0] + c * q[1], z }
+        };
+        let mut outline = SceneEntity { frame_id: "world".into(), id: "goal".into(), ..Default::default() };
+        let mut points: Vec<Point3> = g.outline.iter().map(|&q| world(&g.goal, q, 0.02)).collect();
+        if let Some(&first) = points.first() {
+            points.push(first);
+        }
+        outline.lines.push(strip(points, 0.003, color(1.0, 0.6, 0.1, 0.9)));
+        entities.push(outline);
+
+        let mut plan = SceneEntity { frame_id: "world".into(), id: "goal_plan".into(), ..Default::default() };
+        let n = g.outline.len();
+        let finite = slider.iter().all(|v| v.is_finite());
+        if let Some(p) = r.goal.and_then(|o| o.reference.plan).filter(|_| n >= 3 && finite) {
+            for i in 0..2 {
+                let k = p.face[i] % n;
+                let (a, b) = (g.outline[k], g.outline[(k + 1) % n]);
+                let len = (b[0] - a[0]).hypot(b[1] - a[1]).max(1e-12);
+                let t = [(b[0] - a[0]) / len, (b[1] - a[1]) / len];
+                let inward = [-t[1], t[0]];
+                let contact = [a[0] + p.s[i] * t[0], a[1] + p.s[i] * t[1]];
+                let u = if p.u[i].is_finite() { p.u[i] } else { 0.0 };
+                let (at, from, to) = if i == 0 {
+                    (slider, contact, [contact[0] + u * inward[0], contact[1] + u * inward[1]])
+                } else {
+                    (&g.goal, [contact[0] - u * inward[0], contact[1] - u * inward[1]], contact)
+                };
+                let c = if i == 0 { color(0.9, 0.2, 0.6, 1.0) } else { color(0.9, 0.2, 0.6, 0.5) };
+                plan.lines.push(strip(vec![world(at, from, 0.025), world(at, to, 0.025)], 0.004, c));
+                let q = world(at, contact, 0.025);
+                plan.spheres.push(SpherePrimitive {
+                    pose: Some(pose(q.x, q.y, q.z, 0.0)),
+                    size: Some(FVec3 { x: 0.008, y: 0.008, z: 0.008 }),
+                    color: c,
+                });
+            }
+        }
+        entities.push(plan);
+
+        let mut path = SceneEntity { frame_id: "world".into(), id: "goal_path".into(), ..Default::default() };
+        if g.path.len() >= 2 {
+            let points = g.path.iter().map(|q| Point3 { x: q[0], y: q[1], z: 0.01 }).collect();
+            path.lines.push(strip(points, 0.002, color(0.9, 0.3, 0.2, 0.7)));
+        }
+        entities.push(path);
+    }
+
+    /// Logs a period (the caller decimates to the view's rate); `goal`: the goal task's
+    /// scene (`None`: tracking).
+    pub fn log(&mut self, r: &StepRecord, jitter: f64, now: f64, goal: Option<&GoalScene>) {
+        let mut entities = Vec::with_capacity(7);
         if r.slider.iter().all(|v| v.is_finite()) {
             entities.push(self.slider_entity("slider", &r.slider, color(0.2, 0.5, 0.9, 0.9)));
         }
-        if r.nominal.iter().all(|v| v.is_finite()) {
+        if let Some(g) = goal {
+            Self::goal_entities(g, r, &r.slider, &mut entities);
+            // The nominal is not what a goal task follows.
+            entities.push(SceneEntity { frame_id: "world".into(), id: "nominal".into(), ..Default::default() });
+            self.goal_drawn = true;
+        } else if self.goal_drawn {
+            // Back to the track: the goal's entities replaced by empty ones.
+            self.goal_drawn = false;
+            for id in ["goal", "goal_plan", "goal_path"] {
+                entities.push(SceneEntity { frame_id: "world".into(), id: id.into(), ..Default::default() });
+            }
+        }
+        if goal.is_none() && r.nominal.iter().all(|v| v.is_finite()) {
             entities.push(self.slider_entity("nominal", &r.nominal, color(0.6, 0.6, 0.6, 0.3)));
         }
         if r.pusher.iter().all(|v| v.is_finite()) {

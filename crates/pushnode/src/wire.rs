@@ -6,12 +6,18 @@ use thiserror::Error;
 
 /// CDR little-endian encapsulation header.
 pub const CDR_LE: [u8; 4] = [0, 1, 0, 0];
-/// The version of both messages.
+/// The version of every message.
 pub const VERSION: u32 = 1;
 /// Bytes of a [`Measurement`] on the wire.
 pub const MEASUREMENT_LEN: usize = 72;
 /// Bytes of a [`Command`] on the wire.
 pub const COMMAND_LEN: usize = 88;
+/// Bytes of a [`Goal`] on the wire.
+pub const GOAL_LEN: usize = 56;
+/// [`Goal::action`]: back to the track (the pose and tolerances are not read).
+pub const GOAL_CLEAR: u32 = 0;
+/// [`Goal::action`]: bring the slider to the goal pose.
+pub const GOAL_SET: u32 = 1;
 /// Segments in a command's schedule.
 pub const SCHEDULE_LEN: usize = 8;
 /// A schedule entry with no mode (relaxed, or no schedule).
@@ -73,6 +79,19 @@ pub struct Command {
     pub misses: u32,
     /// Mode per MPC segment ([`NO_MODE`]: none).
     pub schedule: [u8; SCHEDULE_LEN],
+}
+
+/// A goal for the slider, or back to the track (anyone -> node).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Goal {
+    /// The sender's counter (the node's status names the last one it answered).
+    pub seq: u32,
+    /// Goal pose `(x, y, θ)` of the slider (world) [m, m, rad].
+    pub goal: [f64; 3],
+    /// `(position [m], angle [rad])` tolerances (0: the node's configured ones).
+    pub tolerance: [f64; 2],
+    /// [`GOAL_SET`] or [`GOAL_CLEAR`].
+    pub action: u32,
 }
 
 /// Payload offsets are counted from the end of the header.
@@ -187,6 +206,37 @@ impl Command {
     }
 }
 
+impl Goal {
+    /// Decodes a goal (its values are checked by the node, not here).
+    ///
+    /// # Errors
+    /// Another size, header or version.
+    pub fn decode(b: &[u8]) -> Result<Self, WireError> {
+        check(b, GOAL_LEN)?;
+        Ok(Self {
+            seq: u32_at(b, 4),
+            goal: [f64_at(b, 8), f64_at(b, 16), f64_at(b, 24)],
+            tolerance: [f64_at(b, 32), f64_at(b, 40)],
+            action: u32_at(b, 48),
+        })
+    }
+
+    /// Encodes the goal.
+    pub fn encode(&self) -> [u8; GOAL_LEN] {
+        let mut b = [0u8; GOAL_LEN];
+        b[..4].copy_from_slice(&CDR_LE);
+        put_u32(&mut b, 0, VERSION);
+        put_u32(&mut b, 4, self.seq);
+        for i in 0..3 {
+            put_f64(&mut b, 8 + 8 * i, self.goal[i]);
+        }
+        put_f64(&mut b, 32, self.tolerance[0]);
+        put_f64(&mut b, 40, self.tolerance[1]);
+        put_u32(&mut b, 48, self.action);
+        b
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -208,6 +258,14 @@ mod tests {
             schedule: [0, 1, 2, 255, 0, 0, 0, 0],
         };
         assert_eq!(Command::decode(&c.encode()), Ok(c));
+        let g = Goal { seq: 3, goal: [0.1, -0.05, 1.2], tolerance: [0.003, 0.05], action: GOAL_SET };
+        let b = g.encode();
+        assert_eq!(Goal::decode(&b), Ok(g));
+        // The documented offsets (docs/node.md).
+        assert_eq!(b[4 + 8..4 + 16], 0.1f64.to_le_bytes());
+        assert_eq!(b[4 + 32..4 + 40], 0.003f64.to_le_bytes());
+        assert_eq!(b[4 + 48..4 + 52], GOAL_SET.to_le_bytes());
+        assert_eq!(Goal::decode(&b[..55]), Err(WireError::Size { got: 55, expected: GOAL_LEN }));
     }
 
     #[test]

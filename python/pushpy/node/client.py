@@ -32,12 +32,16 @@ from pushpy._extras import require
 from pushpy._native import SettingsError
 from pushpy.node.wire import (
     DEFAULT_PREFIX,
+    GOAL_CLEAR,
+    GOAL_SET,
     PUSHER_VALID,
     SLIDER_VALID,
     Command,
+    Goal,
     Measurement,
     WireError,
     command_key,
+    goal_key,
     measurement_key,
     pose3,
     status_key,
@@ -115,7 +119,7 @@ class Client:
     ) -> None:  # fmt: skip
         zenoh = _zenoh()
         try:
-            keys = (measurement_key(prefix), command_key(prefix), status_key(prefix))
+            keys = (measurement_key(prefix), command_key(prefix), status_key(prefix), goal_key(prefix))
         except ValueError as e:
             raise SettingsError(str(e)) from None
         self.endpoint, self.prefix = endpoint, prefix
@@ -124,8 +128,9 @@ class Client:
         self._command: tuple[Command, float] | None = None
         self._status: dict[str, Any] | None = None
         self._seq = 0
+        self._goal_seq = 0
         self._counts = {"measurements_sent": 0, "commands_received": 0, "commands_ignored": 0,
-                        "statuses_received": 0, "statuses_ignored": 0}  # fmt: skip
+                        "statuses_received": 0, "statuses_ignored": 0, "goals_sent": 0}  # fmt: skip
         config = zenoh.Config()
         try:
             for key, value in zenoh_config(endpoint).items():
@@ -138,6 +143,8 @@ class Client:
             self._pub = self._session.declare_publisher(
                 keys[0], express=True, congestion_control=zenoh.CongestionControl.DROP
             )
+            # A goal is rare and must arrive: reliable, blocking under congestion.
+            self._goal_pub = self._session.declare_publisher(keys[3], congestion_control=zenoh.CongestionControl.BLOCK)
             # Channels read by daemon threads of our own, not Python callbacks: zenoh runs
             # those on non-daemon threads, and a session left open then keeps the
             # interpreter from exiting.
@@ -216,6 +223,55 @@ class Client:
         self._pub.put(payload)
         return m
 
+    def send_goal(
+        self, goal: Sequence[float] | None, tolerance: Sequence[float] = (0.0, 0.0), *, seq: int | None = None,
+    ) -> Goal:  # fmt: skip
+        """Asks the node to bring the slider to ``goal`` ``(x, y, theta)`` [m, m, rad] (world)
+        within ``tolerance`` ``(position [m], angle [rad])`` (0: the node's configured ones);
+        ``goal=None`` sends it back to the track. Returns the message; the node's answer is
+        :meth:`goal_reply` for its ``seq``. A message sent before the node is connected is
+        lost: send it again (``seq=`` the same) until answered, as :meth:`request_goal` does."""
+        with self._lock:
+            self._check_open()
+            if seq is None:
+                self._goal_seq = (self._goal_seq + 1) % 2**32
+                seq = self._goal_seq
+            if goal is None:
+                msg = Goal(seq=int(seq), action=GOAL_CLEAR)
+            else:
+                msg = Goal(seq=int(seq), goal=pose3("goal", goal), tolerance=tuple(tolerance),  # type: ignore[arg-type]
+                           action=GOAL_SET)  # fmt: skip
+            payload = msg.encode()
+            self._counts["goals_sent"] += 1
+        self._goal_pub.put(payload)
+        return msg
+
+    def goal_reply(self, seq: int) -> dict[str, Any] | None:
+        """The node's answer to goal ``seq`` from its newest status (``{"seq", "accepted",
+        "action", "reason"}``), ``None`` before it answered (docs/node.md)."""
+        st = self.status() or {}
+        last = (st.get("goal") or {}).get("last")
+        return last if isinstance(last, dict) and last.get("seq") == seq else None
+
+    def request_goal(
+        self, goal: Sequence[float] | None, tolerance: Sequence[float] = (0.0, 0.0), *, timeout: float = 5.0,
+        resend: float = 0.25,
+    ) -> dict[str, Any] | None:  # fmt: skip
+        """:meth:`send_goal`, sent again every ``resend`` seconds until the node's status
+        answers it or ``timeout`` passes; returns the answer (``None``: none came)."""
+        msg = self.send_goal(goal, tolerance)
+        deadline = time.monotonic() + timeout
+        next_send = time.monotonic() + resend
+        while time.monotonic() < deadline:
+            reply = self.goal_reply(msg.seq)
+            if reply is not None:
+                return reply
+            if time.monotonic() >= next_send:
+                self.send_goal(goal, tolerance, seq=msg.seq)
+                next_send = time.monotonic() + resend
+            time.sleep(0.01)
+        return None
+
     def newest(self) -> tuple[Command, float] | None:
         """The newest command and its receive time (``time.monotonic()``), ``None`` before one."""
         with self._lock:
@@ -267,6 +323,7 @@ class Client:
         for s in self._subs:
             s.undeclare()
         self._pub.undeclare()
+        self._goal_pub.undeclare()
         self._session.close()
 
     def _check_open(self) -> None:

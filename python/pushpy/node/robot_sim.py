@@ -18,6 +18,10 @@ The start is the laps runner's nominal one: the slider at ``x*(0)`` plus model ย
 ``(0, 0.02, 0.1, 0)`` on :meth:`pushpy.Track.eight`, the pusher on the face at ``p``
 (built-in plant) or 2 cm behind it (MuJoCo, so the node's approach runs), as ``Sim`` places it.
 
+With a ``goal`` pose it asks the node to push the slider there instead of following the track
+(:meth:`~pushpy.node.Client.send_goal`, sent again every :data:`GOAL_RESEND` seconds until the
+node's status answers it; a refused goal is reported and the node keeps tracking).
+
 It runs for ``duration`` seconds (or until SIGINT / SIGTERM), then writes into ``out``, each
 file atomically: ``robot_sim.json`` (:func:`report`) and ``trace.npz`` (one row per plant
 step: ``time`` since the start [s], true ``slider`` and ``pusher`` poses before the step,
@@ -49,7 +53,7 @@ from pushpy._files import write_atomic
 from pushpy.laps.config import NOMINAL_OFFSET, PLANTS, PUSHERS, SLIDERS, START_GAP, pusher_model
 from pushpy.laps.resolve import check_choice, check_number, sensing_dict, settings_dict
 from pushpy.node.client import DEFAULT_ENDPOINT, Client
-from pushpy.node.wire import DEFAULT_PREFIX, PHASE_NAMES, Command
+from pushpy.node.wire import DEFAULT_PREFIX, PHASE_NAMES, Command, pose3
 
 #: The camera rate of model ยง13's "a frame every control period" (rate 0) against the node's 250 Hz.
 IDEAL_CAMERA_RATE = 250.0
@@ -57,6 +61,8 @@ IDEAL_CAMERA_RATE = 250.0
 SPIN = 3e-4
 #: A measurement's publish time is kept this long for the round trip of its command [s].
 ROUND_TRIP_WINDOW = 2.0
+#: A goal is sent again this often until the node answers it [s].
+GOAL_RESEND = 0.25
 
 
 @dataclasses.dataclass
@@ -76,6 +82,8 @@ class RobotSimConfig:
     pusher_start_gap: float | None = None  # [m] default: 0 builtin, 0.02 mujoco
     mujoco: Mapping[str, Any] | None = None  # MujocoSettings fields
     out: str = "out/robot-sim"
+    goal: tuple[float, float, float] | None = None  # [m, m, rad] slider goal pose (world); None: the track
+    goal_tolerance: tuple[float, float] = (0.0, 0.0)  # [m, rad]; 0: the node's
 
 
 class _Plant(Protocol):
@@ -141,6 +149,13 @@ def resolve(cfg: RobotSimConfig) -> Resolved:
     settings_dict("mujoco", cfg.mujoco)
     gap = START_GAP[cfg.plant] if cfg.pusher_start_gap is None else cfg.pusher_start_gap
     check_number("pusher_start_gap", gap, nonneg=True)
+    if cfg.goal is not None:
+        g = pose3("goal", cfg.goal)
+        if not all(math.isfinite(x) for x in g):
+            raise ValueError(f"goal must be 3 finite numbers, got {cfg.goal!r}")
+        tol = tuple(float(x) for x in cfg.goal_tolerance)
+        if len(tol) != 2 or not all(math.isfinite(x) and x >= 0 for x in tol):
+            raise ValueError(f"goal_tolerance must be 2 numbers >= 0 (0: the node's), got {cfg.goal_tolerance!r}")
     sensing = dict(_native.sensing_settings(sensing_dict(cfg.sensing, cfg.seed), IDEAL_CAMERA_RATE))
     rate = float(sensing["camera_rate"]) or IDEAL_CAMERA_RATE
     return Resolved(cfg=cfg, sensing=sensing, camera_rate=rate, start_gap=float(gap))
@@ -254,6 +269,10 @@ def run(
     stamp_ages: list[float] = []  # command receipt - its measurement's sample time
     trips: list[dict[str, float]] = []
     per_phase: dict[str, int] = {}
+    goal: dict[str, Any] | None = None
+    if c.goal is not None:
+        goal = {"pose": list(c.goal), "tolerance": list(c.goal_tolerance), "seq": None, "sends": 0, "reply": None}
+    next_goal = 0  # plant step of the next goal send
     frames_published = 0
     zero = np.zeros(3)
     with _Stop() as sig, Client(c.endpoint, c.prefix, on_command=lambda cmd, t: arrivals.append((cmd, t))) as client:
@@ -299,6 +318,13 @@ def run(
                                  ("track_time", tt), ("command_age", age), ("phase", phase), ("watchdog", wd),
                                  ("lateness", now - target)):  # fmt: skip
                     cols[key].append(val)
+                if goal is not None and goal["reply"] is None and k >= next_goal:
+                    if goal["seq"] is not None:
+                        goal["reply"] = client.goal_reply(goal["seq"])
+                    if goal["reply"] is None:
+                        msg = client.send_goal(c.goal, c.goal_tolerance, seq=goal["seq"])
+                        goal["seq"], goal["sends"] = msg.seq, goal["sends"] + 1
+                        next_goal = k + max(1, round(GOAL_RESEND / dt))
                 if k % 1000 == 0:
                     _forget_old(published, now - ROUND_TRIP_WINDOW)
                     if on_step is not None:
@@ -309,10 +335,17 @@ def run(
         elapsed = time.monotonic() - t0
         status = client.status()
         counts = client.counts
+        if goal is not None:
+            if goal["reply"] is None and goal["seq"] is not None:
+                goal["reply"] = client.goal_reply(goal["seq"])
+            s_end, _ = plant.truth()
+            g = np.asarray(c.goal, dtype=float)
+            dth = float((s_end[2] - g[2] + math.pi) % (2 * math.pi) - math.pi)
+            goal["final_error"] = [float(np.hypot(*(s_end[:2] - g[:2]))), abs(dth)]
     trace = _arrays(cols)
     rep = report(r, trace, period=period, elapsed=elapsed, trips=trips, per_phase=per_phase, round_trips=round_trips,
                  stamp_ages=stamp_ages, camera=camera, frames_published=frames_published, counts=counts,
-                 status=status)  # fmt: skip
+                 status=status, goal=goal)  # fmt: skip
     if write:
         out = Path(c.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -400,6 +433,7 @@ def report(
     r: Resolved, trace: Mapping[str, np.ndarray], *, period: float, elapsed: float, trips: list[dict[str, float]],
     per_phase: Mapping[str, int], round_trips: list[float], stamp_ages: list[float], camera: Camera,
     frames_published: int, counts: Mapping[str, int], status: Mapping[str, Any] | None,
+    goal: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """``robot_sim.json``: what ran and what it measured (times in seconds, errors in metres).
 
@@ -415,7 +449,9 @@ def report(
     * ``round_trip_s``: measurement publish to receipt of the first command carrying its
       stamp; ``stamp_to_command_s``: from the frame's sample time instead (adds the latency);
     * ``tracking``: :func:`tracking`;
-    * ``node_status``: the node's newest status message (``None`` if none came).
+    * ``node_status``: the node's newest status message (``None`` if none came);
+    * ``goal`` (with a goal): ``pose``, ``tolerance``, ``seq``, ``sends``, the node's ``reply``
+      (``None``: none came) and the true slider pose's ``final_error`` ``[m, rad]``.
     """
     lateness = trace["lateness"]
     return {
@@ -446,6 +482,7 @@ def report(
         "stamp_to_command_s": _stats(stamp_ages),
         "tracking": tracking(trace, period),
         "node_status": _json_safe(status),
+        **({"goal": _json_safe(dict(goal))} if goal is not None else {}),
     }
 
 
@@ -470,4 +507,17 @@ def summary(rep: Mapping[str, Any]) -> str:
     err = "-" if tr["last_lap"] is None else f"{1e3 * tr['last_lap']['mean_m']:.3f} / {1e3 * tr['last_lap']['max_m']:.3f}"
     return (f"robot-sim: {rep['steps']} steps in {rep['elapsed_s']:.1f} s, {rep['commands']['received']} commands, "
             f"{rep['frames']['published']} frames, watchdog trips {wd['trips']}, round trip p50/p99 {ms(rt['p50'])}/"
-            f"{ms(rt['p99'])} ms, lateness p99 {ms(late['p99'])} ms, error mean/max {err} mm")  # fmt: skip
+            f"{ms(rt['p99'])} ms, lateness p99 {ms(late['p99'])} ms, error mean/max {err} mm"
+            + _goal_summary(rep.get("goal")))  # fmt: skip
+
+
+def _goal_summary(goal: Mapping[str, Any] | None) -> str:
+    if goal is None:
+        return ""
+    reply = goal.get("reply")
+    if reply is None:
+        return ", goal: no answer from the node"
+    if not reply.get("accepted"):
+        return f", goal refused: {reply.get('reason')}"
+    pos, ang = goal.get("final_error") or (math.nan, math.nan)
+    return f", goal accepted, final error {1e3 * pos:.1f} mm / {math.degrees(ang):.1f} deg"

@@ -1,10 +1,11 @@
-"""The node's messages on the wire (docs/node.md): ``Measurement`` and ``Command``, CDR-encoded.
+"""The node's messages on the wire (docs/node.md): ``Measurement``, ``Command`` and ``Goal``, CDR-encoded.
 
 Little-endian CDR (ROS 2's wire format): the encapsulation header ``00 01 00 00``, then the
-fields in order at their natural alignment counted from the end of the header. Both layouts
+fields in order at their natural alignment counted from the end of the header. The layouts
 happen to need no padding, so a little-endian :mod:`struct` format (which never pads) with
-the fields in order is the encoding exactly; :data:`MEASUREMENT_OFFSETS` and
-:data:`COMMAND_OFFSETS` state where each field starts and the tests check them.
+the fields in order is the encoding exactly; :data:`MEASUREMENT_OFFSETS`,
+:data:`COMMAND_OFFSETS` and :data:`GOAL_OFFSETS` state where each field starts and the tests
+check them.
 
 Decoding refuses another size, another header or another ``version`` with :class:`WireError`;
 the node ignores and counts such a message, and so does :class:`pushpy.node.Client`.
@@ -21,28 +22,38 @@ from pushpy._native import PushError
 
 #: The CDR encapsulation header: representation CDR_LE (``00 01``), options ``00 00``.
 HEADER = b"\x00\x01\x00\x00"
-#: The message version both layouts carry first.
+#: The message version every layout carries first.
 VERSION = 1
 
 DEFAULT_PREFIX = "pushpy"
 
 _MEASUREMENT = struct.Struct("<II d 3d 3d I")
 _COMMAND = struct.Struct("<II d d d 3d d III 8B")
+_GOAL = struct.Struct("<II 3d 2d I")
 
 #: Byte offset of each field after the header (docs/node.md).
 MEASUREMENT_OFFSETS = {"version": 0, "seq": 4, "stamp": 8, "slider": 16, "pusher": 40, "flags": 64}
 COMMAND_OFFSETS = {"version": 0, "seq": 4, "stamp": 8, "sent": 16, "track_time": 24, "velocity": 32,
                    "compute_time": 56, "phase": 64, "limited": 68, "misses": 72, "schedule": 76}  # fmt: skip
+GOAL_OFFSETS = {"version": 0, "seq": 4, "goal": 8, "tolerance": 32, "action": 48}
 #: Message sizes with the header [bytes].
 MEASUREMENT_SIZE = len(HEADER) + _MEASUREMENT.size  # 72
 COMMAND_SIZE = len(HEADER) + _COMMAND.size  # 88
+GOAL_SIZE = len(HEADER) + _GOAL.size  # 56
+
+#: ``Goal.action``: back to the track; bring the slider to the goal pose.
+GOAL_CLEAR = 0
+GOAL_SET = 1
 
 #: ``Measurement.flags`` bits.
 SLIDER_VALID = 1
 PUSHER_VALID = 2
 
 #: ``Command.phase`` codes by name; :data:`PHASE_NAMES` the other way.
-PHASES = {"contact": 0, "approach": 1, "bad_measurement": 2, "stop": 3, "stale": 4, "stopped": 5, "waiting": 6}
+PHASES = {"contact": 0, "approach": 1, "bad_measurement": 2, "stop": 3, "stale": 4, "stopped": 5, "waiting": 6,
+          "transit": 7, "push": 8, "done": 9}  # fmt: skip
+#: The phases of a goal task (the robot layer's; the others are the track's and the node's).
+GOAL_PHASES = frozenset({"transit", "push", "done"})
 PHASE_NAMES = {code: name for name, code in PHASES.items()}
 
 #: ``Command.limited`` bits.
@@ -71,6 +82,11 @@ def command_key(prefix: str = DEFAULT_PREFIX) -> str:
 def status_key(prefix: str = DEFAULT_PREFIX) -> str:
     """The key of the node's JSON status (2 Hz): ``{prefix}/status``."""
     return f"{_check_prefix(prefix)}/status"
+
+
+def goal_key(prefix: str = DEFAULT_PREFIX) -> str:
+    """The key of goals (anyone -> node): ``{prefix}/goal``."""
+    return f"{_check_prefix(prefix)}/goal"
 
 
 def _check_prefix(prefix: str) -> str:
@@ -162,6 +178,35 @@ class Command:
         v = _unpack("Command", _COMMAND, data)
         return cls(version=v[0], seq=v[1], stamp=v[2], sent=v[3], track_time=v[4], velocity=v[5:8], compute_time=v[8],
                    phase=v[9], limited=v[10], misses=v[11], schedule=v[12:20])  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class Goal:
+    """A goal for the slider (anyone -> node), or back to the track.
+
+    ``goal`` is the slider's goal pose ``(x, y, theta)`` [m, m, rad] (world), ``tolerance``
+    ``(position [m], angle [rad])`` (0: the node's configured one), ``action``
+    :data:`GOAL_SET` or :data:`GOAL_CLEAR` (the pose is then not read). The node answers in
+    its status (``goal.last``: ``seq``, ``accepted``, ``reason``)."""
+
+    seq: int
+    goal: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    tolerance: tuple[float, float] = (0.0, 0.0)
+    action: int = GOAL_SET
+    version: int = VERSION
+
+    def encode(self) -> bytes:
+        """The 56-byte CDR payload."""
+        tol = tuple(float(x) for x in self.tolerance)
+        if len(tol) != 2:
+            raise ValueError(f"tolerance must have 2 entries, got {len(tol)}")
+        return _pack("Goal", _GOAL, self.version, self.seq, *pose3("goal", self.goal), *tol, self.action)
+
+    @classmethod
+    def decode(cls, data: bytes | bytearray | memoryview) -> Goal:
+        """Parses a payload; raises :class:`WireError` for another size, header or version."""
+        v = _unpack("Goal", _GOAL, data)
+        return cls(version=v[0], seq=v[1], goal=v[2:5], tolerance=v[5:7], action=v[7])
 
 
 def pose3(name: str, v: Sequence[float]) -> tuple[float, float, float]:
