@@ -2,9 +2,10 @@
 //! the finger following its reference between calls.
 
 use super::*;
+use crate::controller::ControllerKind;
 use crate::error::PlanError;
 use crate::goal::{GoalPusher, Reference};
-use crate::task::GoalTask;
+use crate::task::{GoalTask, Task};
 
 /// What a goal step did: the planner's phase and reference, whether the goal is reached.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,6 +37,15 @@ pub(super) struct GoalRun {
     reference: Option<(Reference, [f64; 2], f64)>,
     /// Why the last planner call gave no reference.
     pub(super) failure: Option<PlanError>,
+}
+
+/// The controller a robot builds for `task`: the one asked for on a track; on a goal, which
+/// the goal planner drives without it, the cheapest (`stick`, which needs no model file).
+pub fn controller_for_task(task: Option<&Task>, asked: ControllerKind) -> ControllerKind {
+    match task {
+        Some(Task::Goal(_)) => ControllerKind::Stick,
+        _ => asked,
+    }
 }
 
 impl GoalRun {

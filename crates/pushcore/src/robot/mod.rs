@@ -86,8 +86,8 @@ mod measure;
 mod settings;
 
 use crate::task::Task;
-pub use goal::GoalOutput;
 use goal::GoalRun;
+pub use goal::{controller_for_task, GoalOutput};
 pub use measure::{contact_estimate, ContactEstimate};
 pub use settings::RobotSettings;
 

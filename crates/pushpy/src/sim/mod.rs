@@ -142,12 +142,11 @@ impl PySim {
         pusher_start: Option<&Bound<'_, PyAny>>,
         start_face: usize,
     ) -> PyResult<Self> {
-        let mut kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
         let task = crate::task::task_arg(task)?;
+        let asked = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
+        let kind = pushcore::robot::controller_for_task(task.as_ref(), asked);
         let goal = match &task {
             Some(Task::Goal(g)) => {
-                // Not run with a goal: the cheapest controller, which needs no model file.
-                kind = ControllerKind::Stick;
                 let pose = start_pose.ok_or_else(|| settings_err("a goal task's Sim needs start_pose (x, y, θ)"))?;
                 let v = FloatArray::new(pose, "start_pose")?.vector("start_pose", 3)?;
                 let pusher = match pusher_start {

@@ -102,8 +102,9 @@ impl PyRobot {
         estimator: Option<&Bound<'_, PyAny>>,
         task: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let mut kind = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
         let task = crate::task::task_arg(task)?;
+        let asked = ControllerKind::parse(controller).map_err(|e| settings_err(e.to_string()))?;
+        let kind = pushcore::robot::controller_for_task(task.as_ref(), asked);
         if !(rate.is_finite() && (1.0..=1e4).contains(&rate)) {
             return Err(settings_err(format!("invalid setting rate = {rate}: must be in [1, 1e4] Hz")));
         }
@@ -113,10 +114,6 @@ impl PyRobot {
             (Some(Task::Track(t)), None) => t.clone(),
             (_, t) => t.map(|t| t.inner.clone()).unwrap_or_else(Track::paper),
         };
-        if matches!(task, Some(Task::Goal(_))) {
-            // Not run with a goal: the cheapest controller, which needs no model file.
-            kind = ControllerKind::Stick;
-        }
         let args = crate::mpc::ControllerArgs {
             kind,
             model,
