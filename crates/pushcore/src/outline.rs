@@ -288,6 +288,12 @@ impl Outline {
         &self.vertices
     }
 
+    /// Boundary vertices, counter-clockwise, in the frame the outline was given in (the body
+    /// frame shifted back by [`Outline::offset`]; allocates).
+    pub fn given_vertices(&self) -> Vec<P2> {
+        self.vertices.iter().map(|v| [v[0] + self.offset[0], v[1] + self.offset[1]]).collect()
+    }
+
     /// The convex pieces, body frame: a union's pieces; a polygon itself when convex, else its
     /// ear-clipping triangles.
     pub fn pieces(&self) -> &[Vec<P2>] {
@@ -1048,6 +1054,9 @@ mod tests {
     fn explicit_centre_of_mass() {
         let o = Outline::polygon(&[[0.0, 0.0], [0.09, 0.0], [0.09, 0.09], [0.0, 0.09]], Some([0.03, 0.045])).unwrap();
         assert_eq!(o.offset(), [0.03, 0.045]);
+        for (g, b) in o.given_vertices().iter().zip(o.vertices()) {
+            assert_eq!(*g, [b[0] + 0.03, b[1] + 0.045]);
+        }
         assert!(norm(sub(o.centroid(), [0.045, 0.045])) < 1e-15);
         assert!(norm(sub(o.vertices()[0], [-0.03, -0.045])) < 1e-15);
         // c about an off-centre point is larger than about the centroid.

@@ -75,9 +75,7 @@ impl PyGoalPlanner {
             (None, Some(p)) => {
                 // The union's boundary, in the pieces' own frame.
                 let p = p.iter().map(|x| points(x, "pieces")).collect::<PyResult<Vec<_>>>()?;
-                let o = Outline::union(&p, None).map_err(core)?;
-                let off = o.offset();
-                o.vertices().iter().map(|v| [v[0] + off[0], v[1] + off[1]]).collect()
+                Outline::union(&p, None).map_err(core)?.given_vertices()
             }
             _ => return Err(settings_err("goal: give either vertices or pieces")),
         };
