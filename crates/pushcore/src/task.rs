@@ -14,6 +14,17 @@
 //! `stop_tolerance` sets it, it is half the smaller of `e_pos` and `ρ e_θ` (`ρ²` the slider's
 //! polar second moment over its area), so that a pose the planner calls done is inside both
 //! tolerances with room for the last push's overshoot.
+//!
+//! # Pushes
+//!
+//! While the finger presses in a push, `push_tracker` says what moves it: the planner's own
+//! reference ([`PushTracker::Reference`]), or the sticking MPC of model §6 on the pushed face
+//! ([`PushTracker::Mpc`]): at each planner call the push becomes the MPC's nominal, an arc
+//! from the measured pose ([`crate::trajectory::PushArc`]), which the MPC tracks at the
+//! control rate until the next call. The reference drives what the MPC cannot: transits, the
+//! slide to a push's contact point, a push's last planner period, a push whose force lies on
+//! the friction cone's edge, frictionless contact, a rectangle slider (its model has one
+//! face).
 
 use crate::error::SettingsError;
 use crate::geometry::Shape;
@@ -81,6 +92,29 @@ pub struct GoalTask {
     pub position_gain: f64,
     /// The planner's stop, an RMS point distance [m] (`None`: from `tolerance`, module docs).
     pub stop_tolerance: Option<f64>,
+    /// What moves the finger while it presses in a push (module docs, "Pushes").
+    pub push_tracker: PushTracker,
+}
+
+/// What drives the finger through a push (module docs, "Pushes").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PushTracker {
+    /// The planner's own reference, re-planned at the planner's rate.
+    Reference,
+    /// The sticking MPC of model §6 on the pushed face, tracking the push's arc at the control
+    /// rate from where it started.
+    Mpc,
+}
+
+impl PushTracker {
+    /// `"reference"` or `"mpc"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PushTracker::Reference => "reference",
+            PushTracker::Mpc => "mpc",
+        }
+    }
 }
 
 impl Default for GoalTask {
@@ -94,6 +128,7 @@ impl Default for GoalTask {
             finger_box: None,
             position_gain: 20.0,
             stop_tolerance: None,
+            push_tracker: PushTracker::Mpc,
         }
     }
 }

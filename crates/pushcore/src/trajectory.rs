@@ -293,6 +293,77 @@ pub enum Track {
     },
     /// A user path.
     Path(PathTrack),
+    /// One push of a goal plan (model §15), a constant body twist from a start pose.
+    Push(PushArc),
+}
+
+/// One push as a nominal (model §15, "Pushes tracked by the MPC"): from `start`, the slider's
+/// body moves by the constant body twist `twist` per second, the contact held at `p` on the
+/// pushed face with the constant input `input = (f_n, f_t)` (sticking, `ṗ = 0`); past its
+/// planned end it extrapolates. Built by [`PushArc::sticking`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PushArc {
+    /// The slider's pose `(x, y, θ)` at `t = 0` [m, m, rad].
+    pub start: [f64; 3],
+    /// The body twist `(v_x, v_y, ω)` [m/s, m/s, rad/s].
+    pub twist: [f64; 3],
+    /// The contact's `p` on the pushed face [m].
+    pub p: f64,
+    /// `(f_n, f_t)` of the point pusher (the model's force units).
+    pub input: [f64; 2],
+}
+
+impl PushArc {
+    /// The sticking push of `model`'s face at `p` that the goal planner plans (model §15),
+    /// from `start`: the finger moves with the contact point along the face's inward normal at
+    /// `speed` (body frame), the force `(f_n, f_t)` that makes the point move so. `None` when
+    /// that force lies outside the friction cone (the planner then pushes at the cone's
+    /// edge, where the sticking MPC's friction constraint is active on the nominal and could
+    /// correct one way only), for frictionless contact, a non-positive speed or another
+    /// pusher than the point pusher.
+    pub fn sticking(model: &Model, start: [f64; 3], p: f64, speed: f64) -> Option<PushArc> {
+        let mu = model.pusher().mu_p;
+        if model.kind() != crate::model::PusherKind::Point || !(speed.is_finite() && speed > 0.0) || mu <= 0.0 {
+            return None;
+        }
+        // The contact point's body velocity `v + ω z × r` is linear in the force `(f_n, f_t)`.
+        let fr = model.contact_frame(p, 0);
+        let point_velocity = |fn_: f64, ft: f64| {
+            let t = model.twist(p, &[fn_, ft, 0.0]);
+            [t[0] - t[2] * fr.r[1], t[1] + t[2] * fr.r[0]]
+        };
+        let (vn, vt) = (point_velocity(1.0, 0.0), point_velocity(0.0, 1.0));
+        let proj = |v: [f64; 2], e: [f64; 2]| v[0] * e[0] + v[1] * e[1];
+        // [[vn·n, vt·n], [vn·d, vt·d]] (f_n, f_t) = (speed, 0): the point moves along n.
+        let (a, b, c, d) = (proj(vn, fr.n), proj(vt, fr.n), proj(vn, fr.d), proj(vt, fr.d));
+        let det = a * d - b * c;
+        if det.abs() <= 1e-300 {
+            return None;
+        }
+        let (fn_, ft) = (speed * d / det, -speed * c / det);
+        if !(fn_ > 0.0 && fn_.is_finite() && ft.abs() <= mu * fn_) {
+            return None;
+        }
+        let t = model.twist(p, &[fn_, ft, 0.0]);
+        Some(PushArc { start, twist: [t[0], t[1], t[2]], p, input: [fn_, ft] })
+    }
+
+    /// The slider's pose at `t`.
+    pub fn pose(&self, t: f64) -> Vector3<f64> {
+        let q = Vector3::from(self.start);
+        let q = crate::goal::poly::advance(&q, &Vector3::from(self.twist), t);
+        Vector3::new(q[0], q[1], wrap_angle(q[2]))
+    }
+
+    fn validate(&self) -> Result<(), SettingsError> {
+        let all = self.start.iter().chain(&self.twist).chain(&self.input).chain(std::iter::once(&self.p));
+        if all.into_iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(SettingsError::Other { name: "track.push", reason: "a push's start, twist, p and input must be finite" })
+        }
+    }
 }
 
 impl Track {
@@ -317,6 +388,7 @@ impl Track {
                 }
             }
             Track::Path(p) => PathTrack::new(p.waypoints.clone(), p.speed, p.ramp).map(|_| ()),
+            Track::Push(a) => a.validate(),
         }
     }
 
@@ -344,7 +416,7 @@ impl Track {
     /// (`f64::INFINITY` for a line).
     pub fn duration(&self) -> f64 {
         match self {
-            Track::Line { .. } => f64::INFINITY,
+            Track::Line { .. } | Track::Push(_) => f64::INFINITY,
             Track::Path(p) => p.duration(),
             _ => self.period().unwrap_or(f64::INFINITY),
         }
@@ -377,6 +449,12 @@ impl Track {
                 }
             }
             Track::Path(p) => p.point(t),
+            Track::Push(a) => {
+                // The body's pose (not a path tangent: a push may move the body sideways).
+                let speed = a.twist[0].hypot(a.twist[1]);
+                let curvature = if speed > 0.0 { a.twist[2] / speed } else { 0.0 };
+                TrackPoint { pose: a.pose(t), speed, curvature, curvature_rate: 0.0 }
+            }
         }
     }
 }
@@ -393,6 +471,13 @@ fn circle_point(radius: f64, speed: f64, phi: f64, ccw: bool) -> TrackPoint {
 
 /// `(x*(t), u*(t))` for `model` on `track`.
 pub fn nominal(model: &Model, track: &Track, t: f64) -> (State, Input) {
+    if let Track::Push(a) = track {
+        let q = a.pose(t);
+        let mut u = [0.0; crate::model::MAX_NU];
+        u[0] = a.input[0];
+        u[1] = a.input[1];
+        return (State::new(q[0], q[1], q[2], a.p), u);
+    }
     let tp = track.point(t);
     let (p, u) = model.nominal_input(tp.speed, tp.curvature, tp.curvature_rate);
     let mut theta = tp.pose[2];

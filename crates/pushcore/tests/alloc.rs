@@ -164,3 +164,43 @@ fn robot_steps_do_not_allocate() {
         }
     }
 }
+
+#[test]
+fn goal_steps_with_pushes_tracked_by_the_mpc_do_not_allocate() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    use pushcore::nalgebra::{Vector3, Vector4};
+    use pushcore::robot::{Robot, RobotSettings};
+    use pushcore::sim::Controller;
+    use pushcore::task::{GoalTask, PushTracker, Task};
+    use pushcore::{Plant, PlantSettings, PusherParams, SliderParams};
+    let (per_solve, per_solve_bytes) = clarabel_per_solve();
+    let slider = SliderParams::tee(0);
+    let pusher = PusherParams { mu_p: 0.3, ..Default::default() };
+    let model = Model::new(slider, pusher).unwrap();
+    let mpc = Mpc::new(model, Track::paper(), MpcSettings::default_for(PusherKind::Point)).unwrap();
+    let task = Task::Goal(GoalTask { push_tracker: PushTracker::Mpc, ..GoalTask::new([0.0, 0.0, 0.0]) });
+    let mut robot = Robot::with_task(Controller::Stick(mpc), RobotSettings::default(), &task).unwrap();
+    let start = Vector4::new(0.08, -0.05, std::f64::consts::PI, 0.0);
+    let mut plant = Plant::new(PlantSettings { slider, pusher, ..Default::default() }, &start).unwrap();
+    let dt = RobotSettings::default().period;
+    let (mut solves, mut allocations, mut bytes, mut tracked) = (0, 0, 0, 0);
+    for k in 0..5000 {
+        let (s, f) = (plant.slider_pose(), plant.pusher_pose());
+        let (out, n, b) = counted(|| robot.step(k as f64 * dt, &s, &f));
+        if k > 0 {
+            // The first step builds the planner's first plan from nothing (its scratch is
+            // sized at construction, so it allocates nothing either; counted from the second).
+            allocations += n;
+            bytes += b;
+            let q = out.control.map_or(0, |c| c.qp_solves as usize);
+            solves += q;
+        }
+        tracked += usize::from(out.control.is_some());
+        if out.goal.is_some_and(|g| g.reached) {
+            break;
+        }
+        plant.step(&Vector3::new(out.command[0], out.command[1], 0.0), dt).unwrap();
+    }
+    assert!(tracked > 0, "the MPC tracked no push");
+    assert_eq!((allocations, bytes), (solves * per_solve, solves * per_solve_bytes), "a goal step allocates");
+}

@@ -23,7 +23,7 @@ const USES: [(&str, &[&str]); 23] = [
     ("model", &["error", "geometry"]),                               // pusher-slider dynamics, pusher velocity
     ("goal", &["error"]),                                            // the goal-pose planner: pushes, transits
     ("contact", &["error", "model"]), // the contact LCP, the resolution of a pusher velocity
-    ("trajectory", &["error", "geometry", "model"]), // nominal trajectories
+    ("trajectory", &["error", "geometry", "goal", "model"]), // nominal trajectories (a push: goal::poly::advance)
     ("task", &["error", "geometry", "goal", "model", "trajectory"]), // a track or a goal pose
     ("plant", &["contact", "error", "geometry", "model", "rng"]), // the built-in quasi-static plant
     ("sensing", &["error", "model", "rng"]), // camera frames: rate, noise, latency, loss

@@ -133,3 +133,65 @@ fn a_nan_measurement_holds_then_stops_and_a_track_task_is_the_controllers() {
     assert!(r.goal_task().is_none());
     assert!(r.set_task(&Task::Track(Track::Line { speed: 0.05, heading: 0.0 })).is_err());
 }
+
+/// The pushes driven by the sticking MPC on their faces (`push_tracker = mpc`): the same goals
+/// are reached, and the MPC drove part of every push phase (the trace's solver status is set
+/// on its rows only).
+#[test]
+fn pushes_tracked_by_the_mpc_reach_the_goals() {
+    let cases = [
+        ("tee", SliderParams::tee(0), [0.08, -0.05, std::f64::consts::PI], [0.0, 0.0, 0.0]),
+        ("square", square(), [-0.08, 0.1, 3.3], [0.05, 0.02, 0.3]),
+    ];
+    for (name, slider, start, g) in cases {
+        let goal = GoalTask { push_tracker: pushcore::task::PushTracker::Mpc, ..GoalTask::new(g) };
+        let tr = goal_run(slider, GoalStart { slider: start, pusher: None, face: 0 }, goal);
+        check_reached(name, &tr, &goal);
+        let push_rows = tr.phase.iter().filter(|&&p| p == PUSH).count();
+        let mpc_rows = (0..tr.len()).filter(|&i| tr.phase[i] == PUSH && tr.qp_solves[i] > 0).count();
+        assert!(mpc_rows * 10 >= push_rows, "{name}: the MPC drove {mpc_rows} of {push_rows} push rows");
+    }
+}
+
+/// The planner beside the loop ([`Robot::plan_beside`]): its replies come `delay` control
+/// steps after the requests (as from a thread), and the T still reaches its goal; a reply
+/// for another goal is refused.
+#[test]
+fn a_planner_beside_the_loop_reaches_the_goal_with_late_replies() {
+    use pushcore::robot::{PlanReply, PlanRequest};
+    use pushcore::{Plant, PlantSettings};
+    let slider = SliderParams::tee(0);
+    let m = model(slider);
+    let task = Task::Goal(GoalTask::new([0.0, 0.0, 0.0]));
+    for delay in [1usize, 3, 12, 30] {
+        let mut robot = Robot::with_task(controller(m), RobotSettings::default(), &task).unwrap();
+        let (mut planner, goal) = robot.plan_beside().unwrap();
+        let start = pushcore::nalgebra::Vector4::new(0.08, -0.05, std::f64::consts::PI, 0.0);
+        let mut plant = Plant::new(PlantSettings { slider, pusher: *m.pusher(), ..Default::default() }, &start).unwrap();
+        let dt = RobotSettings::default().period;
+        let mut queue: std::collections::VecDeque<(usize, PlanReply)> = Default::default();
+        let (mut requests, mut reached) = (0, None);
+        for k in 0..15000 {
+            while queue.front().is_some_and(|(due, _)| *due <= k) {
+                let (_, reply) = queue.pop_front().unwrap();
+                assert!(robot.offer_plan(&reply));
+            }
+            let (s, f) = (plant.slider_pose(), plant.pusher_pose());
+            let out = robot.step(k as f64 * dt, &s, &f);
+            if let Some(req) = robot.take_plan_request() {
+                assert_eq!(req.goal, goal);
+                requests += 1;
+                queue.push_back((k + delay, PlanReply::compute(&mut planner, req)));
+            }
+            if out.goal.is_some_and(|g| g.reached) {
+                reached = Some(k);
+                break;
+            }
+            plant.step(&Vector3::new(out.command[0], out.command[1], 0.0), dt).unwrap();
+        }
+        let k = reached.unwrap_or_else(|| panic!("delay {delay}: not reached"));
+        assert!(requests > 10 && requests <= k / 13 + 2, "delay {delay}: {requests} requests in {k} steps");
+        let stale = PlanRequest { goal: goal + 1, pose: [0.0; 3], finger: [0.0; 2], t: 0.0 };
+        assert!(!robot.offer_plan(&PlanReply::compute(&mut planner, stale)), "a reply for another goal");
+    }
+}

@@ -127,6 +127,12 @@ impl PushGeometry {
         Ok(g)
     }
 
+    /// Face `k`'s first and second vertex (outline frame; `k < n_faces()`).
+    pub fn face_vertices(&self, k: usize) -> ([f64; 2], [f64; 2]) {
+        let (a, b) = (self.vertices[k], self.vertices[(k + 1) % self.vertices.len()]);
+        ([a.x, a.y], [b.x, b.y])
+    }
+
     /// The number of faces (vertices of the merged outline).
     pub fn n_faces(&self) -> usize {
         self.vertices.len()

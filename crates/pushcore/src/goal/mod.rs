@@ -42,5 +42,5 @@ mod settings;
 mod transit;
 
 pub use geometry::PushGeometry;
-pub use pusher::{GoalPusher, Phase, Plan, Reference};
+pub use pusher::{GoalPusher, Phase, Plan, Pressing, Reference};
 pub use settings::Settings;

@@ -57,6 +57,23 @@ pub struct Reference {
     pub phase: Phase,
     /// The plan (none when done).
     pub plan: Option<Plan>,
+    /// The push the finger presses in now (`None` in transit, when done, while it slides to
+    /// the push's contact point, and over a push's last sample).
+    pub push: Option<Pressing>,
+}
+
+/// A push under way: its face, the contact's arc length on it, the finger's normal speed and
+/// the normal travel left.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pressing {
+    /// The face pushed (the planner's numbering, [`PushGeometry::face_vertices`]).
+    pub face: usize,
+    /// The contact's arc length on the face, from its first vertex.
+    pub s: f64,
+    /// The finger's speed along the face's inward normal.
+    pub speed: f64,
+    /// The normal travel left in this push.
+    pub left: f64,
 }
 
 /// Where the finger is relative to the slider, for the plan's first reach.
@@ -356,8 +373,13 @@ impl GoalPusher {
             let target = g.finger_point(k1, s_next) + ((gap - du).max(0.0) + depth) * g.normal_out[k1];
             let p = g.world(&q_next, target);
             // At rest at the push's end, so that the next transit does not start into the face.
-            let v = if 0.0 < du && du < u1 - 1e-9 * l { (p - finger) / dt } else { V2::zeros() };
-            return Ok(reference(p, v, Phase::Push, Some(plan)));
+            let pressing = 0.0 < du && du < u1 - 1e-9 * l;
+            let v = if pressing { (p - finger) / dt } else { V2::zeros() };
+            let mut r = reference(p, v, Phase::Push, Some(plan));
+            if pressing {
+                r.push = Some(Pressing { face: k1, s: s_next, speed: v_n, left: u1 });
+            }
+            return Ok(r);
         }
         // Transit to the first push's pre-contact point, around the slider.
         let pre = g.finger_point(k1, s1) + st.gap * l * g.normal_out[k1];
@@ -383,7 +405,7 @@ fn in_box(b: &[f64; 4], p: V2) -> bool {
 }
 
 fn reference(p: V2, v: V2, phase: Phase, plan: Option<Plan>) -> Reference {
-    Reference { position: [p.x, p.y], velocity: [v.x, v.y], phase, plan }
+    Reference { position: [p.x, p.y], velocity: [v.x, v.y], phase, plan, push: None }
 }
 
 /// The point one step further along the polyline from the finger at `here` (near its start),

@@ -68,7 +68,9 @@
 //! The phase is the planner's (transit, push, done); done commands zero, and the goal is
 //! reached when the planner is done, the pose is within both tolerances and the command
 //! sent is zero. A planner that finds no push (the workspace allows none) is a safe stop
-//! until it finds one.
+//! until it finds one. With `push_tracker = mpc` ([`crate::task::PushTracker`]) a push the
+//! MPC can track is driven by a sticking MPC on the pushed face's model instead (one per face,
+//! built with the task; the output's `control` is its step), through the same limits.
 
 use crate::controller::{ControlOutput, Controller};
 use crate::error::{Error, SettingsError};
@@ -87,7 +89,7 @@ mod settings;
 
 use crate::task::Task;
 use goal::GoalRun;
-pub use goal::{controller_for_task, GoalOutput};
+pub use goal::{controller_for_task, GoalOutput, PlanReply, PlanRequest, PLAN_PATH_MAX};
 pub use measure::{contact_estimate, ContactEstimate};
 pub use settings::RobotSettings;
 
@@ -246,7 +248,8 @@ impl Robot {
                 self.goal = None;
             }
             Task::Goal(g) => {
-                self.goal = Some(GoalRun::new(*g, &self.model, &self.settings)?);
+                let mpc = self.controller.mpc_mut().settings().clone();
+                self.goal = Some(GoalRun::new(*g, &self.model, &self.settings, &mpc)?);
                 self.in_contact = false;
             }
         }
@@ -274,7 +277,7 @@ impl Robot {
         settings.validate()?;
         let goal = match &self.goal {
             // The planner's period and finger follow the settings.
-            Some(g) => Some(GoalRun::new(g.task, &self.model, &settings)?),
+            Some(g) => Some(GoalRun::new(g.task, &self.model, &settings, &self.controller.mpc_mut().settings().clone())?),
             None => None,
         };
         self.settings = settings;
@@ -369,8 +372,10 @@ impl Robot {
             return self.finish(target, Phase::BadMeasurement, x, None, None, false, start);
         }
         self.bad_count = 0;
-        if self.goal.is_some() {
-            return self.step_goal(t, slider, pusher, start);
+        if let Some(mut run) = self.goal.take() {
+            let out = self.step_goal(&mut run, t, slider, pusher, start);
+            self.goal = Some(run);
+            return out;
         }
         let est = contact_estimate(&self.model, self.settings.tip_radius, slider, pusher);
         let pm = self.model.p_max();
