@@ -498,10 +498,12 @@ def test_a_goal_over_the_transport_pushes_the_tee(node_env: dict[str, str], proc
     assert s["task"] == "goal" and s["goal"]["pose"] == [0.05, 0.05, 0.0], s["goal"]
     assert s["goal"]["tolerance"] == [0.004, 0.05] and s["goal"]["phase"] in ("transit", "push", "done"), s["goal"]
     assert s["goal"]["accepted"] == 1 and s["goal"]["rejected"] == 1, s["goal"]
-    # The goal's steps allocate nothing (the planner ran some 80 times; the warm-up count takes
-    # what the one tracking step's QP allocated).
+    # The planner ran on its thread beside the loop, and the loop followed its replies.
+    assert s["goal"]["planner"] == "thread" and s["goal"]["planner_calls"] > 10, s["goal"]
+    # The goal's steps allocate nothing of their own (the planner ran some 80 times on its
+    # thread): Clarabel's one allocation a solve, of the push MPC's QPs, and the warm-up's.
     a = s["allocations"]
-    assert a["step"] + a["warmup"] < 40, a
+    assert a["step"] <= max(0, a["qp_solves"] - 20) and a["warmup"] < 100, a
     events = [json.loads(x) for x in node.lines if '"goal"' in x and x.startswith("{")]
     assert [e["accepted"] for e in events if e.get("event") == "goal"] == [False, True], events
     # The live view drew the goal, its plan and the transit path.

@@ -48,6 +48,16 @@ impl Default for ViewSettings {
 /// (the 8-track spans 0.3 m) [m].
 pub const DEFAULT_WORKSPACE: [f64; 4] = [-0.5, -0.5, 0.5, 0.5];
 
+/// Where a goal's planner runs (docs/node.md, "Goals").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlannerPlace {
+    /// On a thread of its own beside the control loop.
+    Thread,
+    /// Inside the control step.
+    Loop,
+}
+
 /// Everything the node needs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -59,6 +69,9 @@ pub struct NodeConfig {
     /// The goal task a goal message starts: its tolerances (a message's non-zero ones
     /// replace them), planner, workspace and finger box; the message gives the pose.
     pub goal: GoalTask,
+    /// Where a goal's planner runs: `"thread"` (beside the control loop, its replies followed
+    /// when they come) or `"loop"` (inside the control step, as `Sim` runs it).
+    pub goal_planner: PlannerPlace,
     /// Control rate [Hz].
     pub rate: f64,
     /// Track time at which the run ends and the node stops [s] (`None`: never).
@@ -90,6 +103,7 @@ impl Default for NodeConfig {
             controller: ControllerSpec::default(),
             robot: RobotSettings::default(),
             goal: GoalTask { workspace: Some(DEFAULT_WORKSPACE), ..GoalTask::default() },
+            goal_planner: PlannerPlace::Thread,
             rate: 250.0,
             duration: None,
             exit_at_end: true,

@@ -8,12 +8,17 @@
 //!
 //! Threads: the control loop (paced by the clock, steps the robot layer, publishes the
 //! command: nothing in the step allocates, and the count says so; after the publish it
-//! applies a pending goal, whose planner's construction allocates, once per goal), Zenoh's
-//! own (they decode measurements into the newest-measurement slot and goals into the goal
-//! slot), and the main thread (live view, status, goal replies on stdout, summary).
+//! applies a pending goal, whose planner's construction allocates, once per goal), the goal
+//! planner (`goal_planner = "thread"`: it plans what the loop asks, and the loop follows its
+//! replies from the period they arrive in), Zenoh's own (they decode measurements into the
+//! newest-measurement slot and goals into the goal slot), and the main thread (live view,
+//! status, goal replies on stdout, summary).
 
 use pushcore::counting as alloc;
+use pushcore::goal::GoalPusher;
+use pushcore::robot::{PlanReply, PlanRequest};
 use pushcore::task::GoalTask;
+use pushnode::config::PlannerPlace;
 use pushnode::clock::{self, ClockKind};
 use pushnode::config::NodeConfig;
 use pushnode::runtime::{self, Incoming, Node, Order, StepRecord, PHASE_NAMES};
@@ -97,6 +102,46 @@ impl GoalInbox {
 /// Points of a transit path the view is given (the planner's are far fewer).
 const GOAL_PATH_MAX: usize = 512;
 
+/// What the control loop sends the goal planner's thread.
+enum PlannerJob {
+    /// A new goal's planner (the robot layer's copy).
+    Goal(Box<GoalPusher>),
+    /// Plan from a measurement.
+    Plan(PlanRequest),
+}
+
+/// What the goal planner's thread measures.
+struct PlannerStats {
+    calls: u64,
+    compute: Histogram,
+}
+
+/// The goal planner's thread: plans each request with the latest goal's planner.
+fn planner_thread(
+    jobs: std::sync::mpsc::Receiver<PlannerJob>,
+    replies: std::sync::mpsc::SyncSender<PlanReply>,
+    stats: Arc<Mutex<PlannerStats>>,
+) {
+    let mut planner: Option<Box<GoalPusher>> = None;
+    while let Ok(job) = jobs.recv() {
+        match job {
+            PlannerJob::Goal(p) => planner = Some(p),
+            PlannerJob::Plan(req) => {
+                let Some(p) = planner.as_mut() else { continue };
+                let start = std::time::Instant::now();
+                let reply = PlanReply::compute(p, req);
+                if let Ok(mut s) = stats.lock() {
+                    s.calls += 1;
+                    s.compute.add(start.elapsed().as_secs_f64());
+                }
+                if replies.send(reply).is_err() {
+                    return;
+                }
+            }
+        }
+    }
+}
+
 /// What the control loop measures (the main thread reads it for the status).
 struct LoopStats {
     steps: u64,
@@ -165,6 +210,7 @@ fn status_json(
     inbox: &Inbox,
     goals: &GoalInbox,
     s: &LoopStats,
+    planner: Option<&PlannerStats>,
     refused: &[String],
     port: Option<u16>,
 ) -> serde_json::Value {
@@ -186,6 +232,9 @@ fn status_json(
         "accepted": goals.accepted,
         "rejected": goals.rejected,
         "duplicates": goals.duplicates,
+        "planner": match cfg.goal_planner { PlannerPlace::Thread => "thread", PlannerPlace::Loop => "loop" },
+        "planner_calls": planner.map(|p| p.calls),
+        "planner_ms": planner.map(|p| p.compute.summary_ms()),
         "last": goals.last.as_ref().map(|l| serde_json::json!({
             "seq": l.seq, "accepted": l.accepted, "action": l.action, "reason": l.reason,
         })),
@@ -512,7 +561,8 @@ fn replay(cfg: &NodeConfig, src: &str) -> Result<(), String> {
     out.flush().map_err(|e| e.to_string())
 }
 
-/// Applies a goal message in the control thread and records the answer (module docs).
+/// Applies a goal message in the control thread and records the answer (module docs);
+/// whether the task changed.
 fn apply_goal(
     node: &mut Node,
     msg: &Goal,
@@ -520,13 +570,13 @@ fn apply_goal(
     answered: &mut Option<Goal>,
     goals: &Mutex<GoalInbox>,
     stats: &Mutex<LoopStats>,
-) {
+) -> bool {
     if answered.as_ref() == Some(msg) {
         // Sent again until the sender saw the answer: not answered afresh.
         if let Ok(mut g) = goals.lock() {
             g.duplicates += 1;
         }
-        return;
+        return false;
     }
     *answered = Some(*msg);
     let action = if msg.action == GOAL_CLEAR { "clear" } else { "goal" };
@@ -542,9 +592,11 @@ fn apply_goal(
         }
         Err(reason) => GoalReply { seq: msg.seq, accepted: false, action: Some(action), reason: Some(reason) },
     };
+    let changed = reply.accepted;
     if let Ok(mut g) = goals.lock() {
         g.answer(reply);
     }
+    changed
 }
 
 fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
@@ -630,6 +682,18 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
         "controller": cfg.controller.kind.name(),
     }));
 
+    // The goal planner's thread (bounded channels: sending on them allocates nothing; the
+    // loop has at most one request out).
+    let (job_tx, job_rx) = std::sync::mpsc::sync_channel::<PlannerJob>(4);
+    let (reply_tx, reply_rx) = std::sync::mpsc::sync_channel::<PlanReply>(4);
+    let planner_stats = Arc::new(Mutex::new(PlannerStats { calls: 0, compute: Histogram::new(1e-5, 20_000) }));
+    let thread_stats = Arc::clone(&planner_stats);
+    let planner = std::thread::Builder::new()
+        .name("pushpy-planner".into())
+        .spawn(move || planner_thread(job_rx, reply_tx, thread_stats))
+        .map_err(|e| format!("planner thread: {e}"))?;
+    let beside = cfg.goal_planner == PlannerPlace::Thread;
+
     let loop_stats = Arc::clone(&stats);
     let loop_inbox = Arc::clone(&inbox);
     let loop_refused = Arc::clone(&refused);
@@ -651,7 +715,14 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
                 alloc::mark(true);
                 let before = alloc::count();
                 let newest = loop_inbox.lock().ok().and_then(|ib| ib.newest);
+                while let Ok(reply) = reply_rx.try_recv() {
+                    node.robot_mut().offer_plan(&reply);
+                }
                 let mut rec = node.step(woke, newest);
+                if let Some(req) = node.robot_mut().take_plan_request() {
+                    // At most one request is out, so the channel has room.
+                    let _ = job_tx.try_send(PlannerJob::Plan(req));
+                }
                 if STOP.load(Ordering::SeqCst) {
                     // Asked to stop: zero, phase stopped, a few times so the robot hears it.
                     rec.command.velocity = [0.0; 3];
@@ -721,7 +792,13 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
                 // takes time, once per goal (not counted as the step's).
                 let pending = loop_goals.lock().ok().and_then(|mut g| g.pending.take());
                 if let Some(msg) = pending {
-                    apply_goal(&mut node, &msg, &goal_template, &mut answered, &loop_goals, &loop_stats);
+                    let changed = apply_goal(&mut node, &msg, &goal_template, &mut answered, &loop_goals, &loop_stats);
+                    if changed && beside {
+                        // A new goal (or the same goal again) plans beside the loop.
+                        if let Some((p, _)) = node.robot_mut().plan_beside() {
+                            let _ = job_tx.send(PlannerJob::Goal(Box::new(p)));
+                        }
+                    }
                 }
                 if (rec.finished && exit_at_end) || stopping >= 3 {
                     break;
@@ -746,7 +823,9 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
         let s = stats.lock().map_err(|_| "stats poisoned")?;
         let gi = goals.lock().map_err(|_| "goals poisoned")?;
         let rf = refused.lock().map(|v| v.clone()).unwrap_or_default();
-        Ok(status_json(&cfg, &ib, &gi, &s, &rf, port))
+        let ps = planner_stats.lock().map_err(|_| "planner stats poisoned")?;
+        let ps = (cfg.goal_planner == PlannerPlace::Thread).then_some(&*ps);
+        Ok(status_json(&cfg, &ib, &gi, &s, ps, &rf, port))
     };
     // Main thread: live view at its rate, status at 2 Hz, until the loop ends.
     let view_period = 1.0 / cfg.view.rate;
@@ -813,6 +892,8 @@ fn run(cfg: NodeConfig, check_only: bool) -> Result<(), String> {
         }
     }
     control.join().map_err(|_| "the control thread panicked".to_string())?;
+    // The loop's end dropped the planner's channel: its thread ends.
+    planner.join().map_err(|_| "the planner thread panicked".to_string())?;
     let status = snapshot()?;
     view.close()?;
     drop(session);

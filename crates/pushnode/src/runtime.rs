@@ -295,6 +295,11 @@ impl Node {
         self.robot.goal_planner().into_iter().flat_map(|p| p.geometry().vertices())
     }
 
+    /// The robot layer (the node's goal planner thread hands it its replies).
+    pub fn robot_mut(&mut self) -> &mut Robot {
+        &mut self.robot
+    }
+
     /// The last planner call's transit path (world; empty unless in transit).
     pub fn goal_path(&self) -> impl Iterator<Item = [f64; 2]> + '_ {
         self.robot.goal_path()

@@ -21,6 +21,8 @@ from pushpy.laps.config import SEARCH_BUDGET_SHARE
 from pushpy.shipped import model_path
 from pushpy.sliders import make_pusher, slider_name
 
+#: The slider's workspace of a goal unless configured (the node's ``DEFAULT_WORKSPACE``) [m].
+DEFAULT_WORKSPACE = (-0.5, -0.5, 0.5, 0.5)
 #: Environment variable naming the node binary (wins over every other place).
 NODE_ENV = "PUSHPY_NODE"
 BINARY = "pushpy-node"
@@ -80,14 +82,21 @@ def node_config(
     allow_model_mismatch: bool = False,
     realtime: bool = True,
     clock: str = "monotonic",
+    goal: Mapping[str, Any] | None = None,
+    goal_planner: str = "thread",
 ) -> dict[str, Any]:
     """The node's configuration document (checked by the node itself when it starts).
 
     ``model=None`` takes the shipped model of the pusher and slider for ``learned`` and
     ``miqp`` (whose search takes the classifier's guess as a warm incumbent); ``"none"``
     gives ``miqp`` no hint. ``search_budget=None`` gives ``miqp`` the real-time budget of
-    ``pushpy laps`` (``SEARCH_BUDGET_SHARE`` of a period).
+    ``pushpy laps`` (``SEARCH_BUDGET_SHARE`` of a period). ``goal`` sets keys of the goal task
+    a goal message starts (``pushpy.GoalTask``'s; the workspace stays the node's metre square
+    unless given); ``goal_planner`` runs its planner on a ``"thread"`` beside the control loop
+    or in the ``"loop"``.
     """
+    if goal_planner not in ("thread", "loop"):
+        raise ValueError(f"goal_planner = {goal_planner!r}: must be 'thread' or 'loop'")
     if not (isinstance(rate, (int, float)) and math.isfinite(rate) and 1.0 <= rate <= 2000.0):
         raise ValueError(f"rate = {rate!r}: must be in [1, 2000] Hz")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
@@ -128,6 +137,8 @@ def node_config(
         "view": {"foxglove": foxglove, "mcap": mcap, "rate": float(min(view_rate, rate))},
         "summary": summary,
         "realtime": bool(realtime),
+        "goal": {"workspace": list(DEFAULT_WORKSPACE), **dict(goal or {})},
+        "goal_planner": goal_planner,
     }
 
 
