@@ -75,3 +75,24 @@ def test_bad_tasks_are_refused() -> None:
         run_episode(0, GoalBenchmark(noise=(-0.001, 0.0)))
     with pytest.raises(SettingsError, match="episodes"):
         benchmark([GoalBenchmark()], 0)
+    with pytest.raises(SettingsError, match="push tracker"):
+        run_episode(0, GoalBenchmark(push_tracker="pid"))
+    with pytest.raises(SettingsError, match="backend='rust'"):
+        run_episode(0, GoalBenchmark(push_tracker="mpc", backend="python"))
+    with pytest.raises(SettingsError, match="backend='rust'"):
+        run_episode(0, GoalBenchmark(driver="robot", backend="python"))
+    with pytest.raises(SettingsError, match="driver"):
+        run_episode(0, GoalBenchmark(driver="ros"))
+
+
+@pytest.mark.parametrize(("shape", "seed"), [("tee", 3), ("square", 2)])  # seeds with pushes inside the cone
+def test_pushes_tracked_by_the_mpc_reach_the_goal(shape: str, seed: int) -> None:
+    """``push_tracker="mpc"``: the robot layer's sticking MPC drives the pushes it can; the
+    episode succeeds and its transits touch nothing, as with the planner's reference."""
+    rec = run_episode(seed, GoalBenchmark(plant="builtin", shape=shape, push_tracker="mpc"))
+    assert rec["success"], rec["cause"]
+    tr = rec["trace"]
+    phases, contact = tr["phase"], tr["contact"]
+    touched = [k for k in range(1, len(phases)) if phases[k] == "transit" and phases[k - 1] == "transit" and contact[k]]
+    assert touched == [], touched
+    assert sum(tr["mpc"]) > 0, "the MPC drove no step"

@@ -79,9 +79,10 @@ def test_the_push_model_is_the_same() -> None:
 
 @pytest.mark.parametrize(("shape", "seed"), [("tee", 0), ("tee", 1), ("tee", 2), ("square", 1), ("square", 3)])
 def test_closed_loop_on_the_builtin_plant_reaches_the_goal_like_python(shape: str, seed: int) -> None:
-    """``pushpy goal``'s episode with either backend: both succeed inside 2 mm and 2 degrees,
-    with times to success within a second of each other."""
-    recs = {b: run_episode(seed, GoalBenchmark(plant="builtin", shape=shape, backend=b)) for b in ("python", "rust")}
+    """``pushpy goal``'s episode with either backend driven directly at the planner's rate: both
+    succeed inside 2 mm and 2 degrees, with times to success within a second of each other."""
+    recs = {b: run_episode(seed, GoalBenchmark(plant="builtin", shape=shape, backend=b, driver="planner"))
+            for b in ("python", "rust")}  # fmt: skip
     for b, rec in recs.items():
         assert rec["success"], (b, rec["cause"])
         assert rec["final_position_error"] <= 0.002 and rec["final_angle_error"] <= math.radians(2)

@@ -183,7 +183,8 @@ def _goal(args: argparse.Namespace) -> int:
     plants = ["builtin", "mujoco"] if args.plant == "both" else [args.plant]
     shapes = ["tee", "square"] if args.shape == "both" else [args.shape]
     noise = (float(args.noise[0]), float(args.noise[1]))
-    tasks = [GoalBenchmark(plant=p, shape=s, mu_p=args.mu_p, rate=args.rate, noise=noise, backend=args.backend)
+    tasks = [GoalBenchmark(plant=p, shape=s, mu_p=args.mu_p, rate=args.rate, noise=noise, backend=args.backend,
+                           push_tracker=args.push_tracker, driver=args.driver)
              for p in plants for s in shapes]  # fmt: skip
     rep = benchmark(tasks, args.episodes, first_seed=args.first_seed, out=args.out, workers=args.workers,
                     progress=not args.quiet)  # fmt: skip
@@ -196,7 +197,8 @@ def _planner_backend_flag(p: argparse.ArgumentParser) -> None:
     from pushpy.goal import BACKENDS, DEFAULT_BACKEND
 
     p.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
-                   help=f"the goal planner: NumPy's or the Rust core's (default {DEFAULT_BACKEND})")  # fmt: skip
+                   help=f"the goal planner: NumPy's (driven directly) or the Rust core's (behind pushpy.Robot; "
+                        f"default {DEFAULT_BACKEND})")  # fmt: skip
 
 
 def _pusht(args: argparse.Namespace) -> int:
@@ -344,7 +346,7 @@ def _serve(args: argparse.Namespace) -> int:
         foxglove=None if args.foxglove == "off" else args.foxglove, mcap=args.mcap, view_rate=args.view_rate,
         summary=args.summary, estimator=estimator, mpc=args.mpc, robot=robot, watchdog=watchdog,
         search_budget=args.search_budget, allow_model_mismatch=bool(args.allow_model_mismatch),
-        realtime=args.realtime, clock=args.clock,
+        realtime=args.realtime, clock=args.clock, goal=args.goal, goal_planner=args.goal_planner,
     )  # fmt: skip
     cfg = serve.node_config(rate=rate, **kw)
     if args.measure_step is not None:
@@ -406,6 +408,11 @@ def _serve_parser(sub: Any) -> None:
                     help="do not ask for SCHED_FIFO for the control thread (asked by default)")  # fmt: skip
     sv.add_argument("--clock", choices=["monotonic", "realtime"], default="monotonic",
                     help="stamps and pacing: monotonic (one host) or realtime (synchronised hosts)")  # fmt: skip
+    sv.add_argument("--goal", type=_json_object, default=None, metavar="JSON",
+                    help="the goal task a goal message starts (pushpy.GoalTask keys: tolerance, planner, "
+                         "workspace, finger_box, push_tracker, ...; the message gives the pose)")  # fmt: skip
+    sv.add_argument("--goal-planner", choices=["thread", "loop"], default="thread",
+                    help="run a goal's planner on a thread beside the control loop (default) or inside its step")  # fmt: skip
     sv.add_argument("--print-config", action="store_true", help="print the node's configuration and exit")
     sv.set_defaults(func=_serve)
 
@@ -701,6 +708,12 @@ def build_parser() -> argparse.ArgumentParser:
     gl.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     gl.add_argument("--out", default="out/goal")
     gl.add_argument("--quiet", action="store_true", help="no progress bar")
+    gl.add_argument("--push-tracker", choices=["mpc", "reference"], default=None,
+                    help="what drives the finger through a push: the sticking MPC on the pushed face or the "
+                         "planner's reference (the robot layer's; default mpc)")  # fmt: skip
+    gl.add_argument("--driver", choices=["robot", "planner"], default=None,
+                    help="what runs an episode: pushpy.Robot at 250 Hz (the Rust planner) or the planner itself "
+                         "at its rate (default: robot with the Rust backend, planner with the Python one)")  # fmt: skip
     _planner_backend_flag(gl)
     gl.set_defaults(func=_goal)
 

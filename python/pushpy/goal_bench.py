@@ -29,6 +29,7 @@ from pushpy.goal import BACKENDS, DEFAULT_BACKEND, PlanError, PushGeometry, Sett
 
 PLANTS = ("builtin", "mujoco")
 SHAPES = ("tee", "square")
+PUSH_TRACKERS = ("reference", "mpc")
 
 
 def slider_for(shape: str) -> Slider:
@@ -54,17 +55,26 @@ class GoalBenchmark:
     start_half: float = 0.15  # [m] half the side of the start square
     time_limit: float = 60.0  # [s]
     rate: float = 20.0  # [Hz] the planner's
+    control_rate: float = 250.0  # [Hz] the robot layer's (the plant is stepped at it)
     mu_p: float = 0.3  # finger-slider friction (the plant's and the planner's)
     tip_radius: float = 0.005  # [m] the MuJoCo finger's (the built-in plant's finger is a point)
     noise: tuple[float, float] = (0.0, 0.0)  # [m, rad] std of the slider pose the planner is given
     planner: dict[str, Any] = field(default_factory=dict)  # goal.Settings fields
     backend: str = DEFAULT_BACKEND  # the planner's implementation (goal.BACKENDS)
+    push_tracker: str | None = None  # the robot layer's: "mpc" or "reference" (None: GoalTask's, mpc)
+    driver: str | None = None  # "robot" (pushpy.Robot) or "planner" (driven directly); None: by backend
+
+    @property
+    def loop(self) -> str:
+        """What drives the episode: the robot layer (the Rust planner behind ``pushpy.Robot``)
+        or the planner itself at its rate (either backend)."""
+        return self.driver or ("robot" if self.backend == "rust" else "planner")
 
     def validate(self) -> None:
         if self.plant not in PLANTS:
             raise SettingsError(f"goal: unknown plant {self.plant!r}; known: {', '.join(PLANTS)}")
         slider_for(self.shape)
-        for name in ("e_pos", "e_theta", "start_half", "time_limit", "rate", "tip_radius"):
+        for name in ("e_pos", "e_theta", "start_half", "time_limit", "rate", "control_rate", "tip_radius"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise SettingsError(f"goal: {name} must be a positive number, got {v!r}")
@@ -75,6 +85,14 @@ class GoalBenchmark:
         if len(self.goal) != 3 or not all(math.isfinite(v) for v in self.goal):
             raise SettingsError(f"goal: the goal pose must be 3 finite numbers, got {self.goal!r}")
         Settings.from_dict(self.planner)
+        if self.push_tracker is not None and self.push_tracker not in PUSH_TRACKERS:
+            raise SettingsError(f"goal: unknown push tracker {self.push_tracker!r}; known: {', '.join(PUSH_TRACKERS)}")
+        if self.driver not in (None, "robot", "planner"):
+            raise SettingsError(f"goal: unknown driver {self.driver!r}; known: robot, planner")
+        if self.loop == "robot" and self.backend != "rust":
+            raise SettingsError("goal: the robot layer runs the Rust planner: driver='robot' needs backend='rust'")
+        if self.push_tracker is not None and self.loop != "robot":
+            raise SettingsError("goal: the push tracker is the robot layer's: it needs backend='rust'")
         if self.backend not in BACKENDS:
             raise SettingsError(f"goal: unknown backend {self.backend!r}; known: {', '.join(BACKENDS)}")
 
@@ -119,8 +137,88 @@ class _MujocoPlant:
         return int(self.plant.step([float(v[0]), float(v[1]), 0.0], dt)) >= 0
 
 
+def _goal_stop(task: GoalBenchmark, gyration2: float) -> float:
+    """The planner's own stop: a point-distance RMS below what the task's tolerances allow, and
+    above what the measurement noise alone makes of a slider at rest at the goal."""
+    rg = math.sqrt(gyration2)
+    noise_rms = math.sqrt(2.0 * task.noise[0] ** 2 + (rg * task.noise[1]) ** 2)
+    return max(0.25 * min(task.e_pos, task.e_theta * rg), 1.5 * noise_rms)
+
+
+def _errors(task: GoalBenchmark, pose: np.ndarray) -> tuple[float, float]:
+    e_p = float(np.hypot(*(pose[:2] - np.asarray(task.goal[:2]))))
+    return e_p, abs(math.remainder(float(pose[2]) - task.goal[2], 2 * math.pi))
+
+
+def _robot_loop(task: GoalBenchmark, slider: Slider, plant: Any, measure: Any,
+                trace: dict[str, list[Any]]) -> tuple[bool, str | None, float | None]:  # fmt: skip
+    """The robot layer's loop (``pushpy.Robot(task=GoalTask)``, as ``Sim`` and the node run it):
+    the planner at ``task.rate`` inside the robot's ``control_rate`` steps."""
+    from pushpy import GoalTask, Robot
+
+    stop = _goal_stop(task, PushGeometry(np.asarray(slider.vertices), (0.0, 0.0), slider.c, plant.radius).gyration2)
+    goal = GoalTask(goal=task.goal, tolerance=(task.e_pos, task.e_theta), planner=dict(task.planner),
+                    planner_rate=task.rate, stop_tolerance=stop,
+                    **({"push_tracker": task.push_tracker} if task.push_tracker else {}))  # fmt: skip
+    robot = Robot("stick", PointPusher(slider=slider, mu_p=task.mu_p), task=goal, rate=task.control_rate,
+                  robot_settings={"tip_radius": plant.radius})  # fmt: skip
+    dt = 1.0 / task.control_rate
+    stopped = False  # the planner's last call found no push (the robot stops and retries)
+    for k in range(int(round(task.time_limit * task.control_rate))):
+        s_pose, finger = plant.poses()
+        t0 = time.perf_counter()
+        out = robot.step(k * dt, measure(s_pose), (finger[0], finger[1], 0.0))
+        compute = time.perf_counter() - t0
+        g = out.goal
+        if g is None:  # a planner call found no push: a safe stop until the next call
+            stopped = True
+            g = {"phase": "stop", "planned": True}
+        elif g["planned"]:
+            stopped = False
+        if g["planned"]:
+            trace["compute_s"].append(compute)
+        trace["slider"].append(s_pose.tolist())
+        trace["finger"].append(finger.tolist())
+        trace["phase"].append(g["phase"])
+        trace["mpc"].append(out.u0 is not None)  # the MPC planned this step
+        e_p, e_t = _errors(task, s_pose)
+        if g["phase"] == "done" and not np.any(out.command) and e_p <= task.e_pos and e_t <= task.e_theta:
+            trace["contact"].append(False)
+            return True, None, k * dt
+        trace["contact"].append(plant.step(np.asarray(out.command), dt))
+    return False, "planner gave up" if stopped else "time out", None
+
+
+def _planner_loop(task: GoalBenchmark, slider: Slider, plant: Any, measure: Any,
+                  trace: dict[str, list[Any]]) -> tuple[bool, str | None, float | None]:  # fmt: skip
+    """The NumPy reference planner (``backend="python"``), driven directly at ``task.rate``: its
+    reference position becomes the finger's velocity command over one planner period."""
+    geom = PushGeometry(np.asarray(slider.vertices), (0.0, 0.0), slider.c, plant.radius,
+                        Settings.from_dict(task.planner), mu=task.mu_p)  # fmt: skip
+    dt = 1.0 / task.rate
+    pusher = make_pusher(geom, task.goal, dt, tolerance=_goal_stop(task, geom.gyration2), backend=task.backend)
+    for k in range(int(round(task.time_limit * task.rate))):
+        s_pose, finger = plant.poses()
+        t0 = time.perf_counter()
+        try:
+            ref = pusher.step(measure(s_pose), finger)
+        except PlanError:
+            return False, "planner gave up", None
+        trace["compute_s"].append(time.perf_counter() - t0)
+        trace["slider"].append(s_pose.tolist())
+        trace["finger"].append(finger.tolist())
+        trace["phase"].append(ref.phase)
+        e_p, e_t = _errors(task, s_pose)
+        if ref.phase == "done" and e_p <= task.e_pos and e_t <= task.e_theta:
+            trace["contact"].append(False)
+            return True, None, k * dt
+        trace["contact"].append(plant.step((np.asarray(ref.position) - finger) / dt, dt))
+    return False, "time out", None
+
+
 def run_episode(seed: int, task: GoalBenchmark | None = None) -> dict[str, Any]:
-    """One episode; its record (``trace`` the poses at each control step)."""
+    """One episode; its record (``trace`` the poses at each control step, ``compute_s`` the
+    steps that ran the planner)."""
     task = task or GoalBenchmark()
     task.validate()
     slider = slider_for(task.shape)
@@ -130,54 +228,28 @@ def run_episode(seed: int, task: GoalBenchmark | None = None) -> dict[str, Any]:
         plant: Any = _MujocoPlant(slider, pose0, task.mu_p, task.tip_radius)
     else:
         plant = _BuiltinPlant(slider, pose0, task.mu_p)
-    geom = PushGeometry(np.asarray(slider.vertices), (0.0, 0.0), slider.c, plant.radius,
-                        Settings.from_dict(task.planner), mu=task.mu_p)  # fmt: skip
-    dt = 1.0 / task.rate
-    # The planner's own stop: a point-distance RMS below what the task's tolerances allow, and
-    # above what the measurement noise alone makes of a slider at rest at the goal.
-    rg = math.sqrt(geom.gyration2)
-    noise_rms = math.sqrt(2.0 * task.noise[0] ** 2 + (rg * task.noise[1]) ** 2)
-    tol = max(0.25 * min(task.e_pos, task.e_theta * rg), 1.5 * noise_rms)
     rng = np.random.default_rng([seed, 16])
     std = np.array([task.noise[0], task.noise[0], task.noise[1]])
-    pusher = make_pusher(geom, task.goal, dt, tolerance=tol, backend=task.backend)
-    steps = int(round(task.time_limit * task.rate))
-    trace: dict[str, list[Any]] = {"slider": [], "finger": [], "phase": [], "contact": [], "compute_s": []}
-    success, cause, t_success = False, None, None
-    for k in range(steps):
-        s_pose, finger = plant.poses()
-        measured = s_pose + rng.standard_normal(3) * std if task.noise != (0.0, 0.0) else s_pose
-        t0 = time.perf_counter()
-        try:
-            ref = pusher.step(measured, finger)
-        except PlanError:
-            cause = "planner gave up"
-            break
-        trace["compute_s"].append(time.perf_counter() - t0)
-        e_p = float(np.hypot(*(s_pose[:2] - np.asarray(task.goal[:2]))))
-        e_t = abs(math.remainder(float(s_pose[2]) - task.goal[2], 2 * math.pi))
-        trace["slider"].append(s_pose.tolist())
-        trace["finger"].append(finger.tolist())
-        trace["phase"].append(ref.phase)
-        if ref.phase == "done" and e_p <= task.e_pos and e_t <= task.e_theta:
-            success, t_success = True, k * dt
-            trace["contact"].append(False)
-            break
-        v = (np.asarray(ref.position) - finger) / dt
-        trace["contact"].append(plant.step(v, dt))
-    if not success and cause is None:
-        cause = "time out"
+    noisy = task.noise != (0.0, 0.0)
+
+    def measure(pose: np.ndarray) -> np.ndarray:
+        return pose + rng.standard_normal(3) * std if noisy else pose
+
+    trace: dict[str, list[Any]] = {"slider": [], "finger": [], "phase": [], "contact": [], "compute_s": [], "mpc": []}
+    loop = _robot_loop if task.loop == "robot" else _planner_loop
+    success, cause, t_success = loop(task, slider, plant, measure, trace)
     s_pose, _ = plant.poses()
+    e_p, e_t = _errors(task, s_pose)
     return {
         "seed": int(seed),
         "success": success,
         "time_to_success": t_success,
         "cause": cause,
-        "final_position_error": float(np.hypot(*(s_pose[:2] - np.asarray(task.goal[:2])))),
-        "final_angle_error": abs(math.remainder(float(s_pose[2]) - task.goal[2], 2 * math.pi)),
+        "final_position_error": e_p,
+        "final_angle_error": e_t,
         "face_changes": face_changes(trace["phase"]),
         "trace": trace,
-    }  # fmt: skip
+    }
 
 
 def _episodes(seeds: Sequence[int], task: GoalBenchmark, workers: int) -> Iterable[dict[str, Any]]:

@@ -529,6 +529,10 @@ class GoalTask(_Settings):
     """Gain on the finger's position error from the planner's reference [1/s]."""
     stop_tolerance: float | None = DEFAULT
     """The planner's stop (RMS point distance) [m]; ``None``: from ``tolerance``."""
+    push_tracker: str = DEFAULT
+    """What drives the finger while it presses in a push: ``"mpc"`` (the default: the sticking
+    MPC on the pushed face, tracking the push's arc at the control rate) or ``"reference"``
+    (the planner's reference, re-planned at its rate; docs/goals.md)."""
 
     @classmethod
     def _resolve(cls, doc: dict[str, Any], pusher: str) -> dict[str, Any]:
