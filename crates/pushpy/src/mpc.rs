@@ -143,8 +143,8 @@ pub(crate) struct ControllerArgs<'a, 'py> {
     pub track: Track,
     pub model_path: Option<std::path::PathBuf>,
     pub mpc: Option<&'a Bound<'py, PyDict>>,
-    /// `null`, a bool or an object ([`estimator_value`]), read as the spec's `EstimatorChoice`.
-    pub estimator: serde_json::Value,
+    /// The estimator as the spec takes it ([`estimator_value`]).
+    pub estimator: EstimatorChoice,
     pub allow_model_mismatch: bool,
     pub search_budget: Option<f64>,
 }
@@ -171,7 +171,7 @@ pub(crate) fn build_controller(py: Python<'_>, args: ControllerArgs<'_, '_>) -> 
         default_model_path: Some(shipped_model(py, &args.model)?),
         allow_model_mismatch: args.allow_model_mismatch,
         mpc: mpc_overrides(args.mpc)?,
-        estimator: estimator_choice(args.estimator)?,
+        estimator: args.estimator,
         search_budget: args.search_budget,
     };
     let shown = || spec.learned_model_path().map_or_else(String::new, |p| p.display().to_string());
@@ -195,15 +195,17 @@ pub(crate) fn build_controller(py: Python<'_>, args: ControllerArgs<'_, '_>) -> 
     Ok(Built { ctrl, mismatch, labelled_with })
 }
 
-/// The `estimator` argument as the controller spec takes it: `None` -> null (the project's
-/// default), a bool, or a dict of overrides.
-pub(crate) fn estimator_value(v: Option<&Bound<'_, PyAny>>) -> PyResult<serde_json::Value> {
-    match v {
-        None => Ok(serde_json::Value::Null),
-        Some(v) if v.is_none() => Ok(serde_json::Value::Null),
-        Some(v) if v.is_instance_of::<pyo3::types::PyBool>() || v.cast::<PyDict>().is_ok() => to_json(v),
-        Some(_) => Err(settings_err("estimator must be None, True, False or a dict of settings")),
-    }
+/// The `estimator` argument as the controller spec takes it: `None` (the project's default),
+/// a bool (off, or the pusher's default), or a dict of overrides (unknown keys and wrong types
+/// are `SettingsError`s).
+pub(crate) fn estimator_value(v: Option<&Bound<'_, PyAny>>) -> PyResult<EstimatorChoice> {
+    let doc = match v {
+        None => serde_json::Value::Null,
+        Some(v) if v.is_none() => serde_json::Value::Null,
+        Some(v) if v.is_instance_of::<pyo3::types::PyBool>() || v.cast::<PyDict>().is_ok() => to_json(v)?,
+        Some(_) => return Err(settings_err("estimator must be None, True, False or a dict of settings")),
+    };
+    estimator_choice(doc)
 }
 
 /// A deprecated name: a `DeprecationWarning` that says what replaces it.

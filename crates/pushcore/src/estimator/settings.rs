@@ -250,6 +250,32 @@ pub struct EstimatorOverrides {
     pub tip_radius: Option<f64>,
 }
 
+impl From<EstimatorSettings> for EstimatorOverrides {
+    /// Every field set: applied to any base, it gives `s`.
+    fn from(s: EstimatorSettings) -> Self {
+        Self {
+            enabled: Some(s.enabled),
+            sigma_slider_pos: Some(s.sigma_slider_pos),
+            sigma_slider_angle: Some(s.sigma_slider_angle),
+            sigma_pusher_pos: Some(s.sigma_pusher_pos),
+            rate: Some(s.rate),
+            time_constant: Some(s.time_constant),
+            position_noise: Some(s.position_noise),
+            contact_noise: Some(s.contact_noise),
+            angle_noise: Some(s.angle_noise),
+            initial_disturbance_std: Some(s.initial_disturbance_std),
+            max_velocity: Some(s.max_velocity),
+            max_rate: Some(s.max_rate),
+            reset_jump: Some(s.reset_jump),
+            gate: Some(s.gate),
+            max_rejections: Some(s.max_rejections),
+            latency_compensation: Some(s.latency_compensation),
+            max_substep: Some(s.max_substep),
+            tip_radius: Some(s.tip_radius),
+        }
+    }
+}
+
 impl EstimatorOverrides {
     /// `base` with the fields set here replaced.
     pub fn apply(&self, base: EstimatorSettings) -> EstimatorSettings {

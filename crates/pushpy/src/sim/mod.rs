@@ -216,9 +216,9 @@ impl PySim {
             settings.estimator_for_camera(&camera, s.rate, model.slider().shape()),
             estimator,
         )?;
-        let est = match &s.estimator {
-            Some(e) => serde_json::to_value(e).map_err(|e| settings_err(e.to_string()))?,
-            None => serde_json::Value::Bool(false),
+        let est = match s.estimator {
+            Some(e) => pushcore::estimator::EstimatorChoice::On(e.into()),
+            None => pushcore::estimator::EstimatorChoice::Off,
         };
         let args = crate::mpc::ControllerArgs {
             kind,
