@@ -3,7 +3,8 @@
 //!
 //! A [`Task`] sits between the robot layer and the MPC: a track is the nominal the MPC
 //! tracks; a goal is handed to the goal planner ([`crate::goal`]), whose reference the robot
-//! layer follows. The MPC never learns what a goal is, and the planner never touches the QP.
+//! layer follows, or whose pushes it gives an MPC as nominals ("Pushes" below). The MPC never
+//! learns what a goal is, and the planner never touches the QP.
 //!
 //! # A goal task
 //!
