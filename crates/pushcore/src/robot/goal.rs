@@ -90,8 +90,6 @@ struct FaceTracker {
     controller: Controller,
     /// The face's model (the slider pushed on that face).
     model: Model,
-    /// Half the face's length: `p = s - half`.
-    half: f64,
 }
 
 /// The push the trackers follow: the planner's face and when its arc starts.
@@ -229,7 +227,7 @@ impl GoalRun {
         // from there); between calls the MPC tracks it at the control rate.
         let keep = !planned && matches!(&self.anchor, Some(a) if a.face == press.face);
         if !keep {
-            let arc = PushArc::sticking(&tr.model, pose, (press.s - tr.half).clamp(-pm, pm), press.speed)?;
+            let arc = PushArc::sticking(&tr.model, pose, (press.s - 0.5 * tr.model.slider().face_length()).clamp(-pm, pm), press.speed)?;
             tr.controller.mpc_mut().set_track(Track::Push(arc)).ok()?;
             // What the observer learnt was about the last arc.
             tr.controller.reset_observer();
@@ -283,7 +281,6 @@ fn face_trackers(planner: &GoalPusher, model: &Model, mpc: &MpcSettings) -> Resu
         };
         let start = PushArc::sticking(&m, [0.0; 3], 0.0, 0.05)
             .unwrap_or(PushArc { start: [0.0; 3], twist: [0.0; 3], p: 0.0, input: [0.0; 2] });
-        let half = 0.5 * (verts[(j + 1) % n][0] - verts[j][0]).hypot(verts[(j + 1) % n][1] - verts[j][1]);
         let track = Track::Push(start);
         let x0 = crate::trajectory::nominal(&m, &track, 0.0).0;
         let mut controller = Controller::Stick(
@@ -292,7 +289,7 @@ fn face_trackers(planner: &GoalPusher, model: &Model, mpc: &MpcSettings) -> Resu
         );
         // One solve now: the solver's first allocates what later ones reuse.
         let _ = controller.plan(0.0, &x0);
-        out.push(Some(FaceTracker { controller, model: m, half }));
+        out.push(Some(FaceTracker { controller, model: m }));
     }
     Ok(out)
 }
