@@ -107,3 +107,34 @@ def test_a_hint_that_does_not_load_is_an_error(tmp_path):
     # Each slider takes its own shipped model; one that does not load is no hint.
     disk = ds.DatasetConfig(pusher="point", slider="disk", n_train=8, n_val=0, shard_size=8)
     assert ds.resolve_hint(disk, "auto").endswith("point-disk.safetensors")
+
+
+def test_an_asymmetric_face_samples_errors_at_every_scale_and_the_others_as_before():
+    # The square, the disk and the tee's face 0 draw no scale factor: their samples (and the
+    # manifests' config) are those of the datasets made before it.
+    for cfg in (CFG, ds.DatasetConfig(slider="tee", n_train=8, n_val=0, shard_size=8)):
+        assert cfg.error_scale == ds.NO_ERROR_SCALE and "error_scale" not in ds._config_json(cfg)
+    import pushpy
+
+    # The draws of the sampler as it was before the factor, written out.
+    track, pusher = pushpy.Track.eight(), CFG.make_pusher()
+    rng = np.random.default_rng([CFG.seed, 0, 1])
+    ts = rng.uniform(0.0, float(track.period), CFG.shard_count("train", 1))
+    e = rng.normal(0.0, ds.ERROR_STD, (len(ts), 4))
+    p_star = track.nominal(ts, pusher)[0][:, 3]
+    while (bad := np.abs(p_star + e[:, 3]) > pusher.p_max).any():
+        e[bad] = rng.normal(0.0, ds.ERROR_STD, (int(bad.sum()), 4))
+    got_t, got_x = ds.sample_states(CFG, "train", 1)
+    assert np.array_equal(got_t, ts) and np.array_equal(got_x[:, 3], p_star + e[:, 3])
+    scaled = ds.DatasetConfig(slider="tee", slider_params={"face": 3}, n_train=400, n_val=0, shard_size=400)
+    assert scaled.error_scale == ds.ASYMMETRIC_ERROR_SCALE
+    assert ds._config_json(scaled)["error_scale"] == list(ds.ASYMMETRIC_ERROR_SCALE)
+    ts, xs = ds.sample_states(scaled, "train", 0)
+    pusher = scaled.make_pusher()
+    e = xs - pushpy.Track.eight().nominal(ts, pusher)[0]
+    angle = np.abs(np.angle(np.exp(1j * e[:, 2])))
+    # Errors from a tenth of a degree to tens of degrees, every contact inside the face.
+    assert (angle < 2e-3).mean() > 0.05 and (angle > 0.2).mean() > 0.05
+    assert (np.abs(xs[:, 3]) <= pusher.p_max).all()
+    with pytest.raises(ValueError, match="error_scale"):
+        ds.DatasetConfig(error_scale=(0.0, 1.0))

@@ -2,7 +2,10 @@
 
 Samples: ``t ~ U[0, T)`` along the 8-track, body-frame error
 ``e ~ N(0, diag(0.03, 0.03, 0.4, 0.025)^2)`` (redrawn while the pusher would leave the face),
-world state ``x = x*(t) ⊕ e``; the label is the exact search's schedule.
+world state ``x = x*(t) ⊕ e``; the label is the exact search's schedule. On a face that is not
+its own mirror image each sample's error is scaled by its own factor, log-uniform in
+``ASYMMETRIC_ERROR_SCALE`` (``DatasetConfig.error_scale``), so that the labels also cover the
+sub-millimetre, sub-degree errors the closed loop tracks at (model §7).
 
 The labeller is ``HybridMpc`` with the project's default MPC settings, the named slider
 (``square`` or ``disk``) and the paper's pusher, each overridable (``DatasetConfig.mpc``,
@@ -51,6 +54,13 @@ from trainer import settings as label_settings
 ERROR_STD = (0.03, 0.03, 0.4, 0.025)
 # The disk's contact angle error (model §11): the square's 0.025 m as arc length.
 DISK_ERROR_STD = (0.03, 0.03, 0.4, 0.55)
+#: The error's scale factors of a face that is not its own mirror image (``error_scale``):
+#: log-uniform from 0.003 to 1 of ``error_std``. The closed loop tracks such a face at errors
+#: of 0.3 % to 5 % of the standard deviations (0.1 to 2 mm, 0.2 degrees), where the exact
+#: search sticks in a band under half a degree wide; a Gaussian of the full width puts
+#: almost no labels there, and a network trained on it chose sliding on the nominal itself.
+ASYMMETRIC_ERROR_SCALE = (0.003, 1.0)
+NO_ERROR_SCALE = (1.0, 1.0)
 #: 2: the manifest records the label settings (``settings``) and the config the overrides.
 FORMAT_VERSION = 2
 COLUMNS = (
@@ -77,6 +87,11 @@ class DatasetConfig:
     radius: float = 0.15
     speed: float = 0.05
     error_std: tuple[float, float, float, float] | None = None
+    #: Each sample's error is ``error_std`` times a factor log-uniform in ``[lo, hi]`` (drawn
+    #: after the times, before the error). ``None``: the slider's, ``ASYMMETRIC_ERROR_SCALE``
+    #: on a face that is not its own mirror image, else ``(1, 1)`` (no factor drawn: the
+    #: samples of the square, the disk and the tee's face 0 are as they always were).
+    error_scale: tuple[float, float] | None = None
     #: Overrides of the labeller's MPC settings (``MpcSettings`` keys; ``{"paper": true}``
     #: starts from the paper's), of the named slider's parameters (``SliderParams`` keys)
     #: and of the pusher's (``PusherParams``).
@@ -106,6 +121,12 @@ class DatasetConfig:
                 object.__setattr__(self, "error_std", (*ERROR_STD[:3], std))
             else:
                 object.__setattr__(self, "error_std", DISK_ERROR_STD if self.slider == "disk" else ERROR_STD)
+        if self.error_scale is None:
+            object.__setattr__(self, "error_scale", NO_ERROR_SCALE if symmetric else ASYMMETRIC_ERROR_SCALE)
+        lo, hi = (float(v) for v in self.error_scale)
+        if not (0.0 < lo <= hi):
+            raise ValueError(f"error_scale must be 0 < lo <= hi, got {self.error_scale}")
+        object.__setattr__(self, "error_scale", (lo, hi))
 
     def shards(self, split: str) -> int:
         n = self.n_train if split == "train" else self.n_val
@@ -145,12 +166,17 @@ def sample_states(cfg: DatasetConfig, split: str, index: int) -> tuple[np.ndarra
     ts = rng.uniform(0.0, float(track.period or track.duration), n)
     xs_star, _ = track.nominal(ts, pusher)
     std = np.asarray(cfg.error_std)
-    e = rng.normal(0.0, std, (n, 4))
+    if tuple(cfg.error_scale or NO_ERROR_SCALE) == NO_ERROR_SCALE:
+        scale = np.ones((n, 1))  # no draw: the stream of the datasets made before the factor
+    else:
+        lo, hi = cfg.error_scale  # type: ignore[misc]
+        scale = np.exp(rng.uniform(np.log(lo), np.log(hi), n))[:, None]
+    e = rng.normal(0.0, std, (n, 4)) * scale
     for _ in range(1000):
         bad = np.abs(xs_star[:, 3] + e[:, 3]) > pusher.p_max
         if not bad.any():
             break
-        e[bad] = rng.normal(0.0, std, (int(bad.sum()), 4))
+        e[bad] = rng.normal(0.0, std, (int(bad.sum()), 4)) * scale[bad]
     c, s = np.cos(xs_star[:, 2]), np.sin(xs_star[:, 2])
     xs = xs_star.copy()
     xs[:, 0] += c * e[:, 0] - s * e[:, 1]
@@ -394,8 +420,13 @@ def generate(
 
 
 def _config_json(cfg: DatasetConfig) -> dict[str, Any]:
-    """The config as the manifest stores it (tuples as lists, as JSON reads them back)."""
-    return json.loads(json.dumps(asdict(cfg)))
+    """The config as the manifest stores it (tuples as lists, as JSON reads them back).
+    ``error_scale`` is left out when it draws no factor, so the manifests of the datasets
+    made before it still resume."""
+    d = json.loads(json.dumps(asdict(cfg)))
+    if tuple(d.get("error_scale") or NO_ERROR_SCALE) == NO_ERROR_SCALE:
+        d.pop("error_scale", None)
+    return d
 
 
 def _write_manifest(
