@@ -81,7 +81,7 @@ def test_the_wheel_holds_the_package_and_its_models(installed):
     assert ROOT not in site.parents, f"pushpy was imported from the checkout ({site}), not the installed wheel"
     models = Path(out[1])
     assert models.parent == site
-    for stem in ("point", "line", "point-disk"):
+    for stem in ("point", "line", "point-disk", "point-tee-face0", "point-tee-face3"):
         assert (models / f"{stem}.safetensors").is_file(), f"{stem}.safetensors is not package data"
 
 

@@ -142,6 +142,35 @@ def test_the_shipped_tee_model_serves_its_face_and_is_refused_on_another():
         pushpy.LearnedMpc(pushpy.shipped.model_path("point", "tee-face0"), PointPusher(Slider.tee(3)), track)
 
 
+def test_the_shipped_stem_side_model_sticks_where_the_exact_search_does():
+    # Face 3's model, trained on errors down to 0.3 % of the dataset's standard deviations
+    # (trainer.dataset.ASYMMETRIC_ERROR_SCALE). One trained on the full-width Gaussian alone
+    # slid on the nominal itself ("20000000" on both lobes) and agreed with the exact search on
+    # 43 % of these near-nominal first segments; this one on 90 %.
+    pusher, track = PointPusher(Slider.tee(3)), pushpy.Track.eight()
+    assert pushpy.shipped.model_path("point", "tee-face3").is_file()
+    learned = pushpy.LearnedMpc(None, pusher, track)  # the shipped model of face 3
+    period = track.period
+    ts = np.array([0.15, 0.3, 0.35, 0.65, 0.8, 0.85]) * period  # both lobes
+    xs, _ = track.nominal(ts, pusher)
+    assert [learned.predict(float(t), x) for t, x in zip(ts, xs, strict=True)] == ["00000000"] * len(ts)
+    rng = np.random.default_rng(0)
+    ts = rng.uniform(0.0, period, 40)
+    xs = track.nominal(ts, pusher)[0] + rng.normal(0.0, [3e-4, 3e-4, 4e-3, 5e-4], (40, 4))  # the closed loop's errors
+    xs[:, 3] = np.clip(xs[:, 3], -pusher.p_max, pusher.p_max)
+    labels = pushpy.HybridMpc(pusher, track).label_batch(ts, xs)["labels"][:, 0]
+    first = np.array([int(learned.predict(float(t), x)[0]) for t, x in zip(ts, xs, strict=True)])
+    assert (first == labels).mean() >= 0.8, (first, labels)
+    # The model serves face 3 only: face 5 is its mirror image, but the classifier's mirror
+    # (model §7) acts on counter-clockwise stretches of a self-symmetric face, and the label
+    # settings name the face.
+    with pytest.raises(pushpy.ModelMismatchError, match="slider.face"):
+        pushpy.LearnedMpc(pushpy.shipped.model_path("point", "tee-face3"), PointPusher(Slider.tee(5)), track)
+    from pushpy import laps
+
+    assert laps.resolve(laps.LapsConfig(slider="tee", face=3)).model.endswith("point-tee-face3.safetensors")
+
+
 def test_a_frictionless_learned_controller_runs_without_a_model():
     pusher = PointPusher(Slider.tee(0), mu_p=0.0)
     sim = pushpy.Sim("learned", pusher, pushpy.Track.eight(), duration=2.0)

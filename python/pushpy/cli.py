@@ -245,9 +245,9 @@ def _train_dataset(args: argparse.Namespace) -> str:
     cfg = ds.DatasetConfig(pusher=args.pusher, slider=slider, slider_params=params, n_train=n_train, n_val=n_val,
                            shard_size=SHAPE_DATASET["shard_size"], seed=args.seed)  # fmt: skip
     if not cfg.symmetry:
-        print("pushpy train: note: this face is not its own mirror image, so the classifier cannot tell the track's "
-              "turns apart and its learned controller is not expected to track (docs/shapes.md); the exact search "
-              "(--controller miqp) runs on it", file=sys.stderr)  # fmt: skip
+        print("pushpy train: note: this face is not its own mirror image: labelled without the mirror, with errors "
+              "at every scale, for a classifier that reads the turn direction (docs/shapes.md)",
+              file=sys.stderr)  # fmt: skip
     out = Path(args.out) / "dataset"
     m = ds.generate(cfg, out, workers=args.workers, progress=not args.quiet, hint="auto")
     print(json.dumps({"dataset": str(out), "complete": m["complete"], "counts": m["counts"]}))
