@@ -57,8 +57,8 @@ DISK_ERROR_STD = (0.03, 0.03, 0.4, 0.55)
 #: The error's scale factors of a face that is not its own mirror image (``error_scale``):
 #: log-uniform from 0.003 to 1 of ``error_std``. The closed loop tracks such a face at errors
 #: of 0.3 % to 5 % of the standard deviations (0.1 to 2 mm, 0.2 degrees), where the exact
-#: search sticks in a band under half a degree wide; a Gaussian of the full width puts
-#: almost no labels there, and a network trained on it chose sliding on the nominal itself.
+#: search sticks only within about half a degree of heading error; a Gaussian of the full
+#: width puts almost no labels there, and a network trained on it slid on the nominal itself.
 ASYMMETRIC_ERROR_SCALE = (0.003, 1.0)
 NO_ERROR_SCALE = (1.0, 1.0)
 #: 2: the manifest records the label settings (``settings``) and the config the overrides.
