@@ -167,7 +167,8 @@ fn a_planner_beside_the_loop_reaches_the_goal_with_late_replies() {
         let mut robot = Robot::with_task(controller(m), RobotSettings::default(), &task).unwrap();
         let (mut planner, goal) = robot.plan_beside().unwrap();
         let start = pushcore::nalgebra::Vector4::new(0.08, -0.05, std::f64::consts::PI, 0.0);
-        let mut plant = Plant::new(PlantSettings { slider, pusher: *m.pusher(), ..Default::default() }, &start).unwrap();
+        let mut plant =
+            Plant::new(PlantSettings { slider, pusher: *m.pusher(), ..Default::default() }, &start).unwrap();
         let dt = RobotSettings::default().period;
         let mut queue: std::collections::VecDeque<(usize, PlanReply)> = Default::default();
         let (mut requests, mut reached) = (0, None);

@@ -227,7 +227,12 @@ impl GoalRun {
         // from there); between calls the MPC tracks it at the control rate.
         let keep = !planned && matches!(&self.anchor, Some(a) if a.face == press.face);
         if !keep {
-            let arc = PushArc::sticking(&tr.model, pose, (press.s - 0.5 * tr.model.slider().face_length()).clamp(-pm, pm), press.speed)?;
+            let arc = PushArc::sticking(
+                &tr.model,
+                pose,
+                (press.s - 0.5 * tr.model.slider().face_length()).clamp(-pm, pm),
+                press.speed,
+            )?;
             tr.controller.mpc_mut().set_track(Track::Push(arc)).ok()?;
             // What the observer learnt was about the last arc.
             tr.controller.reset_observer();
@@ -256,7 +261,11 @@ impl GoalRun {
 
 /// One sticking MPC per planner face that is a face of `model`'s polygon (the same two
 /// vertices), on that face's model and the robot's MPC settings.
-fn face_trackers(planner: &GoalPusher, model: &Model, mpc: &MpcSettings) -> Result<Vec<Option<FaceTracker>>, SettingsError> {
+fn face_trackers(
+    planner: &GoalPusher,
+    model: &Model,
+    mpc: &MpcSettings,
+) -> Result<Vec<Option<FaceTracker>>, SettingsError> {
     let slider = model.slider();
     if slider.shape() != Shape::Polygon {
         return Ok(Vec::new());
@@ -279,14 +288,18 @@ fn face_trackers(planner: &GoalPusher, model: &Model, mpc: &MpcSettings) -> Resu
             out.push(None); // a face too short for the finger's reach
             continue;
         };
-        let start = PushArc::sticking(&m, [0.0; 3], 0.0, 0.05)
-            .unwrap_or(PushArc { start: [0.0; 3], twist: [0.0; 3], p: 0.0, input: [0.0; 2] });
+        let start = PushArc::sticking(&m, [0.0; 3], 0.0, 0.05).unwrap_or(PushArc {
+            start: [0.0; 3],
+            twist: [0.0; 3],
+            p: 0.0,
+            input: [0.0; 2],
+        });
         let track = Track::Push(start);
         let x0 = crate::trajectory::nominal(&m, &track, 0.0).0;
-        let mut controller = Controller::Stick(
-            Mpc::new(m, track, mpc.clone())
-                .map_err(|_| SettingsError::Other { name: "goal.push_tracker", reason: "the MPC cannot be built on a face" })?,
-        );
+        let mut controller = Controller::Stick(Mpc::new(m, track, mpc.clone()).map_err(|_| SettingsError::Other {
+            name: "goal.push_tracker",
+            reason: "the MPC cannot be built on a face",
+        })?);
         // One solve now: the solver's first allocates what later ones reuse.
         let _ = controller.plan(0.0, &x0);
         out.push(Some(FaceTracker { controller, model: m }));

@@ -277,7 +277,9 @@ impl Robot {
         settings.validate()?;
         let goal = match &self.goal {
             // The planner's period and finger follow the settings.
-            Some(g) => Some(GoalRun::new(g.task, &self.model, &settings, &self.controller.mpc_mut().settings().clone())?),
+            Some(g) => {
+                Some(GoalRun::new(g.task, &self.model, &settings, &self.controller.mpc_mut().settings().clone())?)
+            }
             None => None,
         };
         self.settings = settings;
