@@ -2,8 +2,8 @@
 
 The policy (``pushcore::provenance``): a learned model serves a controller only if it was
 labelled with the controller's MPC settings, slider and pusher, except for the fields that
-cannot change a label (the observer ``offset_free`` and the ``family``), which the first
-tests show by labelling random states under both values.
+cannot change a label (the observer ``offset_free``, the ``family`` and ``plan_switches``),
+which the first tests show by labelling random states under both values.
 """
 
 from __future__ import annotations
@@ -98,6 +98,24 @@ def test_the_family_does_not_enter_the_labels():
         assert len({tuple(r) for r in a["labels"]}) >= 4
         np.testing.assert_array_equal(a["labels"], b["labels"])
         np.testing.assert_array_equal(a["labels"], c["labels"])
+
+
+def test_the_labeller_labels_about_the_tracks_own_nominal():
+    # The disk's first lobe switch is planned (model §16): states sampled there about the
+    # track's nominal would be labelled against another nominal by a search that plans it.
+    # The dataset's labeller plans no switch, whatever the dataset's MPC settings say.
+    period = TRACK.period
+    ts = 0.5 * period + np.linspace(-0.8, 1.5, 12)
+    xs, _ = TRACK.nominal(ts, pushpy.PointPusher(pushpy.Slider.disk()))
+    xs = xs + np.array([0.0, 0.002, 0.02, 0.0])
+    labels = {}
+    for plan in (False, True):
+        cfg = ds.DatasetConfig(slider="disk", n_train=12, n_val=0, shard_size=12, mpc={"plan_switches": plan})
+        labels[plan] = ds._labeller(cfg).label_batch(ts, xs)
+    np.testing.assert_array_equal(labels[False]["labels"], labels[True]["labels"])
+    np.testing.assert_allclose(labels[True]["objective"], labels[False]["objective"], rtol=1e-9)
+    planned = pushpy.HybridMpc(pushpy.PointPusher(pushpy.Slider.disk()), TRACK, plan_switches=True).label_batch(ts, xs)
+    assert not np.allclose(planned["objective"], labels[True]["objective"], rtol=1e-3), "the plan moves the nominal"
 
 
 def test_the_controller_ignores_exactly_those_fields(tmp_path):

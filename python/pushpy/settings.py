@@ -324,6 +324,10 @@ class MpcSettings(_Settings):
     offset_free: OffsetFreeSettings = DEFAULT
     """Offset-free tracking: the disturbance observer the MPC plans with (a dict or an
     ``OffsetFreeSettings``; unset keys take the pusher's default)."""
+    plan_switches: bool = DEFAULT
+    """Planned lobe switches (model §16): on the 8-track with the point pusher, the nominal
+    crosses each lobe switch on a planned trajectory of the model instead of jumping. Off by
+    default."""
 
     @classmethod
     def _pusher_of(cls, given: Mapping[str, Any], pusher: str) -> str:

@@ -193,7 +193,10 @@ def _labeller(cfg: DatasetConfig, search: str = "default", hint: str | None = No
     import pushpy
 
     track = pushpy.Track.eight(radius=cfg.radius, speed=cfg.speed)
-    return pushpy.HybridMpc(pusher=cfg.make_pusher(), track=track, search=search, model_path=hint, **(cfg.mpc or {}))
+    # States are sampled about the track's own nominal, so they are labelled there: no planned
+    # lobe switch (model §16) moves the nominal under them.
+    mpc = {**(cfg.mpc or {}), "plan_switches": False}
+    return pushpy.HybridMpc(pusher=cfg.make_pusher(), track=track, search=search, model_path=hint, **mpc)
 
 
 def resolve_hint(cfg: DatasetConfig, hint: str | os.PathLike[str] | None = "auto") -> str | None:

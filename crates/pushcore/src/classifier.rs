@@ -28,12 +28,18 @@
 use crate::geometry::Shape;
 use crate::mlp::{Mlp, N_INPUT, N_SEGMENTS};
 use crate::model::{wrap_angle, Mode, Model, State};
-use crate::trajectory::{nominal, Track};
+use crate::trajectory::Track;
+use crate::transition::Nominal;
 
 /// The classifier features `e` of state `x` at time `t` (see the module docs).
 /// Allocation-free.
 pub fn features(model: &Model, track: &Track, t: f64, x: &State) -> [f64; N_INPUT] {
-    let (xs, _) = nominal(model, track, t);
+    features_on(model, Nominal::plain(track), t, x)
+}
+
+/// [`features`] against a nominal with planned switches.
+pub fn features_on(model: &Model, nom: Nominal<'_>, t: f64, x: &State) -> [f64; N_INPUT] {
+    let (xs, _) = nom.at(model, t);
     let frame = if model.slider().shape() == Shape::Polygon {
         let n = model.slider().frame(0.0).n;
         xs[2] + n[1].atan2(n[0])
@@ -105,7 +111,14 @@ impl Classifier {
 
     /// The predicted mode schedule for state `x` at time `t`. Allocation-free.
     pub fn predict(&self, model: &Model, track: &Track, t: f64, x: &State) -> [Mode; N_SEGMENTS] {
-        let e = features(model, track, t, x);
+        self.predict_on(model, Nominal::plain(track), t, x)
+    }
+
+    /// [`Classifier::predict`] against a nominal with planned switches (the features are the
+    /// error from it; the turn direction and the mirror are the track's).
+    pub fn predict_on(&self, model: &Model, nom: Nominal<'_>, t: f64, x: &State) -> [Mode; N_SEGMENTS] {
+        let track = nom.track;
+        let e = features_on(model, nom, t, x);
         // A network of four inputs reads the error only; one of five the turn direction too
         // (mirrored with the rest).
         if self.symmetry && mirrors_at(track, t) {
@@ -121,6 +134,7 @@ impl Classifier {
 mod tests {
     use super::*;
     use crate::model::PusherKind;
+    use crate::trajectory::nominal;
     use proptest::prelude::*;
 
     fn mode() -> impl Strategy<Value = Mode> {

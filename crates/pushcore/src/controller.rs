@@ -192,7 +192,7 @@ impl Controller {
         crate::error::check_finite("t", t)?;
         Ok(match self {
             Controller::Learned { mpc, classifier } => {
-                Some(Schedule::from_modes(classifier.predict(mpc.model(), mpc.track(), t, x)))
+                Some(Schedule::from_modes(classifier.predict_on(mpc.model(), mpc.nominal(), t, x)))
             }
             _ => None,
         })
@@ -286,7 +286,7 @@ impl Controller {
                 // The state the QP plans from (the integral action's shift), so the schedule
                 // is predicted for the problem that is solved.
                 let xq = mpc.shifted(t, x);
-                let modes = classifier.predict(mpc.model(), mpc.track(), t, &xq);
+                let modes = classifier.predict_on(mpc.model(), mpc.nominal(), t, &xq);
                 let r = mpc.plan(t, x, ScheduleSource::Given(Schedule::from_modes(modes)))?;
                 let mut best = output(r, r.qp_solves, 0.0);
                 // Under a command-rate limit the predicted first mode may be out of reach in

@@ -10,7 +10,7 @@
 //! Each module uses only modules below it (bottom to top), and only those
 //! `tests/architecture.rs` lists for it (a directed acyclic graph, not a chain):
 //!
-//! error -> counting -> rng -> clock -> outline -> geometry -> model -> goal -> contact -> trajectory -> task -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
+//! error -> counting -> rng -> clock -> outline -> geometry -> model -> goal -> contact -> trajectory -> transition -> task -> plant -> sensing -> estimator -> mpc -> provenance -> mlp -> classifier -> hybrid -> controller -> robot -> sim -> log
 //!
 //! `tests/architecture.rs` reads every `crate::` path and fails on an edge it does not list;
 //! `docs/architecture.md` says what each module may use and know. The equations live in each
@@ -41,6 +41,7 @@ pub mod sensing;
 pub mod sim;
 pub mod task;
 pub mod trajectory;
+pub mod transition;
 
 pub use contact::{resolve_velocity, ContactMode};
 pub use error::{Error, InputError, Result, SettingsError};

@@ -17,7 +17,10 @@
 //!   disturbance is then an input, like the state, not a setting);
 //! * `mpc.family`: the label is the minimum over all `3^8` schedules (model §6), whatever
 //!   incumbents the search is seeded with; the family only seeds the plain search and is
-//!   the controller's fallback.
+//!   the controller's fallback;
+//! * `mpc.plan_switches`: the labeller samples states about the track's own nominal and
+//!   labels them there (`trainer.dataset` turns planned switches off), so a label is the
+//!   schedule for an error from the nominal, whichever nominal a controller then tracks.
 //!
 //! `tests/test_provenance.py` labels random states under both values of each ignored field
 //! and requires identical labels, so that test fails if either starts to enter the labels.
@@ -46,9 +49,10 @@ use crate::mpc::MpcSettings;
 use serde_json::Value;
 
 /// Field prefixes that cannot change a label, with the reason (module docs).
-pub const IGNORED: [(&str, &str); 2] = [
+pub const IGNORED: [(&str, &str); 3] = [
     ("mpc.offset_free", "labels are made at a zero disturbance estimate and integral state"),
     ("mpc.family", "the label is the minimum over all schedules, whatever the search is seeded with"),
+    ("mpc.plan_switches", "labels are made about the track's own nominal: the labeller plans no switch"),
 ];
 
 /// Relative tolerance of number comparisons.

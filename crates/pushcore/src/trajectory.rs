@@ -361,7 +361,10 @@ impl PushArc {
         if all.into_iter().all(|v| v.is_finite()) {
             Ok(())
         } else {
-            Err(SettingsError::Other { name: "track.push", reason: "a push's start, twist, p and input must be finite" })
+            Err(SettingsError::Other {
+                name: "track.push",
+                reason: "a push's start, twist, p and input must be finite",
+            })
         }
     }
 }

@@ -70,17 +70,20 @@ fn control_steps_do_not_allocate() {
         let mut c = Mpc::new(model, Track::paper(), MpcSettings::default_for(model.kind())).unwrap();
         let track = Track::paper();
         let dt = 0.004;
-        let (mut x, _) = nominal(c.model(), &track, 0.0);
+        // Across the first lobe switch, which the disk's nominal crosses on a planned
+        // trajectory (model §16).
+        let t0 = 0.5 * track.period().unwrap() - 2.4;
+        let (mut x, _) = nominal(c.model(), &track, t0);
         x[1] += 0.02;
         x[2] += 0.1;
         // Warm-up outside the count: the first solve creates Clarabel's timer tree.
-        c.plan(0.0, &x, ScheduleSource::STICKING).unwrap();
+        c.plan(t0, &x, ScheduleSource::STICKING).unwrap();
 
         let steps = 1200;
         let ((solves, fallbacks), n, bytes) = counted(|| {
             let (mut solves, mut fallbacks) = (0usize, 0usize);
             for k in 0..steps {
-                let t = k as f64 * dt;
+                let t = t0 + k as f64 * dt;
                 // The offset-free path: observer and integral action, and on every other
                 // step a disturbance estimate that moves the nominal to its steady-state target.
                 c.observe(t, &x);

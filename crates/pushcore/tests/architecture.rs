@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 /// chain (siblings such as `plant` and `sensing` need not know each other; each edge is one
 /// the design means). A module may use only modules listed before it. Keep in step with
 /// `docs/architecture.md` and `src/lib.rs`, which state the order.
-const USES: [(&str, &[&str]); 23] = [
+const USES: [(&str, &[&str]); 24] = [
     ("error", &[]),                                                  // error types every module may use
     ("counting", &[]),                                               // the counting allocator of the allocation checks
     ("rng", &[]),                                                    // seedable noise of the plant and the camera
@@ -24,15 +24,16 @@ const USES: [(&str, &[&str]); 23] = [
     ("goal", &["error"]),                                            // the goal-pose planner: pushes, transits
     ("contact", &["error", "model"]), // the contact LCP, the resolution of a pusher velocity
     ("trajectory", &["error", "geometry", "goal", "model"]), // nominal trajectories (a push: goal::poly::advance)
+    ("transition", &["model", "trajectory"]), // planned lobe switches of a nominal
     ("task", &["error", "geometry", "goal", "model", "trajectory"]), // a track or a goal pose
     ("plant", &["contact", "error", "geometry", "model", "rng"]), // the built-in quasi-static plant
     ("sensing", &["error", "model", "rng"]), // camera frames: rate, noise, latency, loss
     // The estimator predicts with the contact resolution the plant uses (`resolve_velocity`).
     ("estimator", &["contact", "error", "model", "sensing"]),
-    ("mpc", &["error", "estimator", "geometry", "model", "sensing", "trajectory"]), // convex MPC, observer
+    ("mpc", &["error", "estimator", "geometry", "model", "sensing", "trajectory", "transition"]), // convex MPC, observer
     ("provenance", &["error", "geometry", "model", "mpc"]), // which settings a model's labels were made with
     ("mlp", &["error", "geometry", "model", "mpc", "provenance"]), // weights file, inference
-    ("classifier", &["error", "geometry", "mlp", "model", "trajectory"]), // the learned mode schedule
+    ("classifier", &["error", "geometry", "mlp", "model", "trajectory", "transition"]), // the learned mode schedule
     ("hybrid", &["classifier", "clock", "error", "model", "mpc", "trajectory"]), // exact mode-schedule search
     // The controller kinds behind one step, and the spec every entry point builds them from.
     (

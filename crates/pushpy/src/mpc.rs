@@ -7,7 +7,7 @@ use crate::convert::{times, to_json, FloatArray};
 use crate::error::{input_err, settings_err, PushErr};
 use crate::track::PyTrack;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
-use pushcore::classifier::{features, mirror_features, mirrors_at};
+use pushcore::classifier::{features_on, mirror_features, mirrors_at};
 use pushcore::clock::Monotonic;
 use pushcore::controller::{ControlOutput, Controller, ControllerKind, ControllerSpec};
 use pushcore::estimator::{EstimatorChoice, EstimatorSettings};
@@ -602,7 +602,6 @@ fn search_arg(search: Option<&str>, budget: Option<f64>) -> PyResult<SearchSetti
 pub struct PyHybridMpc {
     ctrl: Controller,
     model: Model,
-    track: Track,
 }
 
 impl PyHybridMpc {
@@ -631,14 +630,14 @@ impl PyHybridMpc {
         let args = ControllerArgs {
             kind: ControllerKind::Miqp,
             model,
-            track: track.clone(),
+            track,
             model_path,
             mpc: kwargs.as_ref(),
             estimator: estimator_value(est.as_ref())?,
             allow_model_mismatch: false,
             search_budget: budget,
         };
-        let mut this = Self { ctrl: build_controller(py, args)?.ctrl, model, track };
+        let mut this = Self { ctrl: build_controller(py, args)?.ctrl, model };
         this.hybrid()?.set_search_settings(search).map_err(|e| PushErr(e.into()))?;
         Ok(this)
     }
@@ -812,7 +811,7 @@ impl PyHybridMpc {
     /// features on counter-clockwise lobes are mirrored (model §7).
     #[pyo3(signature = (times_, states, symmetry = true))]
     fn features<'py>(
-        &self,
+        &mut self,
         py: Python<'py>,
         times_: &Bound<'py, PyAny>,
         states: &Bound<'py, PyAny>,
@@ -825,9 +824,12 @@ impl PyHybridMpc {
         }
         let mut out = Vec::with_capacity(4 * k);
         let mut mir = Vec::with_capacity(k);
+        // The error from the nominal the search plans about (with its planned switches).
+        let model = self.model;
+        let nom = self.hybrid()?.mpc().nominal();
         for (i, &t) in ts.iter().enumerate() {
-            let mut e = features(&self.model, &self.track, t, &State::from_column_slice(&xs[4 * i..4 * i + 4]));
-            let m = symmetry && mirrors_at(&self.track, t);
+            let mut e = features_on(&model, nom, t, &State::from_column_slice(&xs[4 * i..4 * i + 4]));
+            let m = symmetry && mirrors_at(nom.track, t);
             if m {
                 e = mirror_features(&e);
             }

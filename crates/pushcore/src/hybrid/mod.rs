@@ -420,7 +420,7 @@ impl HybridMpc {
         let mut exempt = add(shifted.map(|(s, _)| s));
         if warm_cfg.classifier {
             if let Some(c) = &self.classifier {
-                exempt = add(Some(Schedule::from_modes(c.predict(self.mpc.model(), self.mpc.track(), t, x))));
+                exempt = add(Some(Schedule::from_modes(c.predict_on(self.mpc.model(), self.mpc.nominal(), t, x))));
             }
         }
         if warm_cfg.family {

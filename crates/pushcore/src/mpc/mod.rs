@@ -51,10 +51,12 @@ pub use settings::{default_family, MpcOverrides, MpcSettings};
 use crate::error::{Error, InputError, SettingsError};
 use crate::estimator::{CameraFrame, Estimator, EstimatorSettings};
 use crate::model::{wrap_angle, Input, Model, State, MAX_NU, NX};
-use crate::trajectory::{nominal, Track};
+use crate::trajectory::Track;
+use crate::transition::{Nominal, Transitions};
 use nalgebra::Vector3;
 use observer::Observer;
 use qp::Session;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Which schedule produced the command.
@@ -161,6 +163,8 @@ impl ScheduleSource {
 pub struct Mpc {
     model: Model,
     track: Track,
+    /// The track's planned lobe switches for the model ([`crate::transition`]).
+    plan: Option<Arc<Transitions>>,
     settings: MpcSettings,
     session: Session,
     /// `(t, x)` bit patterns of the prepared nominal, to skip re-evaluation.
@@ -201,8 +205,10 @@ impl Mpc {
         let session = Session::new(model, &track, &settings)?;
         let n = settings.horizon;
         let settings_offset_free = settings.offset_free;
+        let plan = Self::plan_for(&model, &track, &settings);
         Ok(Self {
             model,
+            plan,
             track,
             best_z: vec![0.0; session.asm.lay.n],
             session,
@@ -307,14 +313,27 @@ impl Mpc {
         self.session.update_settings(&settings)?;
         self.observer.set_settings(settings.offset_free);
         self.session.set_disturbance(self.observer.estimate());
+        if settings.plan_switches != self.settings.plan_switches {
+            self.plan = Self::plan_for(&self.model, &self.track, &settings);
+        }
         self.settings = settings;
         self.prepared = None;
         Ok(())
     }
 
+    /// The nominal the MPC tracks: the track with its planned switches.
+    pub fn nominal(&self) -> Nominal<'_> {
+        Nominal { track: &self.track, plan: self.plan.as_deref() }
+    }
+
+    fn plan_for(model: &Model, track: &Track, settings: &MpcSettings) -> Option<Arc<Transitions>> {
+        settings.plan_switches.then(|| crate::transition::plan(model, track)).flatten()
+    }
+
     /// Replaces the nominal track.
     pub fn set_track(&mut self, track: Track) -> Result<(), Error> {
         track.validate()?;
+        self.plan = Self::plan_for(&self.model, &track, &self.settings);
         self.track = track;
         self.prepared = None;
         Ok(())
@@ -342,7 +361,7 @@ impl Mpc {
         if !(of.enabled && of.integral_gain > 0.0 && t.is_finite()) || x.iter().any(|v| !v.is_finite()) {
             return;
         }
-        let (xs, _) = nominal(&self.model, &self.track, t);
+        let (xs, _) = self.nominal().at(&self.model, t);
         let (s, c) = xs[2].sin_cos();
         let (dx, dy) = (x[0] - xs[0], x[1] - xs[1]);
         let sigma = self.integral_sign(t);
@@ -362,7 +381,7 @@ impl Mpc {
 
     /// `R(θ*(t)) (z_x, σ z_y)`, the world-frame shift of the integral action at `t`.
     fn shift_at(&self, t: f64) -> [f64; 2] {
-        let (xs, _) = nominal(&self.model, &self.track, t);
+        let (xs, _) = self.nominal().at(&self.model, t);
         let (s, c) = xs[2].sin_cos();
         self.shift_with(s, c, self.integral_sign(t))
     }
@@ -500,7 +519,8 @@ impl Mpc {
         let key = (t.to_bits(), [0, 1, 2, 3].map(|j| x[j].to_bits()));
         if self.prepared != Some(key) {
             let xp = self.shifted(t, x);
-            self.session.prepare(&self.track, t, &xp);
+            let nom = Nominal { track: &self.track, plan: self.plan.as_deref() };
+            self.session.prepare(nom, t, &xp);
             self.prepared = Some(key);
         }
     }

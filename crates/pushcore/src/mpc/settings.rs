@@ -58,6 +58,12 @@ pub struct MpcSettings {
     /// Offset-free tracking: a disturbance observer the MPC plans with
     /// ([`super::observer`]); off in [`MpcSettings::paper`].
     pub offset_free: OffsetFree,
+    /// Planned lobe switches ([`crate::transition`], model §16): on an 8-track with the point
+    /// pusher, where the nominal heading jumps and the contact can stay (the disk), the nominal
+    /// crosses the switch on a planned sticking trajectory of the model instead. On in
+    /// [`MpcSettings::default_for`], off in [`MpcSettings::paper`]; it changes nothing where
+    /// no such switch exists (the square, polygon faces, the line pusher, other tracks).
+    pub plan_switches: bool,
 }
 
 /// The family-of-modes default (after Hogan & Rodriguez, WAFR 2016): all sticking, and
@@ -117,13 +123,14 @@ impl MpcSettings {
             max_iter: 100,
             time_limit: None,
             offset_free: OffsetFree::off(),
+            plan_switches: false,
         }
     }
 
     /// The project's default for `pusher`: the paper's settings with offset-free tracking
     /// on (the observer of [`super::observer`] at [`OffsetFree::default_for`]).
     pub fn default_for(pusher: PusherKind) -> Self {
-        Self { offset_free: OffsetFree::default_for(pusher), ..Self::paper(pusher) }
+        Self { offset_free: OffsetFree::default_for(pusher), plan_switches: true, ..Self::paper(pusher) }
     }
 
     /// Parses a JSON document (partial documents fill in from [`MpcSettings::paper`], a
@@ -306,6 +313,9 @@ pub struct MpcOverrides {
     /// [`MpcSettings::time_limit`], when set.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub time_limit: Option<f64>,
+    /// [`MpcSettings::plan_switches`], when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plan_switches: Option<bool>,
     /// [`MpcSettings::offset_free`]'s fields that are set (the others: the pusher's
     /// [`OffsetFree::default_for`]).
     #[serde(skip_serializing_if = "Option::is_none", deserialize_with = "offset_free_doc")]
@@ -373,6 +383,7 @@ impl MpcOverrides {
             max_iter: self.max_iter.unwrap_or(d.max_iter),
             time_limit: self.time_limit.or(d.time_limit),
             offset_free: self.offset_free.map_or(d.offset_free, |o| o.apply(OffsetFree::default_for(d.pusher))),
+            plan_switches: self.plan_switches.unwrap_or(d.plan_switches),
         }
     }
 }

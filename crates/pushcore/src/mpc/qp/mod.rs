@@ -50,6 +50,7 @@ use super::settings::MpcSettings;
 use crate::error::Error;
 use crate::model::{wrap_angle, Input, JacU, JacX, Mode, Model, State, MAX_NU, NX};
 use crate::trajectory::{nominal, Track};
+use crate::transition::Nominal;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -284,9 +285,9 @@ impl Assembly {
     }
 
     /// Evaluates the nominal and its Jacobians along the horizon from `t`, and `x̄_0`.
-    fn prepare(&mut self, track: &Track, t: f64, x: &State) {
+    fn prepare(&mut self, nom: Nominal<'_>, t: f64, x: &State) {
         for i in 0..=self.lay.n_steps {
-            let (xs, us) = nominal(&self.model, track, t + i as f64 * self.h);
+            let (xs, us) = nom.at(&self.model, t + i as f64 * self.h);
             self.xs[i] = xs;
             self.us[i] = us;
             if i < self.lay.n_steps {

@@ -78,7 +78,7 @@ impl Session {
         let mut asm = Assembly::new(model, s);
         let lay = asm.lay;
         let (x_nom, u_nom) = nominal(&model, track, 0.0);
-        asm.prepare(track, 0.0, &x_nom);
+        asm.prepare(Nominal::plain(track), 0.0, &x_nom);
         asm.set_schedule(&Schedule::STICK);
         // Equilibrate with the command-rate rows in their typical, active form.
         let v_nom = model.pusher_velocity(&x_nom, &u_nom);
@@ -217,8 +217,8 @@ impl Session {
     }
 
     /// Evaluates the nominal along the horizon and `x̄_0`.
-    pub fn prepare(&mut self, track: &Track, t: f64, x: &State) {
-        self.asm.prepare(track, t, x);
+    pub fn prepare(&mut self, nom: Nominal<'_>, t: f64, x: &State) {
+        self.asm.prepare(nom, t, x);
     }
 
     fn write_data(&mut self, schedule: &Schedule) {
