@@ -20,6 +20,9 @@ search), so it checks 3 instances per pusher (the last one before a lobe switch)
 of which may end unproven (SCIP's numerics on the cones; it must then still not beat the
 label); its time limit only guards against a hang. The brute-force test below
 and ``crates/pushcore/tests/hybrid.rs`` check the search exactly, schedule by schedule.
+
+The reference builds its problems about the track's own nominal, so the Rust searches here
+plan no lobe switch (``plan_switches=False``, model §16).
 """
 
 from __future__ import annotations
@@ -64,7 +67,7 @@ def tie(v: float) -> float:
 
 @pytest.mark.parametrize("kind", ["point", "line", "disk"])
 def test_exact_search_matches_scip(kind):
-    hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
+    hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), plan_switches=False)
     rows, problems, unproven = [], [], []
     for t, x in instances(kind, {"point": 11, "line": 22, "disk": 55}[kind], N_SCIP):
         t0 = time.perf_counter()
@@ -126,7 +129,7 @@ def test_exact_search_matches_scip(kind):
 
 @pytest.mark.parametrize("kind", ["point", "line", "disk"])
 def test_exact_search_matches_enumeration(kind):
-    hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
+    hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), plan_switches=False)
     for t, x in instances(kind, {"point": 33, "line": 44, "disk": 66}[kind], N_ENUM_OF.get(kind, N_ENUM)):
         r = hyb.search(t, x)
         label, obj, stats = r.schedule, r.objective, r.stats
@@ -149,7 +152,7 @@ def test_exact_search_matches_enumeration(kind):
 def test_bounds_are_valid_on_a_known_optimum():
     """The derived big-M bounds contain the optimal trajectory of the exact search's label."""
     kind = "point"
-    hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
+    hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), plan_switches=False)
     for t, x in instances(kind, 55, 4):
         label = hyb.search(t, x).schedule
         hz = ref.horizon(kind, t, x)

@@ -7,6 +7,10 @@
   ``p`` bounds to 1e-7, and agrees with ``solve_qp``.
 * The hand-assembled Clarabel data of the benchmark agrees with cvxpy.
 * Bad input raises ``InputError`` / ``SettingsError``.
+
+The reference builds its QP about the track's own nominal (``Track.nominal``), so the Rust
+MPCs here plan no lobe switch (``plan_switches=False``): a planned switch (model §16) is another
+nominal for the same QP, checked by ``pushcore::transition``'s tests.
 """
 
 from __future__ import annotations
@@ -66,7 +70,7 @@ def kind(request) -> str:
 def mpc(kind):
     # The cases are unrelated states: a state estimator would take them for one robot's
     # measurements and plan around the disturbance they imply; the reference has none.
-    return pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), estimator=False)
+    return pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), plan_switches=False, estimator=False)
 
 
 @pytest.fixture(scope="module")
@@ -143,14 +147,14 @@ def test_offset_free_qp_matches_cvxpy(kind, cases, target):
     bound = np.array([0.02, 0.02, 0.2, 0.02])
     sub = cases[:30]
     d = rng.uniform(-0.5, 0.5, (len(sub), 4)) * bound
-    mpc = pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), offset_free={"target": target})
+    mpc = pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), plan_switches=False, offset_free={"target": target})
     rows, failures = compare(mpc, kind, sub, disturbance=d, target=target)
     print(f"\n[{kind}] offset-free solve_qp ({'target' if target else 'dynamics only'}) vs cvxpy: {summary(rows)}")
     assert sum("rel" in r for r in rows) >= 20, "too few feasible cases to be a meaningful test"
     assert not failures, f"{len(failures)} of {len(rows)} disagree:\n" + "\n".join(map(str, failures[:10]))
     # The target does move the optimum: the same cases without it differ.
     if target:
-        plain = pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), offset_free={"target": False})
+        plain = pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), plan_switches=False, offset_free={"target": False})
         moved = [
             abs(mpc.solve_qp(t, x, s, disturbance=dk)["objective"] - plain.solve_qp(t, x, s, disturbance=dk)["objective"])
             for (t, x, s), dk in zip(sub, d, strict=False)
@@ -161,7 +165,7 @@ def test_offset_free_qp_matches_cvxpy(kind, cases, target):
 def test_solve_qp_matches_cvxpy_at_tight_tolerances(kind, cases):
     """The same comparison with the Rust solver's tolerances at 1e-10 instead of the default
     1e-8: separates formulation differences (there are none) from solver accuracy."""
-    mpc = pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), **TIGHT)
+    mpc = pushpy.Mpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), plan_switches=False, **TIGHT)
     relaxed = make_cases(kind, seed={"point": 3003, "line": 4004, "disk": 6006}[kind], n_random=20, n_switch=4, relaxed=0.3)
     rows, failures = compare(mpc, kind, cases + relaxed)
     print(f"\n[{kind}] solve_qp (tol 1e-10) vs cvxpy: {summary(rows)}")
@@ -309,7 +313,7 @@ def test_bad_state(kind, mpc, x):
         mpc.solve_qp(1.0, x, "00000000")
     with pytest.raises(pushpy.InputError):
         mpc.step(1.0, x, "00000000")
-    hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight())
+    hyb = pushpy.HybridMpc(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), plan_switches=False)
     with pytest.raises(pushpy.InputError):
         hyb.search(1.0, x)
 
@@ -336,7 +340,7 @@ def test_bad_schedule(mpc, schedule):
 @pytest.mark.parametrize("cls", [pushpy.Mpc, pushpy.HybridMpc])
 def test_unknown_setting(kind, cls):
     with pytest.raises(pushpy.SettingsError):
-        cls(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), max_itr=3)
+        cls(pusher=ref.make_pusher(kind), track=pushpy.Track.eight(), plan_switches=False, max_itr=3)
     with pytest.raises(pushpy.SettingsError):
         cls(pusher=ref.make_pusher(kind), horizon=30)  # segments no longer sum to the horizon
     with pytest.raises(pushpy.SettingsError):
