@@ -25,7 +25,10 @@ fn after_switch(plan_switches: bool) -> f64 {
 
 #[test]
 fn the_disk_crosses_a_planned_switch_closer_to_the_path() {
-    let (planned, stepped) = (after_switch(true), after_switch(false));
+    // The two runs on the two cores.
+    let planned = std::thread::spawn(|| after_switch(true));
+    let stepped = after_switch(false);
+    let planned = planned.join().unwrap();
     println!("largest error after the switch: planned {:.3} mm, stepped {:.3} mm", 1e3 * planned, 1e3 * stepped);
     assert!(planned < 0.5 * stepped, "planned {planned}, stepped {stepped}");
     assert!(planned < 2e-3);
