@@ -19,8 +19,8 @@
 //! over the window `[t_s - 1 s, t_s + 2 s]` around the switch time `t_s`, where `r*_k` is the
 //! track's position at the same time: the slider keeps to the path and to time, and the
 //! heading turns over the window as the model can turn it. The dynamics are linearised about
-//! the last iterate and re-solved (sequential convex programming, with a trust region on `θ`
-//! and `p`, at most 10 iterations), each iterate rolled out through the model with a
+//! the last iterate and re-solved (sequential convex programming, with a trust region on `θ`,
+//! at most 10 iterations), each iterate rolled out through the model with a
 //! Runge-Kutta step, so the plan is a trajectory of the model. On the paper's disk the plan
 //! stays within 0.5 mm of the path.
 //!
@@ -108,8 +108,7 @@ impl Transition {
         let s = (tau - self.start) / H;
         let k = (s.floor() as usize).min(self.u.len() - 1);
         let a = s - k as f64;
-        let x = self.x[k] * (1.0 - a) + self.x[k + 1] * a;
-        let mut x = x;
+        let mut x = self.x[k] * (1.0 - a) + self.x[k + 1] * a;
         x[2] = wrap_angle(x[2]);
         let u1 = if k + 1 < self.u.len() { self.u[k + 1] } else { self.u[k] };
         let mut u = [0.0; MAX_NU];
@@ -237,16 +236,15 @@ fn scp(model: &Model, track: &Track, times: &[f64]) -> Option<Transition> {
     let us: Vec<Input> = refs.iter().take(n).map(|r| r.1).collect();
     let mut gx = xs.clone();
     let mut gu = us.clone();
-    let p_scale = model.p_max().max(1e-3);
     let mut last: Option<Transition> = None;
     for it in 0..ITERATIONS {
         let trust = if it == 0 { 4.0 } else { 1.0 };
-        let zu = solve_linearised(model, &xs, &us, &gx, &gu, trust, p_scale)?;
+        let zu = solve_linearised(model, &xs, &us, &gx, &gu, trust)?;
         // Roll the inputs out through the model.
         let mut x = vec![xs[0]; n + 1];
         for k in 0..n {
             x[k + 1] = rk4(model, &x[k], &zu[k]);
-            if x[k + 1][3].abs() > model.p_max() || !x[k + 1].iter().all(|v| v.is_finite()) {
+            if !x[k + 1].iter().all(|v| v.is_finite()) {
                 return None;
             }
         }
@@ -262,7 +260,7 @@ fn scp(model: &Model, track: &Track, times: &[f64]) -> Option<Transition> {
     }
     let p = last?;
     let end = (p.x[n][0] - xs[n][0]).hypot(p.x[n][1] - xs[n][1]);
-    (end <= END_TOLERANCE && (p.x[n][3] - xs[n][3]).abs() <= 0.1 * p_scale).then_some(p)
+    (end <= END_TOLERANCE).then_some(p)
 }
 
 /// One step of [`H`] through the model with `u` held (classical Runge-Kutta).
@@ -283,7 +281,6 @@ fn solve_linearised(
     gx: &[State],
     gu: &[Input],
     trust: f64,
-    p_scale: f64,
 ) -> Option<Vec<Input>> {
     let n = gu.len();
     let nu = model.nu();
@@ -401,15 +398,15 @@ fn solve_linearised(
             row += 1;
         }
     }
+    // Trust region on the heading (the contact coordinate does not move: ṗ = 0).
     for k in 0..=n {
-        for (j, r) in [(2usize, 0.1 * trust), (3usize, 0.45 * p_scale * trust)] {
-            put(row, xi(k, j), 1.0, &mut ai, &mut aj, &mut av);
-            b.push(gx[k][j] + r);
-            row += 1;
-            put(row, xi(k, j), -1.0, &mut ai, &mut aj, &mut av);
-            b.push(r - gx[k][j]);
-            row += 1;
-        }
+        let r = 0.1 * trust;
+        put(row, xi(k, 2), 1.0, &mut ai, &mut aj, &mut av);
+        b.push(gx[k][2] + r);
+        row += 1;
+        put(row, xi(k, 2), -1.0, &mut ai, &mut aj, &mut av);
+        b.push(r - gx[k][2]);
+        row += 1;
     }
     let n_in = row - n_eq;
     // Second-order cones: the pusher speed (linear in u at the iterate's p) and the deviation.

@@ -519,6 +519,7 @@ impl Mpc {
         let key = (t.to_bits(), [0, 1, 2, 3].map(|j| x[j].to_bits()));
         if self.prepared != Some(key) {
             let xp = self.shifted(t, x);
+            // `self.nominal()`, borrowed field by field beside the session.
             let nom = Nominal { track: &self.track, plan: self.plan.as_deref() };
             self.session.prepare(nom, t, &xp);
             self.prepared = Some(key);
